@@ -1,0 +1,103 @@
+"""The emulated PIC as an I²C slave: register map, mode writes, bad frames and error bit 13."""
+
+from __future__ import annotations
+
+import pytest
+
+from flightsw import protocol as p
+from flightsw.pic_client import PicClient, PicUnavailable
+from flightsw.scheduler import SimulatedClock
+from hal.bus import BusNak, open_bus
+from hal.pic.emulator import PicEmulator
+from hal.sim import SimBus
+
+
+@pytest.fixture
+def board():
+    clock = SimulatedClock()
+    bus = SimBus(PicEmulator(), clock=clock.now)
+    return clock, bus, PicClient(bus)
+
+
+def test_power_up_in_init_then_fs_by_itself(board):
+    clock, _, pic = board
+    assert pic.read_housekeeping().mode is p.Mode.INIT
+    clock.advance(1.0)
+    assert pic.read_housekeeping().mode is p.Mode.FS
+
+
+@pytest.mark.parametrize("mode", [p.Mode.FS, p.Mode.DT, p.Mode.PS, p.Mode.CAM])
+def test_mode_write_is_seen_in_next_housekeeping(board, mode):
+    clock, _, pic = board
+    clock.advance(1.0)
+    pic.set_mode(mode)
+    assert pic.read_housekeeping().mode is mode
+
+
+def test_bad_checksum_is_rejected_whole_and_sets_i2c_bit_until_after_next_good_frame(board):
+    clock, bus, pic = board
+    clock.advance(1.0)
+    bad = bytearray(p.mode_frame(p.Mode.DT))
+    bad[-1] ^= 0xFF
+    bus.write(0x40, bytes(bad))  # ACKed: the PIC only knows at the checksum
+    hk = pic.read_housekeeping()
+    assert hk.mode is p.Mode.FS  # nothing changed
+    assert p.ErrorFlags.I2C in hk.error  # reported in the good frame that followed
+    assert p.ErrorFlags.I2C not in pic.read_housekeeping().error  # and cleared after it
+
+
+def test_reserved_alg_onoff_bits_rejected_with_bit_13(board):
+    _, bus, pic = board
+    bus.write(0x40, bytes([1, 0x37, 0x38]))
+    assert p.ErrorFlags.I2C in bus.emulator.error and bus.emulator.frames_rejected == 1
+    assert pic.read_alg_onoff() == p.ALG_ONOFF_DEFAULT
+
+
+def test_invalid_mode_byte_rejected_with_bit_13(board):
+    clock, bus, pic = board
+    clock.advance(1.0)
+    bus.write(0x40, bytes([3, 9, 12]))
+    hk = pic.read_housekeeping()
+    assert hk.mode is p.Mode.FS and p.ErrorFlags.I2C in hk.error
+
+
+def test_unknown_module_is_nacked(board):
+    _, bus, _ = board
+    with pytest.raises(BusNak):
+        bus.write(0x40, bytes([7, 1, 8]))
+    with pytest.raises(BusNak):
+        bus.write_read(0x40, b"\x02", 15)
+    assert bus.emulator.frames_rejected == 2
+
+
+def test_wrong_address_is_nacked_and_client_gives_up(board):
+    _, bus, _ = board
+    client = PicClient(bus, address=0x41, attempts=2)
+    with pytest.raises(PicUnavailable, match="no device at 0x41"):
+        client.read_housekeeping()
+
+
+def test_reference_lands_at_positions_30_to_43(board):
+    _, bus, pic = board
+    ref = p.Reference((0.0, 0.6, 0.0, 0.8), (0.01, -0.02, 0.003))
+    pic.set_reference(ref)
+    assert bytes(bus.emulator.data[30:44]) == p.encode_reference(ref)
+    assert bus.emulator.reference is not None
+
+
+def test_alg_onoff_write_is_verified_by_read_back(board):
+    _, bus, pic = board
+    pic.set_alg_onoff(p.AlgOnOff.COIL_X | p.AlgOnOff.MAG_MEAN)
+    assert bus.emulator.data[44] == 0x09
+    assert pic.read_alg_onoff() == 0x09
+
+
+def test_over_long_read_gets_released_bus_bytes(board):
+    _, bus, _ = board
+    answer = bus.write_read(0x40, b"\x04", 4)
+    assert answer[2:] == b"\xff\xff"
+
+
+def test_sim_url_opens_the_emulated_board():
+    bus = open_bus("sim://")
+    assert PicClient(bus).read_housekeeping().mode is p.Mode.INIT

@@ -1,0 +1,1 @@
+"""Programs around the flight software: the ``adcs`` command and its tools."""

@@ -1,0 +1,153 @@
+"""The ``adcs`` command.
+
+``adcs run`` is the flight software; the other subcommands are the tools around it. This
+module may import everything (flight software, HAL, fakes); the flight software imports
+none of the tools.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from collections.abc import Sequence
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text}")
+    return value
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from flightsw.adcs_thread import AdcsThread
+    from flightsw.pic_client import PicClient
+    from flightsw.scheduler import MonotonicClock, PeriodicScheduler, ScaledClock
+    from hal.bus import BusUrlError, open_bus
+
+    clock = ScaledClock(args.speed) if args.speed != 1 else MonotonicClock()
+    origin = clock.now()
+    utc_origin = time.time()
+    try:
+        bus = open_bus(args.bus, clock=lambda: clock.now() - origin)
+    except (BusUrlError, OSError) as exc:
+        print(f"adcs run: cannot open bus {args.bus}: {exc}", file=sys.stderr)
+        return 2
+    pic = PicClient(bus)
+    thread = AdcsThread(pic, utc_now=lambda: utc_origin + (clock.now() - origin), out=sys.stdout)
+    scheduler = PeriodicScheduler(clock, period=1.0)
+    signal.signal(signal.SIGTERM, lambda *_: scheduler.stop())
+    try:
+        stats = scheduler.run(thread.tick, duration=args.duration)
+    except KeyboardInterrupt:
+        stats = scheduler.stats
+    finally:
+        bus.close()
+    c = pic.counters
+    print(
+        f"adcs run: {stats.ticks} ticks, {stats.overruns} overruns, {stats.missed} missed; "
+        f"bus: {c.transactions} transactions, {c.checksum_errors} checksum errors, "
+        f"{c.frame_errors} frame errors, {c.bus_errors} bus errors, {c.failures} failures"
+    )
+    return 0
+
+
+def cmd_pic_emulator(args: argparse.Namespace) -> int:
+    import serial
+
+    from hal.bridge import BridgeServer
+    from hal.pic.emulator import PicEmulator
+
+    try:
+        port = serial.Serial(args.serial, baudrate=args.baud, timeout=0.01)
+    except (serial.SerialException, OSError) as exc:
+        print(f"adcs pic-emulator: cannot open {args.serial}: {exc}", file=sys.stderr)
+        return 2
+    emulator = PicEmulator()
+    origin = time.monotonic()
+    server = BridgeServer(
+        port,
+        {emulator.address: emulator},
+        on_idle=lambda: emulator.advance_to(time.monotonic() - origin),
+    )
+    signal.signal(signal.SIGTERM, lambda *_: server.stop())
+    print(f"adcs pic-emulator: serving the emulated PIC on {args.serial}", flush=True)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        port.close()
+    c = server.counters
+    print(
+        f"adcs pic-emulator: {c.frames_ok} frames, {c.rejected} rejected "
+        f"({c.crc_errors} CRC, {c.cobs_errors} COBS, {c.oversize} oversize, {c.runts} runts)",
+        flush=True,
+    )
+    return 0
+
+
+def _not_yet(name: str):
+    def handler(args: argparse.Namespace) -> int:
+        print(f"adcs {name}: not implemented yet in this version", file=sys.stderr)
+        return 2
+
+    return handler
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="adcs",
+        description="ADCS flight software for the AAU CubeSat: flight software, PIC emulator "
+        "and simulations.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    run = sub.add_parser("run", help="run the flight software (the OBC ADCS thread at 1 Hz)")
+    run.add_argument(
+        "--bus",
+        default="sim://",
+        help="I2C back end: sim:// (built-in emulated board), i2c:///dev/i2c-N, "
+        "serial://PORT?baud=B (default: %(default)s)",
+    )
+    run.add_argument(
+        "--duration", type=_positive_float, default=None, help="seconds to run (default: forever)"
+    )
+    run.add_argument(
+        "--speed",
+        type=_positive_float,
+        default=1.0,
+        help="run the clock this many times faster than real time (default: %(default)s)",
+    )
+    run.set_defaults(handler=cmd_run)
+
+    emu = sub.add_parser(
+        "pic-emulator", help="serve the emulated attitude-board PIC over a serial bridge (HIL)"
+    )
+    emu.add_argument("--serial", required=True, metavar="PORT", help="serial port to serve on")
+    emu.add_argument("--baud", type=int, default=115200, help="baud rate (default: %(default)s)")
+    emu.set_defaults(handler=cmd_pic_emulator)
+
+    for name, text in (
+        ("sim", "software-in-the-loop mission simulation"),
+        ("formation", "formation-flying simulation (differential drag)"),
+        ("hk", "read and plot stored housekeeping"),
+        ("cmd", "send DHCS commands to a running 'adcs run'"),
+    ):
+        p = sub.add_parser(name, help=f"{text} (not implemented yet)")
+        p.set_defaults(handler=_not_yet(name))
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.handler(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
