@@ -16,7 +16,12 @@ Link frame (before COBS, then a 0x00 delimiter)::
 * ``seq`` is echoed in the response: a late answer to an attempt that already timed out is
   recognised and dropped, never taken for the answer to a newer request.
 * ``status`` carries what happened on the far bus: OK, NAK, TIMEOUT, BAD_REQUEST, or
-  LINK_CRC (the server received a request whose CRC failed, and asks for a resend).
+  LINK_CRC (the server received a corrupted request, and asks for a resend).
+* Recovery does not wait for timeouts where it need not: a server that rejects a frame
+  answers LINK_CRC at once (with the request's kind and sequence number when they
+  survived, else kind ``LINK_ERROR`` and sequence 0xFF), and a client that rejects a
+  corrupted answer resends at once. Only a lost delimiter costs a full timeout. Writes
+  may therefore execute twice; every write of Appendix G sets a value, so that is harmless.
 """
 
 from __future__ import annotations
@@ -46,6 +51,8 @@ class Kind(enum.IntEnum):
 
 
 RESPONSE_BIT = 0x80
+LINK_ERROR = 0xFF  # response kind when the server cannot tell which request was corrupted
+UNKNOWN_SEQ = 0xFF
 
 
 class Status(enum.IntEnum):
@@ -88,12 +95,12 @@ class FrameDecoder:
     """Splits a byte stream on delimiters and yields the payloads whose CRC holds."""
 
     def __init__(
-        self, counters: LinkCounters, on_crc_error: Callable[[bytes], None] | None = None
+        self, counters: LinkCounters, on_reject: Callable[[bytes | None], None] | None = None
     ) -> None:
         self._buffer = bytearray()
         self._overflow = False
         self.counters = counters
-        self.on_crc_error = on_crc_error
+        self.on_reject = on_reject
 
     def feed(self, chunk: bytes) -> Iterator[bytes]:
         for byte in chunk:
@@ -108,6 +115,7 @@ class FrameDecoder:
             self._overflow = False
             if overflow:
                 self.counters.oversize += 1
+                self._rejected(None)
                 continue
             if not raw:
                 continue  # back-to-back delimiters carry nothing
@@ -121,17 +129,22 @@ class FrameDecoder:
             frame = cobs.decode(raw)
         except cobs.DecodeError:
             self.counters.cobs_errors += 1
+            self._rejected(None)
             return None
         if len(frame) < 5:  # kind, seq, one more byte, crc16
             self.counters.runts += 1
+            self._rejected(frame)
             return None
         payload, crc = frame[:-2], int.from_bytes(frame[-2:], "big")
         if crc16(payload) != crc:
             self.counters.crc_errors += 1
-            if self.on_crc_error is not None:
-                self.on_crc_error(payload)
+            self._rejected(payload)
             return None
         return payload
+
+    def _rejected(self, frame: bytes | None) -> None:
+        if self.on_reject is not None:
+            self.on_reject(frame if frame is not None and len(frame) >= 2 else None)
 
 
 class BridgeBus(I2CBus):
@@ -207,7 +220,10 @@ class BridgeBus(I2CBus):
                 return None
             self.port.timeout = remaining
             chunk = self.port.read(max(1, self.port.in_waiting))
+            rejected = self.counters.rejected
             for payload in self._decoder.feed(chunk):
+                if payload[0] == LINK_ERROR and len(payload) == 3:
+                    return None  # the server saw a corrupted request: ours, most likely
                 if (
                     len(payload) < 3
                     or payload[0] != (kind | RESPONSE_BIT)
@@ -220,6 +236,8 @@ class BridgeBus(I2CBus):
                 if status is Status.LINK_CRC:
                     return None  # the server saw this request corrupted: resend now
                 return status, payload[3:]
+            if self.counters.rejected != rejected:
+                return None  # our answer arrived corrupted: ask again now
 
 
 _STATS_FIELDS = tuple(f for f in asdict(LinkCounters()))
@@ -254,7 +272,7 @@ class BridgeServer:
         self.devices = devices
         self.on_idle = on_idle
         self.counters = LinkCounters()
-        self._decoder = FrameDecoder(self.counters, on_crc_error=self._ask_resend)
+        self._decoder = FrameDecoder(self.counters, on_reject=self._ask_resend)
         self._running = True
 
     def stop(self) -> None:
@@ -269,13 +287,14 @@ class BridgeServer:
             if self.on_idle is not None:
                 self.on_idle()
 
-    def _ask_resend(self, corrupted: bytes) -> None:
-        """A request failed its CRC: nothing is executed. If its header still looks like a
-        request, answer LINK_CRC with its sequence number so the client resends without
-        waiting for its timeout (a corrupted header makes the client wait instead)."""
-        kind, seq = corrupted[0], corrupted[1]
-        if kind in (Kind.WRITE, Kind.WRITE_READ, Kind.STATS):
-            self.port.write(encode_frame(bytes([kind | RESPONSE_BIT, seq, Status.LINK_CRC])))
+    def _ask_resend(self, corrupted: bytes | None) -> None:
+        """A request was rejected on the link and is not executed. Ask for a resend at
+        once: by its kind and sequence number when they look intact, else anonymously."""
+        if corrupted is not None and corrupted[0] in Kind._value2member_map_:
+            header = bytes([corrupted[0] | RESPONSE_BIT, corrupted[1]])
+        else:
+            header = bytes([LINK_ERROR, UNKNOWN_SEQ])
+        self.port.write(encode_frame(header + bytes([Status.LINK_CRC])))
 
     def handle(self, payload: bytes) -> bytes:
         """Execute one request payload and return the encoded response frame."""

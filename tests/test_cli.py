@@ -1,0 +1,68 @@
+"""The ``adcs`` command: help for every subcommand, and the walking skeleton end to end."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from tools.cli import build_parser, main
+
+SUBCOMMANDS = ["run", "sim", "pic-emulator", "formation", "hk", "cmd"]
+
+
+def adcs(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "tools.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def test_top_level_help_lists_every_subcommand():
+    result = adcs("--help")
+    assert result.returncode == 0
+    for name in SUBCOMMANDS:
+        assert name in result.stdout
+
+
+@pytest.mark.parametrize("name", SUBCOMMANDS)
+def test_each_subcommand_has_help(name, capsys):
+    with pytest.raises(SystemExit) as info:
+        main([name, "--help"])
+    assert info.value.code == 0
+    assert f"usage: adcs {name}" in capsys.readouterr().out
+
+
+def test_run_against_the_built_in_emulated_board():
+    result = adcs("run", "--bus", "sim://", "--duration", "10", "--speed", "10")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    ticks = [line for line in lines if line.startswith("tick=")]
+    assert len(ticks) == 10
+    assert "mode=INIT" in ticks[0]  # power-up self-test second
+    assert all("mode=FS" in line for line in ticks[1:])  # INIT → FS by itself (B)
+    assert all("error=0x0000" in line and "sun=[" in line for line in ticks)
+    assert "10 ticks, 0 overruns, 0 missed" in lines[-1]
+    assert "0 failures" in lines[-1]
+
+
+def test_run_with_an_unknown_bus_url_fails_clearly():
+    result = adcs("run", "--bus", "usb://x", "--duration", "1")
+    assert result.returncode == 2
+    assert "unknown bus URL 'usb://x'" in result.stderr
+
+
+@pytest.mark.parametrize("bad", ["0", "-3", "fast", "inf"])
+def test_run_refuses_bad_speed(bad, capsys):
+    with pytest.raises(SystemExit) as info:
+        build_parser().parse_args(["run", "--speed", bad])
+    assert info.value.code == 2
+
+
+def test_pic_emulator_reports_a_missing_port():
+    result = adcs("pic-emulator", "--serial", "/dev/does-not-exist")
+    assert result.returncode == 2
+    assert "cannot open /dev/does-not-exist" in result.stderr
