@@ -6,12 +6,13 @@ flight software never knows which back end it talks to.
 ========================================  ================================================
 URL                                        back end
 ========================================  ================================================
-``sim://``                                 in-process emulated PIC (:mod:`hal.sim`)
+``sim://``                                 in-process emulated PIC (:mod:`fakes.simbus`)
 ``i2c:///dev/i2c-1``                       Linux kernel I²C through smbus2
 ``serial:///dev/ttyUSB0?baud=115200``      serial bridge to an emulated PIC elsewhere
 ========================================  ================================================
 
-Serial-bridge URLs also take ``timeout`` (seconds per attempt) and ``retries``.
+Serial-bridge URLs also take ``timeout`` (seconds per attempt) and ``retries``;
+``sim://?seed=N`` seeds the emulated board's sensor noise.
 """
 
 from __future__ import annotations
@@ -81,6 +82,15 @@ def _query_float(query: dict[str, list[str]], key: str, default: float) -> float
     return value
 
 
+def _query_int(query: dict[str, list[str]], key: str, default: int) -> int:
+    if key not in query:
+        return default
+    try:
+        return int(query[key][-1])
+    except ValueError:
+        raise BusUrlError(f"bus URL parameter {key}={query[key][-1]!r} is not an integer") from None
+
+
 def open_bus(url: str, *, clock: Callable[[], float] | None = None) -> I2CBus:
     """Open the I²C back end that ``url`` names (see the module docstring).
 
@@ -89,9 +99,12 @@ def open_bus(url: str, *, clock: Callable[[], float] | None = None) -> I2CBus:
     parts = urlsplit(url)
     query = parse_qs(parts.query)
     if parts.scheme == "sim":
-        from hal.sim import SimBus
+        # The emulated board with its sensor models is a fake by definition; it is
+        # imported only when asked for, so flight code never loads it.
+        from fakes.simbus import SimBus, emulated_board
 
-        return SimBus(clock=clock)
+        seed = _query_int(query, "seed", 0)
+        return SimBus(emulated_board(seed), clock=clock)
     if parts.scheme == "i2c":
         from hal.smbus_backend import SMBusI2C
 

@@ -4,18 +4,17 @@ from __future__ import annotations
 
 import pytest
 
+from fakes.simbus import SimBus, emulated_board
 from flightsw import protocol as p
 from flightsw.pic_client import PicClient, PicUnavailable
 from flightsw.scheduler import SimulatedClock
 from hal.bus import BusNak, open_bus
-from hal.pic.emulator import PicEmulator
-from hal.sim import SimBus
 
 
 @pytest.fixture
 def board():
     clock = SimulatedClock()
-    bus = SimBus(PicEmulator(), clock=clock.now)
+    bus = SimBus(emulated_board(), clock=clock.now)
     return clock, bus, PicClient(bus)
 
 
@@ -82,7 +81,7 @@ def test_reference_lands_at_positions_30_to_43(board):
     ref = p.Reference((0.0, 0.6, 0.0, 0.8), (0.01, -0.02, 0.003))
     pic.set_reference(ref)
     assert bytes(bus.emulator.data[30:44]) == p.encode_reference(ref)
-    assert bus.emulator.reference is not None
+    assert bus.emulator.firmware.reference == p.decode_reference(p.encode_reference(ref))
 
 
 def test_alg_onoff_write_is_verified_by_read_back(board):

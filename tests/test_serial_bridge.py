@@ -24,7 +24,6 @@ import serial
 from flightsw import protocol as p
 from flightsw.pic_client import PicClient
 from hal.bridge import BridgeBus, FrameDecoder, LinkCounters, encode_frame
-from hal.pic.emulator import DEFAULT_SAMPLES
 
 FAULT_PROBABILITY = 0.08
 READS = 10_000
@@ -105,13 +104,22 @@ def raw_pty() -> tuple[int, int, str]:
 
 
 @pytest.fixture
-def bridged_emulator():
+def bridged_emulator(tmp_path):
     client_master, client_slave, client_path = raw_pty()
     server_master, server_slave, server_path = raw_pty()
     link = FaultyLink(client_master, server_master, seed=20021)
     link.start()
     server = subprocess.Popen(
-        [sys.executable, "-m", "tools.cli", "pic-emulator", "--serial", server_path],
+        [
+            sys.executable,
+            "-m",
+            "tools.cli",
+            "pic-emulator",
+            "--serial",
+            server_path,
+            "--log-frames",
+            str(tmp_path / "sent.hex"),
+        ],  # fmt: skip
         stdout=subprocess.PIPE,
         text=True,
     )
@@ -119,7 +127,7 @@ def bridged_emulator():
     port = serial.Serial(client_path, baudrate=115200, timeout=0)
     bus = BridgeBus(port, timeout=TIMEOUT, retries=BRIDGE_RETRIES)
     try:
-        yield link, bus, server
+        yield link, bus, tmp_path / "sent.hex"
     finally:
         port.close()
         server.terminate()
@@ -130,24 +138,29 @@ def bridged_emulator():
             os.close(fd)
 
 
-def expected_frames() -> set[bytes]:
-    return {
-        p.encode_housekeeping(p.Housekeeping.from_samples(mode, p.ErrorFlags.NONE, DEFAULT_SAMPLES))
-        for mode in (p.Mode.INIT, p.Mode.FS)
-    }
+def not_sent(accepted: list[bytes], sent: list[bytes]) -> int:
+    """How many accepted frames are not, in order, among the frames the PIC sent."""
+    i, missing = 0, 0
+    for frame in accepted:
+        while i < len(sent) and sent[i] != frame:
+            i += 1
+        if i == len(sent):
+            missing += 1
+        else:
+            i += 1
+    return missing
 
 
 def test_10000_housekeeping_reads_through_a_faulty_link(bridged_emulator):
-    link, bus, server = bridged_emulator
+    link, bus, sent_log = bridged_emulator
     pic = PicClient(bus, attempts=CLIENT_ATTEMPTS)
-    good = expected_frames()
-    wrong = 0
+    accepted = []
     longest = 0.0
     for _ in range(READS):
         t0 = time.monotonic()
         _, raw = pic.read_housekeeping_raw()
         longest = max(longest, time.monotonic() - t0)
-        wrong += raw not in good
+        accepted.append(raw)
 
     link.enabled = False
     time.sleep(0.1)
@@ -155,6 +168,8 @@ def test_10000_housekeeping_reads_through_a_faulty_link(bridged_emulator):
     to_server, to_client = link.directions.values()
     client_side: LinkCounters = bus.counters
     bound = CLIENT_ATTEMPTS * (BRIDGE_RETRIES + 1) * TIMEOUT + 0.5
+    sent = [bytes.fromhex(line) for line in sent_log.read_text().split()]
+    wrong = not_sent(accepted, sent)
 
     print(
         f"\nserial bridge, {READS} housekeeping reads through a faulty pty link:"
@@ -169,7 +184,8 @@ def test_10000_housekeeping_reads_through_a_faulty_link(bridged_emulator):
         f"(bound {bound * 1000:.0f} ms)"
     )
 
-    assert wrong == 0, "a corrupted frame was accepted"
+    assert wrong == 0, "a frame the PIC never sent was accepted"
+    assert len({f[3:21] for f in accepted}) > 1, "the samples should change from second to second"
     assert pic.counters.failures == 0, "a read was not recovered"
     total = to_server.frames + to_client.frames
     assert (to_server.faulted + to_client.faulted) / total >= 0.05

@@ -60,19 +60,20 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_pic_emulator(args: argparse.Namespace) -> int:
     import serial
 
+    from fakes.simbus import emulated_board
     from hal.bridge import BridgeServer
-    from hal.pic.emulator import PicEmulator
 
     try:
         port = serial.Serial(args.serial, baudrate=args.baud, timeout=0.01)
     except (serial.SerialException, OSError) as exc:
         print(f"adcs pic-emulator: cannot open {args.serial}: {exc}", file=sys.stderr)
         return 2
-    emulator = PicEmulator()
+    emulator = emulated_board(args.seed)
     origin = time.monotonic()
+    device = emulator if args.log_frames is None else _FrameLog(emulator, args.log_frames)
     server = BridgeServer(
         port,
-        {emulator.address: emulator},
+        {emulator.address: device},
         on_idle=lambda: emulator.advance_to(time.monotonic() - origin),
     )
     signal.signal(signal.SIGTERM, lambda *_: server.stop())
@@ -90,6 +91,23 @@ def cmd_pic_emulator(args: argparse.Namespace) -> int:
         flush=True,
     )
     return 0
+
+
+class _FrameLog:
+    """Wraps the emulated PIC and appends every answer it clocks out to a file, as hex."""
+
+    def __init__(self, device, path: str) -> None:
+        self.device = device
+        self.file = open(path, "a", buffering=1)  # noqa: SIM115 - lives as long as the server
+
+    def i2c_write(self, data: bytes) -> bool:
+        return self.device.i2c_write(data)
+
+    def i2c_write_read(self, data: bytes, n: int) -> bytes | None:
+        answer = self.device.i2c_write_read(data, n)
+        if answer is not None:
+            self.file.write(answer.hex() + "\n")
+        return answer
 
 
 def _not_yet(name: str):
@@ -131,6 +149,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     emu.add_argument("--serial", required=True, metavar="PORT", help="serial port to serve on")
     emu.add_argument("--baud", type=int, default=115200, help="baud rate (default: %(default)s)")
+    emu.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default: %(default)s)")
+    emu.add_argument(
+        "--log-frames", metavar="PATH", help="append every answer sent to the OBC to PATH, as hex"
+    )
     emu.set_defaults(handler=cmd_pic_emulator)
 
     for name, text in (

@@ -1,12 +1,18 @@
-"""``sim://``: the emulated PIC in the same process, behind an :class:`I2CBus`."""
+"""``sim://``: an emulated attitude board in the same process, behind an :class:`I2CBus`."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
 
+from fakes.frontends import SensorFrontEnds
 from hal.bus import BusNak, I2CBus, _check_address
 from hal.pic.emulator import PicEmulator
+
+
+def emulated_board(seed: int = 0) -> PicEmulator:
+    """The PIC emulator with sensor front ends in a constant sunlit environment."""
+    return PicEmulator(SensorFrontEnds(seed=seed))
 
 
 class SimBus(I2CBus):
@@ -19,7 +25,7 @@ class SimBus(I2CBus):
     def __init__(
         self, emulator: PicEmulator | None = None, clock: Callable[[], float] | None = None
     ) -> None:
-        self.emulator = emulator if emulator is not None else PicEmulator()
+        self.emulator = emulator if emulator is not None else emulated_board()
         if clock is None:
             start = time.monotonic()
             clock = lambda: time.monotonic() - start  # noqa: E731

@@ -1,0 +1,270 @@
+"""Analog sensor front ends of the attitude board (ADS report ch. 5), physical in, volts out.
+
+Each model takes physical quantities (sun direction and irradiance in SCB, albedo
+irradiance per face, face temperatures, field in SCB, coil currents) and gives the voltage
+at the ADC input, with the imperfections the report measured and a seeded random
+generator, so the same seed gives the same volts. :class:`SensorFrontEnds` bundles them
+into the :class:`hal.pic.board.AnalogInputs` the emulated PIC samples.
+
+Faults (for the error-vector and reliability tests) are plain attributes: a stuck or
+shorted sensor, a failed reference.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flightsw import constants as k
+from hal.pic.board import Strap
+
+VOLTS_PER_COUNT = k.ADC_FULL_SCALE_V / k.ADC_COUNTS
+
+
+@dataclass
+class Environment:
+    """What the sensors are exposed to at one instant (SI units, SCB frame)."""
+
+    sun_body: np.ndarray  # unit vector to the Sun
+    solar_irradiance_w_m2: float  # already reduced by eclipse
+    albedo_w_m2: np.ndarray  # Earth-reflected irradiance on each of the 6 faces
+    face_temperature_c: np.ndarray  # 6 sun-sensor temperatures
+    b_body_t: np.ndarray  # geomagnetic field
+
+
+def constant_environment() -> Environment:
+    """A fixed, plausible sunlit scene: used by ``sim://`` until a world drives it."""
+    sun = np.array([0.6, 0.3, 0.74])
+    return Environment(
+        sun_body=sun / np.linalg.norm(sun),
+        solar_irradiance_w_m2=1367.0,
+        albedo_w_m2=np.array([0.0, 0.0, 0.0, 0.0, 0.0, 180.0]),
+        face_temperature_c=np.array([35.0, 5.0, 20.0, 10.0, 30.0, 0.0]),
+        b_body_t=np.array([2.1e-5, -1.2e-5, 3.3e-5]),
+    )
+
+
+# --- sun sensors (§5.2) ---------------------------------------------------------------------
+
+
+@dataclass
+class SunSensor:
+    """Silonex cosine photodiode with its zero-bias amplifier (0-1.7 mA -> 0-5 V).
+
+    Short-circuit current ``I = I_sc · (E_sun·cos' θ + E_albedo)/1428 · (1 + TC·(T − 25))``
+    with TC = −0.233 %/°C. The cosine error is modelled as an angle error
+    ``δ(θ) = a·sin 2θ`` (RMS over 0-90° is ``a/√2``; the default ``a`` = 2.6° gives the
+    measured RMS of 1.84°, peak 2.6° < the measured 3.5° maximum). White noise of
+    ``noise_counts`` σ per conversion (the report's ±100 bit peak-to-peak ~ 6σ).
+    """
+
+    normal: np.ndarray
+    cosine_error_deg: float = 2.6
+    short_circuit_a: float = k.SUN_SHORT_CIRCUIT_A
+    temperature_coefficient: float = k.SUN_TEMPERATURE_COEFFICIENT
+    noise_counts: float = 100.0 / 6.0
+    shorted: bool = False  # fault: output at the positive rail
+    dead: bool = False  # fault: no output
+
+    def current_a(self, env: Environment, face: int) -> float:
+        cos_theta = float(np.dot(self.normal, env.sun_body))
+        direct = 0.0
+        if cos_theta > 0 and env.solar_irradiance_w_m2 > 0:
+            theta = math.acos(min(1.0, cos_theta))
+            theta_eff = theta + math.radians(self.cosine_error_deg) * math.sin(2 * theta)
+            direct = env.solar_irradiance_w_m2 * max(0.0, math.cos(theta_eff))
+        flux = direct + float(env.albedo_w_m2[face])
+        temp = float(env.face_temperature_c[face]) - k.SUN_REFERENCE_TEMPERATURE_C
+        return (
+            self.short_circuit_a
+            * flux
+            / k.SOLAR_FLUX_MAX_W_M2
+            * (1 + self.temperature_coefficient * temp)
+        )
+
+    def volts(self, env: Environment, face: int, n: int, rng: np.random.Generator) -> np.ndarray:
+        if self.shorted:
+            return np.full(n, 4.9)
+        if self.dead:
+            return np.zeros(n)
+        v = self.current_a(env, face) / k.SUN_FULL_SCALE_A * k.ADC_FULL_SCALE_V
+        v = v + rng.normal(0.0, self.noise_counts * VOLTS_PER_COUNT, n)
+        return np.clip(v, 0.0, k.ADC_FULL_SCALE_V)
+
+
+# --- thermistors (§5.3) ---------------------------------------------------------------------
+
+
+def thermistor_resistance(temperature_c: float | np.ndarray) -> np.ndarray:
+    """Inverse of Steinhart-Hart eq. 5.3: solve ``C x³ + B x + A − 1/T = 0`` for ``x = ln R``.
+
+    Cardano's formula for the depressed cubic (one real root since B, C > 0).
+    """
+    inv_t = 1.0 / (np.asarray(temperature_c, dtype=float) + 273.15)
+    p = k.STEINHART_HART_B / k.STEINHART_HART_C
+    q = (k.STEINHART_HART_A - inv_t) / k.STEINHART_HART_C
+    root = np.sqrt(q * q / 4 + p**3 / 27)
+    ln_r = np.cbrt(-q / 2 + root) + np.cbrt(-q / 2 - root)
+    return np.exp(ln_r)
+
+
+@dataclass
+class Thermistor:
+    """BetaTherm 10K3A1A in a 1.2 V divider whose output rises with temperature, amplified.
+
+    ``bias_c`` is the systematic error of the prototype chain that the report's −1 °C
+    calibration offset removes (§5.3.4); noise of about one count.
+    """
+
+    bias_c: float = 1.0
+    noise_counts: float = 1.0
+
+    def volts(self, temperature_c: float, n: int, rng: np.random.Generator) -> np.ndarray:
+        r = float(thermistor_resistance(temperature_c + self.bias_c))
+        divider = k.THERMISTOR_DIVIDER_V * k.THERMISTOR_FIXED_OHM / (k.THERMISTOR_FIXED_OHM + r)
+        v = k.THERMISTOR_AMP_GAIN * divider + rng.normal(
+            0.0, self.noise_counts * VOLTS_PER_COUNT, n
+        )
+        return np.clip(v, 0.0, k.ADC_FULL_SCALE_V)
+
+
+# --- magnetometer (§5.4) --------------------------------------------------------------------
+
+
+@dataclass
+class MagnetoresistiveBridge:
+    """One HMC1001/1002 axis with its instrumentation amplifier (2.5 V = 0 G, ±1 G = 0-5 V).
+
+    Bridge output ``strap · S · f(B) + offset``: the set/reset pulse flips the sign of the
+    field term, not of the bridge offset (fig. 5.7), which is why eq. 5.4 cancels it. The
+    bridge offset (−60…+30 mV, typically −15 mV) is trimmed at assembly with R_trim to the
+    nearest ``trim_step_v``; what remains is amplified with the signal. ``f`` carries the
+    linearity error, an odd bend of ``linearity`` × full scale. Saturation at the rails.
+    A film of unknown magnetisation (no pulse yet) behaves as set.
+    """
+
+    bridge_offset_v: float = -15e-3
+    trim_step_v: float = 1e-3
+    linearity: float = 0.0
+    noise_v: float = 29e-9 * 4  # 29 nV bridge noise, some amplifier noise
+    stuck_v: float | None = None  # fault: output frozen at this voltage
+
+    @property
+    def residual_offset_v(self) -> float:
+        trimmed = round(self.bridge_offset_v / self.trim_step_v) * self.trim_step_v
+        return self.bridge_offset_v - trimmed
+
+    def volts(self, b_axis_t: float, strap: Strap, n: int, rng: np.random.Generator) -> np.ndarray:
+        if self.stuck_v is not None:
+            return np.full(n, self.stuck_v)
+        fs = k.MAG_FULL_SCALE_T
+        b = b_axis_t + self.linearity * fs * math.sin(math.pi * b_axis_t / fs)
+        sign = -1.0 if strap is Strap.RESET else 1.0
+        bridge = sign * k.MAG_SENSITIVITY_V_PER_T * b + self.residual_offset_v
+        bridge = bridge + rng.normal(0.0, self.noise_v, n)
+        return np.clip(k.MAG_ZERO_V + k.MAG_AMP_GAIN * bridge, 0.0, k.ADC_FULL_SCALE_V)
+
+
+# --- coil current sense, references -----------------------------------------------------------
+
+
+@dataclass
+class CurrentSense:
+    """Shunt and amplifier: 2.5 V at 0 A, 10 V/A."""
+
+    noise_counts: float = 1.0
+
+    def volts(self, amps: float, n: int, rng: np.random.Generator) -> np.ndarray:
+        v = k.CURRENT_SENSE_ZERO_V + k.CURRENT_SENSE_V_PER_A * amps
+        v = v + rng.normal(0.0, self.noise_counts * VOLTS_PER_COUNT, n)
+        return np.clip(v, 0.0, k.ADC_FULL_SCALE_V)
+
+
+@dataclass
+class VoltageReference:
+    """A band-gap reference with slow drift (ppm per day) and a little noise."""
+
+    nominal_v: float
+    drift_ppm_per_day: float = 5.0
+    noise_v: float = 0.3e-3
+    failed_v: float | None = None  # fault: the reference reads this instead
+
+    def volts(self, t: float, n: int, rng: np.random.Generator) -> np.ndarray:
+        if self.failed_v is not None:
+            return np.full(n, self.failed_v)
+        v = self.nominal_v * (1 + self.drift_ppm_per_day * 1e-6 * t / 86400.0)
+        return v + rng.normal(0.0, self.noise_v, n)
+
+
+# --- the whole board's inputs -----------------------------------------------------------------
+
+
+@dataclass
+class SensorFrontEnds:
+    """All analog inputs of the attitude board, driven by an environment over time.
+
+    ``environment(t)`` gives the physical inputs at time ``t``; the firmware calls
+    :meth:`update` at the start of each of its seconds. Per-unit variations (cosine error,
+    bridge offsets, linearity) are drawn from ``seed`` unless given.
+    """
+
+    environment: Callable[[float], Environment] = field(default=lambda t: constant_environment())
+    seed: int = 0
+    sun: list[SunSensor] = field(default_factory=list)
+    thermistors: list[Thermistor] = field(default_factory=list)
+    magnetometer: list[MagnetoresistiveBridge] = field(default_factory=list)
+    current_sense: list[CurrentSense] = field(default_factory=list)
+    references: dict[str, VoltageReference] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.rng = np.random.default_rng(self.seed)
+        unit = np.random.default_rng([self.seed, 1])  # per-unit build variation
+        if not self.sun:
+            self.sun = [
+                SunSensor(normal=k.SUN_SENSOR_NORMALS_SCB[i],
+                          cosine_error_deg=2.6 * (1 + 0.1 * unit.standard_normal()))
+                for i in range(6)
+            ]  # fmt: skip
+        if not self.thermistors:
+            self.thermistors = [Thermistor() for _ in range(6)]
+        if not self.magnetometer:
+            self.magnetometer = [
+                MagnetoresistiveBridge(
+                    bridge_offset_v=float(unit.uniform(-60e-3, 30e-3)),
+                    linearity=float(unit.uniform(-1e-3, 1e-3)),
+                )
+                for _ in range(3)
+            ]
+        if not self.current_sense:
+            self.current_sense = [CurrentSense() for _ in range(3)]
+        if not self.references:
+            self.references = {
+                "1v22": VoltageReference(k.SUN_MUX_REFERENCE_V),
+                "2v5": VoltageReference(k.TEMP_MUX_REFERENCE_V),
+            }
+        self.t = 0.0
+        self.env = self.environment(0.0)
+        self._b_mag = k.MAG_TO_SCB.T @ self.env.b_body_t
+
+    def update(self, t: float) -> None:
+        self.t = t
+        self.env = self.environment(t)
+        self._b_mag = k.MAG_TO_SCB.T @ self.env.b_body_t  # SCB -> magnetometer A, B, C
+
+    def sun_sensor_volts(self, index: int, n: int) -> np.ndarray:
+        return self.sun[index].volts(self.env, index, n, self.rng)
+
+    def thermistor_volts(self, index: int, n: int) -> np.ndarray:
+        return self.thermistors[index].volts(float(self.env.face_temperature_c[index]), n, self.rng)
+
+    def reference_volts(self, which: str, n: int) -> np.ndarray:
+        return self.references[which].volts(self.t, n, self.rng)
+
+    def magnetometer_volts(self, axis: int, strap: Strap, n: int) -> np.ndarray:
+        return self.magnetometer[axis].volts(float(self._b_mag[axis]), strap, n, self.rng)
+
+    def current_sense_volts(self, axis: int, amps: float, n: int) -> np.ndarray:
+        return self.current_sense[axis].volts(amps, n, self.rng)

@@ -1,0 +1,214 @@
+"""The attitude board's hardware as the PIC firmware drives it (ADS report §5.2–5.6).
+
+The analog world arrives through :class:`AnalogInputs` (volts at the board's inputs; the
+sensor models in ``fakes`` implement it). Here are the parts between those volts and the
+firmware: two multiplexers, the 12-bit ADC, the set/reset driver of the magnetometer, and
+the three H-bridge coil drivers. Each part carries the faults it can suffer, so tests can
+break it the way hardware breaks.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from flightsw import constants as k
+
+
+class Strap(enum.IntEnum):
+    """Magnetisation of the MR film, set by the last strap pulse."""
+
+    RESET = -1
+    UNKNOWN = 0
+    SET = 1
+
+
+class AnalogInputs(Protocol):
+    """Volts at the board's analog inputs. Each call is ``n`` fresh (noisy) samples."""
+
+    def update(self, t: float) -> None:
+        """The firmware starts a second at ``t``: bring the inputs to that instant."""
+        ...
+
+    def sun_sensor_volts(self, index: int, n: int) -> np.ndarray:
+        """Zero-bias amplifier output of sun sensor ``index`` (0-5)."""
+        ...
+
+    def thermistor_volts(self, index: int, n: int) -> np.ndarray:
+        """Thermistor divider amplifier output of sensor ``index`` (0-5)."""
+        ...
+
+    def reference_volts(self, which: str, n: int) -> np.ndarray:
+        """The ``"1v22"`` or ``"2v5"`` reference."""
+        ...
+
+    def magnetometer_volts(self, axis: int, strap: Strap, n: int) -> np.ndarray:
+        """Instrumentation-amplifier output of magnetometer axis ``axis`` (0 A, 1 B, 2 C)."""
+        ...
+
+    def current_sense_volts(self, axis: int, amps: float, n: int) -> np.ndarray:
+        """Current-sense amplifier output for coil ``axis`` carrying ``amps``."""
+        ...
+
+
+class Adc:
+    """12-bit successive-approximation ADC, 0-5 V. Fault: stuck at one code."""
+
+    def __init__(self) -> None:
+        self.stuck_at: int | None = None
+        self.conversions = 0
+
+    def convert(self, volts: np.ndarray) -> np.ndarray:
+        self.conversions += volts.size
+        if self.stuck_at is not None:
+            return np.full(volts.shape, float(self.stuck_at))
+        return k.volts_to_counts(volts)
+
+    def oversample(self, volts: np.ndarray) -> int:
+        """Mean of the conversions, rounded to a 12-bit count (16× oversampling, §5.6.1)."""
+        return int(np.floor(self.convert(volts).mean() + 0.5))
+
+
+class AnalogMux:
+    """One 8-channel analog multiplexer. Fault: dead (every channel reads 0 V)."""
+
+    def __init__(self, name: str, reference: str) -> None:
+        self.name = name
+        self.reference = reference
+        self.dead = False
+        self.channel: int | None = None
+
+    def select(self, channel: int) -> None:
+        if not 0 <= channel < k.MUX_CHANNELS:
+            raise ValueError(f"{self.name}: channel {channel} outside 0-7")
+        self.channel = channel
+
+    def read(self, inputs: AnalogInputs, n: int) -> np.ndarray:
+        ch = self.channel
+        if ch is None:
+            raise RuntimeError(f"{self.name}: read with no channel selected")
+        if self.dead or ch == k.MUX_GROUND_CHANNEL:
+            return np.zeros(n)
+        if ch == k.MUX_REFERENCE_CHANNEL:
+            return inputs.reference_volts(self.reference, n)
+        if self.name == "sun":
+            return inputs.sun_sensor_volts(ch, n)
+        return inputs.thermistor_volts(ch, n)
+
+
+class InterlockViolation(Exception):
+    """SET and RESET would be high together (the HEXFET pair would conduct through)."""
+
+
+@dataclass
+class SetResetDriver:
+    """SET and RESET lines of the magnetometer strap circuit (§5.4.3, §5.6.2).
+
+    A rising SET edge fires a set pulse, a rising RESET edge a reset pulse, each only if the
+    pulse capacitor has recharged (500 µs since the last pulse). The two lines must never
+    be high together: a command that would do it is refused and raises
+    :class:`InterlockViolation`. Fault: ``failed`` (pulses no longer flip the film).
+    """
+
+    set_line: bool = False
+    reset_line: bool = True  # the idle state after a complete sequence
+    strap: Strap = Strap.UNKNOWN
+    failed: bool = False
+    last_pulse_us: float = -1e12
+    trace: list[tuple[float, str]] | None = None
+    pulses: int = 0
+
+    def _log(self, t_us: float, event: str) -> None:
+        if self.trace is not None:
+            self.trace.append((t_us, event))
+
+    def drive(self, line: str, high: bool, t_us: float) -> None:
+        other_high = self.reset_line if line == "SET" else self.set_line
+        if high and other_high:
+            self._log(t_us, f"{line} high REFUSED: other line high")
+            raise InterlockViolation(f"{line} high at t={t_us:.0f} us while the other line is high")
+        was_high = self.set_line if line == "SET" else self.reset_line
+        if line == "SET":
+            self.set_line = high
+        else:
+            self.reset_line = high
+        self._log(t_us, f"{line} {'high' if high else 'low'}")
+        if high and not was_high:
+            self._pulse(Strap.SET if line == "SET" else Strap.RESET, t_us)
+
+    def _pulse(self, polarity: Strap, t_us: float) -> None:
+        recharged = t_us - self.last_pulse_us >= k.SET_RESET_RECHARGE_US
+        self.last_pulse_us = t_us
+        if recharged and not self.failed:
+            self.strap = polarity
+            self.pulses += 1
+            self._log(t_us, f"{polarity.name} pulse")
+        else:
+            self._log(t_us, f"{polarity.name} pulse too weak")
+
+
+# The magnetometer sequence of §5.6.2 as a program: (action, argument). The report prints
+# the second half as "RESET high, 10 µs, SET low", which keeps both lines high for 10 µs and
+# breaks its own NOTE that they never are; this project mirrors the first half instead
+# (SET low, dead time, RESET high), keeping the 10 µs dead time on both edges.
+MAGNETOMETER_SEQUENCE: tuple[tuple[str, object], ...] = (
+    ("RESET", False),
+    ("DELAY", k.SET_RESET_DEAD_TIME_US),  # save the HEXFET
+    ("SET", True),  # set pulse
+    ("DELAY", k.SET_RESET_SETTLE_US),
+    ("SAMPLE", Strap.SET),
+    ("DELAY", k.SET_RESET_RECHARGE_US),  # pulse capacitor recharges
+    ("SET", False),
+    ("DELAY", k.SET_RESET_DEAD_TIME_US),
+    ("RESET", True),  # reset pulse
+    ("DELAY", k.SET_RESET_SETTLE_US),
+    ("SAMPLE", Strap.RESET),
+)
+
+# The second half exactly as printed in the report; the interlock must catch it.
+REPORT_PRINTED_SEQUENCE: tuple[tuple[str, object], ...] = MAGNETOMETER_SEQUENCE[:6] + (
+    ("RESET", True),
+    ("DELAY", k.SET_RESET_DEAD_TIME_US),
+    ("SET", False),
+    ("DELAY", k.SET_RESET_SETTLE_US),
+    ("SAMPLE", Strap.RESET),
+)
+
+ADC_CONVERSION_US = 20.0  # one acquisition + conversion of the PIC16C774
+
+
+@dataclass
+class CoilDrivers:
+    """Three H-bridges driving the magnetorquers with a signed PWM duty per axis.
+
+    Mean coil current is ``duty · V_supply / R``; a disabled coil (algONOFF) or an open
+    coil carries none. ``window`` forces every coil off while the magnetometer samples.
+    """
+
+    supply_v: float = k.COIL_SUPPLY_V
+    resistance_ohm: float = k.COIL_RESISTANCE_OHM
+    duty: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    enabled: np.ndarray = field(default_factory=lambda: np.ones(3, dtype=bool))
+    open_coil: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=bool))
+    window: bool = False
+
+    def command(self, duty: np.ndarray) -> None:
+        self.duty = np.clip(np.asarray(duty, dtype=float), -1.0, 1.0)
+
+    def currents(self) -> np.ndarray:
+        """Mean current in each coil now, A."""
+        if self.window:
+            return np.zeros(3)
+        live = self.enabled & ~self.open_coil
+        return np.where(live, self.duty * self.supply_v / self.resistance_ohm, 0.0)
+
+    def expected_currents(self) -> np.ndarray:
+        """What the firmware expects the coils to carry for its command."""
+        return np.where(self.enabled, self.duty * self.supply_v / self.resistance_ohm, 0.0)
+
+    def dipole(self) -> np.ndarray:
+        """Magnetic dipole of the three coils in SCB, A·m² (coils along SCB X, Y, Z)."""
+        return k.COIL_TURNS * k.COIL_AREA_M2 * self.currents()
