@@ -416,7 +416,7 @@ class Firmware:
         if abs(expected) < c.coil_min_duty * k.COIL_MAX_CURRENT_A:
             return None
         measured = self._measured_amps(measured_counts)
-        return measured * np.sign(expected) < c.coil_min_current_ratio * abs(expected)
+        return bool(measured * np.sign(expected) < c.coil_min_current_ratio * abs(expected))
 
     def _sample_coil_currents(self, t: float) -> None:
         error = self.hw_error
