@@ -1,0 +1,243 @@
+"""The truth world: one ``World.step(dt, coil_dipole)`` returns what the front ends need.
+
+Per sub-step (``substep_s``, default 0.1 s): SGP4 position, the geomagnetic field
+(interpolated between evaluations every ``environment_interval_s``), eclipse, the torques
+(coil and residual dipole × field, gravity gradient, solar radiation, aerodynamic drag),
+one RK4 step of the attitude, one step of the face thermal model. The Sun and the albedo
+are evaluated every ``environment_interval_s`` (the sensors sample once a second).
+Everything random is drawn from ``seed``: the same configuration gives the same world.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fakes.frontends import Environment
+from fakes.world.albedo import AlbedoModel
+from fakes.world.dynamics import (
+    FACE_NORMALS,
+    SOLAR_PRESSURE_N_M2,
+    RigidBody,
+    SurfaceModel,
+    attitude_matrix,
+    exponential_density,
+    gravity_gradient_torque,
+)
+from fakes.world.ephemeris import (
+    AU_M,
+    EARTH_RADIUS_M,
+    eclipse_fraction,
+    solar_flux,
+    sun_position_teme,
+)
+from fakes.world.orbit import EARTH_ROTATION_RAD_S, Sgp4Orbit, make_tle
+from fakes.world.thermal import FaceThermalModel
+from fakes.world.vec import cross
+from flightsw.ads.models import igrf
+from flightsw.ads.models.frames import teme_to_ecef
+from flightsw.ads.models.timescales import decimal_year, unix_time
+
+TABLE_11_1_START = unix_time(2003, 6, 21, 12, 45)  # ADS report table 11.1
+
+
+@dataclass
+class WorldConfig:
+    start_unix: float = TABLE_11_1_START
+    tle: tuple[str, str] | None = None  # None: a 700 km sun-synchronous orbit at the start
+    q0: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)  # ECI -> body
+    w0_rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    substep_s: float = 0.1
+    environment_interval_s: float = 1.0
+    igrf_degree: int = 13
+    field_error_nt: float = 0.0  # RMS of the crustal/external stand-in (0: pure IGRF)
+    albedo_reflectivity: float = 0.30
+    albedo_cloud_variation: float = 0.0
+    albedo_enabled: bool = True
+    gravity_gradient: bool = True
+    solar_radiation: bool = True
+    aerodynamic: bool = True
+    residual_dipole_am2: tuple[float, float, float] = (1e-3, -5e-4, 8e-4)
+    surface: SurfaceModel = field(default_factory=SurfaceModel)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not self.substep_s > 0 or not self.environment_interval_s > 0:
+            raise ValueError("substep_s and environment_interval_s must be positive")
+        if not 1 <= self.igrf_degree <= igrf.MAX_DEGREE:
+            raise ValueError(f"igrf_degree must be 1-13, got {self.igrf_degree}")
+
+
+@dataclass
+class WorldState:
+    t: float  # unix seconds
+    r_eci_m: np.ndarray  # TEME
+    v_eci_m_s: np.ndarray
+    q: np.ndarray  # ECI -> body, scalar last
+    w_body: np.ndarray  # rad/s
+    b_eci_t: np.ndarray
+    b_body_t: np.ndarray
+    sun_eci: np.ndarray  # unit
+    sun_body: np.ndarray
+    sun_distance_m: float
+    eclipse_fraction: float
+    solar_irradiance_w_m2: float  # at the satellite, after eclipse
+    albedo_w_m2: np.ndarray  # on each of the six faces
+    face_temperature_c: np.ndarray
+    torques: dict[str, np.ndarray]
+
+    def environment(self) -> Environment:
+        """What the analog front ends need (:class:`fakes.frontends.Environment`)."""
+        return Environment(
+            sun_body=self.sun_body,
+            solar_irradiance_w_m2=self.solar_irradiance_w_m2,
+            albedo_w_m2=self.albedo_w_m2,
+            face_temperature_c=self.face_temperature_c,
+            b_body_t=self.b_body_t,
+        )
+
+
+class FieldError:
+    """Stand-in for crustal and external fields: a uniform external part plus a smooth,
+    position-dependent part, each of RMS ``rms_nt`` (seeded)."""
+
+    def __init__(self, rms_nt: float, seed: int) -> None:
+        rng = np.random.default_rng([seed, 77])
+        self.rms = rms_nt
+        d = rng.normal(size=3)
+        self.external = rms_nt * d / np.linalg.norm(d)
+        self.k = rng.normal(size=(8, 3)) * 6.0
+        self.phase = rng.uniform(0, 2 * math.pi, 8)
+        self.amp = rng.normal(size=(8, 3)) * rms_nt / 2.0
+
+    def at(self, r_ecef_m: np.ndarray) -> np.ndarray:
+        if self.rms == 0:
+            return np.zeros(3)
+        u = r_ecef_m / np.linalg.norm(r_ecef_m)
+        return self.external + np.sin(self.k @ u + self.phase) @ self.amp
+
+
+class World:
+    """The simulated satellite and its surroundings."""
+
+    def __init__(self, config: WorldConfig | None = None) -> None:
+        self.config = c = config or WorldConfig()
+        tle = c.tle or make_tle(c.start_unix)
+        self.orbit = Sgp4Orbit(*tle)
+        self.body = RigidBody(q=np.array(c.q0), w=np.array(c.w0_rad_s))
+        self.thermal = FaceThermalModel()
+        self.albedo_model = AlbedoModel(c.albedo_reflectivity, c.albedo_cloud_variation, c.seed)
+        self.field_error = FieldError(c.field_error_nt, c.seed)
+        self.t = c.start_unix
+        self._env_t: float | None = None
+        self._b_knots: tuple[float, np.ndarray, float, np.ndarray] | None = None
+        self._refresh_environment(force=True)
+        self._state = self._snapshot(np.zeros(3), {})
+
+    # --- environment ------------------------------------------------------------------------
+
+    def field_eci_t(self, t: float, r_eci_m: np.ndarray) -> np.ndarray:
+        """Truth geomagnetic field at ``r_eci_m`` (TEME, m) and time ``t``, tesla, TEME."""
+        m = teme_to_ecef(t)
+        r_ecef = m @ r_eci_m
+        b_ecef = igrf.field_ecef(r_ecef, decimal_year(t), self.config.igrf_degree)
+        b_ecef = b_ecef + self.field_error.at(r_ecef)
+        return m.T @ (b_ecef * 1e-9)
+
+    def _field_knot(self, t: float) -> np.ndarray:
+        r, _ = self.orbit.position_velocity(t)
+        return self.field_eci_t(t, r)
+
+    def _interpolated_field(self, t: float) -> np.ndarray:
+        step = self.config.environment_interval_s
+        k0 = math.floor((t - self.config.start_unix) / step + 1e-9)
+        t0 = self.config.start_unix + k0 * step
+        if self._b_knots is None or self._b_knots[0] != t0:
+            if self._b_knots is not None and self._b_knots[2] == t0:
+                b0 = self._b_knots[3]
+            else:
+                b0 = self._field_knot(t0)
+            self._b_knots = (t0, b0, t0 + step, self._field_knot(t0 + step))
+        t0, b0, t1, b1 = self._b_knots
+        f = (t - t0) / (t1 - t0)
+        return (1 - f) * b0 + f * b1
+
+    def _refresh_environment(self, force: bool = False) -> None:
+        step = self.config.environment_interval_s
+        if not force and self._env_t is not None and self.t < self._env_t + step - 1e-9:
+            return
+        self._env_t = self.t
+        r, v = self.orbit.position_velocity(self.t)
+        self._sun_eci, self._sun_distance = sun_position_teme(self.t, v)
+        self._flux = solar_flux(self._sun_distance)
+        self._albedo = np.zeros(6)
+        if self.config.albedo_enabled:
+            m = teme_to_ecef(self.t)
+            normals_ecef = (m @ attitude_matrix(self.body.q).T @ FACE_NORMALS.T).T
+            self._albedo = self.albedo_model.irradiance(m @ r, m @ self._sun_eci, self._flux,
+                                                        normals_ecef)  # fmt: skip
+
+    # --- stepping ---------------------------------------------------------------------------
+
+    def step(self, dt: float, coil_dipole_am2: np.ndarray | None = None) -> WorldState:
+        """Advance ``dt`` seconds with the coil dipole (SCB, A·m²) held; return the state."""
+        c = self.config
+        coil = np.zeros(3) if coil_dipole_am2 is None else np.asarray(coil_dipole_am2, float)
+        n = max(1, round(dt / c.substep_s))
+        h = dt / n
+        torques: dict[str, np.ndarray] = {}
+        for _ in range(n):
+            r, v = self.orbit.position_velocity(self.t)
+            a = attitude_matrix(self.body.q)
+            fraction = eclipse_fraction(r, self._sun_eci, self._sun_distance)
+            torque, torques = self._torques(coil, r, v, a, fraction)
+            self._thermal_step(h, r, a, fraction)
+            self.body.step(h, torque)
+            self.t += h
+            self._refresh_environment()
+        self._state = self._snapshot(coil, torques)
+        return self._state
+
+    def state(self) -> WorldState:
+        return self._state
+
+    def _torques(
+        self, coil: np.ndarray, r: np.ndarray, v: np.ndarray, a: np.ndarray, fraction: float
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        c = self.config
+        b_body = a @ self._interpolated_field(self.t)
+        t: dict[str, np.ndarray] = {
+            "magnetic": cross(coil + np.asarray(c.residual_dipole_am2), b_body)
+        }
+        if c.gravity_gradient:
+            t["gravity_gradient"] = gravity_gradient_torque(a @ r, self.body.inertia)
+        if c.solar_radiation and fraction > 0:
+            pressure = SOLAR_PRESSURE_N_M2 * (AU_M / self._sun_distance) ** 2 * fraction
+            t["solar_radiation"] = c.surface.solar_radiation_torque(a @ self._sun_eci, pressure)
+        if c.aerodynamic:
+            v_rel = v - cross(np.array([0.0, 0.0, EARTH_ROTATION_RAD_S]), r)
+            density = exponential_density(float(np.linalg.norm(r)) - EARTH_RADIUS_M)
+            t["aerodynamic"] = c.surface.aerodynamic_torque(a @ v_rel, density)
+        return sum(t.values()), t
+
+    def _thermal_step(self, h: float, r: np.ndarray, a: np.ndarray, fraction: float) -> None:
+        direct = self._flux * fraction * np.clip(FACE_NORMALS @ (a @ self._sun_eci), 0, None)
+        distance = float(np.linalg.norm(r))
+        nadir_body = -(a @ r) / distance
+        view = (EARTH_RADIUS_M / distance) ** 2 * np.clip(FACE_NORMALS @ nadir_body, 0, None)
+        self.thermal.step(h, direct + self._albedo, view)
+
+    def _snapshot(self, coil: np.ndarray, torques: dict[str, np.ndarray]) -> WorldState:
+        r, v = self.orbit.position_velocity(self.t)
+        a = attitude_matrix(self.body.q)
+        b_eci = self._interpolated_field(self.t)
+        fraction = eclipse_fraction(r, self._sun_eci, self._sun_distance)
+        return WorldState(
+            t=self.t, r_eci_m=r, v_eci_m_s=v, q=self.body.q.copy(), w_body=self.body.w.copy(),
+            b_eci_t=b_eci, b_body_t=a @ b_eci, sun_eci=self._sun_eci, sun_body=a @ self._sun_eci,
+            sun_distance_m=self._sun_distance, eclipse_fraction=fraction,
+            solar_irradiance_w_m2=self._flux * fraction, albedo_w_m2=self._albedo.copy(),
+            face_temperature_c=self.thermal.temperatures_c.copy(), torques=torques,
+        )  # fmt: skip

@@ -1,0 +1,1 @@
+"""Attitude determination system (ADS): measurement processing, models, determination."""

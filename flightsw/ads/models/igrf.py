@@ -1,0 +1,151 @@
+"""IGRF-14: the International Geomagnetic Reference Field, 14th generation (S4.2).
+
+Coefficients: IAGA's published table ``igrf14coeffs.txt`` (Schmidt semi-normalised Gauss
+coefficients in nT, epochs 1900–2025, secular variation 2025–2030), shipped in ``data/``.
+Between epochs the coefficients are interpolated linearly; after 2025 the secular
+variation is applied, as IAGA prescribes. Valid 1900.0–2030.0.
+
+The field is the negative gradient of the potential (geocentric spherical coordinates)::
+
+    V = a Σ_n (a/r)^(n+1) Σ_m (g_n^m cos mφ + h_n^m sin mφ) P_n^m(cos θ)
+
+with a = 6371.2 km, evaluated to a configurable degree (the report flew 6; truth uses 13).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+
+import numpy as np
+
+REFERENCE_RADIUS_M = 6371.2e3
+MAX_DEGREE = 13
+VALID_FROM, VALID_TO = 1900.0, 2030.0
+
+
+class IgrfRangeError(ValueError):
+    """A date or degree outside what the IGRF-14 coefficients cover."""
+
+
+@dataclass(frozen=True)
+class Coefficients:
+    epochs: np.ndarray  # (E,) years
+    g: np.ndarray  # (E, 14, 14) nT, g[e, n, m]
+    h: np.ndarray
+    sv_g: np.ndarray  # (14, 14) nT/yr, after the last epoch
+    sv_h: np.ndarray
+
+
+@lru_cache(maxsize=1)
+def coefficients() -> Coefficients:
+    """Parse the shipped IAGA table once."""
+    text = resources.files("flightsw.ads.models").joinpath("data/igrf14coeffs.txt").read_text()
+    epochs: list[float] | None = None
+    rows = []
+    for line in text.splitlines():
+        fields = line.split()
+        if not fields or line.startswith("#"):
+            continue
+        if fields[0] == "g/h":
+            epochs = [float(x) for x in fields[3:-1]]  # the last column is the SV
+            continue
+        if fields[0] in ("g", "h"):
+            rows.append(fields)
+    if epochs is None or not rows:
+        raise RuntimeError("IGRF coefficient table is malformed: no header or no rows")
+    n_e = len(epochs)
+    g = np.zeros((n_e, MAX_DEGREE + 1, MAX_DEGREE + 1))
+    h = np.zeros_like(g)
+    sv_g = np.zeros((MAX_DEGREE + 1, MAX_DEGREE + 1))
+    sv_h = np.zeros_like(sv_g)
+    for fields in rows:
+        kind, n, m = fields[0], int(fields[1]), int(fields[2])
+        values = np.array([float(x) for x in fields[3:]])
+        target, sv = (g, sv_g) if kind == "g" else (h, sv_h)
+        target[:, n, m] = values[:n_e]
+        sv[n, m] = values[n_e]
+    return Coefficients(np.array(epochs), g, h, sv_g, sv_h)
+
+
+def gauss_coefficients(decimal_year: float) -> tuple[np.ndarray, np.ndarray]:
+    """g and h (14×14, nT) at ``decimal_year``."""
+    if not VALID_FROM <= decimal_year <= VALID_TO:
+        raise IgrfRangeError(
+            f"IGRF-14 covers {VALID_FROM:.0f}-{VALID_TO:.0f}; got decimal year {decimal_year:.3f}"
+        )
+    c = coefficients()
+    last = c.epochs[-1]
+    if decimal_year >= last:
+        dt = decimal_year - last
+        return c.g[-1] + dt * c.sv_g, c.h[-1] + dt * c.sv_h
+    i = int(np.searchsorted(c.epochs, decimal_year, side="right") - 1)
+    f = (decimal_year - c.epochs[i]) / (c.epochs[i + 1] - c.epochs[i])
+    return (1 - f) * c.g[i] + f * c.g[i + 1], (1 - f) * c.h[i] + f * c.h[i + 1]
+
+
+def field_spherical(
+    r_m: float, colatitude: float, longitude: float, g: np.ndarray, h: np.ndarray, degree: int
+) -> tuple[float, float, float]:
+    """(B_r, B_θ, B_φ) in nT at geocentric radius ``r_m``, colatitude and longitude (rad).
+
+    Schmidt semi-normalised associated Legendre functions by the standard recursions:
+    ``P_n^n = √((2n−1)/2n) sinθ P_{n−1}^{n−1}`` and
+    ``P_n^m = [(2n−1) cosθ P_{n−1}^m − √((n−1)²−m²) P_{n−2}^m] / √(n²−m²)``.
+    """
+    ct, st = math.cos(colatitude), math.sin(colatitude)
+    size = degree + 1
+    p = [[0.0] * size for _ in range(size)]
+    dp = [[0.0] * size for _ in range(size)]
+    p[0][0] = 1.0
+    cos_m = [math.cos(m * longitude) for m in range(size)]
+    sin_m = [math.sin(m * longitude) for m in range(size)]
+    ratio = REFERENCE_RADIUS_M / r_m
+    b_r = b_t = b_p = 0.0
+    power = ratio * ratio  # (a/r)^(n+2) for n = 0
+    for n in range(1, size):
+        power *= ratio
+        for m in range(n + 1):
+            if m == n:
+                if n == 1:
+                    p[1][1], dp[1][1] = st, ct
+                else:
+                    f = math.sqrt((2 * n - 1) / (2 * n))
+                    p[n][n] = f * st * p[n - 1][n - 1]
+                    dp[n][n] = f * (ct * p[n - 1][n - 1] + st * dp[n - 1][n - 1])
+            else:
+                k = math.sqrt((n - 1) ** 2 - m * m) if n > 1 else 0.0
+                d = math.sqrt(n * n - m * m)
+                p2 = p[n - 2][m] if n >= 2 else 0.0
+                dp2 = dp[n - 2][m] if n >= 2 else 0.0
+                p[n][m] = ((2 * n - 1) * ct * p[n - 1][m] - k * p2) / d
+                dp[n][m] = ((2 * n - 1) * (ct * dp[n - 1][m] - st * p[n - 1][m]) - k * dp2) / d
+            gnm, hnm = g[n, m], h[n, m]
+            term = gnm * cos_m[m] + hnm * sin_m[m]
+            b_r += (n + 1) * power * term * p[n][m]
+            b_t -= power * term * dp[n][m]
+            if m:
+                b_p += power * m * (gnm * sin_m[m] - hnm * cos_m[m]) * p[n][m]
+    # B_φ = −(1/r sinθ) ∂V/∂φ; the P_n^m/sinθ ratio stays finite at the poles.
+    b_p = b_p / st if st > 1e-12 else 0.0
+    return b_r, b_t, b_p
+
+
+def field_ecef(r_ecef_m: np.ndarray, decimal_year: float, degree: int = MAX_DEGREE) -> np.ndarray:
+    """IGRF-14 field in nT, ECEF Cartesian, at the geocentric ECEF position ``r_ecef_m`` (m)."""
+    if not 1 <= degree <= MAX_DEGREE:
+        raise IgrfRangeError(f"IGRF degree must be 1-{MAX_DEGREE}, got {degree}")
+    x, y, z = (float(v) for v in r_ecef_m)
+    r = math.sqrt(x * x + y * y + z * z)
+    if r < 0.5 * REFERENCE_RADIUS_M:
+        raise IgrfRangeError(f"position {r / 1e3:.0f} km from the geocentre is inside the Earth")
+    colat = math.acos(z / r)
+    lon = math.atan2(y, x)
+    g, h = gauss_coefficients(decimal_year)
+    b_r, b_t, b_p = field_spherical(r, colat, lon, g, h, degree)
+    st, ct = math.sin(colat), math.cos(colat)
+    sp, cp = math.sin(lon), math.cos(lon)
+    horizontal = b_r * st + b_t * ct
+    return np.array([horizontal * cp - b_p * sp, horizontal * sp + b_p * cp, b_r * ct - b_t * st])
