@@ -224,17 +224,19 @@ class SensorFrontEnds:
         unit = np.random.default_rng([self.seed, 1])  # per-unit build variation
         if not self.sun:
             self.sun = [
-                SunSensor(normal=k.SUN_SENSOR_NORMALS_SCB[i],
-                          cosine_error_deg=2.6 * (1 + 0.1 * unit.standard_normal()))
+                SunSensor(
+                    normal=k.SUN_SENSOR_NORMALS_SCB[i],
+                    cosine_error_deg=2.6 * (1 + 0.1 * unit.standard_normal()),
+                )
                 for i in range(6)
-            ]  # fmt: skip
+            ]
         if not self.thermistors:
             self.thermistors = [Thermistor() for _ in range(6)]
         if not self.magnetometer:
             self.magnetometer = [
                 MagnetoresistiveBridge(
                     bridge_offset_v=float(unit.uniform(-60e-3, 30e-3)),
-                    linearity=float(unit.uniform(-1e-3, 1e-3)),
+                    linearity=float(unit.uniform(-5e-4, 5e-4)),  # typical 0.05 % FS
                 )
                 for _ in range(3)
             ]

@@ -97,8 +97,10 @@ def test_sixteen_sample_averaging_cuts_sun_noise_by_four():
     single = adc.convert(sensor.volts(env, 0, 64_000, rng))
     averaged = [adc.oversample(sensor.volts(env, 0, 16, rng)) for _ in range(4000)]
     ratio = np.std(single) / np.std(averaged)
-    print(f"\nnoise std single {np.std(single):.2f} counts, averaged {np.std(averaged):.2f}, "
-          f"ratio {ratio:.2f}")  # fmt: skip
+    print(
+        f"\nnoise std single {np.std(single):.2f} counts, averaged {np.std(averaged):.2f}, "
+        f"ratio {ratio:.2f}"
+    )
     assert 3.5 <= ratio <= 4.5
     assert 12 < np.std(single) < 22  # ±100 bit peak-to-peak
 
@@ -260,7 +262,7 @@ FAULTS = {
         _set(lambda b: b.front_ends.references["2v5"], "failed_v", 2.2),
         _set(lambda b: b.front_ends.references["2v5"], "failed_v", None),
     ),
-}  # fmt: skip
+}
 
 
 @pytest.mark.parametrize("bit", list(FAULTS), ids=lambda b: b.name)

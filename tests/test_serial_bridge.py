@@ -119,7 +119,7 @@ def bridged_emulator(tmp_path):
             server_path,
             "--log-frames",
             str(tmp_path / "sent.hex"),
-        ],  # fmt: skip
+        ],
         stdout=subprocess.PIPE,
         text=True,
     )

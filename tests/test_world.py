@@ -16,7 +16,6 @@ from fakes.world.dynamics import (
     MU_EARTH,
     PRINCIPAL_INERTIA,
     RigidBody,
-    attitude_matrix,
     gravity_gradient_torque,
 )
 from fakes.world.ephemeris import (
@@ -28,6 +27,7 @@ from fakes.world.ephemeris import (
 from fakes.world.orbit import J2, NumericalOrbit, Sgp4Orbit, make_tle
 from flightsw.ads.models import igrf
 from flightsw.ads.models.timescales import decimal_year, unix_time
+from flightsw.ads.quaternion import attitude_matrix
 
 RNG = np.random.default_rng(2003)
 
@@ -66,8 +66,10 @@ def test_torque_free_motion_conserves_momentum_and_energy_for_a_day():
             worst_norm = max(worst_norm, abs(float(np.linalg.norm(body.q)) - 1.0))
     dh = np.linalg.norm(body.angular_momentum_eci() - h0) / np.linalg.norm(h0)
     de = abs(body.kinetic_energy() - e0) / e0
-    print(f"\none day torque-free at 0.1 s: |ΔH|/|H| = {dh:.2e}, ΔE/E = {de:.2e}, "
-          f"max | |q| - 1 | = {worst_norm:.1e}")  # fmt: skip
+    print(
+        f"\none day torque-free at 0.1 s: |ΔH|/|H| = {dh:.2e}, ΔE/E = {de:.2e}, "
+        f"max | |q| - 1 | = {worst_norm:.1e}"
+    )
     assert dh < 1e-8 and de < 1e-8 and worst_norm < 1e-12
 
 
@@ -207,8 +209,10 @@ def test_eclipse_entry_and_exit_match_an_independent_conical_shadow_within_2_s()
         max(abs(a - b) for a, b in zip(ours_half, ref_cyl, strict=True)),
     )
     penumbra = np.array(ours_umb[0::2]) - np.array(ours_pen[0::2])
-    print(f"\neclipse over a day: {len(ours_pen) // 2} eclipses, penumbra {penumbra.mean():.1f} s, "
-          f"worst difference to the conical/cylindrical check {worst:.3f} s")  # fmt: skip
+    print(
+        f"\neclipse over a day: {len(ours_pen) // 2} eclipses, penumbra {penumbra.mean():.1f} s, "
+        f"worst difference to the conical/cylindrical check {worst:.3f} s"
+    )
     assert worst < 2.0
 
 
@@ -329,8 +333,9 @@ def test_the_default_orbit_is_a_700_km_sun_synchronous_one():
 
 def test_the_world_is_deterministic_for_a_seed():
     def run(seed):
-        cfg = WorldConfig(w0_rad_s=(0.05, -0.02, 0.03), field_error_nt=50.0, seed=seed,
-                          albedo_cloud_variation=0.1)  # fmt: skip
+        cfg = WorldConfig(
+            w0_rad_s=(0.05, -0.02, 0.03), field_error_nt=50.0, seed=seed, albedo_cloud_variation=0.1
+        )
         w = World(cfg)
         for _ in range(50):
             s = w.step(1.0, np.array([0.01, 0.0, -0.01]))
@@ -341,8 +346,12 @@ def test_the_world_is_deterministic_for_a_seed():
 
 
 def test_coil_dipole_torque_is_m_cross_b():
-    cfg = WorldConfig(gravity_gradient=False, solar_radiation=False, aerodynamic=False,
-                      residual_dipole_am2=(0.0, 0.0, 0.0))  # fmt: skip
+    cfg = WorldConfig(
+        gravity_gradient=False,
+        solar_radiation=False,
+        aerodynamic=False,
+        residual_dipole_am2=(0.0, 0.0, 0.0),
+    )
     world = World(cfg)
     m = np.array([0.05, -0.02, 0.03])
     s = world.step(0.1, m)

@@ -93,6 +93,29 @@ def cmd_pic_emulator(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sim(args: argparse.Namespace) -> int:
+    import json
+
+    from tools.sim import SCENARIOS
+
+    scenario = SCENARIOS[args.scenario]
+    try:
+        result = scenario(args)
+    except ModuleNotFoundError as exc:
+        print(
+            f"adcs sim: the simulation needs the 'sim' extra ({exc.name} is missing): "
+            "pip install 'aau-adcs[sim]'",
+            file=sys.stderr,
+        )
+        return 2
+    text = json.dumps(result, indent=2)
+    if args.json:
+        with open(args.json, "w") as f:
+            f.write(text + "\n")
+    print(text)
+    return 0
+
+
 class _FrameLog:
     """Wraps the emulated PIC and appends every answer it clocks out to a file, as hex."""
 
@@ -155,8 +178,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     emu.set_defaults(handler=cmd_pic_emulator)
 
+    from tools.sim import SCENARIOS
+
+    sim = sub.add_parser(
+        "sim",
+        help="software-in-the-loop simulation: truth world, emulated PIC, flight software",
+        description="Scenarios: " + ", ".join(SCENARIOS),
+    )
+    sim.add_argument("scenario", choices=sorted(SCENARIOS), help="test specification to run")
+    sim.add_argument(
+        "--duration", type=_positive_float, help="simulated seconds (default: the scenario's own)"
+    )
+    sim.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
+    sim.add_argument("--json", metavar="PATH", help="also write the result to PATH")
+    sim.add_argument(
+        "--clouds",
+        type=float,
+        default=0.0,
+        help="± cloud variation of the truth albedo (default: %(default)s)",
+    )
+    sim.add_argument(
+        "--raan-deg", type=float, help="right ascension of the node (default: noon-midnight orbit)"
+    )
+    sim.set_defaults(handler=cmd_sim)
+
     for name, text in (
-        ("sim", "software-in-the-loop mission simulation"),
         ("formation", "formation-flying simulation (differential drag)"),
         ("hk", "read and plot stored housekeeping"),
         ("cmd", "send DHCS commands to a running 'adcs run'"),

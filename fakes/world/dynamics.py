@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fakes.world.vec import cross
+from flightsw.ads.quaternion import attitude_matrix
 
 MU_EARTH = 3.986004418e14  # m³/s²
 
@@ -42,16 +43,6 @@ def nearest_rotation(m: np.ndarray) -> np.ndarray:
 
 A_SCB_TO_SCP = nearest_rotation(A_SCB_TO_SCP_PRINTED)
 INERTIA_SCB = A_SCB_TO_SCP.T @ np.diag(PRINCIPAL_INERTIA) @ A_SCB_TO_SCP
-
-
-def attitude_matrix(q: np.ndarray) -> np.ndarray:
-    """``A(q)``, ECI -> body, scalar-last quaternion (Wertz / Markley convention)."""
-    q1, q2, q3, q4 = q
-    return np.array([
-        [q1*q1 - q2*q2 - q3*q3 + q4*q4, 2*(q1*q2 + q3*q4), 2*(q1*q3 - q2*q4)],
-        [2*(q1*q2 - q3*q4), -q1*q1 + q2*q2 - q3*q3 + q4*q4, 2*(q2*q3 + q1*q4)],
-        [2*(q1*q3 + q2*q4), 2*(q2*q3 - q1*q4), -q1*q1 - q2*q2 + q3*q3 + q4*q4],
-    ])  # fmt: skip
 
 
 def gravity_gradient_torque(r_body_m: np.ndarray, inertia: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ equinox of date, then into TEME by the equation of the equinoxes. Error well bel
 from __future__ import annotations
 
 import math
+import warnings
 
 import erfa
 import numpy as np
@@ -27,12 +28,17 @@ DAY_S = 86400.0
 
 def _tt(unix_time: float) -> tuple[float, float]:
     utc1, utc2 = julian_date_split(unix_time)
-    tai1, tai2 = erfa.utctai(utc1, utc2)
+    with warnings.catch_warnings():
+        # Beyond ERFA's leap-second table the UTC-TAI offset is extrapolated ("dubious
+        # year"): a second at most, far below what moves the Sun by 0.01°.
+        warnings.simplefilter("ignore", erfa.ErfaWarning)
+        tai1, tai2 = erfa.utctai(utc1, utc2)
     return erfa.taitt(tai1, tai2)
 
 
-def sun_position_teme(unix_time: float, observer_velocity_teme_m_s: np.ndarray | None = None
-                      ) -> tuple[np.ndarray, float]:  # fmt: skip
+def sun_position_teme(
+    unix_time: float, observer_velocity_teme_m_s: np.ndarray | None = None
+) -> tuple[np.ndarray, float]:
     """Apparent direction to the Sun (unit, TEME) and its distance (m) from the geocentre.
 
     ``observer_velocity_teme_m_s`` (the satellite's velocity) adds its aberration (~5″).
@@ -58,8 +64,12 @@ def solar_flux(distance_m: float) -> float:
     return SOLAR_FLUX_1AU_W_M2 * (AU_M / distance_m) ** 2
 
 
-def eclipse_fraction(r_sat_m: np.ndarray, sun_dir: np.ndarray, sun_distance_m: float,
-                     earth_radius_m: float = EARTH_RADIUS_M) -> float:  # fmt: skip
+def eclipse_fraction(
+    r_sat_m: np.ndarray,
+    sun_dir: np.ndarray,
+    sun_distance_m: float,
+    earth_radius_m: float = EARTH_RADIUS_M,
+) -> float:
     """Fraction of the solar disk visible from the satellite (1 sunlit, 0 umbra).
 
     Conical shadow: the Sun and the Earth as disks of their apparent angular radii; the

@@ -55,10 +55,17 @@ def sun_synchronous_inclination(altitude_m: float) -> float:
     return math.acos(cos_i)
 
 
-def make_tle(epoch_unix: float, altitude_m: float = 700e3, inclination_rad: float | None = None,
-             raan_rad: float = 0.0, eccentricity: float = 1e-4, arg_perigee_rad: float = 0.0,
-             mean_anomaly_rad: float = 0.0, bstar: float = 2e-5,
-             satnum: int = 27846) -> tuple[str, str]:  # fmt: skip
+def make_tle(
+    epoch_unix: float,
+    altitude_m: float = 700e3,
+    inclination_rad: float | None = None,
+    raan_rad: float = 0.0,
+    eccentricity: float = 1e-4,
+    arg_perigee_rad: float = 0.0,
+    mean_anomaly_rad: float = 0.0,
+    bstar: float = 2e-5,
+    satnum: int = 27846,
+) -> tuple[str, str]:
     """A TLE for the given mean elements (sun-synchronous by default)."""
     if inclination_rad is None:
         inclination_rad = sun_synchronous_inclination(altitude_m)
@@ -71,9 +78,21 @@ def make_tle(epoch_unix: float, altitude_m: float = 700e3, inclination_rad: floa
     jd, fr = julian_date_split(epoch_unix)
     sat = Satrec()
     epoch_days_since_1949 = jd + fr - 2433281.5
-    sat.sgp4init(WGS72, "i", satnum, epoch_days_since_1949, bstar, 0.0, 0.0, eccentricity,
-                 arg_perigee_rad, inclination_rad, mean_anomaly_rad, n_rad_min,
-                 raan_rad)  # fmt: skip
+    sat.sgp4init(
+        WGS72,
+        "i",
+        satnum,
+        epoch_days_since_1949,
+        bstar,
+        0.0,
+        0.0,
+        eccentricity,
+        arg_perigee_rad,
+        inclination_rad,
+        mean_anomaly_rad,
+        n_rad_min,
+        raan_rad,
+    )
     return export_tle(sat)
 
 

@@ -22,7 +22,6 @@ from fakes.world.dynamics import (
     SOLAR_PRESSURE_N_M2,
     RigidBody,
     SurfaceModel,
-    attitude_matrix,
     exponential_density,
     gravity_gradient_torque,
 )
@@ -39,6 +38,7 @@ from fakes.world.vec import cross
 from flightsw.ads.models import igrf
 from flightsw.ads.models.frames import teme_to_ecef
 from flightsw.ads.models.timescales import decimal_year, unix_time
+from flightsw.ads.quaternion import attitude_matrix
 
 TABLE_11_1_START = unix_time(2003, 6, 21, 12, 45)  # ADS report table 11.1
 
@@ -176,8 +176,9 @@ class World:
         if self.config.albedo_enabled:
             m = teme_to_ecef(self.t)
             normals_ecef = (m @ attitude_matrix(self.body.q).T @ FACE_NORMALS.T).T
-            self._albedo = self.albedo_model.irradiance(m @ r, m @ self._sun_eci, self._flux,
-                                                        normals_ecef)  # fmt: skip
+            self._albedo = self.albedo_model.irradiance(
+                m @ r, m @ self._sun_eci, self._flux, normals_ecef
+            )
 
     # --- stepping ---------------------------------------------------------------------------
 
@@ -235,9 +236,19 @@ class World:
         b_eci = self._interpolated_field(self.t)
         fraction = eclipse_fraction(r, self._sun_eci, self._sun_distance)
         return WorldState(
-            t=self.t, r_eci_m=r, v_eci_m_s=v, q=self.body.q.copy(), w_body=self.body.w.copy(),
-            b_eci_t=b_eci, b_body_t=a @ b_eci, sun_eci=self._sun_eci, sun_body=a @ self._sun_eci,
-            sun_distance_m=self._sun_distance, eclipse_fraction=fraction,
-            solar_irradiance_w_m2=self._flux * fraction, albedo_w_m2=self._albedo.copy(),
-            face_temperature_c=self.thermal.temperatures_c.copy(), torques=torques,
-        )  # fmt: skip
+            t=self.t,
+            r_eci_m=r,
+            v_eci_m_s=v,
+            q=self.body.q.copy(),
+            w_body=self.body.w.copy(),
+            b_eci_t=b_eci,
+            b_body_t=a @ b_eci,
+            sun_eci=self._sun_eci,
+            sun_body=a @ self._sun_eci,
+            sun_distance_m=self._sun_distance,
+            eclipse_fraction=fraction,
+            solar_irradiance_w_m2=self._flux * fraction,
+            albedo_w_m2=self._albedo.copy(),
+            face_temperature_c=self.thermal.temperatures_c.copy(),
+            torques=torques,
+        )

@@ -245,10 +245,12 @@ class Firmware:
         if adc_bad:
             error |= E.ADC
         else:
-            error |= self._check_mux(sun, refs["1v22"], grounds[0], E.MUX_1, E.REF_1V22,
-                                     k.SUN_MUX_REFERENCE_V)  # fmt: skip
-            error |= self._check_mux(temp, refs["2v5"], grounds[1], E.MUX_2, E.REF_2V5,
-                                     k.TEMP_MUX_REFERENCE_V)  # fmt: skip
+            error |= self._check_mux(
+                sun, refs["1v22"], grounds[0], E.MUX_1, E.REF_1V22, k.SUN_MUX_REFERENCE_V
+            )
+            error |= self._check_mux(
+                temp, refs["2v5"], grounds[1], E.MUX_2, E.REF_2V5, k.TEMP_MUX_REFERENCE_V
+            )
         for i in range(6):
             self.samples[f"sun_{i + 1}"] = sun[i]
             self.samples[f"temp_{i + 1}"] = temp[i]

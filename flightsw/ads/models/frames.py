@@ -45,5 +45,11 @@ def earth_rotation_rate() -> float:
     return 7.292115146706979e-5
 
 
-__all__ = ["gmst_iau82", "teme_to_ecef", "ecef_to_teme", "rotation_z", "earth_rotation_rate",
-           "jd2000_days"]  # fmt: skip
+__all__ = [
+    "gmst_iau82",
+    "teme_to_ecef",
+    "ecef_to_teme",
+    "rotation_z",
+    "earth_rotation_rate",
+    "jd2000_days",
+]

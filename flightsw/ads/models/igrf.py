@@ -86,48 +86,69 @@ def gauss_coefficients(decimal_year: float) -> tuple[np.ndarray, np.ndarray]:
     return (1 - f) * c.g[i] + f * c.g[i + 1], (1 - f) * c.h[i] + f * c.h[i + 1]
 
 
+def _recursion_constants(degree: int) -> list[tuple[int, int, float, float, float]]:
+    """Per (n, m): the factors of the Schmidt recursions (see :func:`field_spherical`)."""
+    out = []
+    for n in range(1, degree + 1):
+        for m in range(n + 1):
+            if m == n:
+                f = 1.0 if n == 1 else math.sqrt((2 * n - 1) / (2 * n))
+                out.append((n, m, f, 0.0, 0.0))
+            else:
+                d = math.sqrt(n * n - m * m)
+                k = math.sqrt((n - 1) ** 2 - m * m) if n > 1 else 0.0
+                out.append((n, m, 0.0, (2 * n - 1) / d, k / d))
+    return out
+
+
+_CONSTANTS = _recursion_constants(MAX_DEGREE)
+
+
+@lru_cache(maxsize=4)
+def _coefficient_lists(year_key: float) -> tuple[list[list[float]], list[list[float]]]:
+    g, h = gauss_coefficients(year_key)
+    return g.tolist(), h.tolist()
+
+
 def field_spherical(
-    r_m: float, colatitude: float, longitude: float, g: np.ndarray, h: np.ndarray, degree: int
+    r_m: float, colatitude: float, longitude: float, g, h, degree: int
 ) -> tuple[float, float, float]:
     """(B_r, B_θ, B_φ) in nT at geocentric radius ``r_m``, colatitude and longitude (rad).
 
     Schmidt semi-normalised associated Legendre functions by the standard recursions:
-    ``P_n^n = √((2n−1)/2n) sinθ P_{n−1}^{n−1}`` and
+    ``P_n^n = √((2n−1)/2n) sinθ P_{n−1}^{n−1}`` (``P_1^1 = sinθ``) and
     ``P_n^m = [(2n−1) cosθ P_{n−1}^m − √((n−1)²−m²) P_{n−2}^m] / √(n²−m²)``.
+    ``g`` and ``h`` are indexed ``[n][m]`` (arrays or nested lists).
     """
     ct, st = math.cos(colatitude), math.sin(colatitude)
     size = degree + 1
-    p = [[0.0] * size for _ in range(size)]
-    dp = [[0.0] * size for _ in range(size)]
+    p = [[0.0] * (size + 1) for _ in range(size + 1)]
+    dp = [[0.0] * (size + 1) for _ in range(size + 1)]
     p[0][0] = 1.0
     cos_m = [math.cos(m * longitude) for m in range(size)]
     sin_m = [math.sin(m * longitude) for m in range(size)]
     ratio = REFERENCE_RADIUS_M / r_m
+    powers = [ratio ** (n + 2) for n in range(size)]
     b_r = b_t = b_p = 0.0
-    power = ratio * ratio  # (a/r)^(n+2) for n = 0
-    for n in range(1, size):
-        power *= ratio
-        for m in range(n + 1):
-            if m == n:
-                if n == 1:
-                    p[1][1], dp[1][1] = st, ct
-                else:
-                    f = math.sqrt((2 * n - 1) / (2 * n))
-                    p[n][n] = f * st * p[n - 1][n - 1]
-                    dp[n][n] = f * (ct * p[n - 1][n - 1] + st * dp[n - 1][n - 1])
-            else:
-                k = math.sqrt((n - 1) ** 2 - m * m) if n > 1 else 0.0
-                d = math.sqrt(n * n - m * m)
-                p2 = p[n - 2][m] if n >= 2 else 0.0
-                dp2 = dp[n - 2][m] if n >= 2 else 0.0
-                p[n][m] = ((2 * n - 1) * ct * p[n - 1][m] - k * p2) / d
-                dp[n][m] = ((2 * n - 1) * (ct * dp[n - 1][m] - st * p[n - 1][m]) - k * dp2) / d
-            gnm, hnm = g[n, m], h[n, m]
-            term = gnm * cos_m[m] + hnm * sin_m[m]
-            b_r += (n + 1) * power * term * p[n][m]
-            b_t -= power * term * dp[n][m]
-            if m:
-                b_p += power * m * (gnm * sin_m[m] - hnm * cos_m[m]) * p[n][m]
+    for n, m, f_diag, k1, k2 in _CONSTANTS:
+        if n > degree:
+            break
+        if m == n:
+            pn = f_diag * st * p[n - 1][n - 1] if n > 1 else st
+            dpn = f_diag * (ct * p[n - 1][n - 1] + st * dp[n - 1][n - 1]) if n > 1 else ct
+        else:
+            pm1, dpm1 = p[n - 1][m], dp[n - 1][m]
+            pn = k1 * ct * pm1 - k2 * p[n - 2][m]
+            dpn = k1 * (ct * dpm1 - st * pm1) - k2 * dp[n - 2][m]
+        p[n][m], dp[n][m] = pn, dpn
+        gnm, hnm = g[n][m], h[n][m]
+        cm, sm = cos_m[m], sin_m[m]
+        power = powers[n]
+        term = gnm * cm + hnm * sm
+        b_r += (n + 1) * power * term * pn
+        b_t -= power * term * dpn
+        if m:
+            b_p += power * m * (gnm * sm - hnm * cm) * pn
     # B_φ = −(1/r sinθ) ∂V/∂φ; the P_n^m/sinθ ratio stays finite at the poles.
     b_p = b_p / st if st > 1e-12 else 0.0
     return b_r, b_t, b_p
@@ -143,7 +164,10 @@ def field_ecef(r_ecef_m: np.ndarray, decimal_year: float, degree: int = MAX_DEGR
         raise IgrfRangeError(f"position {r / 1e3:.0f} km from the geocentre is inside the Earth")
     colat = math.acos(z / r)
     lon = math.atan2(y, x)
-    g, h = gauss_coefficients(decimal_year)
+    if not VALID_FROM <= decimal_year <= VALID_TO:
+        gauss_coefficients(decimal_year)  # raises with the message
+    # Coefficients change by < 0.001 nT in 1e-5 yr (5 min): interpolate once per key.
+    g, h = _coefficient_lists(round(decimal_year, 5))
     b_r, b_t, b_p = field_spherical(r, colat, lon, g, h, degree)
     st, ct = math.sin(colat), math.cos(colat)
     sp, cp = math.sin(lon), math.cos(lon)

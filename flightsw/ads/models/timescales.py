@@ -45,8 +45,9 @@ def decimal_year(unix_time: float) -> float:
     return t.year + (unix_time - start) / (end - start)
 
 
-def unix_time(year: int, month: int, day: int, hour: int = 0, minute: int = 0,
-              second: float = 0.0) -> float:  # fmt: skip
+def unix_time(
+    year: int, month: int, day: int, hour: int = 0, minute: int = 0, second: float = 0.0
+) -> float:
     """Unix time of a UTC calendar date."""
     whole = dt.datetime(year, month, day, hour, minute, tzinfo=dt.UTC).timestamp()
     return whole + second

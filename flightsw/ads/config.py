@@ -1,0 +1,138 @@
+"""Typed configuration of the ADS (ADS report §3.6, requirements S2.1–S2.8).
+
+Values are validated when the object is made, with messages that name the field; code
+takes these objects, never raw dicts. Loading them from TOML and uploading them from
+ground is the ADCS thread's business.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+
+class ConfigError(ValueError):
+    """A configuration value out of its type or range; the message names the field."""
+
+
+class AlbedoCorrection(enum.StrEnum):
+    OFF = "off"
+    REPORT = "report"  # §8.2.2: 30 % of the nadir vector added to the modelled sun vector
+    MODEL = "model"  # predict the albedo on each face and remove it from the currents
+
+
+class Operation(enum.StrEnum):
+    """§3.5: which attitude-determination path runs."""
+
+    PRIMARY = "primary"  # deterministic initialises and re-initialises the EKF
+    SECONDARY = "secondary"  # deterministic only
+    TERTIARY = "tertiary"  # EKF only, from a default attitude
+
+
+def _floats(
+    name: str, values: Sequence[float], count: int, low: float, high: float
+) -> tuple[float, ...]:
+    try:
+        out = tuple(float(v) for v in values)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name}: expected {count} numbers, got {values!r}") from None
+    if len(out) != count:
+        raise ConfigError(f"{name}: expected {count} numbers, got {len(out)}")
+    for i, v in enumerate(out):
+        if not math.isfinite(v) or not low <= v <= high:
+            raise ConfigError(f"{name}[{i}] = {v}: expected a value in [{low}, {high}]")
+    return out
+
+
+def _indices(name: str, values, upper: int) -> frozenset[int]:
+    out = set()
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < upper:
+            raise ConfigError(f"{name}: {v!r} is not a sensor index 0-{upper - 1}")
+        out.add(v)
+    return frozenset(out)
+
+
+@dataclass(frozen=True)
+class Blacklist:
+    """S2.2: sensors left out of attitude determination (0-based indices)."""
+
+    sun: frozenset[int] = frozenset()  # sun sensors 0-5
+    panel: frozenset[int] = frozenset()  # solar panels 0-4
+    mag: frozenset[int] = frozenset()  # magnetometer axes 0-2 (A, B, C)
+    coil: frozenset[int] = frozenset()  # coil current measurements 0-2
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sun", _indices("blacklist.sun", self.sun, 6))
+        object.__setattr__(self, "panel", _indices("blacklist.panel", self.panel, 5))
+        object.__setattr__(self, "mag", _indices("blacklist.mag", self.mag, 3))
+        object.__setattr__(self, "coil", _indices("blacklist.coil", self.coil, 3))
+
+
+@dataclass(frozen=True)
+class ProcessingConfig:
+    """Everything measurement processing and the on-board models need (S2.2–S2.8)."""
+
+    sun_calibration: tuple[float, ...] = (1.0,) * 6  # S2.4
+    panel_calibration: tuple[float, ...] = (1.0,) * 5  # S2.5
+    mag_scale: tuple[float, ...] = (1.0, 1.0, 1.0)  # S2.6
+    mag_offset_t: tuple[float, ...] = (0.0, 0.0, 0.0)  # S2.6, hard-iron field, tesla
+    blacklist: Blacklist = field(default_factory=Blacklist)  # S2.2
+    set_reset: bool = True  # S2.3
+    albedo_correction: AlbedoCorrection = AlbedoCorrection.MODEL  # S2.7
+    albedo_auto_off: bool = True
+    albedo_fraction: float = 0.30  # the report correction's nadir weight (§8.2.2)
+    albedo_reflectivity: float = 0.30  # the model correction's Earth reflectivity
+    sunlight_threshold_a: float = 0.15e-3  # S2.8: summed sun-sensor current below: eclipse
+    lit_threshold_a: float = 0.05e-3  # a face "reads light" above this
+    thermistor_offset_c: float = -1.0  # §5.3.4 calibration
+    igrf_degree: int = 13
+    operation: Operation = Operation.PRIMARY
+
+    def __post_init__(self) -> None:
+        put = object.__setattr__
+        put(self, "sun_calibration", _floats("sun_calibration", self.sun_calibration, 6, 0.2, 5))
+        put(
+            self,
+            "panel_calibration",
+            _floats("panel_calibration", self.panel_calibration, 5, 1e-6, 1e6),
+        )
+        put(self, "mag_scale", _floats("mag_scale", self.mag_scale, 3, 0.2, 5))
+        put(self, "mag_offset_t", _floats("mag_offset_t", self.mag_offset_t, 3, -1e-4, 1e-4))
+        if not isinstance(self.blacklist, Blacklist):
+            raise ConfigError("blacklist: expected a Blacklist")
+        put(
+            self,
+            "albedo_correction",
+            _enum("albedo_correction", AlbedoCorrection, self.albedo_correction),
+        )
+        put(self, "operation", _enum("operation", Operation, self.operation))
+        for name, low, high in (
+            ("albedo_fraction", 0.0, 1.0),
+            ("albedo_reflectivity", 0.0, 1.0),
+            ("sunlight_threshold_a", 0.0, 10e-3),
+            ("lit_threshold_a", 0.0, 1.7e-3),
+            ("thermistor_offset_c", -10.0, 10.0),
+        ):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not (math.isfinite(value) and low <= value <= high)
+            ):
+                raise ConfigError(f"{name} = {value!r}: expected a number in [{low}, {high}]")
+        for name in ("set_reset", "albedo_auto_off"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name}: expected true or false")
+        if isinstance(self.igrf_degree, bool) or self.igrf_degree not in range(1, 14):
+            raise ConfigError(f"igrf_degree = {self.igrf_degree!r}: expected an integer 1-13")
+
+
+def _enum(name: str, kind: type[enum.StrEnum], value) -> enum.StrEnum:
+    try:
+        return kind(value)
+    except ValueError:
+        choices = ", ".join(m.value for m in kind)
+        raise ConfigError(f"{name} = {value!r}: expected one of {choices}") from None

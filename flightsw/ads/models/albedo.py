@@ -1,0 +1,134 @@
+"""Earth albedo on the sun sensors, and the two on-board corrections (S4.4, ADS §8.2).
+
+The physics, used by the truth world on a fine grid and on board on a coarse one: every
+surface element of the cap visible from the satellite reflects as a Lambertian surface,
+radiance ``L = ρ E_sun max(0, n·ŝ) / π``; a face of normal ``f`` receives from an element
+``dA`` at distance ``d`` (``d̂`` from the element to the satellite)::
+
+    dE = L · max(0, n·d̂) · max(0, −f·d̂) · dA / d²
+
+Corrections (:class:`flightsw.ads.config.AlbedoCorrection`):
+
+* ``report`` (§8.2.2): the *reference* sun vector gets 30 % of the nadir vector added.
+* ``model``: the albedo irradiance on each face is predicted from the on-board orbit and
+  sun models and the last known attitude, turned into sensor current, and removed from
+  the measured currents before the sun vector is formed.
+
+Both are switched off when the sensors show no albedo (the report's own recommendation,
+§8.2.2): no face reads light that the Sun alone cannot explain.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from functools import lru_cache
+
+import numpy as np
+
+from flightsw import constants as k
+
+EARTH_RADIUS_M = 6_378_137.0
+SOLAR_FLUX_W_M2 = 1361.0
+
+
+@lru_cache(maxsize=8)
+def _cap_template(rings: int, sectors: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ring mid-angles as fractions of the cap, sector angles, ring edge fractions."""
+    edges = np.linspace(0.0, 1.0, rings + 1)
+    mids = 0.5 * (edges[:-1] + edges[1:])
+    beta = (np.arange(sectors) + 0.5) * (2 * math.pi / sectors)
+    return mids, beta, edges
+
+
+def visible_cap(
+    zenith: np.ndarray, distance_m: float, rings: int, sectors: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors and areas (m²) of the cells of the Earth cap seen from ``distance_m``
+    above the geocentre along ``zenith``; rings about the sub-satellite point."""
+    gamma_max = math.acos(EARTH_RADIUS_M / distance_m)
+    mids, beta, edges = _cap_template(rings, sectors)
+    gamma = mids * gamma_max
+    edge_angles = edges * gamma_max
+    ring_area = (
+        2 * math.pi * EARTH_RADIUS_M**2 * (np.cos(edge_angles[:-1]) - np.cos(edge_angles[1:]))
+    )
+    helper = np.array([1.0, 0.0, 0.0]) if abs(zenith[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(zenith, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(zenith, e1)
+    sg, cg = np.sin(gamma)[:, None, None], np.cos(gamma)[:, None, None]
+    around = np.cos(beta)[:, None] * e1 + np.sin(beta)[:, None] * e2  # (sectors, 3)
+    points = cg * zenith + sg * around[None, :, :]
+    return points.reshape(-1, 3), np.repeat(ring_area / sectors, sectors)
+
+
+def face_irradiance(
+    r_sat_m: np.ndarray,
+    sun_dir: np.ndarray,
+    solar_flux_w_m2: float,
+    face_normals: np.ndarray,
+    reflectivity: float | Callable[[np.ndarray], np.ndarray],
+    rings: int = 16,
+    sectors: int = 32,
+) -> np.ndarray:
+    """Albedo irradiance (W/m²) on each face (normals as rows, same frame as the inputs).
+
+    ``reflectivity`` is a number or a function of the cells' unit vectors.
+    """
+    r_sat = np.asarray(r_sat_m, dtype=float)
+    dist = float(np.linalg.norm(r_sat))
+    zenith = r_sat / dist
+    sin_cap = math.sqrt(max(0.0, 1.0 - (EARTH_RADIUS_M / dist) ** 2))
+    if float(zenith @ sun_dir) < -sin_cap:
+        return np.zeros(len(face_normals))  # the whole visible cap is at night
+    points, areas = visible_cap(zenith, dist, rings, sectors)
+    cos_sun = points @ sun_dir
+    lit = cos_sun > 0
+    if not np.any(lit):
+        return np.zeros(len(face_normals))
+    points, areas, cos_sun = points[lit], areas[lit], cos_sun[lit]
+    to_sat = r_sat - EARTH_RADIUS_M * points
+    d = np.sqrt(np.einsum("ij,ij->i", to_sat, to_sat))
+    d_hat = to_sat / d[:, None]
+    cos_emit = np.clip(np.einsum("ij,ij->i", points, d_hat), 0.0, None)
+    rho = reflectivity(points) if callable(reflectivity) else reflectivity
+    per_cell = rho * solar_flux_w_m2 / math.pi * cos_sun * cos_emit * areas / (d * d)
+    cos_face = np.clip(-(face_normals @ d_hat.T), 0.0, None)
+    return cos_face @ per_cell
+
+
+def report_correction(
+    sun_eci: np.ndarray, r_eci_m: np.ndarray, fraction: float = 0.30
+) -> np.ndarray:
+    """§8.2.2: the modelled sun vector plus ``fraction`` of the nadir vector, normalised."""
+    nadir = -np.asarray(r_eci_m) / np.linalg.norm(r_eci_m)
+    v = np.asarray(sun_eci) + fraction * nadir
+    return v / np.linalg.norm(v)
+
+
+def predicted_albedo_currents_a(
+    r_eci_m: np.ndarray,
+    sun_eci: np.ndarray,
+    body_from_eci: np.ndarray,
+    reflectivity: float,
+    solar_flux_w_m2: float = SOLAR_FLUX_W_M2,
+) -> np.ndarray:
+    """Predicted albedo short-circuit current on each of the six sun sensors, A.
+
+    ``body_from_eci`` is ``A(q)`` of the attitude believed in (the last estimate).
+    """
+    normals_eci = (body_from_eci.T @ k.SUN_SENSOR_NORMALS_SCB.T).T
+    e = face_irradiance(r_eci_m, sun_eci, solar_flux_w_m2, normals_eci, reflectivity)
+    return k.SUN_SHORT_CIRCUIT_A * e / k.SOLAR_FLUX_MAX_W_M2
+
+
+def albedo_visible(
+    face_currents_a: np.ndarray, available: np.ndarray, lit_threshold_a: float
+) -> bool:
+    """Do the sensors show albedo? Direct sunlight lights at most three faces, never two
+    opposite ones; a fourth lit face, or both of an opposite pair, is Earth light."""
+    lit = (face_currents_a > lit_threshold_a) & available
+    if int(lit.sum()) > 3:
+        return True
+    return any(lit[2 * i] and lit[2 * i + 1] for i in range(3))

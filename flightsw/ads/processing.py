@@ -1,0 +1,263 @@
+"""Measurement processing (S3): raw housekeeping counts to physical values and vectors.
+
+Every step is a small function next to the equation it implements; :func:`process`
+chains them for one housekeeping frame. Blacklisted sensors (S2.2) are left out and the
+vectors rebuilt from what remains; each vector carries a validity flag and the reason
+when it is not valid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flightsw import constants as k
+from flightsw.ads.config import ProcessingConfig
+from flightsw.ads.models.albedo import albedo_visible
+from flightsw.protocol import Housekeeping
+
+# Solar panels (S1.4) sit on the five faces other than +X, the camera face: panel i lies
+# on the face of sun sensor PANEL_FACES[i].
+PANEL_FACES = (1, 2, 3, 4, 5)
+
+
+@dataclass(frozen=True)
+class VectorMeasurement:
+    """A unit vector in SCB, or the reason there is none."""
+
+    vector: np.ndarray | None
+    reason: str = ""
+    degraded: str = ""  # built with a substitute (e.g. a solar panel for a sun sensor)
+
+    @property
+    def valid(self) -> bool:
+        return self.vector is not None
+
+
+@dataclass(frozen=True)
+class Measurements:
+    temperatures_c: np.ndarray  # six sun-sensor temperatures (nan where unusable)
+    sun_currents_a: np.ndarray  # calibrated, temperature-compensated (nan: unusable)
+    sun: VectorMeasurement
+    field_body_t: np.ndarray | None  # calibrated field in SCB, tesla
+    field: VectorMeasurement
+    eclipse: bool
+    albedo_visible: bool
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+# --- S3.1 temperatures ----------------------------------------------------------------------
+
+
+def thermistor_resistance_ohm(volts: np.ndarray) -> np.ndarray:
+    """Divider of §5.3.3 inverted: ``V = G·1.2·R_f/(R_f + R)`` gives ``R``; nan if the
+    reading is outside what the divider can produce (open or shorted thermistor)."""
+    divider = np.asarray(volts, dtype=float) / k.THERMISTOR_AMP_GAIN
+    ok = (divider > 0) & (divider < k.THERMISTOR_DIVIDER_V)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = k.THERMISTOR_FIXED_OHM * (k.THERMISTOR_DIVIDER_V / divider - 1.0)
+    return np.where(ok, r, np.nan)
+
+
+def steinhart_hart_c(resistance_ohm: np.ndarray) -> np.ndarray:
+    """Eq. 5.3: ``T = 1 / (A + B ln R + C (ln R)³) − 273.15``."""
+    ln_r = np.log(resistance_ohm)
+    return (
+        1.0 / (k.STEINHART_HART_A + k.STEINHART_HART_B * ln_r + k.STEINHART_HART_C * ln_r**3)
+        - 273.15
+    )
+
+
+def temperatures_c(counts: np.ndarray, offset_c: float) -> np.ndarray:
+    """S3.1: thermistor counts to °C, with the calibration offset of §5.3.4."""
+    t = steinhart_hart_c(thermistor_resistance_ohm(k.counts_to_volts(counts))) + offset_c
+    return np.where((t > -60) & (t < 100), t, np.nan)  # outside: no thermistor answers so
+
+
+# --- S3.2-S3.4 sun sensors and solar panels ----------------------------------------------------
+
+
+def sun_sensor_currents_a(counts: np.ndarray) -> np.ndarray:
+    """Zero-bias amplifier of §5.2.3 inverted: 0-5 V is 0-1.7 mA."""
+    return k.counts_to_volts(counts) / k.ADC_FULL_SCALE_V * k.SUN_FULL_SCALE_A
+
+
+def calibrate(currents_a: np.ndarray, factors: tuple[float, ...]) -> np.ndarray:
+    """S3.2 / S3.3: per-sensor photo-sensitivity factors."""
+    return np.asarray(currents_a) * np.asarray(factors)
+
+
+def temperature_compensate(currents_a: np.ndarray, temperatures: np.ndarray) -> np.ndarray:
+    """S3.4: undo the −0.233 %/°C of §5.2.2, ``I₂₅ = I / (1 + TC (T − 25))``. A sensor
+    whose temperature is unknown is left uncompensated."""
+    dt = np.nan_to_num(np.asarray(temperatures) - k.SUN_REFERENCE_TEMPERATURE_C, nan=0.0)
+    return np.asarray(currents_a) / (1.0 + k.SUN_TEMPERATURE_COEFFICIENT * dt)
+
+
+def full_sun_current_a(sun_distance_au: float = 1.0) -> float:
+    """Short-circuit current of a sensor facing the Sun squarely (1361 W/m² at 1 AU)."""
+    return k.SUN_SHORT_CIRCUIT_A * 1361.0 / sun_distance_au**2 / k.SOLAR_FLUX_MAX_W_M2
+
+
+# --- S3.6 sun vector ---------------------------------------------------------------------------
+
+
+def sun_vector_body(
+    face_currents_a: np.ndarray, available: np.ndarray, full_sun_a: float
+) -> VectorMeasurement:
+    """S3.6: ``s ∝ [I₁ − I₂, I₃ − I₄, I₅ − I₆]`` for cosine sensors on ±X, ±Y, ±Z.
+
+    With one sensor of an opposite pair unavailable, the axis comes from the other one
+    when it is lit; when it is dark, the light must fall on the missing face, and that
+    component is rebuilt from the full-sun magnitude: ``s_i² = I_full² − Σ_{j≠i} s_j²``.
+    """
+    components = np.zeros(3)
+    unknown = []
+    for axis in range(3):
+        plus, minus = 2 * axis, 2 * axis + 1
+        have_p, have_m = bool(available[plus]), bool(available[minus])
+        ip, im = face_currents_a[plus], face_currents_a[minus]
+        if have_p and have_m:
+            components[axis] = ip - im
+        elif have_p or have_m:
+            present, sign = (ip, 1.0) if have_p else (im, -1.0)
+            if present > 0.05 * full_sun_a:
+                components[axis] = sign * present
+            else:
+                unknown.append((axis, -sign))
+        else:
+            unknown.append((axis, 0.0))
+    if len(unknown) > 1 or (unknown and unknown[0][1] == 0.0):
+        return VectorMeasurement(None, f"sun sensors missing on axes {[u[0] for u in unknown]}")
+    degraded = ""
+    if unknown:
+        axis, sign = unknown[0]
+        rest = float(components @ components)
+        components[axis] = sign * math.sqrt(max(0.0, full_sun_a**2 - rest))
+        degraded = f"axis {axis} rebuilt from the full-sun magnitude"
+    norm = float(np.linalg.norm(components))
+    if norm < 0.05 * full_sun_a:
+        return VectorMeasurement(None, "too little light for a direction")
+    return VectorMeasurement(components / norm, degraded=degraded)
+
+
+# --- S3.5 magnetometer ---------------------------------------------------------------------
+
+
+def magnetometer_field_mag_t(
+    counts: np.ndarray, scale: tuple[float, ...], offset_t: tuple[float, ...]
+) -> np.ndarray:
+    """S3.5: ``B = s·(c − 2048)·488 µG − o`` per axis (scale, hard-iron offset), in the
+    magnetometer frame A, B, C."""
+    raw = (np.asarray(counts, dtype=float) - k.ADC_MID) * k.MAG_TESLA_PER_COUNT
+    return np.asarray(scale) * raw - np.asarray(offset_t)
+
+
+def field_body_t(b_mag_t: np.ndarray) -> np.ndarray:
+    """Mounting of §6.3.3 (DESIGN §6: the text, not eq. 6.4): ``B_scb = M B_mag``."""
+    return k.MAG_TO_SCB @ b_mag_t
+
+
+# --- one frame ---------------------------------------------------------------------------------
+
+
+def process(
+    hk: Housekeeping,
+    config: ProcessingConfig,
+    panel_readings: np.ndarray | None = None,
+    albedo_currents_a: np.ndarray | None = None,
+    sun_distance_au: float = 1.0,
+    model_field_t: float | None = None,
+    previous_field_body_t: np.ndarray | None = None,
+    model_eclipse: bool | None = None,
+) -> Measurements:
+    """Process one housekeeping frame.
+
+    ``panel_readings``: the five solar-panel currents from the DHCS (S1.4, amperes), used in
+    place of blacklisted sun sensors (TS1.4). ``albedo_currents_a``: predicted albedo
+    current per face, subtracted before the sun vector is formed (the model correction).
+    ``model_field_t``: the modelled field strength, to rebuild a blacklisted magnetometer
+    axis, whose sign follows ``previous_field_body_t``. ``model_eclipse``: the on-board
+    orbit and sun models' verdict, needed when blacklisted faces leave the sensors unable
+    to tell darkness from a Sun shining on a face nobody reads.
+    """
+    bl = config.blacklist
+    notes: list[str] = []
+    temps = temperatures_c(np.array(hk.temp), config.thermistor_offset_c)
+    currents = calibrate(sun_sensor_currents_a(np.array(hk.sun)), config.sun_calibration)
+    currents = temperature_compensate(currents, temps)
+    available = np.array([i not in bl.sun for i in range(6)])
+    if panel_readings is not None:
+        panels = calibrate(np.asarray(panel_readings, dtype=float), config.panel_calibration)
+        for p_index, face in enumerate(PANEL_FACES):
+            if not available[face] and p_index not in bl.panel and np.isfinite(panels[p_index]):
+                currents[face] = panels[p_index]  # TS1.4: the panel stands in
+                available[face] = True
+                notes.append(f"solar panel {p_index + 1} replaces sun sensor {face + 1}")
+    currents = np.where(available, currents, np.nan)
+
+    lit_sum = float(np.nansum(currents))
+    dark = lit_sum < config.sunlight_threshold_a  # S2.8
+    covered = bool(available.all())
+    if covered:
+        eclipse = dark
+    elif model_eclipse is not None:
+        eclipse = model_eclipse
+    else:
+        eclipse = False  # cannot be told; a dark reading then gives no sun vector below
+    seen_albedo = albedo_visible(np.nan_to_num(currents), available, config.lit_threshold_a)
+    face = np.nan_to_num(currents)
+    if albedo_currents_a is not None and (seen_albedo or not config.albedo_auto_off):
+        face = np.clip(face - albedo_currents_a, 0.0, None)
+    if eclipse:
+        sun = VectorMeasurement(None, "eclipse: summed sun signal below the sunlight threshold")
+    elif dark and not covered and model_eclipse is None:
+        sun = VectorMeasurement(
+            None, "the sun may be on a face whose sensor is missing; no eclipse model given"
+        )
+    else:
+        sun = sun_vector_body(face, available, full_sun_current_a(sun_distance_au))
+
+    b_mag = magnetometer_field_mag_t(np.array(hk.mag), config.mag_scale, config.mag_offset_t)
+    b_body: np.ndarray | None
+    if bl.mag:
+        b_body, field_meas = _field_without(b_mag, bl.mag, model_field_t, previous_field_body_t)
+    else:
+        b_body = field_body_t(b_mag)
+        norm = float(np.linalg.norm(b_body))
+        field_meas = (
+            VectorMeasurement(b_body / norm)
+            if norm > 1e-7
+            else VectorMeasurement(None, f"field of {norm * 1e9:.0f} nT is implausibly weak")
+        )
+    return Measurements(
+        temps, currents, sun, b_body, field_meas, eclipse, seen_albedo, tuple(notes)
+    )
+
+
+def _field_without(
+    b_mag: np.ndarray,
+    missing: frozenset[int],
+    model_field_t: float | None,
+    previous: np.ndarray | None,
+) -> tuple[np.ndarray | None, VectorMeasurement]:
+    if len(missing) > 1:
+        return None, VectorMeasurement(None, f"magnetometer axes {sorted(missing)} blacklisted")
+    if model_field_t is None or previous is None:
+        return None, VectorMeasurement(
+            None,
+            "a magnetometer axis is blacklisted and there is "
+            "no model strength and previous field to rebuild it",
+        )
+    axis = next(iter(missing))
+    b = b_mag.copy()
+    b[axis] = 0.0
+    magnitude = math.sqrt(max(0.0, model_field_t**2 - float(b @ b)))
+    previous_mag = k.MAG_TO_SCB.T @ previous
+    b[axis] = math.copysign(magnitude, previous_mag[axis])
+    body = field_body_t(b)
+    return body, VectorMeasurement(
+        body / np.linalg.norm(body), degraded=f"axis {axis} rebuilt from the model strength"
+    )

@@ -1,0 +1,238 @@
+"""TS3.1–TS3.5: known physical inputs through the emulated board's front ends come back
+from the OBC's measurement processing as the physical values that produced them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fakes.frontends import Environment, thermistor_resistance
+from fakes.simbus import SimBus
+from flightsw import constants as k
+from flightsw import protocol as p
+from flightsw.ads import processing
+from flightsw.ads.config import Blacklist, ConfigError, ProcessingConfig
+from flightsw.ads.quaternion import vector_angle
+from flightsw.pic_client import PicClient
+from flightsw.scheduler import SimulatedClock
+from tests.test_pic_emulator import Board
+
+RNG = np.random.default_rng(31)
+
+
+def env_with(**kw) -> Environment:
+    base = dict(
+        sun_body=np.array([0.6, 0.48, 0.64]),
+        solar_irradiance_w_m2=1361.0,
+        albedo_w_m2=np.zeros(6),
+        face_temperature_c=np.full(6, 25.0),
+        b_body_t=np.array([2e-5, -1e-5, 3e-5]),
+    )
+    base.update(kw)
+    base["sun_body"] = base["sun_body"] / np.linalg.norm(base["sun_body"])
+    return Environment(**base)
+
+
+def measure(env: Environment, config: ProcessingConfig | None = None, seconds: int = 2, **kw):
+    board = Board(environment=lambda t: env)
+    hk = board.run(float(seconds))
+    return hk, processing.process(hk, config or ProcessingConfig(), **kw), board
+
+
+# --- TS3.1 temperatures ----------------------------------------------------------------------
+
+
+def test_steinhart_hart_inverts_the_thermistor_curve():
+    temps = np.linspace(-50, 85, 28)
+    assert np.allclose(processing.steinhart_hart_c(thermistor_resistance(temps)), temps, atol=1e-9)
+    assert math.isclose(float(thermistor_resistance(25.0)), 10_000.0, rel_tol=1e-3)
+
+
+def test_ts3_1_temperatures_within_half_a_degree_from_minus_30_to_85():
+    worst = 0.0
+    for t in np.linspace(-30, 85, 24):
+        temps = np.array([t, t - 3, t + 2, t, t - 1, t + 1]).clip(-30, 85)
+        _, m, _ = measure(env_with(face_temperature_c=temps))
+        worst = max(worst, float(np.max(np.abs(m.temperatures_c - temps))))
+    print(f"\nTS3.1 worst temperature error over -30...85 °C: {worst:.3f} °C")
+    assert worst < 0.5
+
+
+def test_open_thermistor_reads_as_unknown_not_as_a_temperature():
+    counts = np.array([0, 4095, 2000, 2000, 2000, 2000])
+    t = processing.temperatures_c(counts, -1.0)
+    assert np.isnan(t[0]) and np.isnan(t[1]) and np.all(np.isfinite(t[2:]))
+
+
+# --- TS3.2 / TS3.4 sun sensors ------------------------------------------------------------------
+
+
+def test_ts3_2_calibration_factors_equalise_differing_sensitivities():
+    env = env_with()
+    board = Board(environment=lambda t: env)
+    board.front_ends.sun[0].short_circuit_a *= 0.8  # a less sensitive sensor on +X
+    hk = board.run(2.0)
+    plain = processing.process(hk, ProcessingConfig())
+    calibrated = processing.process(hk, ProcessingConfig(sun_calibration=(1.25, 1, 1, 1, 1, 1)))
+    err_plain = vector_angle(plain.sun.vector, env.sun_body)
+    err_cal = vector_angle(calibrated.sun.vector, env.sun_body)
+    assert math.degrees(err_plain) > 4 and math.degrees(err_cal) < 3.5
+
+
+def test_ts3_4_temperature_compensation_removes_the_hot_face_bias():
+    temps = np.array([85.0, 20, -20, 20, 60, 20])
+    hk, hot, _ = measure(env_with(face_temperature_c=temps))
+    _, room, _ = measure(env_with(face_temperature_c=np.full(6, 25.0)))
+    lit = room.sun_currents_a > 0.3 * processing.full_sun_current_a()
+    # compensated, the hot faces read what they read at 25 °C (to noise)
+    assert np.all(np.abs(hot.sun_currents_a[lit] / room.sun_currents_a[lit] - 1) < 0.01)
+    raw = processing.sun_sensor_currents_a(np.array(hk.sun))
+    assert np.max(np.abs(raw[lit] / room.sun_currents_a[lit] - 1)) > 0.1  # ±14 % uncompensated
+
+
+def test_ts3_6_sun_direction_within_the_cosine_error():
+    worst = 0.0
+    for _ in range(40):
+        s = RNG.normal(size=3)
+        temps = RNG.uniform(-20, 70, 6)
+        _, m, _ = measure(env_with(sun_body=s, face_temperature_c=temps))
+        worst = max(worst, math.degrees(vector_angle(m.sun.vector, s / np.linalg.norm(s))))
+    print(f"\nTS3.6 worst sun-direction error, 40 random directions: {worst:.2f}°")
+    assert worst < 3.5  # the cosine characteristic's maximum error (TH2.1)
+
+
+def test_eclipse_is_declared_below_the_sunlight_threshold():
+    _, m, _ = measure(env_with(solar_irradiance_w_m2=0.0))
+    assert m.eclipse and not m.sun.valid and "eclipse" in m.sun.reason
+    _, m, _ = measure(
+        env_with(solar_irradiance_w_m2=0.0), ProcessingConfig(sunlight_threshold_a=0.0)
+    )
+    assert not m.eclipse
+
+
+# --- TS3.3 solar panels replace blacklisted sun sensors (TS1.4) ---------------------------------
+
+
+def test_ts3_3_solar_panels_stand_in_for_blacklisted_sun_sensors():
+    env = env_with(sun_body=np.array([-0.5, 0.6, -0.62]))
+    # panels on -X, +Y, -Y, +Z, -Z read ~3 A at full sun; their calibration maps them onto
+    # sun-sensor current
+    gain = 3.0 / processing.full_sun_current_a()
+    panel_faces = np.array(processing.PANEL_FACES)
+    cosines = np.clip(k.SUN_SENSOR_NORMALS_SCB[panel_faces] @ env.sun_body, 0, None)
+    panels = gain * processing.full_sun_current_a() * cosines
+    config = ProcessingConfig(blacklist=Blacklist(sun={1, 2, 5}), panel_calibration=(1 / gain,) * 5)
+    _, m, board = measure(env, config, panel_readings=panels)
+    assert m.sun.valid and len(m.notes) == 3
+    assert math.degrees(vector_angle(m.sun.vector, env.sun_body)) < 3.5
+    # without the panels the remaining sensors are all dark: that is no eclipse
+    _, m2, _ = measure(env, ProcessingConfig(blacklist=Blacklist(sun={1, 2, 5})))
+    assert not m2.sun.valid and not m2.eclipse and "missing" in m2.sun.reason
+    _, m3, _ = measure(
+        env, ProcessingConfig(blacklist=Blacklist(sun={1, 2, 5})), model_eclipse=False
+    )
+    assert not m3.sun.valid and "missing on axes" in m3.sun.reason
+
+
+def test_blacklisted_camera_face_sensor_is_rebuilt_from_the_full_sun_magnitude():
+    env = env_with(sun_body=np.array([0.7, 0.5, -0.5]))
+    _, m, _ = measure(env, ProcessingConfig(blacklist=Blacklist(sun={0})))
+    assert m.sun.valid and "rebuilt" in m.sun.degraded
+    assert math.degrees(vector_angle(m.sun.vector, env.sun_body)) < 5.0
+
+
+# --- TS3.5 magnetometer ---------------------------------------------------------------------
+
+
+def test_ts3_5_field_within_1_percent_and_0_2_degrees():
+    worst_rel = worst_deg = 0.0
+    for _ in range(40):
+        b = RNG.normal(size=3)
+        b *= RNG.uniform(20e-6, 50e-6) / np.linalg.norm(b)
+        _, m, _ = measure(env_with(b_body_t=b))
+        worst_rel = max(worst_rel, abs(np.linalg.norm(m.field_body_t) / np.linalg.norm(b) - 1))
+        worst_deg = max(worst_deg, math.degrees(vector_angle(m.field_body_t, b)))
+    print(
+        f"\nTS3.5 worst field error over 40 fields of 20-50 µT: {worst_rel * 100:.2f} %, "
+        f"{worst_deg:.3f}°"
+    )
+    assert worst_rel < 0.01 and worst_deg < 0.2
+
+
+def test_magnetometer_mounting_follows_the_section_6_3_3_text():
+    # A field along SCB +Y must appear on magnetometer axis A (MAGX), one along SCB +X on -B.
+    _, m, _ = measure(env_with(b_body_t=np.array([0.0, 3e-5, 0.0])))
+    hk, _, _ = measure(env_with(b_body_t=np.array([0.0, 3e-5, 0.0])))
+    assert hk.mag[0] > 2600 and abs(hk.mag[1] - 2048) < 5
+    hk, _, _ = measure(env_with(b_body_t=np.array([3e-5, 0.0, 0.0])))
+    assert hk.mag[1] < 1500 and abs(hk.mag[0] - 2048) < 5
+    assert np.allclose(m.field.vector, [0, 1, 0], atol=0.01)
+
+
+def test_hard_iron_offset_and_scale_are_calibrated_out():
+    b = np.array([2.5e-5, -1.5e-5, 2.0e-5])
+    board = Board(environment=lambda t: env_with(b_body_t=b))
+    hard_iron_mag = np.array([3e-6, -2e-6, 1e-6])  # a structure field in the mag frame
+
+    def biased(axis, strap, n, orig=board.front_ends.magnetometer_volts):
+        volts = orig(axis, strap, n)
+        sign = -1.0 if strap.name == "RESET" else 1.0
+        return volts + sign * hard_iron_mag[axis] * k.MAG_SENSITIVITY_V_PER_T * k.MAG_AMP_GAIN
+
+    board.front_ends.magnetometer_volts = biased
+    hk = board.run(2.0)
+    raw = processing.process(hk, ProcessingConfig())
+    cal = processing.process(hk, ProcessingConfig(mag_offset_t=tuple(hard_iron_mag)))
+    assert math.degrees(vector_angle(raw.field_body_t, b)) > 3
+    assert math.degrees(vector_angle(cal.field_body_t, b)) < 0.2
+
+
+def test_a_blacklisted_magnetometer_axis_is_rebuilt_from_the_model_strength():
+    b = np.array([2.5e-5, -1.5e-5, 2.0e-5])
+    hk, full, _ = measure(env_with(b_body_t=b))
+    cfg = ProcessingConfig(blacklist=Blacklist(mag={2}))
+    m = processing.process(
+        hk, cfg, model_field_t=float(np.linalg.norm(b)), previous_field_body_t=full.field_body_t
+    )
+    assert m.field.valid and "rebuilt" in m.field.degraded
+    assert math.degrees(vector_angle(m.field_body_t, b)) < 0.5
+    m = processing.process(hk, cfg)
+    assert not m.field.valid and "blacklisted" in m.field.reason
+
+
+# --- configuration ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [
+        (dict(sun_calibration=(1, 1, 1)), "sun_calibration"),
+        (dict(sun_calibration=(1, 1, 1, 1, 1, float("nan"))), "sun_calibration[5]"),
+        (dict(mag_scale=(1, 1, 9)), "mag_scale[2]"),
+        (dict(albedo_correction="sometimes"), "albedo_correction"),
+        (dict(igrf_degree=14), "igrf_degree"),
+        (dict(sunlight_threshold_a=-1), "sunlight_threshold_a"),
+        (dict(set_reset="yes"), "set_reset"),
+        (dict(operation="quaternary"), "operation"),
+    ],
+)
+def test_configuration_errors_name_the_field(kwargs, field):
+    with pytest.raises(ConfigError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        ProcessingConfig(**kwargs)
+
+
+@pytest.mark.parametrize("kind,index", [("sun", 6), ("panel", 5), ("mag", 3), ("coil", -1)])
+def test_blacklist_indices_are_checked(kind, index):
+    with pytest.raises(ConfigError, match=f"blacklist.{kind}"):
+        Blacklist(**{kind: {index}})
+
+
+def test_processing_runs_on_a_frame_from_the_default_sim_bus():
+    clock = SimulatedClock()
+    pic = PicClient(SimBus(clock=clock.now))
+    clock.advance(3)
+    hk = pic.read_housekeeping()
+    m = processing.process(hk, ProcessingConfig())
+    assert hk.mode is p.Mode.FS and m.sun.valid and m.field.valid and not m.eclipse

@@ -1,0 +1,85 @@
+"""The software-in-the-loop chain shared by every ``adcs sim`` scenario.
+
+    truth world ──► analog front ends ──► emulated PIC ──► in-memory I²C bus ──► OBC
+         ▲                                     │  (the real Appendix G codec both ways)
+         └──────────── coil dipole ◄───────────┘
+
+One :class:`Loop` owns the chain on one simulated clock (the world's): ``advance(dt)``
+steps the world with the coils' dipole, and the OBC side reads the board through an
+ordinary :class:`flightsw.pic_client.PicClient`.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from fakes.frontends import SensorFrontEnds
+from fakes.simbus import SimBus
+from fakes.world import World, WorldConfig, WorldState
+from flightsw.pic_client import PicClient
+from hal.pic.control import ControlLaw
+from hal.pic.emulator import PicEmulator
+
+
+@dataclass
+class Loop:
+    world: World
+    front_ends: SensorFrontEnds
+    emulator: PicEmulator
+    bus: SimBus
+    pic: PicClient
+
+    @classmethod
+    def build(
+        cls, config: WorldConfig, seed: int = 0, pointing_law: ControlLaw | None = None
+    ) -> Loop:
+        world = World(config)
+        start = config.start_unix
+        front_ends = SensorFrontEnds(environment=lambda t: world.state().environment(), seed=seed)
+        emulator = PicEmulator(front_ends, pointing_law=pointing_law)
+        bus = SimBus(emulator, clock=lambda: world.t - start)
+        return cls(world, front_ends, emulator, bus, PicClient(bus))
+
+    @property
+    def elapsed(self) -> float:
+        return self.world.t - self.world.config.start_unix
+
+    def advance(self, dt: float) -> WorldState:
+        """Step the world by ``dt`` with the dipole the coils carry at the start of it."""
+        dipole = self.emulator.firmware.coil_dipole(self.elapsed)
+        return self.world.step(dt, dipole)
+
+
+class Progress:
+    """A one-line progress bar on a terminal (silent when stderr is not one)."""
+
+    def __init__(self, label: str, total: float) -> None:
+        self.label, self.total = label, total
+        self.enabled = sys.stderr.isatty()
+        self._last = 0.0
+
+    def update(self, done: float) -> None:
+        if not self.enabled or time.monotonic() - self._last < 0.2:
+            return
+        self._last = time.monotonic()
+        width = 30
+        filled = int(width * min(1.0, done / self.total))
+        bar = "#" * filled + "." * (width - filled)
+        print(
+            f"\r{self.label} [{bar}] {100 * done / self.total:5.1f}%",
+            end="",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    def close(self) -> None:
+        if self.enabled:
+            print(file=sys.stderr)
+
+
+def rms(values: list[float]) -> float | None:
+    return float(np.sqrt(np.mean(np.square(values)))) if values else None
