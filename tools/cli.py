@@ -108,6 +108,14 @@ def cmd_sim(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    series = result.pop("series", None)
+    if args.plot:
+        if series is None:
+            print(f"adcs sim: {args.scenario} has no time series to plot", file=sys.stderr)
+        else:
+            from tools.sim.plot import plot_attitude
+
+            plot_attitude(series, result, args.plot)
     text = json.dumps(result, indent=2)
     if args.json:
         with open(args.json, "w") as f:
@@ -198,8 +206,25 @@ def build_parser() -> argparse.ArgumentParser:
         help="± cloud variation of the truth albedo (default: %(default)s)",
     )
     sim.add_argument(
-        "--raan-deg", type=float, help="right ascension of the node (default: noon-midnight orbit)"
+        "--raan-deg", type=float, help="right ascension of the node (default: the scenario's)"
     )
+    sim.add_argument(
+        "--onboard-igrf-degree",
+        type=int,
+        default=4,
+        choices=range(1, 14),
+        metavar="N",
+        help="on-board IGRF degree (default: %(default)s, table 11.1)",
+    )
+    sim.add_argument(
+        "--truth-igrf-degree",
+        type=int,
+        default=10,
+        choices=range(1, 14),
+        metavar="N",
+        help="truth IGRF degree (default: %(default)s, table 11.1)",
+    )
+    sim.add_argument("--plot", metavar="PATH.png", help="draw the errors against time")
     sim.set_defaults(handler=cmd_sim)
 
     for name, text in (

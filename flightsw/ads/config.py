@@ -90,6 +90,19 @@ class ProcessingConfig:
     thermistor_offset_c: float = -1.0  # §5.3.4 calibration
     igrf_degree: int = 13
     operation: Operation = Operation.PRIMARY
+    # Direction errors of the two vector pairs (measurement and model together), which set
+    # the deterministic weights and the EKF's R. None: the field's is the magnetometer's
+    # 0.2° with the truncation error of the on-board IGRF degree (its own spectrum).
+    field_sigma_deg: float | None = None
+    sun_sigma_deg: float = 1.0
+
+    def field_sigma(self) -> float:
+        """1σ direction error of the field pair, degrees."""
+        if self.field_sigma_deg is not None:
+            return self.field_sigma_deg
+        from flightsw.ads.models.igrf import truncation_error_deg
+
+        return math.hypot(0.2, truncation_error_deg(self.igrf_degree))
 
     def __post_init__(self) -> None:
         put = object.__setattr__
@@ -123,6 +136,10 @@ class ProcessingConfig:
                 or not (math.isfinite(value) and low <= value <= high)
             ):
                 raise ConfigError(f"{name} = {value!r}: expected a number in [{low}, {high}]")
+        if self.field_sigma_deg is not None and not 0.01 <= self.field_sigma_deg <= 30:
+            raise ConfigError(f"field_sigma_deg = {self.field_sigma_deg!r}: expected 0.01-30")
+        if not isinstance(self.sun_sigma_deg, int | float) or not 0.01 <= self.sun_sigma_deg <= 30:
+            raise ConfigError(f"sun_sigma_deg = {self.sun_sigma_deg!r}: expected 0.01-30")
         for name in ("set_reset", "albedo_auto_off"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: expected true or false")

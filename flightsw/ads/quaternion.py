@@ -44,9 +44,10 @@ def from_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
 
 
 def angle_between(q: np.ndarray, p: np.ndarray) -> float:
-    """Rotation angle (rad) taking attitude ``p`` to attitude ``q``."""
-    d = abs(float(np.dot(q, p))) / (np.linalg.norm(q) * np.linalg.norm(p))
-    return 2.0 * math.acos(min(1.0, d))
+    """Rotation angle (rad) taking attitude ``p`` to attitude ``q`` (atan2 form: exact
+    to rounding even for angles of 1e-9°, where ``2 acos(q·p)`` is not)."""
+    d = multiply(q, conjugate(p))
+    return 2.0 * math.atan2(float(np.linalg.norm(d[:3])), abs(float(d[3])))
 
 
 def vector_angle(a: np.ndarray, b: np.ndarray) -> float:

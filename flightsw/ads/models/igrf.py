@@ -173,3 +173,21 @@ def field_ecef(r_ecef_m: np.ndarray, decimal_year: float, degree: int = MAX_DEGR
     sp, cp = math.sin(lon), math.cos(lon)
     horizontal = b_r * st + b_t * ct
     return np.array([horizontal * cp - b_p * sp, horizontal * sp + b_p * cp, b_r * ct - b_t * st])
+
+
+def truncation_error_deg(
+    degree: int, altitude_m: float = 700e3, decimal_year: float = 2005.0, up_to: int = MAX_DEGREE
+) -> float:
+    """Expected direction error (RMS over the sphere, degrees) of a model cut at ``degree``
+    against the field to degree ``up_to``, from the Lowes-Mauersberger spectrum
+    ``R_n = (n+1)(a/r)^(2n+4) Σ_m (g² + h²)``: omitted power over total, of which 2/3 is
+    perpendicular to the field."""
+    g, h = gauss_coefficients(decimal_year)
+    ratio = REFERENCE_RADIUS_M / (REFERENCE_RADIUS_M + altitude_m)
+    power = [
+        (n + 1) * ratio ** (2 * n + 4) * float(np.sum(g[n, : n + 1] ** 2 + h[n, : n + 1] ** 2))
+        for n in range(MAX_DEGREE + 1)
+    ]
+    omitted = math.sqrt(sum(power[degree + 1 : up_to + 1]))
+    total = math.sqrt(sum(power[1 : up_to + 1]))
+    return math.degrees(omitted * math.sqrt(2.0 / 3.0) / total)

@@ -1,0 +1,99 @@
+"""Rigid-body attitude dynamics of the satellite (ADS report §6.2 and eq. 11.2).
+
+Shared by the truth world and the on-board filter (with its own parameters):
+
+* the inertia of eq. 6.2 in the principal frame, and ``A = A_SCB^SCP`` of eq. 6.3
+  (orthonormalised: the printed matrix is rounded to four decimals), so the inertia in the
+  body frame is ``J_scb = Aᵀ J_p A``;
+* Euler's equations ``J ω̇ = τ − ω × Jω`` and the kinematics ``q̇ = ½ Ω(ω) q`` (scalar
+  last, ``A(q)`` ECI -> body), integrated by one fixed RK4 step with the torque held.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+MU_EARTH = 3.986004418e14  # m³/s²
+
+# eq. 6.2, g·mm² -> kg·m²
+PRINCIPAL_INERTIA = np.array([1983221.309, 2100895.792, 1882314.372]) * 1e-9
+# eq. 6.3: rotates SCB vectors into SCP
+A_SCB_TO_SCP_PRINTED = np.array(
+    [[0.9790, 0.2031, -0.0183], [-0.2031, 0.9791, 0.0001], [0.0179, 0.0037, 0.9998]]
+)
+
+
+def nearest_rotation(m: np.ndarray) -> np.ndarray:
+    """The rotation matrix closest to ``m`` (polar decomposition by SVD)."""
+    u, _, vt = np.linalg.svd(m)
+    r = u @ vt
+    if np.linalg.det(r) < 0:
+        u[:, -1] *= -1
+        r = u @ vt
+    return r
+
+
+A_SCB_TO_SCP = nearest_rotation(A_SCB_TO_SCP_PRINTED)
+INERTIA_SCB = A_SCB_TO_SCP.T @ np.diag(PRINCIPAL_INERTIA) @ A_SCB_TO_SCP
+
+
+def gravity_gradient_torque(r_body_m: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+    """``3 μ / r³ · r̂ × (J r̂)`` with ``r̂`` the geocentric position in the body frame."""
+    r = float(np.linalg.norm(r_body_m))
+    u = r_body_m / r
+    return 3.0 * MU_EARTH / r**3 * np.cross(u, inertia @ u)
+
+
+def _deriv(q, w, tau, j, ji):
+    w1, w2, w3 = w
+    h1 = j[0][0] * w1 + j[0][1] * w2 + j[0][2] * w3
+    h2 = j[1][0] * w1 + j[1][1] * w2 + j[1][2] * w3
+    h3 = j[2][0] * w1 + j[2][1] * w2 + j[2][2] * w3
+    # J ω̇ = τ − ω × (J ω)   (eq. 11.2)
+    r1 = tau[0] - (w2 * h3 - w3 * h2)
+    r2 = tau[1] - (w3 * h1 - w1 * h3)
+    r3 = tau[2] - (w1 * h2 - w2 * h1)
+    dw = (
+        ji[0][0] * r1 + ji[0][1] * r2 + ji[0][2] * r3,
+        ji[1][0] * r1 + ji[1][1] * r2 + ji[1][2] * r3,
+        ji[2][0] * r1 + ji[2][1] * r2 + ji[2][2] * r3,
+    )
+    q1, q2, q3, q4 = q
+    # q̇ = ½ Ω(ω) q, scalar last
+    dq = (
+        0.5 * (w3 * q2 - w2 * q3 + w1 * q4),
+        0.5 * (-w3 * q1 + w1 * q3 + w2 * q4),
+        0.5 * (w2 * q1 - w1 * q2 + w3 * q4),
+        0.5 * (-w1 * q1 - w2 * q2 - w3 * q3),
+    )
+    return dq, dw
+
+
+def rk4_step(q, w, tau, dt: float, j, ji) -> tuple[list[float], list[float]]:
+    """One RK4 step of attitude and rate (plain floats for speed; ``j``, ``ji`` as nested
+    lists); the quaternion comes back normalised."""
+    q0 = tuple(float(x) for x in q)
+    w0 = tuple(float(x) for x in w)
+    tau = tuple(float(x) for x in tau)
+    h = dt
+    k1q, k1w = _deriv(q0, w0, tau, j, ji)
+    qa = [a + 0.5 * h * b for a, b in zip(q0, k1q)]  # noqa: B905
+    wa = [a + 0.5 * h * b for a, b in zip(w0, k1w)]  # noqa: B905
+    k2q, k2w = _deriv(qa, wa, tau, j, ji)
+    qa = [a + 0.5 * h * b for a, b in zip(q0, k2q)]  # noqa: B905
+    wa = [a + 0.5 * h * b for a, b in zip(w0, k2w)]  # noqa: B905
+    k3q, k3w = _deriv(qa, wa, tau, j, ji)
+    qa = [a + h * b for a, b in zip(q0, k3q)]  # noqa: B905
+    wa = [a + h * b for a, b in zip(w0, k3w)]  # noqa: B905
+    k4q, k4w = _deriv(qa, wa, tau, j, ji)
+    s = h / 6
+    qn = [a + s * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(q0, k1q, k2q, k3q, k4q)]  # noqa: B905
+    wn = [a + s * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(w0, k1w, k2w, k3w, k4w)]  # noqa: B905
+    norm = math.sqrt(sum(x * x for x in qn))
+    return [x / norm for x in qn], wn
+
+
+def as_lists(m: np.ndarray) -> list[list[float]]:
+    return [list(map(float, row)) for row in m]

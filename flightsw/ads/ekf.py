@@ -1,0 +1,201 @@
+"""Multiplicative extended Kalman filter (ADS report ch. 11, S5.3).
+
+State ``x = [q̄, ω]`` (eq. 11.12): the attitude quaternion (ECI -> SCB, scalar last) and the
+body rate (SCB). The filter works on the reduced error state ``x̃ = [δq, Δω]`` (eq. 11.13)
+with ``q̄ = δq̄ ⊗ q̂`` (eq. 11.14).
+
+* Propagation: the nonlinear model (eq. 11.2) by one RK4 step with the magnetorquer torque
+  ``n = m × B`` as a known input (eq. 11.18); covariance by ``Φ = I + F·Ts`` (eq. 11.25).
+  The report writes the body in its principal frame; this filter works in SCB with the
+  full inertia tensor, so ``F₂ = J⁻¹([Jω×] − [ω×]J)``, which is eq. 11.24 when J is
+  diagonal.
+* Measurement: unit field and sun vectors in SCB (eq. 11.20), ``H = 2[[b̂×] 0; [ŝ×] 0]``
+  (eq. 11.30); the sun rows are dropped in eclipse or when the sun vector is missing.
+* Update: Joseph form, so ``P`` stays symmetric positive definite; quaternion by eq. 11.16,
+  or by eq. 11.17 when ``|δq| ≥ 1`` (the small-angle assumption broken, e.g. while
+  converging from a large initial error).
+* Q (eq. 11.31) and R (eq. 11.32-11.33) are tunable: :class:`EkfConfig`.
+
+Beyond the report: while the innovations show that the linearisation cannot be right
+(one huge, or a window of them too large for a right attitude), the attitude covariance
+is re-inflated to its initial value instead of collapsing on wrong updates; this is what
+lets the filter converge from 180° off.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from flightsw.ads.dynamics import INERTIA_SCB, as_lists, rk4_step
+from flightsw.ads.quaternion import attitude_matrix, multiply
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """``[v×]``: ``skew(a) @ b == cross(a, b)``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+@dataclass(frozen=True)
+class EkfConfig:
+    """Tuning. Standard deviations of unit vectors are in radians (small-angle)."""
+
+    q_attitude: float = 1e-11  # process noise on δq per second (eq. 11.31)
+    q_rate: float = 1e-13  # process noise on Δω per second, (rad/s)²
+    sigma_field: float = 0.015  # field direction: model error of a low-degree IGRF
+    sigma_sun: float = 0.035  # sun direction: cosine error, albedo residual
+    p0_attitude: float = 0.3  # initial δq variance (half-angle²): large, any attitude
+    p0_rate: float = 1e-5  # initial rate variance, (rad/s)²
+    converged_deg: float = 5.0  # 3σ attitude bound for "converged"
+    innovation_window_s: int = 60
+    max_innovation_deg: float = 10.0  # RMS innovation angle over the window for "converged"
+    # While an innovation is larger than this, the linearisation is not to be trusted
+    # (e.g. converging from 180° off): the attitude covariance is kept at p0 instead of
+    # collapsing on updates that cannot be right, so the filter keeps its gain.
+    reinflate_deg: float = 25.0
+    # ... and while the innovations of the last window are consistently larger than a
+    # right attitude can give (a false solution, e.g. magnetometer-only from far off).
+    reinflate_window_deg: float = 6.0
+
+
+class Mekf:
+    """The filter of ch. 11. ``predict`` once per tick, then ``update`` with the vectors."""
+
+    def __init__(self, config: EkfConfig | None = None, inertia: np.ndarray = INERTIA_SCB) -> None:
+        self.config = c = config or EkfConfig()
+        self.inertia = np.asarray(inertia, dtype=float)
+        self.inertia_inv = np.linalg.inv(self.inertia)
+        self._j, self._ji = as_lists(self.inertia), as_lists(self.inertia_inv)
+        self.q = np.array([0.0, 0.0, 0.0, 1.0])
+        self.w = np.zeros(3)
+        self.n = 6
+        self.p = self._p0(c.p0_attitude)
+        self.q_noise = np.diag([c.q_attitude] * 3 + [c.q_rate] * 3)
+        self.initialised = False
+        self._innovations: deque[float] = deque(maxlen=c.innovation_window_s)
+        self.large_angle_updates = 0
+        self.reinflations = 0
+
+    def _p0(self, p0_attitude: float) -> np.ndarray:
+        c = self.config
+        return np.diag([p0_attitude] * 3 + [c.p0_rate] * 3)
+
+    def initialise(
+        self, q: np.ndarray, w: np.ndarray | None = None, p0_attitude: float | None = None
+    ) -> None:
+        c = self.config
+        self.q = np.asarray(q, dtype=float) / np.linalg.norm(q)
+        self.w = np.zeros(3) if w is None else np.asarray(w, dtype=float)
+        self.p = self._p0(c.p0_attitude if p0_attitude is None else p0_attitude)
+        self._innovations.clear()
+        self.initialised = True
+
+    # --- propagation -------------------------------------------------------------------
+
+    def transition(self, dt: float) -> np.ndarray:
+        """``Φ = I + F·Ts`` (eq. 11.25) with F₁ of eq. 11.22 and F₂ of the full inertia."""
+        w = self.w
+        f = np.zeros((self.n, self.n))
+        f[:3, :3] = -skew(w)
+        f[:3, 3:6] = 0.5 * np.eye(3)
+        f[3:6, 3:6] = self.inertia_inv @ (skew(self.inertia @ w) - skew(w) @ self.inertia)
+        return np.eye(self.n) + f * dt
+
+    def predict(self, dt: float, torque_body: np.ndarray | None = None) -> None:
+        tau = np.zeros(3) if torque_body is None else torque_body
+        phi = self.transition(dt)
+        q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
+        self.q, self.w = np.array(q), np.array(w)
+        self.p = phi @ self.p @ phi.T + self.q_noise * dt
+        self.p = 0.5 * (self.p + self.p.T)
+
+    # --- measurement update ------------------------------------------------------------
+
+    def update(
+        self,
+        field_body: np.ndarray | None,
+        field_ref: np.ndarray | None,
+        sun_body: np.ndarray | None = None,
+        sun_ref: np.ndarray | None = None,
+    ) -> None:
+        """Correct with unit vectors (body measurement, ECI reference); None drops a pair."""
+        c = self.config
+        a = attitude_matrix(self.q)
+        rows, residuals, variances = [], [], []
+        for meas, ref, sigma in (
+            (field_body, field_ref, c.sigma_field),
+            (sun_body, sun_ref, c.sigma_sun),
+        ):
+            if meas is None or ref is None:
+                continue
+            predicted = a @ (ref / np.linalg.norm(ref))
+            h = np.zeros((3, self.n))
+            h[:, :3] = 2.0 * skew(predicted)  # eq. 11.30
+            rows.append(h)
+            residuals.append(meas / np.linalg.norm(meas) - predicted)
+            variances += [sigma * sigma] * 3
+        if not rows:
+            return
+        h = np.vstack(rows)
+        y = np.concatenate(residuals)
+        worst = max(
+            math.degrees(2 * math.asin(min(1.0, float(np.linalg.norm(e)) / 2))) for e in residuals
+        )
+        window_full = len(self._innovations) >= max(10, c.innovation_window_s // 2)
+        if worst > c.reinflate_deg or (
+            window_full and self.innovation_rms_deg > c.reinflate_window_deg
+        ):
+            self.p[:3, :3] = np.maximum(self.p[:3, :3], np.eye(3) * c.p0_attitude)
+            self.p[3:6, 3:6] = np.maximum(self.p[3:6, 3:6], np.eye(3) * c.p0_rate)
+            self._innovations.clear()
+            self.reinflations += 1
+        r = np.diag(variances)
+        s = h @ self.p @ h.T + r
+        k = np.linalg.solve(s, h @ self.p).T  # K = P Hᵀ S⁻¹ (S symmetric)
+        dx = k @ y
+        i_kh = np.eye(self.n) - k @ h
+        self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
+        self.p = 0.5 * (self.p + self.p.T)
+        self._apply(dx)
+        rms_chord = float(np.linalg.norm(y)) / (2 * len(rows) ** 0.5)
+        self._innovations.append(math.degrees(2 * math.asin(min(1.0, rms_chord))))
+
+    def _apply(self, dx: np.ndarray) -> None:
+        dq = dx[:3]
+        n2 = float(dq @ dq)
+        if n2 < 1.0:
+            dq_bar = np.concatenate([dq, [math.sqrt(1.0 - n2)]])  # eq. 11.16
+        else:
+            dq_bar = np.concatenate([dq, [1.0]]) / math.sqrt(1.0 + n2)  # eq. 11.17
+            self.large_angle_updates += 1
+        q = multiply(dq_bar, self.q)  # q̄ = δq̄ ⊗ q̂  (eq. 11.14)
+        self.q = q / np.linalg.norm(q)
+        if self.q[3] < 0:
+            self.q = -self.q
+        self.w = self.w + dx[3:6]  # eq. 11.15
+
+    # --- health ------------------------------------------------------------------------
+
+    @property
+    def attitude_sigma_deg(self) -> float:
+        """1σ attitude uncertainty (the largest axis), degrees (δq is a half angle)."""
+        largest = float(np.max(np.linalg.eigvalsh(self.p[:3, :3])))
+        return math.degrees(2.0 * math.sqrt(max(0.0, largest)))
+
+    @property
+    def innovation_rms_deg(self) -> float:
+        if not self._innovations:
+            return float("inf")
+        return math.sqrt(sum(x * x for x in self._innovations) / len(self._innovations))
+
+    def converged(self) -> bool:
+        c = self.config
+        return (
+            self.initialised
+            and 3 * self.attitude_sigma_deg < c.converged_deg
+            and len(self._innovations) >= min(10, c.innovation_window_s)
+            and self.innovation_rms_deg < c.max_innovation_deg
+        )

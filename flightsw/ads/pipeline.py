@@ -1,0 +1,173 @@
+"""The ADS for one tick: housekeeping in, attitude and rate out (S3–S5).
+
+    housekeeping ─► on-board models (orbit, frames, IGRF, Sun, eclipse, albedo)
+                 ─► measurement processing ─► selector (deterministic / EKF) ─► estimate
+
+The albedo model correction is evaluated at the attitude the ADS believed in at the last
+tick: the one attitude the flight software has.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from flightsw import constants as k
+from flightsw.ads import processing
+from flightsw.ads.config import AlbedoCorrection, ProcessingConfig
+from flightsw.ads.deterministic import DeterministicEstimator
+from flightsw.ads.dynamics import INERTIA_SCB, gravity_gradient_torque
+from flightsw.ads.ekf import EkfConfig, Mekf
+from flightsw.ads.models import albedo, frames, igrf, sun
+from flightsw.ads.models.orbit import Orbit
+from flightsw.ads.models.timescales import decimal_year
+from flightsw.ads.quaternion import attitude_matrix
+from flightsw.ads.selector import Estimate, Selector, SelectorConfig
+from flightsw.protocol import Housekeeping
+
+EARTH_RADIUS_M = 6_378_137.0
+
+
+@dataclass(frozen=True)
+class ReferenceVectors:
+    r_eci_m: np.ndarray
+    v_eci_m_s: np.ndarray
+    field_eci_t: np.ndarray
+    sun_eci: np.ndarray
+    eclipse: bool
+
+
+@dataclass(frozen=True)
+class AdsOutput:
+    estimate: Estimate
+    measurements: processing.Measurements
+    references: ReferenceVectors
+    sun_reference: np.ndarray | None  # after the report correction, when it is on
+
+
+def reference_vectors(orbit: Orbit, unix_time: float, igrf_degree: int) -> ReferenceVectors:
+    """S4: position, field and Sun in ECI (TEME), and a cylindrical-shadow eclipse."""
+    r_km, v_km = orbit.position_velocity(unix_time)
+    r = r_km * 1e3
+    m = frames.teme_to_ecef(unix_time)
+    b_ecef = igrf.field_ecef(m @ r, decimal_year(unix_time), igrf_degree) * 1e-9
+    s = sun.sun_direction(unix_time)
+    along = float(r @ s)
+    eclipse = along < 0 and float(np.linalg.norm(r - along * s)) < EARTH_RADIUS_M
+    return ReferenceVectors(r, v_km * 1e3, m.T @ b_ecef, s, eclipse)
+
+
+def coil_torque_body(hk: Housekeeping, field_body_t: np.ndarray | None) -> np.ndarray:
+    """Eq. 11.18: ``n = n·A·I × B`` with the measured coil currents and field."""
+    if field_body_t is None:
+        return np.zeros(3)
+    volts = k.counts_to_volts(np.array(hk.current))
+    amps = (volts - k.CURRENT_SENSE_ZERO_V) / k.CURRENT_SENSE_V_PER_A
+    return np.cross(k.COIL_TURNS * k.COIL_AREA_M2 * amps, field_body_t)
+
+
+def build_selector(
+    config: ProcessingConfig,
+    selector_config: SelectorConfig | None = None,
+    ekf_config: EkfConfig | None = None,
+) -> Selector:
+    """A selector whose deterministic weights and EKF noise follow the configured errors:
+    ``a_i ∝ 1/σ_i²`` (Markley's weights) and ``R = diag(σ_b², σ_s²)`` (eq. 11.32)."""
+    sb, ss = math.radians(config.field_sigma()), math.radians(config.sun_sigma_deg)
+    sun_weight = (1 / ss**2) / (1 / sb**2 + 1 / ss**2)
+    base = ekf_config or EkfConfig()
+    ekf = EkfConfig(**{**base.__dict__, "sigma_field": sb, "sigma_sun": ss})
+    return Selector(
+        selector_config or SelectorConfig(operation=config.operation),
+        Mekf(ekf),
+        DeterministicEstimator(sun_weight=min(0.95, max(0.05, sun_weight))),
+    )
+
+
+class AttitudeDetermination:
+    """Everything the ADS does in one tick, wired once."""
+
+    def __init__(
+        self, config: ProcessingConfig, orbit: Orbit, selector: Selector | None = None
+    ) -> None:
+        self.config = config
+        self.orbit = orbit
+        self.selector = selector or build_selector(config)
+        self._last_field_body: np.ndarray | None = None
+        self._last_t: float | None = None
+
+    def _believed_attitude(self) -> np.ndarray | None:
+        if self.selector.ekf.initialised:
+            return self.selector.ekf.q
+        return self.selector.deterministic.last
+
+    def _process(self, hk, refs, panel_readings, believed):
+        c = self.config
+        predicted_albedo = None
+        if (
+            c.albedo_correction is AlbedoCorrection.MODEL
+            and believed is not None
+            and not refs.eclipse
+        ):
+            predicted_albedo = albedo.predicted_albedo_currents_a(
+                refs.r_eci_m, refs.sun_eci, attitude_matrix(believed), c.albedo_reflectivity
+            )
+        return processing.process(
+            hk,
+            c,
+            panel_readings,
+            predicted_albedo,
+            model_field_t=float(np.linalg.norm(refs.field_eci_t)),
+            previous_field_body_t=self._last_field_body,
+            model_eclipse=refs.eclipse,
+        )
+
+    def tick(self, unix_time: float, hk: Housekeeping, panel_readings=None) -> AdsOutput:
+        c = self.config
+        refs = reference_vectors(self.orbit, unix_time, c.igrf_degree)
+        believed = self._believed_attitude()
+        m = self._process(hk, refs, panel_readings, believed)
+        if (
+            believed is None
+            and c.albedo_correction is AlbedoCorrection.MODEL
+            and m.sun.valid
+            and m.field.valid
+        ):
+            # No attitude to predict the albedo at yet: solve once without, then again
+            # with the albedo predicted at that first solution.
+            try:
+                first = self.selector.deterministic.solve(
+                    m.field.vector, m.sun.vector, refs.field_eci_t, refs.sun_eci
+                )
+                m = self._process(hk, refs, panel_readings, first)
+            except ValueError:
+                pass
+        if m.field_body_t is not None:
+            self._last_field_body = m.field_body_t
+        sun_ref = refs.sun_eci
+        if c.albedo_correction is AlbedoCorrection.REPORT and (
+            m.albedo_visible or not c.albedo_auto_off
+        ):
+            sun_ref = albedo.report_correction(refs.sun_eci, refs.r_eci_m, c.albedo_fraction)
+        field_ref = refs.field_eci_t / np.linalg.norm(refs.field_eci_t)
+        dt = 1.0 if self._last_t is None else unix_time - self._last_t
+        self._last_t = unix_time
+        torque = coil_torque_body(hk, m.field_body_t)  # eq. 11.18
+        believed = self._believed_attitude()
+        if believed is not None:  # gravity gradient is known too: the orbit gives r
+            torque = torque + gravity_gradient_torque(
+                attitude_matrix(believed) @ refs.r_eci_m, INERTIA_SCB
+            )
+        estimate = self.selector.step(
+            unix_time,
+            dt,
+            m.field.vector,
+            m.sun.vector,
+            field_ref,
+            sun_ref if m.sun.valid else None,
+            m.eclipse,
+            torque,
+        )
+        return AdsOutput(estimate, m, refs, sun_ref)

@@ -1,0 +1,317 @@
+"""S5: deterministic attitude determination, rates, the multiplicative EKF, the selector."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flightsw.ads.config import Operation
+from flightsw.ads.deterministic import (
+    DegenerateGeometry,
+    DeterministicEstimator,
+    RateEstimator,
+    davenport_q,
+    optimal_two_observation,
+    quaternion_from_matrix,
+    svd_wahba,
+    triad,
+)
+from flightsw.ads.dynamics import INERTIA_SCB, as_lists, rk4_step
+from flightsw.ads.ekf import EkfConfig, Mekf
+from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_angle, multiply
+from flightsw.ads.selector import Selector, SelectorConfig
+
+RNG = np.random.default_rng(1010)
+
+
+def random_q(rng=RNG):
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    return q if q[3] >= 0 else -q
+
+
+def deg(q, p):
+    return math.degrees(angle_between(q, p))
+
+
+def random_pair(rng=RNG, min_angle=10.0):
+    while True:
+        r1, r2 = rng.normal(size=3), rng.normal(size=3)
+        r1 /= np.linalg.norm(r1)
+        r2 /= np.linalg.norm(r2)
+        angle = math.degrees(math.acos(float(np.clip(r1 @ r2, -1, 1))))
+        if min_angle < angle < 180 - min_angle:
+            return r1, r2
+
+
+# --- deterministic ------------------------------------------------------------------------
+
+
+def test_noise_free_recovery_below_1e_6_degrees_in_both_branches_of_alpha():
+    worst, large = 0.0, 0
+    for _ in range(3000):
+        q = random_q()
+        a = attitude_matrix(q)
+        r1, r2 = random_pair()
+        try:
+            got = optimal_two_observation(a @ r1, a @ r2, r1, r2, 0.7, 0.3)
+        except DegenerateGeometry:
+            continue  # frames within 1e-6 of 180° apart: the estimator handles those
+        worst = max(worst, deg(got, q))
+        large += 2 * math.degrees(math.acos(min(1.0, abs(q[3])))) > 150
+    print(f"\nnoise-free recovery, 3000 random cases: worst {worst:.2e}°")
+    assert worst < 1e-6
+    assert large > 50  # rotations beyond 150° (α < 0) were exercised
+
+
+def test_optimal_two_observation_agrees_with_svd_and_davenport_on_noisy_cases():
+    worst = 0.0
+    for _ in range(2000):
+        q = random_q()
+        a = attitude_matrix(q)
+        r1, r2 = random_pair(min_angle=20.0)
+        b1 = a @ r1 + RNG.normal(0, 0.01, 3)
+        b2 = a @ r2 + RNG.normal(0, 0.03, 3)
+        w = (0.9, 0.1)
+        got = optimal_two_observation(b1, b2, r1, r2, *w)
+        worst = max(
+            worst,
+            deg(got, svd_wahba([b1, b2], [r1, r2], list(w))),
+            deg(got, davenport_q([b1, b2], [r1, r2], list(w))),
+        )
+    print(f"\noptimal two-observation vs SVD / q-method, 2000 noisy cases: worst {worst:.2e}°")
+    assert worst < 1e-6
+
+
+def test_triad_and_matrix_conversion_are_consistent():
+    for _ in range(100):
+        q = random_q()
+        a = attitude_matrix(q)
+        assert deg(quaternion_from_matrix(a), q) < 1e-9
+        r1, r2 = random_pair()
+        assert deg(triad(a @ r1, a @ r2, r1, r2), q) < 1e-7
+
+
+def test_collinear_observations_raise_degenerate_geometry():
+    r1 = np.array([1.0, 0.0, 0.0])
+    r2 = np.array([1.0, 0.01, 0.0])
+    with pytest.raises(DegenerateGeometry, match="collinear"):
+        optimal_two_observation(r1, r2, r1, r2, min_angle_deg=2.0)
+
+
+def test_frames_rotated_by_180_degrees_raise_and_the_estimator_still_solves_them():
+    r1, r2 = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    q = from_axis_angle(np.array([1.0, 1.0, 0.0]), math.pi)  # 180° in the plane: b_n = −r_n
+    a = attitude_matrix(q)
+    with pytest.raises(DegenerateGeometry, match="180"):
+        optimal_two_observation(a @ r1, a @ r2, r1, r2)
+    got = DeterministicEstimator().solve(a @ r1, a @ r2, r1, r2)
+    assert deg(got, q) < 1e-6
+
+
+def test_the_last_attitude_is_held_through_collinearity_and_missing_data():
+    est = DeterministicEstimator()
+    q = random_q()
+    a = attitude_matrix(q)
+    r1, r2 = random_pair()
+    fresh = est.update(a @ r1, a @ r2, r1, r2)
+    assert not fresh.held and deg(fresh.q, q) < 1e-6
+    for args, why in [((a @ r1, None, r1, r2), "no sun"), ((a @ r1, a @ r1, r1, r1), "collinear")]:
+        held = est.update(*args)
+        assert held.held and why in held.reason and np.array_equal(held.q, fresh.q)
+    assert est.held_ticks == 2
+
+
+def test_rates_from_successive_quaternions():
+    w = np.array([0.02, -0.01, 0.03])
+    j = np.diag([1e-3, 1e-3, 1e-3])  # a sphere: the rate stays constant
+    q = random_q()
+    estimator = RateEstimator(alpha=0.3)
+    for _ in range(30):
+        estimator.update(q, 1.0)
+        q, _ = rk4_step(q, w, (0, 0, 0), 1.0, as_lists(j), as_lists(np.linalg.inv(j)))
+        q = np.array(q)
+    assert np.allclose(estimator.rate, w, atol=1e-6)
+
+
+# --- EKF ----------------------------------------------------------------------------------
+
+
+def simulate_truth(q0, w0, seconds):
+    j, ji = as_lists(INERTIA_SCB), as_lists(np.linalg.inv(INERTIA_SCB))
+    q, w = list(q0), list(w0)
+    for _ in range(seconds):
+        yield np.array(q), np.array(w)
+        q, w = rk4_step(q, w, (0, 0, 0), 1.0, j, ji)
+
+
+def field_and_sun(t):
+    a = 2 * math.pi * t / 5900  # the field turns over the orbit
+    b = np.array([math.cos(a), math.sin(a), 0.5 * math.sin(2 * a)])
+    return b / np.linalg.norm(b), np.array([0.2, 0.9, 0.39]) / np.linalg.norm([0.2, 0.9, 0.39])
+
+
+def run_filter(q_start, use_sun=True, seconds=900, noise=(0.005, 0.015)):
+    q0, w0 = random_q(), np.array([1 / 7000, 1 / 6000, 1 / 5000])
+    ekf = Mekf(EkfConfig(sigma_field=noise[0], sigma_sun=noise[1]))
+    ekf.initialise(q_start(q0))
+    errors, eig_min = [deg(ekf.q, q0)], []  # errors[0]: before any measurement
+    w_true = w0
+    for t, (q, w) in enumerate(simulate_truth(q0, w0, seconds)):
+        w_true = w
+        if t:
+            ekf.predict(1.0)
+        b, s = field_and_sun(t)
+        a = attitude_matrix(q)
+        bm = a @ b + RNG.normal(0, noise[0], 3)
+        sm = a @ s + RNG.normal(0, noise[1], 3)
+        ekf.update(bm, b, sm if use_sun else None, s if use_sun else None)
+        errors.append(deg(ekf.q, q))
+        eig_min.append(float(np.min(np.linalg.eigvalsh(ekf.p))))
+        assert np.allclose(ekf.p, ekf.p.T)
+    return ekf, np.array(errors), np.array(eig_min), w_true
+
+
+def test_ekf_converges_from_90_degrees_and_keeps_p_positive_definite():
+    ekf, errors, eig_min, _ = run_filter(
+        lambda q: multiply(from_axis_angle(np.array([1.0, -2.0, 0.5]), math.radians(90)), q)
+    )
+    assert errors[0] > 80 and errors[-100:].max() < 1.0
+    assert np.all(eig_min > 0)
+
+
+def test_ekf_converges_from_180_degrees_using_the_large_angle_update():
+    ekf, errors, _, _ = run_filter(
+        lambda q: multiply(from_axis_angle(np.array([0.3, 1.0, -0.2]), math.pi), q)
+    )
+    assert errors[0] > 170 and errors[-100:].max() < 1.0
+    assert ekf.large_angle_updates + ekf.reinflations > 0
+
+
+def test_ekf_estimates_the_rate():
+    ekf, _, _, w_true = run_filter(lambda q: q, seconds=1500)
+    assert np.linalg.norm(ekf.w - w_true) < 2e-5
+
+
+def test_sun_rows_are_dropped_and_the_rotation_about_the_field_stays_uncertain():
+    ekf = Mekf()
+    ekf.initialise(np.array([0, 0, 0, 1.0]), p0_attitude=0.01)
+    b = np.array([0.0, 0.0, 1.0])
+    ekf.update(b, b)  # field only: H has three rows
+    p = ekf.p[:3, :3]
+    assert p[2, 2] > 0.9 * 0.01  # about the field nothing is learnt
+    assert p[0, 0] < 0.5 * 0.01 and p[1, 1] < 0.5 * 0.01
+
+
+def test_known_magnetorquer_torque_is_used_in_the_propagation():
+    ekf = Mekf()
+    ekf.initialise(np.array([0, 0, 0, 1.0]), np.zeros(3))
+    ekf.predict(1.0, np.array([0.0, 0.0, 2e-6]))
+    expected = np.linalg.inv(INERTIA_SCB) @ np.array([0.0, 0.0, 2e-6])
+    assert np.allclose(ekf.w, expected, rtol=1e-3)
+
+
+# --- selector (§3.5) --------------------------------------------------------------------------
+
+
+def test_primary_operation_initialises_the_ekf_from_the_first_deterministic_solution():
+    sel = Selector()
+    q = random_q()
+    a = attitude_matrix(q)
+    b, s = field_and_sun(0)
+    assert sel.step(0.0, 1.0, a @ b, None, b, None, eclipse=True).source == "none"
+    est = sel.step(1.0, 1.0, a @ b, a @ s, b, s, eclipse=False)
+    assert est.source == "ekf" and deg(est.q, q) < 0.1
+    assert sel.switches[0].event == "ekf from deterministic"
+
+
+def test_primary_operation_falls_back_to_the_default_attitude_after_5_minutes():
+    sel = Selector(SelectorConfig(default_after_s=300))
+    b, _ = field_and_sun(0)
+    for t in range(301):
+        est = sel.step(float(t), 1.0, b, None, b, None, eclipse=True)
+    assert est.source == "ekf"
+    assert (
+        sel.switches[-1].event == "ekf from default attitude" and "300 s" in sel.switches[-1].cause
+    )
+
+
+def test_primary_operation_reinitialises_after_30_minutes_not_converged_at_next_sunlight():
+    sel = Selector(SelectorConfig(reinitialise_after_s=1800))
+    q = random_q()
+    a = attitude_matrix(q)
+    b, s = field_and_sun(0)
+    sel.step(0.0, 1.0, a @ b, a @ s, b, s, eclipse=False)
+    rng = np.random.default_rng(5)
+    t = 1.0
+    while t < 1800 + 100:  # garbage field data keep the filter from converging, in eclipse
+        junk = rng.normal(size=3)
+        sel.step(t, 1.0, junk / np.linalg.norm(junk), None, b, None, eclipse=True)
+        t += 1
+    events = [s.event for s in sel.switches]
+    assert events == ["ekf from deterministic", "re-initialisation requested"]
+    est = sel.step(t, 1.0, a @ b, a @ s, b, s, eclipse=False)  # back in sunlight
+    assert sel.switches[-1].cause == "re-initialisation after non-convergence"
+    assert deg(est.q, q) < 1.0
+
+
+def test_secondary_operation_gives_the_deterministic_solution_only():
+    sel = Selector(SelectorConfig(operation=Operation.SECONDARY))
+    q = random_q()
+    a = attitude_matrix(q)
+    b, s = field_and_sun(0)
+    est = sel.step(0.0, 1.0, a @ b, a @ s, b, s, eclipse=False)
+    assert est.source == "deterministic" and not sel.ekf.initialised
+    est = sel.step(1.0, 1.0, a @ b, None, b, None, eclipse=True)
+    assert est.source == "held" and est.deterministic_held
+
+
+def test_tertiary_operation_runs_the_ekf_from_the_default_attitude():
+    sel = Selector(SelectorConfig(operation=Operation.TERTIARY, default_attitude=(0, 0, 1, 0)))
+    b, s = field_and_sun(0)
+    est = sel.step(0.0, 1.0, b, s, b, s, eclipse=False)
+    assert est.source == "ekf" and sel.switches[0].cause == "tertiary operation"
+
+
+# --- the scenario command ---------------------------------------------------------------------
+
+
+def test_adcs_sim_ts5_3c_writes_the_documented_json(tmp_path):
+    out = tmp_path / "r.json"
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tools.cli",
+            "sim",
+            "ts5.3c",
+            "--duration",
+            "300",
+            "--json",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    for key in (
+        "scenario",
+        "duration_s",
+        "wall_s",
+        "attitude_error_deg",
+        "convergence_time_s",
+        "rate_error_deg_s",
+        "collinear_s",
+        "operation_switches",
+    ):
+        assert key in data
+    assert set(data["attitude_error_deg"]) == {"all", "sunlit", "eclipse"}
+    assert data["operation_switches"][0][1] == "ekf from deterministic"
+    assert data["convergence_time_s"] is not None and data["convergence_time_s"] < 300

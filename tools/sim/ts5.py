@@ -1,0 +1,326 @@
+"""TS5.1 and TS5.3: attitude determination, open loop, under the conditions of table 11.1.
+
+21 June 2003 12:45 UTC, 9000 s; truth IGRF degree 10 against on-board degree 4; albedo
+0.35 of the solar flux; gravity-gradient and radiation torques; the inertia of ch. 6; the
+initial attitude and rates of eq. 11.34–11.35; no control torque. The truth world, the
+sensor front ends, the emulated PIC and the real codec feed the OBC's ADS
+(:class:`flightsw.ads.pipeline.AttitudeDetermination`) once a second.
+
+========  ==================================================================================
+ts5.1a    vector pairs with a known rotation, with and without an albedo-sized sun error
+ts5.1b    deterministic (secondary operation), no albedo
+ts5.1c    deterministic, albedo with the model correction
+ts5.3a    EKF alone (tertiary) from a 180° initial error, sun and magnetometer
+ts5.3b    the same without sun sensors
+ts5.3c    primary operation (deterministic initialises the EKF)
+========  ==================================================================================
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from fakes.world import WorldConfig
+from fakes.world.ephemeris import sun_position_teme
+from fakes.world.orbit import make_tle
+from flightsw.ads.config import AlbedoCorrection, Blacklist, Operation, ProcessingConfig
+from flightsw.ads.deterministic import DegenerateGeometry, DeterministicEstimator
+from flightsw.ads.models.orbit import Orbit
+from flightsw.ads.pipeline import AttitudeDetermination, build_selector
+from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_angle, multiply
+from flightsw.ads.selector import SelectorConfig
+from tools.sim.harness import Loop, Progress
+
+START = 1056199500.0  # 2003-06-21 12:45:00 UTC
+DURATION = 9000.0
+CONVERGED_DEG = 5.0
+
+
+def initial_attitude() -> np.ndarray:
+    """Eq. 11.34 as a 3-2-1 sequence (yaw ψ about z, pitch φ about y, roll θ about x),
+    the convention of eq. 10.25."""
+    yaw, pitch, roll = (math.radians(x) for x in (-15.8966, -92.5323, 62.4781))
+    q_yaw = from_axis_angle(np.array([0.0, 0.0, 1.0]), yaw)
+    q_pitch = from_axis_angle(np.array([0.0, 1.0, 0.0]), pitch)
+    q_roll = from_axis_angle(np.array([1.0, 0.0, 0.0]), roll)
+    return multiply(q_roll, multiply(q_pitch, q_yaw))
+
+
+INITIAL_RATE = (1 / 7000, 1 / 6000, 1 / 5000)  # eq. 11.35, rad/s
+
+
+def world_config(
+    seed: int, albedo: bool, truth_degree: int, raan_deg: float | None, clouds: float = 0.0
+) -> WorldConfig:
+    if raan_deg is None:
+        s, _ = sun_position_teme(START)
+        raan = math.atan2(s[1], s[0]) + math.radians(30)  # a 2 pm orbit: eclipses every orbit
+    else:
+        raan = math.radians(raan_deg)
+    return WorldConfig(
+        start_unix=START,
+        tle=make_tle(START, raan_rad=raan),
+        q0=tuple(initial_attitude()),
+        w0_rad_s=INITIAL_RATE,
+        substep_s=0.5,
+        igrf_degree=truth_degree,
+        albedo_reflectivity=0.35,
+        albedo_enabled=albedo,
+        albedo_cloud_variation=clouds,
+        aerodynamic=False,
+        residual_dipole_am2=(0.0, 0.0, 0.0),
+        seed=seed,
+    )
+
+
+def _stats(values: list[float]) -> dict | None:
+    if not values:
+        return None
+    v = np.array(values)
+    return {
+        "rms": float(np.sqrt(np.mean(v**2))),
+        "p95": float(np.percentile(v, 95)),
+        "max": float(v.max()),
+    }
+
+
+def summarise(
+    name: str,
+    duration: float,
+    wall: float,
+    t,
+    err,
+    sunlit,
+    rate_err,
+    switches,
+    collinear_s: float,
+    first_fix: float | None,
+    judged: np.ndarray | None = None,
+) -> dict:
+    """``judged``: the samples convergence is judged on (deterministic scenarios: the
+    sunlit, freshly solved ones; the held attitude in eclipse is S5.2's fallback)."""
+    t, err = np.array(t), np.array(err)
+    sunlit = np.array(sunlit, dtype=bool)
+    rate_err = np.array(rate_err)
+    judged = np.ones(len(err), dtype=bool) if judged is None else np.asarray(judged, dtype=bool)
+    bad = np.nonzero((err >= CONVERGED_DEG) & judged)[0]
+    if len(err) == 0:
+        conv_index = None
+    elif len(bad) == 0:
+        conv_index = 0
+    elif bad[-1] + 1 < len(err):
+        conv_index = int(bad[-1] + 1)
+    else:
+        conv_index = None
+    after = slice(conv_index, None) if conv_index is not None else slice(0, 0)
+    e_after, s_after = err[after], sunlit[after]
+    if not judged.all():  # deterministic: statistics of the fresh solutions
+        keep = judged[after]
+        e_after, s_after = e_after[keep], s_after[keep]
+    r_after = rate_err[after]
+    r_after = r_after[np.isfinite(r_after)]
+    result = {
+        "scenario": name,
+        "duration_s": duration,
+        "wall_s": wall,
+        "convergence_time_s": (float(t[conv_index] - START) if conv_index is not None else None),
+        "attitude_error_deg": {
+            "all": _stats(list(e_after)),
+            "sunlit": _stats(list(e_after[s_after])),
+            "eclipse": _stats(list(e_after[~s_after])),
+        },
+        "rate_error_deg_s": {"rms": float(np.sqrt(np.mean(r_after**2))) if len(r_after) else None},
+        "collinear_s": collinear_s,
+        "operation_switches": switches,
+    }
+    if first_fix is not None:
+        after_fix = err[t >= first_fix]
+        result["max_error_after_first_fix_deg"] = float(after_fix.max()) if len(after_fix) else None
+    return result
+
+
+def run_pipeline(
+    name: str,
+    seed: int,
+    duration: float | None,
+    operation: Operation,
+    albedo: bool,
+    correction: AlbedoCorrection,
+    use_sun: bool,
+    default_attitude=None,
+    onboard_degree: int = 4,
+    truth_degree: int = 10,
+    raan_deg: float | None = None,
+    clouds: float = 0.0,
+    keep_series: bool = False,
+) -> dict:
+    wall = time.perf_counter()
+    duration = DURATION if duration is None else duration
+    cfg = world_config(seed, albedo, truth_degree, raan_deg, clouds)
+    loop = Loop.build(cfg, seed=seed)
+    # Without sun sensors (TS5.3b) all six are blacklisted, as ground would do (S2.2).
+    blacklist = Blacklist() if use_sun else Blacklist(sun=frozenset(range(6)))
+    processing = ProcessingConfig(
+        albedo_correction=correction,
+        igrf_degree=onboard_degree,
+        operation=operation,
+        blacklist=blacklist,
+    )
+    selector_cfg = SelectorConfig(operation=operation)
+    if default_attitude is not None:
+        selector_cfg = SelectorConfig(operation=operation, default_attitude=tuple(default_attitude))
+    ads = AttitudeDetermination(
+        processing, Orbit.from_tle(*cfg.tle), build_selector(processing, selector_cfg)
+    )
+    times, errors, sunlit, rate_errors, fresh = [], [], [], [], []
+    collinear = 0.0
+    first_fix = None
+    progress = Progress(name, duration)
+    while loop.elapsed < duration:
+        state = loop.advance(1.0)
+        progress.update(loop.elapsed)
+        hk = loop.pic.read_housekeeping()
+        est = ads.tick(state.t, hk).estimate
+        if est.deterministic_held and "collinear" in est.reason:
+            collinear += 1.0
+        if est.q is None:
+            continue
+        if first_fix is None and est.source in ("deterministic", "ekf"):
+            first_fix = state.t
+        times.append(state.t)
+        errors.append(math.degrees(angle_between(est.q, state.q)))
+        sunlit.append(state.eclipse_fraction >= 1.0)
+        fresh.append(est.source != "held")
+        rate_errors.append(
+            math.degrees(float(np.linalg.norm(est.w - state.w_body)))
+            if est.w is not None
+            else np.nan
+        )
+    progress.close()
+    switches = [[s.t - START, s.event, s.cause] for s in ads.selector.switches]
+    judged = None if operation is not Operation.SECONDARY else np.array(fresh)
+    result = summarise(
+        name,
+        duration,
+        time.perf_counter() - wall,
+        times,
+        errors,
+        sunlit,
+        rate_errors,
+        switches,
+        collinear,
+        first_fix,
+        judged,
+    )
+    result["conditions"] = {
+        "onboard_igrf_degree": onboard_degree,
+        "truth_igrf_degree": truth_degree,
+        "seed": seed,
+    }
+    if keep_series:
+        result["series"] = {
+            "t": [x - START for x in times],
+            "attitude_error_deg": errors,
+            "rate_error_deg_s": rate_errors,
+            "sunlit": sunlit,
+        }
+    return result
+
+
+def ts5_1a(seed: int = 0, duration: float | None = None, **_) -> dict:
+    """Vector pairs with a known rotation: truth vectors along the orbit, a slowly turning
+    attitude, measurement noise of the sensors' size; with and without an albedo-sized
+    error (30 % of nadir added to the sun vector, as the report's correction assumes)."""
+    wall = time.perf_counter()
+    duration = DURATION if duration is None else duration
+    cfg = world_config(seed, True, 10, None)
+    from fakes.world import World
+
+    world = World(cfg)
+    rng = np.random.default_rng(seed)
+    estimator = DeterministicEstimator()
+    results = {}
+    for label, albedo_error in (("clean", 0.0), ("albedo", 0.30)):
+        world = World(cfg)
+        err, t_list, sunlit = [], [], []
+        while world.t - START < duration:
+            s = world.step(1.0)
+            if s.eclipse_fraction < 1.0:
+                continue
+            a = attitude_matrix(s.q)
+            nadir = -s.r_eci_m / np.linalg.norm(s.r_eci_m)
+            sun_seen = s.sun_eci + albedo_error * nadir
+            b_meas = a @ (s.b_eci_t / np.linalg.norm(s.b_eci_t)) + rng.normal(0, 0.005, 3)
+            s_meas = a @ (sun_seen / np.linalg.norm(sun_seen)) + rng.normal(0, 0.02, 3)
+            try:
+                q = estimator.solve(b_meas, s_meas, s.b_eci_t, s.sun_eci)
+            except DegenerateGeometry:
+                continue
+            err.append(math.degrees(angle_between(q, s.q)))
+            t_list.append(s.t)
+            sunlit.append(True)
+        results[label] = _stats(err)
+    return {
+        "scenario": "ts5.1a",
+        "duration_s": duration,
+        "wall_s": time.perf_counter() - wall,
+        "attitude_error_deg": results,
+        "convergence_time_s": 0.0,
+        "rate_error_deg_s": {"rms": None},
+        "collinear_s": 0.0,
+        "operation_switches": [],
+    }
+
+
+def ts5_1b(seed: int = 0, duration: float | None = None, **kw) -> dict:
+    return run_pipeline(
+        "ts5.1b", seed, duration, Operation.SECONDARY, False, AlbedoCorrection.OFF, True, **kw
+    )
+
+
+def ts5_1c(seed: int = 0, duration: float | None = None, **kw) -> dict:
+    return run_pipeline(
+        "ts5.1c", seed, duration, Operation.SECONDARY, True, AlbedoCorrection.MODEL, True, **kw
+    )
+
+
+def _far_attitude(seed: int) -> np.ndarray:
+    axis = np.random.default_rng([seed, 180]).normal(size=3)
+    return multiply(from_axis_angle(axis, math.pi), initial_attitude())  # 180° off the truth
+
+
+def ts5_3a(seed: int = 0, duration: float | None = None, **kw) -> dict:
+    return run_pipeline(
+        "ts5.3a",
+        seed,
+        duration,
+        Operation.TERTIARY,
+        True,
+        AlbedoCorrection.MODEL,
+        True,
+        default_attitude=_far_attitude(seed),
+        **kw,
+    )
+
+
+def ts5_3b(seed: int = 0, duration: float | None = None, **kw) -> dict:
+    return run_pipeline(
+        "ts5.3b",
+        seed,
+        duration,
+        Operation.TERTIARY,
+        True,
+        AlbedoCorrection.MODEL,
+        False,
+        default_attitude=_far_attitude(seed),
+        **kw,
+    )
+
+
+def ts5_3c(seed: int = 0, duration: float | None = None, **kw) -> dict:
+    return run_pipeline(
+        "ts5.3c", seed, duration, Operation.PRIMARY, True, AlbedoCorrection.MODEL, True, **kw
+    )
