@@ -1,17 +1,33 @@
 """The OBC's ADCS thread: the one place that wires the per-tick work together.
 
-Walking skeleton: each tick reads housekeeping through the PIC client and reports it. The
-ADS pipeline, the mode state machine and the housekeeping store are wired in here as they
-land.
+Each tick (1 Hz, :mod:`flightsw.scheduler`):
+
+1. apply a configuration upload acknowledged since the last tick;
+2. read housekeeping from the PIC (S1.2);
+3. run the ADS (:class:`flightsw.ads.pipeline.AttitudeDetermination`);
+4. step the mode state machine and command the PIC's mode when it differs (module 3);
+5. serve pending DHCS requests (S1.3–S1.5);
+6. store the housekeeping record.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TextIO
+from typing import Any, TextIO
 
+import numpy as np
+
+from flightsw import config as cfgmod
 from flightsw import protocol as p
+from flightsw.ads.config import ConfigError
+from flightsw.ads.models.orbit import Orbit, PropagationError, TleError
+from flightsw.ads.pipeline import AdsOutput, AttitudeDetermination
+from flightsw.dhcs import CommandServer, Request
+from flightsw.hkstore import HkRecord, HousekeepingStore
+from flightsw.modes import ModeMachine, ObcMode, PlanEntry, TickInput
 from flightsw.pic_client import PicClient, PicUnavailable
 from flightsw.scheduler import Tick
 
@@ -22,13 +38,17 @@ def error_names(error: p.ErrorFlags) -> str:
     return "|".join(names) if names else "-"
 
 
-def status_line(tick: Tick, utc: float, hk: p.Housekeeping) -> str:
-    """One human-readable line per tick: mode, error flags and the raw samples."""
+def status_line(
+    tick: Tick, utc: float, hk: p.Housekeeping, obc_mode: str = "", q: np.ndarray | None = None
+) -> str:
+    """One human-readable line per tick: mode, error flags, raw samples, attitude."""
+    attitude = "" if q is None else " q=[" + ", ".join(f"{x:+.3f}" for x in q) + "]"
+    obc = f" obc={obc_mode:<4}" if obc_mode else ""
     return (
-        f"tick={tick.index:6d} utc={utc:.0f} mode={hk.mode.name:<4} "
+        f"tick={tick.index:6d} utc={utc:.0f}{obc} mode={hk.mode.name:<4} "
         f"error=0x{int(hk.error):04X}[{error_names(hk.error)}] "
         f"mag={list(hk.mag)} sun={list(hk.sun)} current={list(hk.current)} "
-        f"temp={list(hk.temp)}"
+        f"temp={list(hk.temp)}{attitude}"
     )
 
 
@@ -39,35 +59,223 @@ class TickRecord:
     housekeeping: p.Housekeeping | None
     raw: bytes | None
     failure: str | None
+    ads: AdsOutput | None = None
 
 
 class AdcsThread:
-    """Per-tick work of the ADCS thread (S1.2: housekeeping every second)."""
+    """Per-tick work of the ADCS thread."""
 
     def __init__(
         self,
         pic: PicClient,
         utc_now: Callable[[], float],
         out: TextIO | None = None,
+        config_file: cfgmod.ConfigFile | None = None,
+        store: HousekeepingStore | None = None,
+        server: CommandServer | None = None,
+        config: cfgmod.AdcsConfig | None = None,
     ) -> None:
         self.pic = pic
         self.utc_now = utc_now
         self.out = out
+        self.config_file = config_file
+        self.store = store
+        self.server = server
+        self.config = config or (config_file.load() if config_file else cfgmod.AdcsConfig())
+        self.modes = ModeMachine(self.config.modes)
+        self.ads = AttitudeDetermination(self.config.ads, Orbit.from_tle(*self.config.tle))
+        self.panels: np.ndarray | None = None
         self.last: TickRecord | None = None
+        self._pending_config: cfgmod.AdcsConfig | None = None
+        self.ads_failures = 0
+
+    # --- configuration ---------------------------------------------------------------------
+
+    def _apply_config(self, new: cfgmod.AdcsConfig) -> None:
+        old = self.config
+        self.config = new
+        self.modes.config = new.modes
+        if new.tle != old.tle:
+            self.ads.orbit = Orbit.from_tle(*new.tle)
+        if new.ads.operation != old.ads.operation:
+            self.ads = AttitudeDetermination(new.ads, self.ads.orbit)
+        self.ads.config = new.ads
+
+    def _upload(self, new: cfgmod.AdcsConfig) -> dict[str, Any]:
+        """Persist first (the acknowledgement means it is on disk), apply at the next tick."""
+        if self.config_file is not None:
+            self.config_file.save(new)
+        self._pending_config = new
+        return {"ok": True}
+
+    # --- one tick ------------------------------------------------------------------------------
 
     def tick(self, tick: Tick) -> TickRecord:
+        if self._pending_config is not None:
+            self._apply_config(self._pending_config)
+            self._pending_config = None
         utc = self.utc_now()
+        hk = raw = None
+        failure = None
+        ads_out = None
         try:
             hk, raw = self.pic.read_housekeeping_raw()
         except PicUnavailable as exc:
-            record = TickRecord(tick.index, utc, None, None, str(exc))
-            if self.out is not None:
-                print(f"tick={tick.index:6d} utc={utc:.0f} PIC unavailable: {exc}", file=self.out)
-        else:
-            record = TickRecord(tick.index, utc, hk, raw, None)
-            if self.out is not None:
-                print(status_line(tick, utc, hk), file=self.out)
-        if self.out is not None:
-            self.out.flush()
+            failure = str(exc)
+        if hk is not None:
+            try:
+                ads_out = self.ads.tick(utc, hk, self.panels)
+            except (PropagationError, ValueError) as exc:
+                self.ads_failures += 1
+                failure = f"ADS: {exc}"
+        rate = None
+        if ads_out is not None and ads_out.estimate.w is not None:
+            rate = math.degrees(float(np.linalg.norm(ads_out.estimate.w)))
+        command = self.modes.step(TickInput(utc, hk.mode if hk else None, rate))
+        if command is not None:
+            try:
+                self.pic.set_mode(command)
+            except PicUnavailable as exc:
+                failure = f"mode write: {exc}"
+        record = TickRecord(tick.index, utc, hk, raw, failure, ads_out)
+        if self.server is not None:
+            for request in self.server.pending():
+                request.answer(self.serve(request))
+        if self.store is not None:
+            self.store.append(self._hk_record(record, tick))
+        self._print(tick, record)
         self.last = record
         return record
+
+    def _hk_record(self, r: TickRecord, tick: Tick) -> HkRecord:
+        est = r.ads.estimate if r.ads else None
+        validity: dict[str, Any] = {"failure": r.failure}
+        if r.ads:
+            m = r.ads.measurements
+            validity.update(
+                sun=m.sun.valid,
+                sun_reason=m.sun.reason,
+                field=m.field.valid,
+                eclipse=m.eclipse,
+                albedo=m.albedo_visible,
+                source=est.source,
+                operation=est.operation.value,
+                ekf_converged=est.ekf_converged,
+            )
+        return HkRecord(
+            t=r.utc,
+            tick=r.tick,
+            mode=self.modes.mode.value,
+            pic_mode=r.housekeeping.mode.name if r.housekeeping else None,
+            error=int(r.housekeeping.error) if r.housekeeping else None,
+            raw=r.raw,
+            samples=r.housekeeping.samples() if r.housekeeping else None,
+            q=[float(x) for x in est.q] if est is not None and est.q is not None else None,
+            w=[float(x) for x in est.w] if est is not None and est.w is not None else None,
+            validity=validity,
+            lateness=tick.lateness,
+            bus=dataclasses.asdict(self.pic.counters),
+        )
+
+    def _print(self, tick: Tick, r: TickRecord) -> None:
+        if self.out is None:
+            return
+        if r.housekeeping is None:
+            print(
+                f"tick={tick.index:6d} utc={r.utc:.0f} PIC unavailable: {r.failure}", file=self.out
+            )
+        else:
+            q = r.ads.estimate.q if r.ads else None
+            print(status_line(tick, r.utc, r.housekeeping, self.modes.mode.value, q), file=self.out)
+        self.out.flush()
+
+    # --- DHCS -----------------------------------------------------------------------------------
+
+    def serve(self, request: Request) -> dict[str, Any]:
+        body = request.body
+        handler = getattr(self, "_cmd_" + body["cmd"], None)
+        if handler is None:
+            return {"ok": False, "error": f"unknown command {body['cmd']!r}"}
+        try:
+            return handler(body)
+        except (ConfigError, TleError, ValueError, KeyError, TypeError) as exc:
+            return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+
+    def _cmd_status(self, body) -> dict[str, Any]:
+        r = self.last
+        est = r.ads.estimate if r and r.ads else None
+        return {
+            "ok": True,
+            "mode": self.modes.mode.value,
+            "pic_mode": r.housekeeping.mode.name if r and r.housekeeping else None,
+            "error": int(r.housekeeping.error) if r and r.housekeeping else None,
+            "q": None if est is None or est.q is None else [float(x) for x in est.q],
+            "source": est.source if est else None,
+            "operation": self.config.ads.operation.value,
+            "sun_valid": bool(r.ads.measurements.sun.valid) if r and r.ads else None,
+            "notes": list(r.ads.measurements.notes) if r and r.ads else [],
+            "panels": None if self.panels is None else [float(x) for x in self.panels],
+            "transitions": [
+                [t.t, t.source.value, t.target.value, t.label, t.cause]
+                for t in self.modes.transitions[-20:]
+            ],
+            "bus": dataclasses.asdict(self.pic.counters),
+            "resyncs": self.modes.resyncs,
+        }
+
+    def _cmd_mode(self, body) -> dict[str, Any]:
+        self.modes.command(ObcMode(str(body["mode"]).upper()), "DHCS command")
+        return {"ok": True}
+
+    def _cmd_config_get(self, body) -> dict[str, Any]:
+        return {"ok": True, "value": cfgmod.get_value(self.config, body.get("key"))}
+
+    def _cmd_config_set(self, body) -> dict[str, Any]:
+        return self._upload(cfgmod.with_value(self.config, str(body["key"]), str(body["value"])))
+
+    def _cmd_tle_upload(self, body) -> dict[str, Any]:
+        line1, line2 = str(body["line1"]), str(body["line2"])
+        from flightsw.ads.models.orbit import validate_tle
+
+        validate_tle(line1, line2, now_unix=self.utc_now())
+        return self._upload(dataclasses.replace(self.config, tle=(line1.rstrip(), line2.rstrip())))
+
+    def _cmd_blacklist(self, body) -> dict[str, Any]:
+        kind, index = str(body["kind"]), int(body["index"])
+        current = set(cfgmod.get_value(self.config, f"ads.blacklist.{kind}"))
+        current.discard(index) if body.get("off") else current.add(index)
+        return self._upload(
+            cfgmod.with_value(self.config, f"ads.blacklist.{kind}", str(sorted(current)))
+        )
+
+    def _cmd_panels(self, body) -> dict[str, Any]:
+        values = np.array([float(v) for v in body["values"]])
+        if values.shape != (5,) or not np.all(np.isfinite(values)) or np.any(values < 0):
+            raise ValueError("panels: expected five non-negative readings")
+        self.panels = values
+        return {"ok": True}
+
+    def _cmd_hk_latest(self, body) -> dict[str, Any]:
+        if self.store is None:
+            raise ValueError("no housekeeping store (run with --db)")
+        r = self.store.latest()
+        return {"ok": True, "record": r.to_json() if r else None}
+
+    def _cmd_hk_range(self, body) -> dict[str, Any]:
+        if self.store is None:
+            raise ValueError("no housekeeping store (run with --db)")
+        rows = self.store.range(
+            float(body["t0"]), float(body["t1"]), limit=int(body.get("limit", 3600))
+        )
+        return {"ok": True, "records": [r.to_json() for r in rows]}
+
+    def _cmd_plan_add(self, body) -> dict[str, Any]:
+        self.modes.add_plan_entry(
+            PlanEntry(
+                float(body["start"]), float(body["end"]), float(body["lat"]), float(body["lon"])
+            )
+        )
+        return {"ok": True}
+
+    def _cmd_plan_list(self, body) -> dict[str, Any]:
+        return {"ok": True, "plan": [dataclasses.asdict(e) for e in self.modes.plan]}

@@ -13,6 +13,8 @@ import sys
 import time
 from collections.abc import Sequence
 
+DEFAULT_SOCKET = "/tmp/adcs.sock"
+
 
 def _positive_float(text: str) -> float:
     try:
@@ -24,36 +26,188 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _sd_notify(message: str) -> None:
+    """systemd's notification protocol (READY=1, WATCHDOG=1), no dependency needed."""
+    import os
+    import socket
+
+    path = os.environ.get("NOTIFY_SOCKET")
+    if not path:
+        return
+    if path.startswith("@"):
+        path = "\0" + path[1:]
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect(path)
+            s.sendall(message.encode())
+        except OSError:
+            pass
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from flightsw.adcs_thread import AdcsThread
+    from flightsw.ads.config import ConfigError
+    from flightsw.ads.models.orbit import tle_epoch_unix
+    from flightsw.config import ConfigFile
+    from flightsw.dhcs import CommandServer
+    from flightsw.hkstore import HousekeepingStore
     from flightsw.pic_client import PicClient
     from flightsw.scheduler import MonotonicClock, PeriodicScheduler, ScaledClock
     from hal.bus import BusUrlError, open_bus
 
+    config_file = ConfigFile(args.config) if args.config else None
+    try:
+        config = config_file.load() if config_file else None
+    except ConfigError as exc:
+        print(f"adcs run: configuration {args.config} is invalid: {exc}", file=sys.stderr)
+        return 2
     clock = ScaledClock(args.speed) if args.speed != 1 else MonotonicClock()
     origin = clock.now()
-    utc_origin = time.time()
+    simulated = args.bus.startswith("sim:")
+    if args.utc_start is not None:
+        utc_origin = args.utc_start
+    elif simulated:
+        from flightsw.config import AdcsConfig
+
+        # The emulated world has no date of its own: start at the orbit's epoch.
+        utc_origin = tle_epoch_unix((config or AdcsConfig()).tle[0])
+    else:
+        utc_origin = time.time()
     try:
         bus = open_bus(args.bus, clock=lambda: clock.now() - origin)
     except (BusUrlError, OSError) as exc:
         print(f"adcs run: cannot open bus {args.bus}: {exc}", file=sys.stderr)
         return 2
+    store = None
+    if args.db:
+        from flightsw.config import AdcsConfig
+
+        hk_cfg = (config or AdcsConfig()).housekeeping
+        store = HousekeepingStore(args.db, hk_cfg.retention_days, hk_cfg.commit_every)
+    server = CommandServer(args.socket) if args.socket else None
     pic = PicClient(bus)
-    thread = AdcsThread(pic, utc_now=lambda: utc_origin + (clock.now() - origin), out=sys.stdout)
+    thread = AdcsThread(
+        pic,
+        utc_now=lambda: utc_origin + (clock.now() - origin),
+        out=None if args.quiet else sys.stdout,
+        config_file=config_file,
+        store=store,
+        server=server,
+        config=config,
+    )
     scheduler = PeriodicScheduler(clock, period=1.0)
     signal.signal(signal.SIGTERM, lambda *_: scheduler.stop())
+    _sd_notify("READY=1")
+
+    def tick(t):
+        thread.tick(t)
+        _sd_notify("WATCHDOG=1")
+
     try:
-        stats = scheduler.run(thread.tick, duration=args.duration)
+        stats = scheduler.run(tick, duration=args.duration)
     except KeyboardInterrupt:
         stats = scheduler.stats
     finally:
         bus.close()
+        if store is not None:
+            store.close()
+        if server is not None:
+            server.close()
     c = pic.counters
     print(
         f"adcs run: {stats.ticks} ticks, {stats.overruns} overruns, {stats.missed} missed; "
         f"bus: {c.transactions} transactions, {c.checksum_errors} checksum errors, "
-        f"{c.frame_errors} frame errors, {c.bus_errors} bus errors, {c.failures} failures"
+        f"{c.frame_errors} frame errors, {c.bus_errors} bus errors, {c.failures} failures; "
+        f"mode {thread.modes.mode.value}"
     )
+    return 0
+
+
+def cmd_cmd(args: argparse.Namespace) -> int:
+    import json
+
+    from flightsw.dhcs import send
+
+    body: dict = {"cmd": args.action.replace("-", "_")}
+    a = args.action
+    if a == "mode":
+        body["mode"] = args.mode
+    elif a == "config":
+        if args.op == "get":
+            body = {"cmd": "config_get", "key": args.key}
+        else:
+            if args.value is None:
+                print("adcs cmd config set: KEY VALUE needed", file=sys.stderr)
+                return 2
+            body = {"cmd": "config_set", "key": args.key, "value": args.value}
+    elif a == "tle":
+        try:
+            lines = [x for x in open(args.file).read().splitlines() if x.strip()]
+        except OSError as exc:
+            print(f"adcs cmd tle upload: {exc}", file=sys.stderr)
+            return 2
+        lines = [x for x in lines if x[:2] in ("1 ", "2 ")]
+        if len(lines) != 2:
+            print("adcs cmd tle upload: the file must hold lines 1 and 2 of a TLE", file=sys.stderr)
+            return 2
+        body = {"cmd": "tle_upload", "line1": lines[0], "line2": lines[1]}
+    elif a == "blacklist":
+        body.update(kind=args.kind, index=args.index, off=args.off)
+    elif a == "panels":
+        body["values"] = args.values
+    elif a == "hk":
+        body = (
+            {"cmd": "hk_latest"}
+            if args.op == "latest"
+            else {"cmd": "hk_range", "t0": args.t0, "t1": args.t1}
+        )
+    elif a == "plan":
+        body = (
+            {"cmd": "plan_list"}
+            if args.op == "list"
+            else {
+                "cmd": "plan_add",
+                "start": args.start,
+                "end": args.end,
+                "lat": args.lat,
+                "lon": args.lon,
+            }
+        )
+    try:
+        reply = send(args.socket, body)
+    except OSError as exc:
+        print(json.dumps({"ok": False, "error": f"cannot reach {args.socket}: {exc}"}))
+        return 1
+    print(json.dumps(reply))
+    return 0 if reply.get("ok") else 1
+
+
+def cmd_hk(args: argparse.Namespace) -> int:
+    import json
+    import os
+
+    from flightsw.hkstore import HousekeepingStore
+
+    if not os.path.exists(args.db):
+        print(f"adcs hk: no database at {args.db}", file=sys.stderr)
+        return 2
+    store = HousekeepingStore(args.db)
+    rows = store.query(args.since, args.until, limit=args.limit)
+    if args.json:
+        for r in rows:
+            print(json.dumps(r.to_json()))
+    else:
+        for r in rows:
+            q = "-" if r.q is None else "[" + ", ".join(f"{x:+.3f}" for x in r.q) + "]"
+            print(
+                f"{r.t:.0f} tick={r.tick} mode={r.mode} pic={r.pic_mode} "
+                f"error=0x{(r.error or 0):04X} q={q}"
+            )
+    if args.plot:
+        from tools.hkplot import plot_housekeeping
+
+        plot_housekeeping(rows, args.plot)
+    store.db.close()
     return 0
 
 
@@ -173,6 +327,21 @@ def build_parser() -> argparse.ArgumentParser:
         default=1.0,
         help="run the clock this many times faster than real time (default: %(default)s)",
     )
+    run.add_argument(
+        "--config",
+        metavar="PATH",
+        help="configuration file (created with the "
+        "defaults if missing; uploads are persisted to it)",
+    )
+    run.add_argument("--db", metavar="PATH", help="housekeeping database (SQLite)")
+    run.add_argument("--socket", metavar="PATH", help="DHCS command socket (Unix domain)")
+    run.add_argument("--quiet", action="store_true", help="no status line per tick")
+    run.add_argument(
+        "--utc-start",
+        type=float,
+        metavar="UNIX",
+        help="UTC start of the clock (default: the system clock; with sim:// the orbit's epoch)",
+    )
     run.set_defaults(handler=cmd_run)
 
     emu = sub.add_parser(
@@ -227,11 +396,49 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--plot", metavar="PATH.png", help="draw the errors against time")
     sim.set_defaults(handler=cmd_sim)
 
-    for name, text in (
-        ("formation", "formation-flying simulation (differential drag)"),
-        ("hk", "read and plot stored housekeeping"),
-        ("cmd", "send DHCS commands to a running 'adcs run'"),
-    ):
+    hk = sub.add_parser("hk", help="read and plot stored housekeeping")
+    hk.add_argument("--db", required=True, metavar="PATH")
+    hk.add_argument("--json", action="store_true", help="one JSON object per record")
+    hk.add_argument("--plot", metavar="PATH.png")
+    hk.add_argument("--since", type=float, metavar="UNIX")
+    hk.add_argument("--until", type=float, metavar="UNIX")
+    hk.add_argument("--limit", type=int, default=1_000_000)
+    hk.set_defaults(handler=cmd_hk)
+
+    cmd = sub.add_parser("cmd", help="send DHCS commands to a running 'adcs run'")
+    cmd.add_argument(
+        "--socket", default=DEFAULT_SOCKET, help="command socket (default: %(default)s)"
+    )
+    actions = cmd.add_subparsers(dest="action", metavar="ACTION", required=True)
+    actions.add_parser("status", help="mode, attitude, counters")
+    m = actions.add_parser("mode", help="command a mode")
+    m.add_argument("mode", choices=["FS", "DT", "PS", "CAM"])
+    c = actions.add_parser("config", help="read or upload configuration")
+    c.add_argument("op", choices=["get", "set"])
+    c.add_argument("key", nargs="?")
+    c.add_argument("value", nargs="?")
+    t = actions.add_parser("tle", help="upload a TLE")
+    t.add_argument("op", choices=["upload"])
+    t.add_argument("file")
+    b = actions.add_parser("blacklist", help="exclude a sensor (or take it back with --off)")
+    b.add_argument("kind", choices=["sun", "panel", "mag", "coil"])
+    b.add_argument("index", type=int)
+    b.add_argument("--off", action="store_true")
+    pn = actions.add_parser("panels", help="solar-panel readings (S1.4)")
+    pn.add_argument("values", type=float, nargs=5)
+    h = actions.add_parser("hk", help="stored housekeeping")
+    h.add_argument("op", choices=["latest", "range"])
+    h.add_argument("t0", type=float, nargs="?")
+    h.add_argument("t1", type=float, nargs="?")
+    pl = actions.add_parser("plan", help="flight plan")
+    pl.add_argument("op", choices=["add", "list"])
+    pl.add_argument("start", type=float, nargs="?")
+    pl.add_argument("end", type=float, nargs="?")
+    pl.add_argument("lat", type=float, nargs="?")
+    pl.add_argument("lon", type=float, nargs="?")
+    cmd.set_defaults(handler=cmd_cmd)
+
+    for name, text in (("formation", "formation-flying simulation (differential drag)"),):
         p = sub.add_parser(name, help=f"{text} (not implemented yet)")
         p.set_defaults(handler=_not_yet(name))
     return parser

@@ -1,0 +1,252 @@
+"""The flight software's configuration (ADS report §3.6, S2.1–S2.8): TOML on disk, typed in code.
+
+* :class:`AdcsConfig` holds every setting; building one validates all of it, and errors
+  name the field (``ads.sun_calibration[3]``).
+* :func:`with_value` is an upload from ground: it parses one ``section.key = value``,
+  builds the whole new configuration, and either returns it or raises — nothing is
+  half-applied.
+* :class:`ConfigFile` persists atomically: write a temporary file beside the target,
+  fsync it, rename it over the target, fsync the directory. A power cut leaves the old or
+  the new configuration, never a mix.
+
+The defaults live in this module; ``config/default.toml`` is generated from them
+(``adcs run --print-default-config``) and a test keeps the two equal.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import tempfile
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from flightsw.ads.config import (
+    AlbedoCorrection,
+    Blacklist,
+    ConfigError,
+    Operation,
+    ProcessingConfig,
+)
+from flightsw.ads.models.orbit import TleError, validate_tle
+
+# A 700 km sun-synchronous orbit at the start of the report's simulations (table 11.1).
+DEFAULT_TLE = (
+    "1 27846U          03172.53125000  .00000000  00000-0  20000-4 0    05",
+    "2 27846  98.1880   0.0000 0001000   0.0000   0.0000 14.57888518    09",
+)
+
+
+@dataclass(frozen=True)
+class ModeConfig:
+    """The mode state machine (fig. 2.3)."""
+
+    detumbled_rate_deg_s: float = 0.5  # F: DT -> PS below this body rate ...
+    detumbled_hold_s: float = 300.0  # ... held this long
+    detumble_timeout_s: float = 3 * 5900.0  # D: DT -> FS after three orbits
+    pic_fail_ticks: int = 5  # consecutive failed ticks before the PIC is reset (-> OFF)
+
+    def __post_init__(self) -> None:
+        for name, low, high in (
+            ("detumbled_rate_deg_s", 0.01, 10.0),
+            ("detumbled_hold_s", 1.0, 86400.0),
+            ("detumble_timeout_s", 60.0, 10 * 86400.0),
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not low <= v <= high:
+                raise ConfigError(f"modes.{name} = {v!r}: expected a number in [{low}, {high}]")
+        if isinstance(self.pic_fail_ticks, bool) or self.pic_fail_ticks not in range(1, 1001):
+            raise ConfigError(f"modes.pic_fail_ticks = {self.pic_fail_ticks!r}: expected 1-1000")
+
+
+@dataclass(frozen=True)
+class HousekeepingConfig:
+    retention_days: float = 14.0
+    commit_every: int = 1  # records per transaction (1: every tick is durable at once)
+
+    def __post_init__(self) -> None:
+        if (
+            not isinstance(self.retention_days, int | float)
+            or not 0.01 <= self.retention_days <= 3650
+        ):
+            raise ConfigError(
+                f"housekeeping.retention_days = {self.retention_days!r}: expected 0.01-3650"
+            )
+        if isinstance(self.commit_every, bool) or self.commit_every not in range(1, 3601):
+            raise ConfigError(f"housekeeping.commit_every = {self.commit_every!r}: expected 1-3600")
+
+
+@dataclass(frozen=True)
+class AdcsConfig:
+    ads: ProcessingConfig = field(default_factory=ProcessingConfig)
+    tle: tuple[str, str] = DEFAULT_TLE  # S2.1
+    modes: ModeConfig = field(default_factory=ModeConfig)
+    housekeeping: HousekeepingConfig = field(default_factory=HousekeepingConfig)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.tle, tuple | list) and len(self.tle) == 2):
+            raise ConfigError("orbit.tle: expected two lines")
+        try:
+            validate_tle(*self.tle)
+        except TleError as exc:
+            raise ConfigError(f"orbit.tle: {exc}") from None
+        object.__setattr__(self, "tle", tuple(self.tle))
+
+
+# --- TOML <-> typed ----------------------------------------------------------------------
+
+_SECTIONS = {"ads": ProcessingConfig, "modes": ModeConfig, "housekeeping": HousekeepingConfig}
+
+
+def to_dict(config: AdcsConfig) -> dict[str, Any]:
+    ads = {}
+    for f in dataclasses.fields(ProcessingConfig):
+        v = getattr(config.ads, f.name)
+        if f.name == "blacklist":
+            v = {k: sorted(getattr(v, k)) for k in ("sun", "panel", "mag", "coil")}
+        elif isinstance(v, tuple):
+            v = list(v)
+        elif isinstance(v, AlbedoCorrection | Operation):
+            v = v.value
+        if v is None:
+            continue  # TOML has no null: absent means "derive it"
+        ads[f.name] = v
+    return {
+        "ads": ads,
+        "orbit": {"tle": list(config.tle)},
+        "modes": dataclasses.asdict(config.modes),
+        "housekeeping": dataclasses.asdict(config.housekeeping),
+    }
+
+
+def from_dict(data: dict[str, Any]) -> AdcsConfig:
+    """Build and validate; unknown sections or keys are errors (a typo must not pass)."""
+    if not isinstance(data, dict):
+        raise ConfigError("configuration: expected a table")
+    unknown = set(data) - {"ads", "orbit", "modes", "housekeeping"}
+    if unknown:
+        raise ConfigError(f"unknown section(s): {', '.join(sorted(unknown))}")
+    kwargs: dict[str, Any] = {}
+    for section, kind in _SECTIONS.items():
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            raise ConfigError(f"{section}: expected a table")
+        names = {f.name for f in dataclasses.fields(kind)}
+        bad = set(table) - names
+        if bad:
+            raise ConfigError(f"{section}: unknown key(s) {', '.join(sorted(bad))}")
+        values = dict(table)
+        try:
+            if section == "ads" and "blacklist" in values:
+                values["blacklist"] = _blacklist(values["blacklist"])
+            kwargs[section] = kind(**values)
+        except ConfigError as exc:
+            message = str(exc)
+            raise ConfigError(
+                message if message.startswith(section) else f"{section}.{message}"
+            ) from None
+        except TypeError as exc:
+            raise ConfigError(f"{section}: {exc}") from None
+    orbit = data.get("orbit", {})
+    if orbit:
+        if not isinstance(orbit, dict) or set(orbit) - {"tle"}:
+            raise ConfigError("orbit: expected only the key tle")
+        kwargs["tle"] = tuple(orbit.get("tle", DEFAULT_TLE))
+    return AdcsConfig(**kwargs)
+
+
+def _blacklist(table: Any) -> Blacklist:
+    if not isinstance(table, dict) or set(table) - {"sun", "panel", "mag", "coil"}:
+        raise ConfigError("blacklist: expected a table of sun, panel, mag, coil lists")
+    try:
+        return Blacklist(**{k: frozenset(v) for k, v in table.items()})
+    except TypeError:
+        raise ConfigError("blacklist: expected lists of sensor indices") from None
+
+
+def dumps(config: AdcsConfig) -> str:
+    return tomli_w.dumps(to_dict(config))
+
+
+def loads(text: str) -> AdcsConfig:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"not valid TOML: {exc}") from None
+    return from_dict(data)
+
+
+def with_value(config: AdcsConfig, key: str, value_text: str) -> AdcsConfig:
+    """An upload of one setting: ``key`` is ``section.name`` (``orbit.tle`` takes two lines
+    separated by a newline), ``value_text`` a TOML value (``[1, 1.02, 1, 1, 1, 1]``, ``true``,
+    ``"model"``). Returns the validated new configuration or raises :class:`ConfigError`."""
+    section, _, name = key.partition(".")
+    if not name:
+        raise ConfigError(f"{key!r}: expected section.key, e.g. ads.igrf_degree")
+    try:
+        value = tomllib.loads(f"v = {value_text}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = value_text  # a bare word: take it as a string
+    data = to_dict(config)
+    if section not in data:
+        raise ConfigError(f"{key!r}: unknown section {section!r}")
+    if name.startswith("blacklist."):
+        kind = name.split(".", 1)[1]
+        data[section].setdefault("blacklist", {})
+        if kind not in ("sun", "panel", "mag", "coil"):
+            raise ConfigError(f"{key!r}: blacklist kinds are sun, panel, mag, coil")
+        data[section]["blacklist"][kind] = value
+    else:
+        data[section][name] = value
+    return from_dict(data)
+
+
+def get_value(config: AdcsConfig, key: str | None = None) -> Any:
+    data = to_dict(config)
+    if not key:
+        return data
+    node: Any = data
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            raise ConfigError(f"{key!r}: no such setting")
+        node = node[part]
+    return node
+
+
+class ConfigFile:
+    """A configuration file written atomically (temporary file, fsync, rename, fsync)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    def load(self) -> AdcsConfig:
+        """The stored configuration; the defaults if there is none yet."""
+        if not self.path.exists():
+            return AdcsConfig()
+        return loads(self.path.read_text())
+
+    def save(self, config: AdcsConfig) -> None:
+        text = dumps(config)
+        directory = self.path.parent
+        directory.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=directory)
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, self.path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+        dir_fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)

@@ -1,0 +1,254 @@
+"""TS1.2–TS1.5 and TS2.1 through ``adcs cmd`` against a running ``adcs run`` (subprocess),
+and the power cut: SIGKILL at random moments during uploads and housekeeping writes."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from flightsw import config as cfgmod
+from flightsw.hkstore import HousekeepingStore, integrity_ok
+
+
+def start_run(tmp: Path, speed: float = 4.0) -> subprocess.Popen:
+    sock = tmp / "adcs.sock"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "tools.cli",
+            "run",
+            "--bus",
+            "sim://",
+            "--speed",
+            str(speed),
+            "--socket",
+            str(sock),
+            "--db",
+            str(tmp / "hk.db"),
+            "--config",
+            str(tmp / "adcs.toml"),
+            "--quiet",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 30
+    while not sock.exists():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            raise RuntimeError(f"adcs run did not start: {proc.stderr.read()}")
+        time.sleep(0.05)
+    return proc
+
+
+def cmd(tmp: Path, *args: str) -> tuple[int, dict]:
+    result = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "cmd", "--socket", str(tmp / "adcs.sock"), *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    return result.returncode, json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def stop(proc: subprocess.Popen) -> None:
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=30)
+
+
+@pytest.fixture
+def running(tmp_path):
+    proc = start_run(tmp_path)
+    try:
+        yield tmp_path
+    finally:
+        if proc.poll() is None:
+            stop(proc)
+
+
+def wait_for(check, timeout=20.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = check()
+        if value:
+            return value
+        time.sleep(0.2)
+    raise AssertionError("condition not reached")
+
+
+def test_ts1_2_housekeeping_is_stored_and_served(running):
+    rc, reply = wait_for(
+        lambda: (lambda r: r if r[1].get("record") else None)(cmd(running, "hk", "latest"))
+    )
+    record = reply["record"]
+    assert rc == 0 and reply["ok"]
+    assert len(bytes.fromhex(record["raw"])) == 31 and record["mode"] in ("INIT", "FS")
+    t1 = record["t"]
+    rc, reply = cmd(running, "hk", "range", str(t1 - 10), str(t1))
+    assert rc == 0 and reply["records"][-1]["t"] == t1
+
+
+def test_ts1_5_mode_changes_are_honoured(running):
+    wait_for(lambda: cmd(running, "status")[1]["mode"] == "FS")
+    rc, reply = cmd(running, "mode", "DT")
+    assert rc == 0 and reply["ok"]
+    status = wait_for(
+        lambda: (lambda s: s if s["pic_mode"] == "DT" else None)(cmd(running, "status")[1])
+    )
+    assert status["mode"] == "DT"
+    assert status["transitions"][-1][3] == "E"
+
+
+def test_ts1_4_solar_panel_readings_replace_a_blacklisted_sun_sensor(running):
+    rc, _ = cmd(running, "blacklist", "sun", "1")  # sun sensor 2 (-X) out
+    assert rc == 0
+    rc, _ = cmd(running, "panels", "0.1", "0.2", "0.1", "0.3", "0.0")
+    assert rc == 0
+    status = wait_for(lambda: (lambda s: s if s["notes"] else None)(cmd(running, "status")[1]))
+    assert status["panels"] == [0.1, 0.2, 0.1, 0.3, 0.0]
+    assert "solar panel 1 replaces sun sensor 2" in status["notes"]
+
+
+def test_ts2_1_uploads_are_persisted_in_effect_after_restart_and_invalid_ones_rejected(tmp_path):
+    proc = start_run(tmp_path)
+    try:
+        assert cmd(tmp_path, "config", "set", "ads.igrf_degree", "6")[0] == 0
+        assert (
+            cmd(tmp_path, "config", "set", "ads.sun_calibration", "[1.1, 1, 1, 1, 1, 0.9]")[0] == 0
+        )
+        assert cmd(tmp_path, "config", "set", "ads.albedo_correction", "report")[0] == 0
+        assert cmd(tmp_path, "config", "set", "ads.sunlight_threshold_a", "2e-4")[0] == 0
+        rc, reply = cmd(tmp_path, "config", "set", "ads.igrf_degree", "99")
+        assert rc == 1 and not reply["ok"] and "ads.igrf_degree" in reply["error"]
+        rc, reply = cmd(tmp_path, "blacklist", "mag", "5")
+        assert rc == 1 and "blacklist" in reply["error"]
+        tle = tmp_path / "new.tle"
+        line1, line2 = cfgmod.DEFAULT_TLE
+        tle.write_text(f"AAUSAT\n{line1}\n{line2}\n")
+        assert cmd(tmp_path, "tle", "upload", str(tle))[0] == 0
+        tle.write_text(f"{line1[:-1]}0\n{line2}\n")  # a bad checksum
+        rc, reply = cmd(tmp_path, "tle", "upload", str(tle))
+        assert rc == 1 and "checksum" in reply["error"]
+    finally:
+        stop(proc)
+    proc = start_run(tmp_path)
+    try:
+        rc, reply = cmd(tmp_path, "config", "get", "ads")
+        assert reply["value"]["igrf_degree"] == 6
+        assert reply["value"]["sun_calibration"] == [1.1, 1, 1, 1, 1, 0.9]
+        assert reply["value"]["albedo_correction"] == "report"
+    finally:
+        stop(proc)
+
+
+def test_flight_plan_add_and_list(running):
+    now = cmd(running, "hk", "latest")[1]
+    rc, reply = cmd(running, "plan", "add", "2000000000", "2000000100", "57.05", "9.92")
+    assert rc == 0
+    rc, reply = cmd(running, "plan", "list")
+    assert reply["plan"][0]["latitude_deg"] == 57.05 and now["ok"]
+    rc, reply = cmd(running, "plan", "add", "2000000100", "2000000000", "57.05", "9.92")
+    assert rc == 1 and "before it starts" in reply["error"]
+
+
+def test_malformed_requests_get_errors_and_the_server_keeps_serving(running):
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        s.connect(str(running / "adcs.sock"))
+        f = s.makefile("rwb")
+        for junk in (
+            b"not json\n",
+            b"[1, 2]\n",
+            b'{"no": "cmd"}\n',
+            b'{"cmd": "launch"}\n',
+            b'{"cmd": "mode", "mode": "WARP"}\n',
+            b'{"cmd": "panels", "values": [1]}\n',
+            b"\xff\xfe\n",
+        ):
+            f.write(junk)
+            f.flush()
+            reply = json.loads(f.readline())
+            assert reply["ok"] is False and reply["error"]
+    assert cmd(running, "status")[1]["ok"]
+
+
+# --- power cut --------------------------------------------------------------------------------
+
+
+def power_cuts(tmp_path: Path, cuts: int, seed: int = 11) -> dict:
+    rng = random.Random(seed)
+    acknowledged_rows: list[float] = []
+    last_ack_degree = None
+    for i in range(cuts):
+        proc = start_run(tmp_path, speed=20.0)
+        try:
+            for _ in range(rng.randrange(1, 4)):
+                degree = rng.randrange(2, 14)
+                rc, _ = cmd(tmp_path, "config", "set", "ads.igrf_degree", str(degree))
+                if rc == 0:
+                    last_ack_degree = degree
+                rc, reply = cmd(tmp_path, "hk", "latest")
+                if rc == 0 and reply.get("record"):
+                    acknowledged_rows.append(reply["record"]["t"])
+            # and a write in flight when the power goes
+            in_flight = rng.randrange(2, 14)
+            pending = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "tools.cli",
+                    "cmd",
+                    "--socket",
+                    str(tmp_path / "adcs.sock"),
+                    "config",
+                    "set",
+                    "ads.igrf_degree",
+                    str(in_flight),
+                ],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
+                text=True,
+            )
+            time.sleep(rng.uniform(0.0, 0.3))
+        finally:
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait()
+            out, _ = pending.communicate(timeout=30)
+        acked = False
+        if out.strip():
+            acked = bool(json.loads(out.strip().splitlines()[-1]).get("ok"))
+        assert integrity_ok(tmp_path / "hk.db"), f"cut {i}: database damaged"
+        stored = cfgmod.ConfigFile(tmp_path / "adcs.toml").load()  # parses: old or new, whole
+        degree = stored.ads.igrf_degree
+        if acked:
+            assert degree == in_flight, f"cut {i}: acknowledged upload lost"
+        else:  # the old one, or the new one if it reached the disk before the cut
+            allowed = {in_flight} | ({last_ack_degree} if last_ack_degree else {13})
+            assert degree in allowed, f"cut {i}: configuration {degree} not in {allowed}"
+        last_ack_degree = degree
+        store = HousekeepingStore(tmp_path / "hk.db")
+        have = {r.t for r in store.query()}
+        store.db.close()
+        missing = [t for t in acknowledged_rows if t not in have]
+        assert not missing, f"cut {i}: acknowledged rows lost: {missing[:3]}"
+    return {"cuts": cuts, "acknowledged_rows": len(acknowledged_rows)}
+
+
+def test_power_cut_20_sigkills_lose_nothing_acknowledged(tmp_path):
+    result = power_cuts(tmp_path, 20)
+    print(f"\npower cuts: {result}")
+
+
+@pytest.mark.slow
+def test_power_cut_200_sigkills_lose_nothing_acknowledged(tmp_path):
+    result = power_cuts(tmp_path, 200)
+    print(f"\npower cuts: {result}")
