@@ -6,8 +6,9 @@ Each tick (1 Hz, :mod:`flightsw.scheduler`):
 2. read housekeeping from the PIC (S1.2);
 3. run the ADS (:class:`flightsw.ads.pipeline.AttitudeDetermination`);
 4. step the mode state machine and command the PIC's mode when it differs (module 3);
-5. serve pending DHCS requests (S1.3–S1.5);
-6. store the housekeeping record.
+5. in PS and CAM, write the attitude error against the mode's reference (module 2);
+6. serve pending DHCS requests (S1.3–S1.5);
+7. store the housekeeping record, with the tick's lateness and the deadlines missed so far.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from flightsw.dhcs import CommandServer, Request
 from flightsw.hkstore import HkRecord, HousekeepingStore
 from flightsw.modes import ModeMachine, ObcMode, PlanEntry, TickInput
 from flightsw.pic_client import PicClient, PicUnavailable
+from flightsw.reference import camera_reference, error_reference, power_save_reference
 from flightsw.scheduler import Tick
 
 
@@ -74,9 +76,11 @@ class AdcsThread:
         store: HousekeepingStore | None = None,
         server: CommandServer | None = None,
         config: cfgmod.AdcsConfig | None = None,
+        utc_of_tick: Callable[[Tick], float] | None = None,
     ) -> None:
         self.pic = pic
         self.utc_now = utc_now
+        self.utc_of_tick = utc_of_tick
         self.out = out
         self.config_file = config_file
         self.store = store
@@ -88,6 +92,10 @@ class AdcsThread:
         self.last: TickRecord | None = None
         self._pending_config: cfgmod.AdcsConfig | None = None
         self.ads_failures = 0
+        self.missed_deadlines = 0
+        self.overruns = 0
+        self._last_index: int | None = None
+        self.reference_writes = 0
 
     # --- configuration ---------------------------------------------------------------------
 
@@ -114,7 +122,12 @@ class AdcsThread:
         if self._pending_config is not None:
             self._apply_config(self._pending_config)
             self._pending_config = None
-        utc = self.utc_now()
+        if self._last_index is not None and tick.index > self._last_index + 1:
+            self.overruns += 1  # the scheduler skipped deadlines after a late tick
+            self.missed_deadlines += tick.index - self._last_index - 1
+        self._last_index = tick.index
+        # The record's time is the tick's scheduled instant; its lateness is stored apart.
+        utc = self.utc_of_tick(tick) if self.utc_of_tick else self.utc_now() - tick.lateness
         hk = raw = None
         failure = None
         ads_out = None
@@ -137,6 +150,7 @@ class AdcsThread:
                 self.pic.set_mode(command)
             except PicUnavailable as exc:
                 failure = f"mode write: {exc}"
+        failure = self._write_reference(utc, ads_out) or failure
         record = TickRecord(tick.index, utc, hk, raw, failure, ads_out)
         if self.server is not None:
             for request in self.server.pending():
@@ -147,9 +161,35 @@ class AdcsThread:
         self.last = record
         return record
 
+    def _write_reference(self, utc: float, ads_out: AdsOutput | None) -> str | None:
+        """Module 2 in PS and CAM, when the ADS has an attitude."""
+        mode = self.modes.mode
+        if mode not in (ObcMode.PS, ObcMode.CAM) or ads_out is None:
+            return None
+        est, refs = ads_out.estimate, ads_out.references
+        if est.q is None:
+            return None
+        target = self.modes.camera_target
+        if mode is ObcMode.CAM and target is not None:
+            q_ref = camera_reference(
+                target.latitude_deg, target.longitude_deg, utc, refs.r_eci_m, refs.v_eci_m_s
+            )
+        else:
+            q_ref = power_save_reference(refs.sun_eci, refs.r_eci_m, refs.v_eci_m_s)
+        try:
+            self.pic.set_reference(error_reference(est.q, est.w, q_ref))
+        except PicUnavailable as exc:
+            return f"reference write: {exc}"
+        self.reference_writes += 1
+        return None
+
     def _hk_record(self, r: TickRecord, tick: Tick) -> HkRecord:
         est = r.ads.estimate if r.ads else None
-        validity: dict[str, Any] = {"failure": r.failure}
+        validity: dict[str, Any] = {
+            "failure": r.failure,
+            "missed_deadlines": self.missed_deadlines,
+            "overruns": self.overruns,
+        }
         if r.ads:
             m = r.ads.measurements
             validity.update(

@@ -337,3 +337,52 @@ def test_24_simulated_hours_keep_memory_growth_under_10_mb(tmp_path):
     print(f"\n24 simulated hours: RSS growth {growth_mb:.1f} MB, {store.count()} rows stored")
     store.close()
     assert growth_mb < 10
+
+
+def test_in_ps_the_attitude_error_against_the_sun_corner_reaches_the_pic():
+    clock, bus, thread = make_thread()
+    thread.modes.command(ObcMode.PS)
+    PeriodicScheduler(clock).run(thread.tick, duration=6)
+    assert thread.reference_writes >= 3
+    written = bus.emulator.firmware.reference
+    est = thread.last.ads
+    from flightsw.reference import error_reference, power_save_reference
+
+    expected = error_reference(
+        est.estimate.q,
+        est.estimate.w,
+        power_save_reference(
+            est.references.sun_eci, est.references.r_eci_m, est.references.v_eci_m_s
+        ),
+    )
+    assert max(abs(a - b) for a, b in zip(written.q, expected.q, strict=True)) < 1e-4
+
+
+def test_the_sun_corner_reference_points_the_corner_at_the_sun():
+    import numpy as np
+
+    from flightsw.ads.quaternion import attitude_matrix
+    from flightsw.reference import SUN_CORNER_BODY, power_save_reference
+
+    sun = np.array([0.3, 0.9, 0.31])
+    sun /= np.linalg.norm(sun)
+    q = power_save_reference(sun, np.array([7e6, 0, 0]), np.array([0, 7.5e3, 0]))
+    assert np.allclose(attitude_matrix(q) @ sun, SUN_CORNER_BODY, atol=1e-9)
+
+
+def test_missed_deadlines_are_counted_and_stored(tmp_path):
+    store = HousekeepingStore(tmp_path / "hk.db")
+    clock, _, thread = make_thread(store)
+    original = thread.tick
+
+    def slow(t):
+        record = original(t)
+        if t.index == 3:
+            clock.advance(2.5)  # an overrun: deadlines 4 and 5 pass
+        return record
+
+    PeriodicScheduler(clock).run(slow, duration=10)
+    store.close()
+    rows = HousekeepingStore(tmp_path / "hk.db").query()
+    assert [r.tick for r in rows] == [0, 1, 2, 3, 6, 7, 8, 9]
+    assert rows[-1].validity["missed_deadlines"] == 2 and rows[-1].validity["overruns"] == 1

@@ -89,6 +89,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     thread = AdcsThread(
         pic,
         utc_now=lambda: utc_origin + (clock.now() - origin),
+        utc_of_tick=lambda t: utc_origin + t.index * 1.0,  # the scheduled instant, exactly
         out=None if args.quiet else sys.stdout,
         config_file=config_file,
         store=store,
@@ -193,6 +194,10 @@ def cmd_hk(args: argparse.Namespace) -> int:
         return 2
     store = HousekeepingStore(args.db)
     rows = store.query(args.since, args.until, limit=args.limit)
+    if args.plot:
+        from tools.hkplot import plot_housekeeping
+
+        plot_housekeeping(rows, args.plot)
     if args.json:
         for r in rows:
             print(json.dumps(r.to_json()))
@@ -203,10 +208,6 @@ def cmd_hk(args: argparse.Namespace) -> int:
                 f"{r.t:.0f} tick={r.tick} mode={r.mode} pic={r.pic_mode} "
                 f"error=0x{(r.error or 0):04X} q={q}"
             )
-    if args.plot:
-        from tools.hkplot import plot_housekeeping
-
-        plot_housekeeping(rows, args.plot)
     store.db.close()
     return 0
 
@@ -446,7 +447,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.handler(args)
+    try:
+        return args.handler(args)
+    except BrokenPipeError:  # e.g. `adcs hk --json | head`: the reader went away
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

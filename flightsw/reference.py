@@ -1,0 +1,78 @@
+"""Reference attitudes per mode, and the error the PIC's control law is fed (module 2).
+
+* PS (ADS report §3.2, fig. 3.2): the corner shared by three solar-panel faces points at the
+  Sun. Panels sit on every face but +X (the camera face); this project uses the corner of
+  −X, +Y and +Z, the body direction ``(−1, +1, +1)/√3``. A direction alone leaves the
+  rotation about it free; the second constraint is that the body +Z axis lies as close as
+  it can to the orbit normal, which keeps the attitude inertially fixed over an orbit.
+* CAM (§3.2): the camera axis +X points from the satellite to the target site on the
+  ground; the second constraint is again +Z towards the orbit normal.
+
+The error sent to the PIC is the body attitude relative to the reference,
+``δq = q ⊗ q_ref⁻¹`` (scalar last, ``δq₄ ≥ 0``), and the body rate relative to the
+reference rate (inertial references: zero).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from flightsw.ads.deterministic import triad
+from flightsw.ads.models import frames
+from flightsw.ads.quaternion import conjugate, multiply
+from flightsw.protocol import Reference
+
+SUN_CORNER_BODY = np.array([-1.0, 1.0, 1.0]) / math.sqrt(3.0)
+CAMERA_AXIS_BODY = np.array([1.0, 0.0, 0.0])
+Z_BODY = np.array([0.0, 0.0, 1.0])
+EARTH_RADIUS_M = 6_378_137.0
+
+
+def orbit_normal(r_eci: np.ndarray, v_eci: np.ndarray) -> np.ndarray:
+    h = np.cross(r_eci, v_eci)
+    return h / np.linalg.norm(h)
+
+
+def point_and_constrain(
+    axis_body: np.ndarray, target_eci: np.ndarray, normal_eci: np.ndarray
+) -> np.ndarray:
+    """The attitude putting ``axis_body`` on ``target_eci`` exactly and body +Z as near the
+    orbit normal as that allows (TRIAD on the two pairs)."""
+    return triad(axis_body, Z_BODY, target_eci / np.linalg.norm(target_eci), normal_eci)
+
+
+def power_save_reference(sun_eci: np.ndarray, r_eci: np.ndarray, v_eci: np.ndarray) -> np.ndarray:
+    return point_and_constrain(SUN_CORNER_BODY, sun_eci, orbit_normal(r_eci, v_eci))
+
+
+def site_eci_m(latitude_deg: float, longitude_deg: float, unix_time: float) -> np.ndarray:
+    """A site on a spherical Earth, in TEME."""
+    lat, lon = math.radians(latitude_deg), math.radians(longitude_deg)
+    ecef = EARTH_RADIUS_M * np.array(
+        [math.cos(lat) * math.cos(lon), math.cos(lat) * math.sin(lon), math.sin(lat)]
+    )
+    return frames.ecef_to_teme(unix_time) @ ecef
+
+
+def camera_reference(
+    latitude_deg: float,
+    longitude_deg: float,
+    unix_time: float,
+    r_eci: np.ndarray,
+    v_eci: np.ndarray,
+) -> np.ndarray:
+    line_of_sight = site_eci_m(latitude_deg, longitude_deg, unix_time) - r_eci
+    return point_and_constrain(CAMERA_AXIS_BODY, line_of_sight, orbit_normal(r_eci, v_eci))
+
+
+def error_reference(q: np.ndarray, w: np.ndarray | None, q_ref: np.ndarray) -> Reference:
+    """Module 2 payload: ``δq = q ⊗ q_ref⁻¹`` and the rate relative to the (inertial)
+    reference."""
+    dq = multiply(q, conjugate(q_ref))
+    dq = dq / np.linalg.norm(dq)
+    if dq[3] < 0:
+        dq = -dq
+    rate = np.zeros(3) if w is None else np.asarray(w, dtype=float)
+    return Reference(tuple(dq), tuple(rate))
