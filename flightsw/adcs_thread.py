@@ -34,6 +34,10 @@ from flightsw.reference import camera_reference, error_reference, power_save_ref
 from flightsw.scheduler import Tick
 
 
+def _listed(v) -> list[float] | None:
+    return None if v is None else [float(x) for x in v]
+
+
 def error_names(error: p.ErrorFlags) -> str:
     """``COIL_X|I2C`` style names of the set error bits, ``-`` when none."""
     names = [f.name for f in p.ErrorFlags if f and f in error and f.name]
@@ -253,6 +257,8 @@ class AdcsThread:
             "source": est.source if est else None,
             "operation": self.config.ads.operation.value,
             "sun_valid": bool(r.ads.measurements.sun.valid) if r and r.ads else None,
+            "sun_body": _listed(r.ads.measurements.sun.vector) if r and r.ads else None,
+            "field_body": _listed(r.ads.measurements.field.vector) if r and r.ads else None,
             "notes": list(r.ads.measurements.notes) if r and r.ads else [],
             "panels": None if self.panels is None else [float(x) for x in self.panels],
             "transitions": [

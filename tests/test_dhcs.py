@@ -109,14 +109,30 @@ def test_ts1_5_mode_changes_are_honoured(running):
     assert status["transitions"][-1][3] == "E"
 
 
-def test_ts1_4_solar_panel_readings_replace_a_blacklisted_sun_sensor(running):
-    rc, _ = cmd(running, "blacklist", "sun", "1")  # sun sensor 2 (-X) out
-    assert rc == 0
-    rc, _ = cmd(running, "panels", "0.1", "0.2", "0.1", "0.3", "0.0")
-    assert rc == 0
-    status = wait_for(lambda: (lambda s: s if s["notes"] else None)(cmd(running, "status")[1]))
-    assert status["panels"] == [0.1, 0.2, 0.1, 0.3, 0.0]
+def test_ts1_4_with_all_sun_sensors_blacklisted_the_attitude_comes_from_the_panels(running):
+    import math
+
+    import numpy as np
+
+    from fakes.frontends import constant_environment
+    from flightsw.ads.processing import PANEL_FACES, full_sun_current_a
+    from flightsw.constants import SUN_SENSOR_NORMALS_SCB
+
+    wait_for(lambda: cmd(running, "status")[1]["q"] is not None)
+    # What clean solar panels read in the sim's scene (the +X camera face has none).
+    env = constant_environment()
+    cos = np.clip(SUN_SENSOR_NORMALS_SCB @ env.sun_body, 0, None)
+    panels = [f"{full_sun_current_a() * cos[face]:.6e}" for face in PANEL_FACES]
+    assert cmd(running, "panels", *panels)[0] == 0
+    for index in range(6):
+        assert cmd(running, "blacklist", "sun", str(index))[0] == 0
+    status = wait_for(
+        lambda: (lambda s: s if len(s["notes"]) == 5 else None)(cmd(running, "status")[1])
+    )
     assert "solar panel 1 replaces sun sensor 2" in status["notes"]
+    assert status["sun_valid"] and status["q"] is not None  # an attitude from the panels
+    error = math.degrees(math.acos(min(1.0, float(np.dot(status["sun_body"], env.sun_body)))))
+    assert error < 1.0  # the +X component rebuilt from the full-sun magnitude
 
 
 def test_ts2_1_uploads_are_persisted_in_effect_after_restart_and_invalid_ones_rejected(tmp_path):
