@@ -296,12 +296,13 @@ class _FrameLog:
         return answer
 
 
-def _not_yet(name: str):
-    def handler(args: argparse.Namespace) -> int:
-        print(f"adcs {name}: not implemented yet in this version", file=sys.stderr)
+def cmd_formation(args: argparse.Namespace) -> int:
+    if args.sats < 2:
+        print("adcs formation: at least 2 satellites", file=sys.stderr)
         return 2
+    from tools.formation import main_args
 
-    return handler
+    return main_args(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -439,9 +440,32 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("lon", type=float, nargs="?")
     cmd.set_defaults(handler=cmd_cmd)
 
-    for name, text in (("formation", "formation-flying simulation (differential drag)"),):
-        p = sub.add_parser(name, help=f"{text} (not implemented yet)")
-        p.set_defaults(handler=_not_yet(name))
+    fm = sub.add_parser("formation", help="formation-flying simulation (differential drag)")
+    fm.add_argument("--sats", type=int, default=2, help="satellites (default: %(default)s)")
+    fm.add_argument("--spacing-deg", type=float, default=60.0)
+    fm.add_argument("--algorithm", choices=["global", "distributed"], default="global")
+    fm.add_argument("--days", type=_positive_float, default=230.0)
+    fm.add_argument("--start", choices=["same", "random"], default="same")
+    fm.add_argument("--j2", action="store_true", help="add the J2 perturbation")
+    fm.add_argument(
+        "--density-error",
+        type=float,
+        default=0.0,
+        help="true density / modelled density - 1 (e.g. 0.3)",
+    )
+    fm.add_argument("--exponential-atmosphere", action="store_true")
+    fm.add_argument(
+        "--derivative-factor",
+        type=float,
+        default=1.0,
+        help="scale of the derivative gain (the report's 1.25 for distributed)",
+    )
+    fm.add_argument("--step", type=_positive_float, default=60.0, help="RK4 step, s")
+    fm.add_argument("--period", type=_positive_float, default=600.0, help="control period, s")
+    fm.add_argument("--seed", type=int, default=0)
+    fm.add_argument("--json", metavar="PATH")
+    fm.add_argument("--plot", metavar="PATH.png")
+    fm.set_defaults(handler=cmd_formation)
     return parser
 
 

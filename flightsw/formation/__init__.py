@@ -1,0 +1,1 @@
+"""Formation flying by differential drag (the formation report)."""

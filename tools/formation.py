@@ -1,0 +1,227 @@
+"""``adcs formation``: a ring of satellites kept equally spaced by differential drag.
+
+Nonlinear orbits (two-body and drag ``F = −u|v|v``, optionally J2, an exponential
+atmosphere and a density error) for N satellites, integrated together by RK4; the
+controller of :mod:`flightsw.formation.controller` runs every ``--period`` seconds on
+filtered angles between neighbours (the difference of their arguments of latitude).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+from fakes.world.orbit import NumericalOrbit
+from flightsw.formation import controller as fc
+from tools.sim.harness import Progress
+
+DAY = 86400.0
+
+
+def initial_states(n: int, radius_m: float, start: str, spacing_deg: float, rng) -> np.ndarray:
+    v = math.sqrt(fc.MU_EARTH / radius_m)
+    inc = math.radians(97.8)
+    if start == "same":
+        phases = np.zeros(n)
+    else:
+        phases = np.sort(rng.uniform(0, 2 * math.pi, n))[::-1]
+    states = np.zeros((n, 6))
+    for i, ph in enumerate(phases):
+        # satellite i ahead of i+1: phases decrease along the index
+        r = radius_m * np.array(
+            [math.cos(ph), math.sin(ph) * math.cos(inc), math.sin(ph) * math.sin(inc)]
+        )
+        vel = v * np.array(
+            [-math.sin(ph), math.cos(ph) * math.cos(inc), math.cos(ph) * math.sin(inc)]
+        )
+        states[i] = np.concatenate([r, vel])
+    return states
+
+
+def arguments_of_latitude(states: np.ndarray, normal: np.ndarray, e1: np.ndarray) -> np.ndarray:
+    e2 = np.cross(normal, e1)
+    r = states[:, :3]
+    return np.arctan2(r @ e2, r @ e1)
+
+
+def run(
+    sats: int = 2,
+    spacing_deg: float = 60.0,
+    algorithm: str = "global",
+    days: float = 230.0,
+    start: str = "same",
+    j2: bool = False,
+    density_error: float = 0.0,
+    seed: int = 0,
+    step_s: float = 60.0,
+    period_s: float = 600.0,
+    derivative_factor: float = 1.0,
+    exponential_atmosphere: bool = False,
+    keep_series: bool = False,
+    progress: bool = True,
+) -> dict:
+    wall = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    cfg = fc.FormationConfig(
+        spacing_deg=spacing_deg, derivative_factor=derivative_factor, period_s=period_s
+    )
+    gain = cfg.gain()
+    radius = cfg.radius_m
+    states = initial_states(sats, radius, start, spacing_deg, rng)
+    normal = np.cross(states[0, :3], states[0, 3:])
+    normal /= np.linalg.norm(normal)
+    e1 = states[0, :3] / np.linalg.norm(states[0, :3])
+    u = np.full(sats, cfg.u_min if algorithm == "global" else cfg.u_medium)
+    density_scale = 1.0 + density_error  # the truth's density against the model's
+    rho0_alt = radius - 6_378_137.0
+
+    def drag_u(t, s):
+        if not exponential_atmosphere:
+            return u * density_scale
+        alt = np.linalg.norm(s[:, :3], axis=1) - 6_378_137.0
+        return u * density_scale * np.exp(-(alt - rho0_alt) / 71.835e3)
+
+    orbit = NumericalOrbit(states, mass_kg=cfg.mass_kg, j2=j2, drag_u=drag_u)
+    filters = [
+        (fc.LowPass2(cfg.cutoff_hz, period_s), fc.LowPass2(cfg.cutoff_hz, period_s))
+        for _ in range(sats - 1)
+    ]
+    ref = math.radians(spacing_deg)
+    duration = days * DAY
+    steps_per_control = max(1, round(period_s / step_s))
+    h = period_s / steps_per_control
+    times, angles, commands = [], [], []
+    saturated = 0
+    controls = 0
+    previous = None
+    bar = Progress(f"formation {sats} sats {algorithm}", duration) if progress else None
+    while orbit.t < duration:
+        lat = arguments_of_latitude(orbit.states, normal, e1)
+        theta = np.mod(lat[:-1] - lat[1:] + math.pi, 2 * math.pi) - math.pi  # i ahead of i+1
+        if start == "same" and previous is None:
+            theta = np.zeros(sats - 1)
+        if previous is not None:
+            step = np.mod(theta - previous + math.pi, 2 * math.pi) - math.pi
+            theta = previous + step  # unwrap
+        previous = theta
+        measured_rate = []
+        filtered = []
+        for k, (f_theta, _) in enumerate(filters):
+            value = f_theta.update(float(theta[k]))
+            filtered.append(value)
+            measured_rate.append(f_theta.rate)
+        filtered = np.array(filtered)
+        rate = np.array([fr.update(mr) for (_, fr), mr in zip(filters, measured_rate, strict=True)])
+        # u_{i+1} − u_i: satellite i+1 behind i; more drag on i+1 makes it gain on i,
+        # closing θ_i — the sign of eq. 4.21 (θ̈ = C(u₂ − u₁)) for θ measured as i ahead.
+        differences = -fc.neighbour_law(gain, filtered - ref, rate)
+        if algorithm == "global":
+            wanted = np.concatenate([[0.0], np.cumsum(differences)])
+            wanted = wanted - wanted.min() + cfg.u_min
+            u[:] = fc.global_allocation(differences, cfg.u_min, cfg.u_max)
+        else:
+            wanted = np.concatenate([[cfg.u_medium], cfg.u_medium + np.cumsum(differences)])
+            u[:] = fc.distributed_allocation(differences, cfg.u_medium, cfg.u_min, cfg.u_max)
+        controls += 1
+        saturated += int(np.any(np.abs(wanted - u) > 1e-3 * cfg.u_min))
+        times.append(orbit.t)
+        angles.append(np.degrees(theta))
+        commands.append(u.copy())
+        for _ in range(steps_per_control):
+            orbit.step(h)
+        if bar:
+            bar.update(orbit.t)
+    if bar:
+        bar.close()
+    t = np.array(times)
+    angles = np.array(angles)
+    commands = np.array(commands)
+    band = 0.02 * spacing_deg
+    settling = []
+    for k in range(sats - 1):
+        outside = np.nonzero(np.abs(angles[:, k] - spacing_deg) > band)[0]
+        if len(outside) == 0:
+            settling.append(0.0)
+        elif outside[-1] + 1 < len(t):
+            settling.append(float(t[outside[-1] + 1] / DAY))
+        else:
+            settling.append(None)
+    final = angles[-1] - spacing_deg
+    result = {
+        "sats": sats,
+        "spacing_deg": spacing_deg,
+        "algorithm": algorithm,
+        "days": days,
+        "start": start,
+        "j2": j2,
+        "density_error": density_error,
+        "step_s": step_s,
+        "derivative_factor": derivative_factor,
+        "settling_time_days": settling,
+        "final_error_deg": {
+            "max": float(np.max(np.abs(final))),
+            "rms": float(np.sqrt(np.mean(final**2))),
+        },
+        "overshoot_deg": float(np.max(angles - spacing_deg)),
+        "saturated_fraction": saturated / max(1, controls),
+        "u_final": [float(x) for x in commands[-1]],
+        "wall_s": time.perf_counter() - wall,
+    }
+    if keep_series:
+        result["series"] = {"t": t, "angles": angles, "u": commands}
+    return result
+
+
+def plot(series: dict, result: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    days = series["t"] / DAY
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    a1.plot(days, series["angles"], lw=0.8)
+    a1.axhline(result["spacing_deg"], color="k", ls="--", lw=0.5)
+    a1.set_ylabel("angle to the next satellite [°]")
+    a1.set_title(f"{result['sats']} satellites, {result['algorithm']} algorithm")
+    a2.plot(days, series["u"], lw=0.8)
+    a2.set_ylabel("drag command u [kg/m]")
+    a2.set_xlabel("time [days]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main_args(args) -> int:
+    result = run(
+        args.sats,
+        args.spacing_deg,
+        args.algorithm,
+        args.days,
+        args.start,
+        args.j2,
+        args.density_error,
+        args.seed,
+        args.step,
+        args.period,
+        args.derivative_factor,
+        args.exponential_atmosphere,
+        keep_series=bool(args.plot),
+    )
+    series = result.pop("series", None)
+    if args.plot and series is not None:
+        plot(series, result, args.plot)
+    text = json.dumps(result, indent=2)
+    if args.json:
+        with open(args.json, "w") as f:
+            f.write(text + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(0)
