@@ -64,8 +64,9 @@ def test_drag_area_and_attitude_of_a_1u_cube():
         d = fa.velocity_direction_for_area(area)
         assert math.isclose(fa.projected_area(d, (0.1, 0.1, 0.1)), area, rel_tol=1e-9)
     # beyond what the cube can show, the command is clipped to the corner-on attitude
-    assert math.isclose(fa.projected_area(fa.velocity_direction_for_area(0.026), (0.1,) * 3),
-                        high, rel_tol=1e-9)
+    assert math.isclose(
+        fa.projected_area(fa.velocity_direction_for_area(0.026), (0.1,) * 3), high, rel_tol=1e-9
+    )
     q = fa.drag_quaternion(fc.U_MIN)
     assert np.allclose(q, [0, 0, 0, 1])
 
@@ -84,8 +85,13 @@ def linear_settling_days(r_weight: float, spacing_deg: float = 60.0) -> float:
     theta, rate, t, last, dt = 0.0, 0.0, 0.0, 0.0, 600.0
     ref = math.radians(spacing_deg)
     while t < 600 * 86400:
-        u = float(np.clip(-(k[0] * (theta - ref) + k[1] * rate), -(cfg.u_max - cfg.u_min),
-                          cfg.u_max - cfg.u_min))
+        u = float(
+            np.clip(
+                -(k[0] * (theta - ref) + k[1] * rate),
+                -(cfg.u_max - cfg.u_min),
+                cfg.u_max - cfg.u_min,
+            )
+        )
         rate += cfg.c * u * dt
         theta += rate * dt
         t += dt
@@ -98,8 +104,10 @@ def test_two_satellites_settle_at_60_degrees_as_the_linear_design_predicts():
     result = run(sats=2, spacing_deg=60, days=420, step_s=120, period_s=1200, progress=False)
     predicted = linear_settling_days(fc.U_MAX**-2)
     settling = result["settling_time_days"][0]
-    print(f"\n2 satellites to 60°: settled in {settling:.0f} days (linear design "
-          f"{predicted:.0f} days; the report quotes 230 days), saturated "
-          f"{100 * result['saturated_fraction']:.1f} % of the controls")
+    print(
+        f"\n2 satellites to 60°: settled in {settling:.0f} days (linear design "
+        f"{predicted:.0f} days; the report quotes 230 days), saturated "
+        f"{100 * result['saturated_fraction']:.1f} % of the controls"
+    )
     assert settling is not None and abs(settling / predicted - 1) < 0.2
     assert result["final_error_deg"]["max"] < 0.5

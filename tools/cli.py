@@ -249,7 +249,6 @@ def cmd_pic_emulator(args: argparse.Namespace) -> int:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    import json
 
     from tools.sim import SCENARIOS
 
@@ -271,9 +270,16 @@ def cmd_sim(args: argparse.Namespace) -> int:
             from tools.sim.plot import plot_attitude
 
             plot_attitude(series, result, args.plot)
+    return emit_json(result, args.json)
+
+
+def emit_json(result: dict, path: str | None) -> int:
+    """Print a result as JSON, and write it to ``path`` too when given."""
+    import json
+
     text = json.dumps(result, indent=2)
-    if args.json:
-        with open(args.json, "w") as f:
+    if path:
+        with open(path, "w") as f:
             f.write(text + "\n")
     print(text)
     return 0
@@ -300,9 +306,27 @@ def cmd_formation(args: argparse.Namespace) -> int:
     if args.sats < 2:
         print("adcs formation: at least 2 satellites", file=sys.stderr)
         return 2
-    from tools.formation import main_args
+    from tools.formation import plot, run
 
-    return main_args(args)
+    result = run(
+        args.sats,
+        args.spacing_deg,
+        args.algorithm,
+        args.days,
+        args.start,
+        args.j2,
+        args.density_error,
+        args.seed,
+        args.step,
+        args.period,
+        args.derivative_factor,
+        args.exponential_atmosphere,
+        keep_series=bool(args.plot),
+    )
+    series = result.pop("series", None)
+    if args.plot and series is not None:
+        plot(series, result, args.plot)
+    return emit_json(result, args.json)
 
 
 def build_parser() -> argparse.ArgumentParser:

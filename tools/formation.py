@@ -8,9 +8,7 @@ filtered angles between neighbours (the difference of their arguments of latitud
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 import time
 
 import numpy as np
@@ -194,34 +192,3 @@ def plot(series: dict, result: dict, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def main_args(args) -> int:
-    result = run(
-        args.sats,
-        args.spacing_deg,
-        args.algorithm,
-        args.days,
-        args.start,
-        args.j2,
-        args.density_error,
-        args.seed,
-        args.step,
-        args.period,
-        args.derivative_factor,
-        args.exponential_atmosphere,
-        keep_series=bool(args.plot),
-    )
-    series = result.pop("series", None)
-    if args.plot and series is not None:
-        plot(series, result, args.plot)
-    text = json.dumps(result, indent=2)
-    if args.json:
-        with open(args.json, "w") as f:
-            f.write(text + "\n")
-    print(text)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(0)
