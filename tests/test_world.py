@@ -309,6 +309,26 @@ def test_numerical_propagator_j2_node_rate_matches_the_analytic_rate():
     assert 0.95 < math.degrees(rate) * 86400 < 1.02
 
 
+def test_solar_radiation_pressure_of_eq_4_6_pushes_away_from_the_sun():
+    from fakes.world.orbit import solar_radiation_acceleration
+
+    sun = np.array([0.0, 1.0, 0.0])
+    a = solar_radiation_acceleration(sun, 0.01, 1.0, lit=np.array([1.0, 0.0]))
+    assert np.allclose(a[0], [0.0, -4.56e-8, 0.0]) and np.allclose(a[1], 0.0)
+    state = np.array([[7e6, 0, 0, 0, 7546.0, 0]])
+    pushed = NumericalOrbit(
+        state.copy(), j2=False, srp=lambda t, s: solar_radiation_acceleration(sun, 0.01, 1.0)
+    )
+    free = NumericalOrbit(state.copy(), j2=False)
+    for _ in range(100):
+        pushed.step(10.0)
+        free.step(10.0)
+    shift = pushed.states[0, :3] - free.states[0, :3]
+    assert shift[1] < 0 and math.isclose(
+        np.linalg.norm(shift), 0.5 * 4.56e-8 * 1000**2, rel_tol=0.2
+    )
+
+
 def test_numerical_propagator_conserves_two_body_energy():
     a = 7078e3
     state = np.array([[a, 0, 0, 0, 7600.0, 1000.0]])

@@ -4,7 +4,8 @@
 * :func:`make_tle` builds a TLE from orbital elements through ``sgp4init`` and the
   package's exporter (so checksums and column layout are the library's, not ours).
 * :class:`NumericalOrbit` integrates formation-report eq. 4.1: two-body (4.2) + J2
-  (4.12–4.14) + drag ``F = −u |v| v`` (4.4) + solar radiation pressure (4.6), with RK4, for
+  (4.12–4.14) + drag ``F = −u |v| v`` (4.4) + solar radiation pressure
+  (4.6, :func:`solar_radiation_acceleration`), with RK4, for
   many satellites at once (a state array of shape (N, 6)). Eq. 4.14 as printed ends in
   ``−3 z/r⁵``; the gradient of the J2 potential gives ``−9 z/r⁵``, which is used here.
 """
@@ -115,6 +116,24 @@ def two_body_j2_acceleration(r: np.ndarray, j2: bool = True) -> np.ndarray:
         a[:, 1] += MU_EARTH * a_j2 * (15 * y * z2 / r7 - 3 * y / r5)
         a[:, 2] += MU_EARTH * a_j2 * (15 * z * z2 / r7 - 9 * z / r5)
     return a
+
+
+SOLAR_PRESSURE_N_M2 = 4.56e-6  # P = F_s / c at 1 AU (eq. 4.5)
+
+
+def solar_radiation_acceleration(
+    sun_dir: np.ndarray,
+    area_m2: float,
+    mass_kg: float,
+    absorption: float = 1.0,
+    lit: np.ndarray | None = None,
+) -> np.ndarray:
+    """Eq. 4.6: ``F = C_a P A r̂_sun→sat``, pushing each satellite away from the Sun;
+    ``lit`` (0-1 per satellite) scales it in eclipse. Returns (N, 3) accelerations."""
+    direction = -np.asarray(sun_dir, dtype=float) / np.linalg.norm(sun_dir)
+    magnitude = absorption * SOLAR_PRESSURE_N_M2 * area_m2 / mass_kg
+    factor = np.ones(1) if lit is None else np.asarray(lit, dtype=float)
+    return (factor * magnitude)[:, None] * direction[None, :]
 
 
 @dataclass
