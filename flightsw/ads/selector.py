@@ -63,7 +63,6 @@ class Selector:
         self._start: float | None = None
         self._last_converged: float | None = None
         self._reinit_pending = False
-        self._last_det_fresh: float | None = None
 
     def _switch(self, t: float, event: str, cause: str) -> None:
         self.switches.append(Switch(t, event, cause))
@@ -101,8 +100,6 @@ class Selector:
                 )
         det = self.deterministic.update(field_body, sun_body, field_ref, sun_ref)
         w_det = self.rates.update(None if det.held else det.q, dt)
-        if not det.held:
-            self._last_det_fresh = t
 
         if c.operation is Operation.SECONDARY:
             source = "none" if det.q is None else ("held" if det.held else "deterministic")

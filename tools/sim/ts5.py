@@ -236,16 +236,15 @@ def ts5_1a(seed: int = 0, duration: float | None = None, **_) -> dict:
     error (30 % of nadir added to the sun vector, as the report's correction assumes)."""
     wall = time.perf_counter()
     duration = DURATION if duration is None else duration
-    cfg = world_config(seed, True, 10, None)
     from fakes.world import World
 
-    world = World(cfg)
+    cfg = world_config(seed, True, 10, None)
     rng = np.random.default_rng(seed)
     estimator = DeterministicEstimator()
     results = {}
     for label, albedo_error in (("clean", 0.0), ("albedo", 0.30)):
         world = World(cfg)
-        err, t_list, sunlit = [], [], []
+        err = []
         while world.t - START < duration:
             s = world.step(1.0)
             if s.eclipse_fraction < 1.0:
@@ -260,8 +259,6 @@ def ts5_1a(seed: int = 0, duration: float | None = None, **_) -> dict:
             except DegenerateGeometry:
                 continue
             err.append(math.degrees(angle_between(q, s.q)))
-            t_list.append(s.t)
-            sunlit.append(True)
         results[label] = _stats(err)
     return {
         "scenario": "ts5.1a",
