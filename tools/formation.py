@@ -40,10 +40,16 @@ def initial_states(n: int, radius_m: float, start: str, spacing_deg: float, rng)
     return states
 
 
-def arguments_of_latitude(states: np.ndarray, normal: np.ndarray, e1: np.ndarray) -> np.ndarray:
-    e2 = np.cross(normal, e1)
-    r = states[:, :3]
-    return np.arctan2(r @ e2, r @ e1)
+def neighbour_angles(states: np.ndarray) -> np.ndarray:
+    """Angle by which satellite i leads satellite i+1, measured about their own orbit
+    normal: J2 turns the orbital plane (about a degree a day), so no fixed frame will do."""
+    r, v = states[:, :3], states[:, 3:]
+    lead, follow = r[:-1], r[1:]
+    normal = np.cross(lead, v[:-1])
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    sine = np.einsum("ij,ij->i", np.cross(follow, lead), normal)
+    cosine = np.einsum("ij,ij->i", follow, lead)
+    return np.arctan2(sine, cosine)
 
 
 def run(
@@ -70,9 +76,6 @@ def run(
     gain = cfg.gain()
     radius = cfg.radius_m
     states = initial_states(sats, radius, start, spacing_deg, rng)
-    normal = np.cross(states[0, :3], states[0, 3:])
-    normal /= np.linalg.norm(normal)
-    e1 = states[0, :3] / np.linalg.norm(states[0, :3])
     u = np.full(sats, cfg.u_min if algorithm == "global" else cfg.u_medium)
     density_scale = 1.0 + density_error  # the truth's density against the model's
     rho0_alt = radius - 6_378_137.0
@@ -98,8 +101,7 @@ def run(
     previous = None
     bar = Progress(f"formation {sats} sats {algorithm}", duration) if progress else None
     while orbit.t < duration:
-        lat = arguments_of_latitude(orbit.states, normal, e1)
-        theta = np.mod(lat[:-1] - lat[1:] + math.pi, 2 * math.pi) - math.pi  # i ahead of i+1
+        theta = neighbour_angles(orbit.states)  # i ahead of i+1
         if start == "same" and previous is None:
             theta = np.zeros(sats - 1)
         if previous is not None:
