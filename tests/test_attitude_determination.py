@@ -315,3 +315,26 @@ def test_adcs_sim_ts5_3c_writes_the_documented_json(tmp_path):
     assert set(data["attitude_error_deg"]) == {"all", "sunlit", "eclipse"}
     assert data["operation_switches"][0][1] == "ekf from deterministic"
     assert data["convergence_time_s"] is not None and data["convergence_time_s"] < 300
+
+
+def test_a_default_start_runs_a_bank_of_24_hypotheses_and_keeps_the_right_one():
+    sel = Selector(
+        SelectorConfig(
+            operation=Operation.TERTIARY, acquisition_s=600, default_attitude=(0.0, 0.0, 0.0, 1.0)
+        )
+    )
+    q0 = from_axis_angle(np.array([0.2, 0.1, 1.0]), math.radians(170))  # far from the default
+    w0 = np.array([1 / 7000, 1 / 6000, 1 / 5000])
+    for t, (q, _w) in enumerate(simulate_truth(q0, w0, 900)):
+        b, _ = field_and_sun(t)
+        est = sel.step(
+            float(t),
+            1.0,
+            attitude_matrix(q) @ b + RNG.normal(0, 0.005, 3),
+            None,
+            b,
+            None,
+            eclipse=True,
+        )  # magnetometer only
+    assert [s.event for s in sel.switches] == ["ekf from default attitude", "acquisition decided"]
+    assert deg(est.q, q) < 5.0

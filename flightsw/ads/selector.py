@@ -9,6 +9,11 @@
 * **Secondary** (§3.5.2): the deterministic solution only, held through gaps (S5.2).
 * **Tertiary** (§3.5.3): the EKF only, started from the default attitude.
 
+Starting from a default attitude, the filter may be anywhere up to 180° off, which a
+magnetometer-only EKF does not always recover from. So a default start is a bank of
+filters at the 24 rotations of the cube about the default (one is within 63° of any
+attitude); after ``acquisition_s`` the one whose innovations were smallest is kept.
+
 Every switch is recorded with its time and cause.
 """
 
@@ -22,6 +27,26 @@ import numpy as np
 from flightsw.ads.config import Operation
 from flightsw.ads.deterministic import DeterministicEstimator, RateEstimator
 from flightsw.ads.ekf import Mekf
+from flightsw.ads.quaternion import from_axis_angle, multiply
+
+
+def _cube_rotations() -> list[np.ndarray]:
+    """The 24 proper rotations of a cube (identity first), as quaternions."""
+    out = [np.array([0.0, 0.0, 0.0, 1.0])]
+    axes = [np.array(a, dtype=float) for a in ((1, 0, 0), (0, 1, 0), (0, 0, 1))]
+    for a in axes:  # 90°, 180°, 270° about the face axes: 9
+        for k in (1, 2, 3):
+            out.append(from_axis_angle(a, k * math.pi / 2))
+    for sx in (1, -1):  # 120°, 240° about the body diagonals: 8
+        for sy in (1, -1):
+            for k in (1, 2):
+                out.append(from_axis_angle(np.array([1.0, sx, sy]), k * 2 * math.pi / 3))
+    for a in ((1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1), (0, 1, 1), (0, 1, -1)):  # 180°: 6
+        out.append(from_axis_angle(np.array(a, dtype=float), math.pi))
+    return out
+
+
+CUBE_ROTATIONS = _cube_rotations()
 
 
 @dataclass(frozen=True)
@@ -31,6 +56,8 @@ class SelectorConfig:
     default_after_s: float = 300.0  # 5 min without a deterministic solution (§3.5.1)
     default_attitude: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
     deterministic_p0_deg: float = 5.0  # 1σ given to a deterministic initialisation
+    acquisition_hypotheses: bool = True  # a bank of 24 filters for a default start
+    acquisition_s: float = 900.0
 
 
 @dataclass(frozen=True)
@@ -63,6 +90,7 @@ class Selector:
         self._start: float | None = None
         self._last_converged: float | None = None
         self._reinit_pending = False
+        self._bank: list[Mekf] = []
 
     def _switch(self, t: float, event: str, cause: str) -> None:
         self.switches.append(Switch(t, event, cause))
@@ -72,7 +100,42 @@ class Selector:
         self.ekf.initialise(np.asarray(q, dtype=float), w, p0)
         self._last_converged = t
         self._reinit_pending = False
+        self._bank = []
+        if p0_deg is None and self.config.acquisition_hypotheses:
+            self._bank = [
+                self._copy_filter(multiply(r, np.asarray(q, dtype=float)))
+                for r in CUBE_ROTATIONS[1:]
+            ]
+            self._bank_until = t + self.config.acquisition_s
+            self._bank_score = [0.0] * (len(self._bank) + 1)
         self._switch(t, event, cause)
+
+    def _copy_filter(self, q) -> Mekf:
+        f = Mekf(self.ekf.config, self.ekf.inertia)
+        f.initialise(q)
+        return f
+
+    def _run_bank(
+        self, t: float, dt: float, torque, field_body, field_ref, sun_body, sun_ref
+    ) -> None:
+        """Advance every hypothesis; at the end of acquisition keep the most consistent."""
+        filters = [self.ekf, *self._bank]
+        for i, f in enumerate(filters):
+            if i:
+                f.predict(dt, torque)
+                f.update(field_body, field_ref, sun_body, sun_ref)
+            if f._innovations:
+                self._bank_score[i] += f._innovations[-1] ** 2
+        if t >= self._bank_until:
+            best = int(np.argmin(self._bank_score))
+            if best:
+                self.ekf = filters[best]
+            self._bank = []
+            self._switch(
+                t,
+                "acquisition decided",
+                f"hypothesis {best} of {len(filters)} had the smallest innovations",
+            )
 
     def step(
         self,
@@ -114,7 +177,9 @@ class Selector:
 
         self.ekf.predict(dt, torque_body)
         self.ekf.update(field_body, field_ref, sun_body, sun_ref)
-        converged = self.ekf.converged()
+        if self._bank:
+            self._run_bank(t, dt, torque_body, field_body, field_ref, sun_body, sun_ref)
+        converged = self.ekf.converged() and not self._bank
         if converged:
             self._last_converged = t
         return Estimate(
