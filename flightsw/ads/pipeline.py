@@ -103,16 +103,18 @@ class AttitudeDetermination:
             return self.selector.ekf.q
         return self.selector.deterministic.last
 
-    def _process(self, hk, refs, panel_readings, believed):
+    def _process(self, hk, refs, panel_readings, body_from_eci):
+        """Processing, with the albedo predicted at ``body_from_eci`` (A of the believed
+        attitude) when the model correction is on."""
         c = self.config
         predicted_albedo = None
         if (
             c.albedo_correction is AlbedoCorrection.MODEL
-            and believed is not None
+            and body_from_eci is not None
             and not refs.eclipse
         ):
             predicted_albedo = albedo.predicted_albedo_currents_a(
-                refs.r_eci_m, refs.sun_eci, attitude_matrix(believed), c.albedo_reflectivity
+                refs.r_eci_m, refs.sun_eci, body_from_eci, c.albedo_reflectivity
             )
         return processing.process(
             hk,
@@ -128,7 +130,8 @@ class AttitudeDetermination:
         c = self.config
         refs = reference_vectors(self.orbit, unix_time, c.igrf_degree)
         believed = self._believed_attitude()
-        m = self._process(hk, refs, panel_readings, believed)
+        a_believed = None if believed is None else attitude_matrix(believed)
+        m = self._process(hk, refs, panel_readings, a_believed)
         if (
             believed is None
             and c.albedo_correction is AlbedoCorrection.MODEL
@@ -141,7 +144,7 @@ class AttitudeDetermination:
                 first = self.selector.deterministic.solve(
                     m.field.vector, m.sun.vector, refs.field_eci_t, refs.sun_eci
                 )
-                m = self._process(hk, refs, panel_readings, first)
+                m = self._process(hk, refs, panel_readings, attitude_matrix(first))
             except ValueError:
                 pass
         if m.field_body_t is not None:
@@ -155,11 +158,8 @@ class AttitudeDetermination:
         dt = 1.0 if self._last_t is None else unix_time - self._last_t
         self._last_t = unix_time
         torque = coil_torque_body(hk, m.field_body_t)  # eq. 11.18
-        believed = self._believed_attitude()
-        if believed is not None:  # gravity gradient is known too: the orbit gives r
-            torque = torque + gravity_gradient_torque(
-                attitude_matrix(believed) @ refs.r_eci_m, INERTIA_SCB
-            )
+        if a_believed is not None:  # gravity gradient is known too: the orbit gives r
+            torque = torque + gravity_gradient_torque(a_believed @ refs.r_eci_m, INERTIA_SCB)
         estimate = self.selector.step(
             unix_time,
             dt,
