@@ -91,6 +91,7 @@ class HousekeepingStore:
         self.db.executescript(SCHEMA)
         self._uncommitted = 0
         self.committed_t: float | None = self._last_t()
+        self._pending_t: float | None = self.committed_t
 
     def _last_t(self) -> float | None:
         row = self.db.execute("SELECT max(t) FROM hk").fetchone()
@@ -117,6 +118,7 @@ class HousekeepingStore:
             ),
         )
         self._uncommitted += 1
+        self._pending_t = r.t if self._pending_t is None else max(self._pending_t, r.t)
         if self._uncommitted >= self.commit_every:
             self.commit(r.t)
 
@@ -127,7 +129,7 @@ class HousekeepingStore:
             self.db.execute("DELETE FROM hk WHERE t < ?", (now - self.retention_s,))
         self.db.execute("COMMIT")
         self._uncommitted = 0
-        self.committed_t = self._last_t()
+        self.committed_t = self._pending_t  # what was just written, without asking again
 
     def latest(self) -> HkRecord | None:
         rows = self.query(order="DESC", limit=1)

@@ -72,10 +72,7 @@ class PicClient:
 
     def read_housekeeping(self) -> p.Housekeeping:
         """Module 0: mode, error vector and the 18 raw samples."""
-        return self._with_retries(
-            "housekeeping read",
-            lambda: p.decode_housekeeping(self._read(p.Module.HOUSEKEEPING)),
-        )
+        return self.read_housekeeping_raw()[0]
 
     def read_housekeeping_raw(self) -> tuple[p.Housekeeping, bytes]:
         """Module 0, also returning the 31 bytes as received (for the housekeeping store)."""

@@ -48,7 +48,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from flightsw.adcs_thread import AdcsThread
     from flightsw.ads.config import ConfigError
     from flightsw.ads.models.orbit import tle_epoch_unix
-    from flightsw.config import ConfigFile
+    from flightsw.config import AdcsConfig, ConfigFile
     from flightsw.dhcs import CommandServer
     from flightsw.hkstore import HousekeepingStore
     from flightsw.pic_client import PicClient
@@ -57,7 +57,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     config_file = ConfigFile(args.config) if args.config else None
     try:
-        config = config_file.load() if config_file else None
+        config = config_file.load() if config_file else AdcsConfig()
     except ConfigError as exc:
         print(f"adcs run: configuration {args.config} is invalid: {exc}", file=sys.stderr)
         return 2
@@ -67,10 +67,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.utc_start is not None:
         utc_origin = args.utc_start
     elif simulated:
-        from flightsw.config import AdcsConfig
-
         # The emulated world has no date of its own: start at the orbit's epoch.
-        utc_origin = tle_epoch_unix((config or AdcsConfig()).tle[0])
+        utc_origin = tle_epoch_unix(config.tle[0])
     else:
         utc_origin = time.time()
     try:
@@ -80,9 +78,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         return 2
     store = None
     if args.db:
-        from flightsw.config import AdcsConfig
-
-        hk_cfg = (config or AdcsConfig()).housekeeping
+        hk_cfg = config.housekeeping
         store = HousekeepingStore(args.db, hk_cfg.retention_days, hk_cfg.commit_every)
     server = CommandServer(args.socket) if args.socket else None
     pic = PicClient(bus)

@@ -20,7 +20,7 @@ from tools.sim.harness import Progress
 DAY = 86400.0
 
 
-def initial_states(n: int, radius_m: float, start: str, spacing_deg: float, rng) -> np.ndarray:
+def initial_states(n: int, radius_m: float, start: str, rng) -> np.ndarray:
     v = math.sqrt(fc.MU_EARTH / radius_m)
     inc = math.radians(97.8)
     if start == "same":
@@ -75,7 +75,7 @@ def run(
     )
     gain = cfg.gain()
     radius = cfg.radius_m
-    states = initial_states(sats, radius, start, spacing_deg, rng)
+    states = initial_states(sats, radius, start, rng)
     u = np.full(sats, cfg.u_min if algorithm == "global" else cfg.u_medium)
     density_scale = 1.0 + density_error  # the truth's density against the model's
     rho0_alt = radius - 6_378_137.0
@@ -119,12 +119,12 @@ def run(
         # u_{i+1} − u_i: satellite i+1 behind i; more drag on i+1 makes it gain on i,
         # closing θ_i — the sign of eq. 4.21 (θ̈ = C(u₂ − u₁)) for θ measured as i ahead.
         differences = -fc.neighbour_law(gain, filtered - ref, rate)
+        # "wanted": the same allocation without the drag limits, to count saturation
         if algorithm == "global":
-            wanted = np.concatenate([[0.0], np.cumsum(differences)])
-            wanted = wanted - wanted.min() + cfg.u_min
+            wanted = fc.global_allocation(differences, cfg.u_min, math.inf)
             u[:] = fc.global_allocation(differences, cfg.u_min, cfg.u_max)
         else:
-            wanted = np.concatenate([[cfg.u_medium], cfg.u_medium + np.cumsum(differences)])
+            wanted = fc.distributed_allocation(differences, cfg.u_medium, -math.inf, math.inf)
             u[:] = fc.distributed_allocation(differences, cfg.u_medium, cfg.u_min, cfg.u_max)
         controls += 1
         saturated += int(np.any(np.abs(wanted - u) > 1e-3 * cfg.u_min))

@@ -33,6 +33,8 @@ import numpy as np
 from flightsw.ads.dynamics import INERTIA_SCB, as_lists, rk4_step
 from flightsw.ads.quaternion import attitude_matrix, multiply
 
+STATE_SIZE = 6  # [δq, Δω]  (eq. 11.13)
+
 
 def skew(v: np.ndarray) -> np.ndarray:
     """``[v×]``: ``skew(a) @ b == cross(a, b)``."""
@@ -71,7 +73,6 @@ class Mekf:
         self._j, self._ji = as_lists(self.inertia), as_lists(self.inertia_inv)
         self.q = np.array([0.0, 0.0, 0.0, 1.0])
         self.w = np.zeros(3)
-        self.n = 6
         self.p = self._p0(c.p0_attitude)
         self.q_noise = np.diag([c.q_attitude] * 3 + [c.q_rate] * 3)
         self.initialised = False
@@ -98,11 +99,11 @@ class Mekf:
     def transition(self, dt: float) -> np.ndarray:
         """``Φ = I + F·Ts`` (eq. 11.25) with F₁ of eq. 11.22 and F₂ of the full inertia."""
         w = self.w
-        f = np.zeros((self.n, self.n))
+        f = np.zeros((STATE_SIZE, STATE_SIZE))
         f[:3, :3] = -skew(w)
         f[:3, 3:6] = 0.5 * np.eye(3)
         f[3:6, 3:6] = self.inertia_inv @ (skew(self.inertia @ w) - skew(w) @ self.inertia)
-        return np.eye(self.n) + f * dt
+        return np.eye(STATE_SIZE) + f * dt
 
     def predict(self, dt: float, torque_body: np.ndarray | None = None) -> None:
         tau = np.zeros(3) if torque_body is None else torque_body
@@ -132,7 +133,7 @@ class Mekf:
             if meas is None or ref is None:
                 continue
             predicted = a @ (ref / np.linalg.norm(ref))
-            h = np.zeros((3, self.n))
+            h = np.zeros((3, STATE_SIZE))
             h[:, :3] = 2.0 * skew(predicted)  # eq. 11.30
             rows.append(h)
             residuals.append(meas / np.linalg.norm(meas) - predicted)
@@ -156,7 +157,7 @@ class Mekf:
         s = h @ self.p @ h.T + r
         k = np.linalg.solve(s, h @ self.p).T  # K = P Hᵀ S⁻¹ (S symmetric)
         dx = k @ y
-        i_kh = np.eye(self.n) - k @ h
+        i_kh = np.eye(STATE_SIZE) - k @ h
         self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
         self.p = 0.5 * (self.p + self.p.T)
         self._apply(dx)
@@ -184,6 +185,11 @@ class Mekf:
         """1σ attitude uncertainty (the largest axis), degrees (δq is a half angle)."""
         largest = float(np.max(np.linalg.eigvalsh(self.p[:3, :3])))
         return math.degrees(2.0 * math.sqrt(max(0.0, largest)))
+
+    @property
+    def last_innovation_deg(self) -> float | None:
+        """The RMS angle of the newest update's residuals, degrees."""
+        return self._innovations[-1] if self._innovations else None
 
     @property
     def innovation_rms_deg(self) -> float:

@@ -124,8 +124,8 @@ class Selector:
             if i:
                 f.predict(dt, torque)
                 f.update(field_body, field_ref, sun_body, sun_ref)
-            if f._innovations:
-                self._bank_score[i] += f._innovations[-1] ** 2
+            if f.last_innovation_deg is not None:
+                self._bank_score[i] += f.last_innovation_deg**2
         if t >= self._bank_until:
             best = int(np.argmin(self._bank_score))
             if best:

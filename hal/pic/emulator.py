@@ -53,6 +53,9 @@ class PicEmulator:
 
     def advance_to(self, t: float) -> None:
         self.firmware.advance_to(t)
+        self._clear_after_reset()
+
+    def _clear_after_reset(self) -> None:
         if self.firmware.watchdog_resets != self._resets_seen:
             # A reset clears the PIC's RAM, the data array with it.
             self._resets_seen = self.firmware.watchdog_resets
@@ -78,7 +81,7 @@ class PicEmulator:
             return True
         if isinstance(command, p.SetMode):
             self.firmware.set_mode(command.mode)
-            self.advance_to(self.firmware._time)  # a soft reset clears the data array
+            self._clear_after_reset()  # a soft reset clears the data array
         elif isinstance(command, p.SetAlgOnOff):
             self.firmware.alg_onoff = command.value
             self.data[p.ALG_ONOFF_POSITION] = int(command.value)

@@ -11,6 +11,7 @@ ordinary :class:`flightsw.pic_client.PicClient`.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -79,6 +80,15 @@ class Progress:
     def close(self) -> None:
         if self.enabled:
             print(file=sys.stderr)
+
+
+def sun_plane_raan(unix_time: float, offset_deg: float = 0.0) -> float:
+    """RAAN (rad) of the orbit plane through the Sun (noon-midnight, β ≈ 0), turned by
+    ``offset_deg`` (15° per hour of local time of the node)."""
+    from fakes.world.ephemeris import sun_position_teme
+
+    s, _ = sun_position_teme(unix_time)
+    return math.atan2(s[1], s[0]) + math.radians(offset_deg)
 
 
 def rms(values: list[float]) -> float | None:

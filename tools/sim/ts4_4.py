@@ -26,14 +26,13 @@ import time
 import numpy as np
 
 from fakes.world import WorldConfig
-from fakes.world.ephemeris import sun_position_teme
 from fakes.world.orbit import make_tle
 from flightsw.ads import processing
 from flightsw.ads.config import AlbedoCorrection, ProcessingConfig
 from flightsw.ads.models import albedo, sun
 from flightsw.ads.models.orbit import Orbit
 from flightsw.ads.quaternion import attitude_matrix, from_axis_angle, multiply, vector_angle
-from tools.sim.harness import Loop, Progress, rms
+from tools.sim.harness import Loop, Progress, rms, sun_plane_raan
 
 START = 1056199500.0  # 2003-06-21 12:45:00 UTC (table 11.1)
 ATTITUDES = {
@@ -51,8 +50,7 @@ def run(
 ) -> dict:
     wall = time.perf_counter()
     if raan_deg is None:
-        s, _ = sun_position_teme(START)
-        raan = math.atan2(s[1], s[0])  # orbit plane through the Sun: noon-midnight
+        raan = sun_plane_raan(START)  # noon-midnight
     else:
         raan = math.radians(raan_deg)
     tle = make_tle(START, raan_rad=raan)

@@ -24,7 +24,6 @@ import time
 import numpy as np
 
 from fakes.world import WorldConfig
-from fakes.world.ephemeris import sun_position_teme
 from fakes.world.orbit import make_tle
 from flightsw.ads.config import AlbedoCorrection, Blacklist, Operation, ProcessingConfig
 from flightsw.ads.deterministic import DegenerateGeometry, DeterministicEstimator
@@ -32,7 +31,7 @@ from flightsw.ads.models.orbit import Orbit
 from flightsw.ads.pipeline import AttitudeDetermination, build_selector
 from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_angle, multiply
 from flightsw.ads.selector import SelectorConfig
-from tools.sim.harness import Loop, Progress
+from tools.sim.harness import Loop, Progress, sun_plane_raan
 
 START = 1056199500.0  # 2003-06-21 12:45:00 UTC
 DURATION = 9000.0
@@ -56,8 +55,7 @@ def world_config(
     seed: int, albedo: bool, truth_degree: int, raan_deg: float | None, clouds: float = 0.0
 ) -> WorldConfig:
     if raan_deg is None:
-        s, _ = sun_position_teme(START)
-        raan = math.atan2(s[1], s[0]) + math.radians(30)  # a 2 pm orbit: eclipses every orbit
+        raan = sun_plane_raan(START, 30.0)  # a 2 pm orbit: eclipses every orbit
     else:
         raan = math.radians(raan_deg)
     return WorldConfig(
@@ -289,32 +287,27 @@ def _far_attitude(seed: int) -> np.ndarray:
     return multiply(from_axis_angle(axis, math.pi), initial_attitude())  # 180° off the truth
 
 
-def ts5_3a(seed: int = 0, duration: float | None = None, **kw) -> dict:
+def _ekf_alone(name: str, seed: int, duration: float | None, use_sun: bool, **kw) -> dict:
+    """Tertiary operation from a default attitude 180° off the truth."""
     return run_pipeline(
-        "ts5.3a",
+        name,
         seed,
         duration,
         Operation.TERTIARY,
         True,
         AlbedoCorrection.MODEL,
-        True,
+        use_sun,
         default_attitude=_far_attitude(seed),
         **kw,
     )
+
+
+def ts5_3a(seed: int = 0, duration: float | None = None, **kw) -> dict:
+    return _ekf_alone("ts5.3a", seed, duration, True, **kw)
 
 
 def ts5_3b(seed: int = 0, duration: float | None = None, **kw) -> dict:
-    return run_pipeline(
-        "ts5.3b",
-        seed,
-        duration,
-        Operation.TERTIARY,
-        True,
-        AlbedoCorrection.MODEL,
-        False,
-        default_attitude=_far_attitude(seed),
-        **kw,
-    )
+    return _ekf_alone("ts5.3b", seed, duration, False, **kw)
 
 
 def ts5_3c(seed: int = 0, duration: float | None = None, **kw) -> dict:
