@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, TextIO
@@ -24,13 +25,19 @@ import numpy as np
 from flightsw import config as cfgmod
 from flightsw import protocol as p
 from flightsw.ads.config import ConfigError
+from flightsw.ads.dynamics import PRINCIPAL_INERTIA
 from flightsw.ads.models.orbit import Orbit, PropagationError, TleError
 from flightsw.ads.pipeline import AdsOutput, AttitudeDetermination
 from flightsw.dhcs import CommandServer, Request
 from flightsw.hkstore import HkRecord, HousekeepingStore
 from flightsw.modes import ModeMachine, ObcMode, PlanEntry, TickInput
 from flightsw.pic_client import PicClient, PicUnavailable
-from flightsw.reference import camera_reference, error_reference, power_save_reference
+from flightsw.reference import (
+    camera_reference,
+    error_reference,
+    power_save_reference,
+    reference_rate,
+)
 from flightsw.scheduler import Tick
 
 
@@ -100,6 +107,11 @@ class AdcsThread:
         self.overruns = 0
         self._last_index: int | None = None
         self.reference_writes = 0
+        # Wheel torque asked for by the references of the last two ticks: the PIC flies a
+        # reference in its next second, so the torque of the interval ending at this tick
+        # comes from the reference written two ticks ago.
+        self._wheel_torque: deque[np.ndarray | None] = deque([None, None], maxlen=2)
+        self._wheel_torque_now: np.ndarray | None = None
 
     # --- configuration ---------------------------------------------------------------------
 
@@ -141,7 +153,7 @@ class AdcsThread:
             failure = str(exc)
         if hk is not None:
             try:
-                ads_out = self.ads.tick(utc, hk, self.panels)
+                ads_out = self.ads.tick(utc, hk, self.panels, self._wheel_torque[0])
             except (PropagationError, ValueError) as exc:
                 self.ads_failures += 1
                 failure = f"ADS: {exc}"
@@ -155,6 +167,8 @@ class AdcsThread:
             except PicUnavailable as exc:
                 failure = f"mode write: {exc}"
         failure = self._write_reference(utc, ads_out) or failure
+        if self._wheel_torque_now is None:
+            self._wheel_torque.append(None)
         record = TickRecord(tick.index, utc, hk, raw, failure, ads_out)
         if self.server is not None:
             for request in self.server.pending():
@@ -167,6 +181,7 @@ class AdcsThread:
 
     def _write_reference(self, utc: float, ads_out: AdsOutput | None) -> str | None:
         """Module 2 in PS and CAM, when the ADS has an attitude."""
+        self._wheel_torque_now = None
         mode = self.modes.mode
         if mode not in (ObcMode.PS, ObcMode.CAM) or ads_out is None:
             return None
@@ -174,18 +189,39 @@ class AdcsThread:
         if est.q is None:
             return None
         target = self.modes.camera_target
+        w_ref = None
         if mode is ObcMode.CAM and target is not None:
             q_ref = camera_reference(
                 target.latitude_deg, target.longitude_deg, utc, refs.r_eci_m, refs.v_eci_m_s
             )
+            # The target moves across the sky: feed its rate forward (one second ahead).
+            r_km, v_km = self.ads.orbit.position_velocity(utc + 1.0)
+            q_next = camera_reference(
+                target.latitude_deg, target.longitude_deg, utc + 1.0, r_km * 1e3, v_km * 1e3
+            )
+            w_ref = reference_rate(q_ref, q_next, 1.0)
         else:
             q_ref = power_save_reference(refs.sun_eci, refs.r_eci_m, refs.v_eci_m_s)
         try:
-            self.pic.set_reference(error_reference(est.q, est.w, q_ref))
+            reference = error_reference(est.q, est.w, q_ref, w_ref)
+        except p.ValueRangeError as exc:
+            return f"reference not sent: {exc}"
+        try:
+            self.pic.set_reference(reference)
         except PicUnavailable as exc:
             return f"reference write: {exc}"
         self.reference_writes += 1
+        if self.config.control.actuator == "wheels":
+            self._wheel_torque_now = self._expected_wheel_torque(reference)
+            self._wheel_torque.append(self._wheel_torque_now)
         return None
+
+    def _expected_wheel_torque(self, reference: p.Reference) -> np.ndarray:
+        """The body torque the PIC's wheel law makes of ``reference`` (ControlConfig)."""
+        c = self.config.control
+        kp, kd = c.wheel_gains(float(np.mean(PRINCIPAL_INERTIA)))
+        body = -kp * np.asarray(reference.q[:3]) - kd * np.asarray(reference.w)
+        return np.clip(body, -c.max_wheel_torque_nm, c.max_wheel_torque_nm)
 
     def _hk_record(self, r: TickRecord, tick: Tick) -> HkRecord:
         est = r.ads.estimate if r.ads else None

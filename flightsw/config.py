@@ -43,6 +43,42 @@ DEFAULT_TLE = (
 
 
 @dataclass(frozen=True)
+class ControlConfig:
+    """What the OBC must know of the attitude board's actuators.
+
+    With ``actuator = "wheels"`` the PIC runs the reaction-wheel PD law
+    (``hal.pic.control.WheelPD``) with these gains; the wheels' torque reaches no
+    housekeeping field, so the OBC computes the torque its own reference asks for and gives
+    it to the EKF as a known input (as eq. 11.18 does for the coils). The board and this
+    section must carry the same gains.
+    """
+
+    actuator: str = "magnetorquers"  # or "wheels"
+    wheel_natural_frequency_rad_s: float = 0.03
+    wheel_damping: float = 0.9
+    max_wheel_torque_nm: float = 1.0e-4
+
+    def __post_init__(self) -> None:
+        if self.actuator not in ("magnetorquers", "wheels"):
+            raise ConfigError(
+                f"control.actuator = {self.actuator!r}: expected magnetorquers or wheels"
+            )
+        for name, low, high in (
+            ("wheel_natural_frequency_rad_s", 1e-4, 1.0),
+            ("wheel_damping", 0.1, 5.0),
+            ("max_wheel_torque_nm", 1e-7, 1e-1),
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not low <= v <= high:
+                raise ConfigError(f"control.{name} = {v!r}: expected a number in [{low}, {high}]")
+
+    def wheel_gains(self, inertia_kg_m2: float) -> tuple[float, float]:
+        """``(k_p, k_d)`` of the wheel law: ``ω_n² = k_p/2J``, ``2ζω_n = k_d/J``."""
+        wn = self.wheel_natural_frequency_rad_s
+        return 2.0 * inertia_kg_m2 * wn * wn, 2.0 * self.wheel_damping * inertia_kg_m2 * wn
+
+
+@dataclass(frozen=True)
 class ModeConfig:
     """The mode state machine (fig. 2.3)."""
 
@@ -87,6 +123,7 @@ class AdcsConfig:
     tle: tuple[str, str] = DEFAULT_TLE  # S2.1
     modes: ModeConfig = field(default_factory=ModeConfig)
     housekeeping: HousekeepingConfig = field(default_factory=HousekeepingConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.tle, tuple | list) and len(self.tle) == 2):
@@ -100,7 +137,12 @@ class AdcsConfig:
 
 # --- TOML <-> typed ----------------------------------------------------------------------
 
-_SECTIONS = {"ads": ProcessingConfig, "modes": ModeConfig, "housekeeping": HousekeepingConfig}
+_SECTIONS = {
+    "ads": ProcessingConfig,
+    "modes": ModeConfig,
+    "housekeeping": HousekeepingConfig,
+    "control": ControlConfig,
+}
 
 
 def to_dict(config: AdcsConfig) -> dict[str, Any]:
@@ -121,6 +163,7 @@ def to_dict(config: AdcsConfig) -> dict[str, Any]:
         "orbit": {"tle": list(config.tle)},
         "modes": dataclasses.asdict(config.modes),
         "housekeeping": dataclasses.asdict(config.housekeeping),
+        "control": dataclasses.asdict(config.control),
     }
 
 
@@ -128,7 +171,7 @@ def from_dict(data: dict[str, Any]) -> AdcsConfig:
     """Build and validate; unknown sections or keys are errors (a typo must not pass)."""
     if not isinstance(data, dict):
         raise ConfigError("configuration: expected a table")
-    unknown = set(data) - {"ads", "orbit", "modes", "housekeeping"}
+    unknown = set(data) - {*_SECTIONS, "orbit"}
     if unknown:
         raise ConfigError(f"unknown section(s): {', '.join(sorted(unknown))}")
     kwargs: dict[str, Any] = {}
@@ -171,6 +214,17 @@ def _blacklist(table: Any) -> Blacklist:
 
 def dumps(config: AdcsConfig) -> str:
     return tomli_w.dumps(to_dict(config))
+
+
+DEFAULT_FILE_HEADER = (
+    "# ADCS flight software: default configuration (generated from flightsw.config).\n"
+    "# Copy to /etc/adcs/adcs.toml on the SBC; uploads from ground are persisted there.\n\n"
+)
+
+
+def default_file_text() -> str:
+    """``config/default.toml``: the code's defaults with a header."""
+    return DEFAULT_FILE_HEADER + dumps(AdcsConfig())
 
 
 def loads(text: str) -> AdcsConfig:

@@ -21,7 +21,7 @@ import numpy as np
 
 from flightsw.ads.deterministic import triad
 from flightsw.ads.models import frames
-from flightsw.ads.quaternion import conjugate, multiply
+from flightsw.ads.quaternion import attitude_matrix, conjugate, multiply
 from flightsw.protocol import Reference
 
 SUN_CORNER_BODY = np.array([-1.0, 1.0, 1.0]) / math.sqrt(3.0)
@@ -67,12 +67,33 @@ def camera_reference(
     return point_and_constrain(CAMERA_AXIS_BODY, line_of_sight, orbit_normal(r_eci, v_eci))
 
 
-def error_reference(q: np.ndarray, w: np.ndarray | None, q_ref: np.ndarray) -> Reference:
-    """Module 2 payload: ``δq = q ⊗ q_ref⁻¹`` and the rate relative to the (inertial)
-    reference."""
+def reference_rate(q_ref: np.ndarray, q_ref_next: np.ndarray, dt: float) -> np.ndarray:
+    """Angular rate of a moving reference frame, in that frame, from two samples ``dt``
+    apart: the rotation vector of ``q_ref_next ⊗ q_ref⁻¹`` over ``dt``."""
+    d = multiply(q_ref_next, conjugate(q_ref))
+    if d[3] < 0:
+        d = -d
+    s = float(np.linalg.norm(d[:3]))
+    if s == 0.0:
+        return np.zeros(3)
+    angle = 2.0 * math.atan2(s, float(d[3]))
+    return d[:3] / s * angle / dt
+
+
+def error_reference(
+    q: np.ndarray,
+    w: np.ndarray | None,
+    q_ref: np.ndarray,
+    w_ref: np.ndarray | None = None,
+) -> Reference:
+    """Module 2 payload: ``δq = q ⊗ q_ref⁻¹`` and the body rate relative to the
+    reference's, ``δω = ω − A(δq) ω_ref`` (``w_ref`` in the reference frame; None: an
+    inertial reference)."""
     dq = multiply(q, conjugate(q_ref))
     dq = dq / np.linalg.norm(dq)
     if dq[3] < 0:
         dq = -dq
     rate = np.zeros(3) if w is None else np.asarray(w, dtype=float)
+    if w_ref is not None:
+        rate = rate - attitude_matrix(dq) @ np.asarray(w_ref, dtype=float)
     return Reference(tuple(dq), tuple(rate))

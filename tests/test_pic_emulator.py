@@ -392,7 +392,7 @@ def test_single_event_upset_makes_the_watchdog_reset_to_init(variable):
 
 def test_a_crashing_control_law_is_caught_by_the_watchdog():
     class Broken:
-        def dipole(self, inputs):
+        def actuate(self, inputs):
             raise ZeroDivisionError("bad law")
 
     board = Board(pointing_law=Broken())

@@ -55,6 +55,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     from flightsw.scheduler import MonotonicClock, PeriodicScheduler, ScaledClock
     from hal.bus import BusUrlError, open_bus
 
+    if args.print_default_config:
+        from flightsw.config import default_file_text
+
+        sys.stdout.write(default_file_text())
+        return 0
     config_file = ConfigFile(args.config) if args.config else None
     try:
         config = config_file.load() if config_file else AdcsConfig()
@@ -263,9 +268,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
         if series is None:
             print(f"adcs sim: {args.scenario} has no time series to plot", file=sys.stderr)
         else:
-            from tools.sim.plot import plot_attitude
+            from tools.sim import CLOSED_LOOP
+            from tools.sim.plot import plot_attitude, plot_mission
 
-            plot_attitude(series, result, args.plot)
+            draw = plot_mission if args.scenario in CLOSED_LOOP else plot_attitude
+            draw(series, result, args.plot)
     return emit_json(result, args.json)
 
 
@@ -364,6 +371,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="UNIX",
         help="UTC start of the clock (default: the system clock; with sim:// the orbit's epoch)",
     )
+    run.add_argument(
+        "--print-default-config",
+        action="store_true",
+        help="print the default configuration (config/default.toml) and exit",
+    )
     run.set_defaults(handler=cmd_run)
 
     emu = sub.add_parser(
@@ -416,6 +428,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="truth IGRF degree (default: %(default)s, table 11.1)",
     )
     sim.add_argument("--plot", metavar="PATH.png", help="draw the errors against time")
+    sim.add_argument(
+        "--law",
+        choices=("pd", "smc", "wheels"),
+        default="pd",
+        help="PS/CAM control law of the closed-loop scenarios: magnetorquer PD or sliding "
+        "mode, or reaction wheels (default: %(default)s)",
+    )
+    sim.add_argument(
+        "--wheels",
+        action="store_true",
+        help="closed loop with three reaction wheels and magnetorquer momentum dumping",
+    )
     sim.set_defaults(handler=cmd_sim)
 
     hk = sub.add_parser("hk", help="read and plot stored housekeeping")

@@ -62,9 +62,11 @@ class RigidBody:
         self._j = as_lists(self.inertia)
         self._ji = as_lists(np.linalg.inv(self.inertia))
 
-    def step(self, dt: float, torque: np.ndarray) -> None:
-        """Advance by ``dt`` with the body torque ``torque`` (N·m) held constant."""
-        q, w = rk4_step(self.q, self.w, torque, dt, self._j, self._ji)
+    def step(self, dt: float, torque: np.ndarray, wheel_momentum: np.ndarray | None = None) -> None:
+        """Advance by ``dt`` with the body torque ``torque`` (N·m) held constant (and the
+        wheels' momentum, N·m·s, for their gyroscopic coupling)."""
+        hw = (0.0, 0.0, 0.0) if wheel_momentum is None else wheel_momentum
+        q, w = rk4_step(self.q, self.w, torque, dt, self._j, self._ji, hw)
         self.q, self.w = np.array(q), np.array(w)
 
     def angular_momentum_eci(self) -> np.ndarray:

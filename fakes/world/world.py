@@ -60,6 +60,7 @@ class WorldConfig:
     solar_radiation: bool = True
     aerodynamic: bool = True
     residual_dipole_am2: tuple[float, float, float] = (1e-3, -5e-4, 8e-4)
+    reaction_wheels: bool = False  # three wheels along SCB X, Y, Z (formation report §5.1)
     surface: SurfaceModel = field(default_factory=SurfaceModel)
     seed: int = 0
 
@@ -130,6 +131,7 @@ class World:
         self.thermal = FaceThermalModel()
         self.albedo_model = AlbedoModel(c.albedo_reflectivity, c.albedo_cloud_variation, c.seed)
         self.field_error = FieldError(c.field_error_nt, c.seed)
+        self.wheel_momentum = np.zeros(3)  # N·m·s, SCB (stays 0 without wheels)
         self.t = c.start_unix
         self._env_t: float | None = None
         self._b_knots: tuple[float, np.ndarray, float, np.ndarray] | None = None
@@ -182,10 +184,25 @@ class World:
 
     # --- stepping ---------------------------------------------------------------------------
 
-    def step(self, dt: float, coil_dipole_am2: np.ndarray | None = None) -> WorldState:
-        """Advance ``dt`` seconds with the coil dipole (SCB, A·m²) held; return the state."""
+    def step(
+        self,
+        dt: float,
+        coil_dipole_am2: np.ndarray | None = None,
+        wheel_torque_nm: np.ndarray | None = None,
+    ) -> WorldState:
+        """Advance ``dt`` seconds with the coil dipole (SCB, A·m²) and the wheel motor
+        torque (N·m, only with ``reaction_wheels``) held; return the state.
+
+        Wheels (eq. 5.11–5.13): the motor torque spins the wheels up, ``ḣ = τ_motor``, and
+        acts on the body as ``N_c = −τ_motor``; the wheels' momentum adds the gyroscopic
+        coupling ``−ω × h`` of eq. 5.12, integrated with the body in the RK4 step."""
         c = self.config
         coil = np.zeros(3) if coil_dipole_am2 is None else np.asarray(coil_dipole_am2, float)
+        motor = np.zeros(3)
+        if wheel_torque_nm is not None:
+            if not c.reaction_wheels:
+                raise ValueError("wheel torque given to a world without reaction wheels")
+            motor = np.asarray(wheel_torque_nm, dtype=float)
         n = max(1, round(dt / c.substep_s))
         h = dt / n
         torques: dict[str, np.ndarray] = {}
@@ -194,8 +211,15 @@ class World:
             a = attitude_matrix(self.body.q)
             fraction = eclipse_fraction(r, self._sun_eci, self._sun_distance)
             torque, torques = self._torques(coil, r, v, a, fraction)
+            hw = None
+            if c.reaction_wheels:
+                torques["wheels"] = -motor
+                torque = torque - motor
+                hw = self.wheel_momentum + 0.5 * h * motor  # mid-step
             self._thermal_step(h, r, a, fraction)
-            self.body.step(h, torque)
+            self.body.step(h, torque, hw)
+            if c.reaction_wheels:
+                self.wheel_momentum = self.wheel_momentum + motor * h
             self.t += h
             self._refresh_environment()
         self._state = self._snapshot(coil, torques)

@@ -95,6 +95,10 @@ class ProcessingConfig:
     # 0.2° with the truncation error of the on-board IGRF degree (its own spectrum).
     field_sigma_deg: float | None = None
     sun_sigma_deg: float = 1.0
+    # Torque the EKF's model does not know, 1σ (N·m): the satellite's residual dipole
+    # (~1e-3 A·m² in a 30 µT field) and the coil dipole's error. It widens the filter's
+    # rate process noise by (σ/J)² per second; 0 for a satellite with no residual dipole.
+    unmodelled_torque_nm: float = 3e-8
 
     def field_sigma(self) -> float:
         """1σ direction error of the field pair, degrees."""
@@ -128,6 +132,7 @@ class ProcessingConfig:
             ("sunlight_threshold_a", 0.0, 10e-3),
             ("lit_threshold_a", 0.0, 1.7e-3),
             ("thermistor_offset_c", -10.0, 10.0),
+            ("unmodelled_torque_nm", 0.0, 1e-5),
         ):
             value = getattr(self, name)
             if (

@@ -15,10 +15,12 @@ import math
 
 import numpy as np
 
-MU_EARTH = 3.986004418e14  # m³/s²
+from flightsw import constants as k
 
-# eq. 6.2, g·mm² -> kg·m²
-PRINCIPAL_INERTIA = np.array([1983221.309, 2100895.792, 1882314.372]) * 1e-9
+MU_EARTH = k.MU_EARTH_M3_S2  # m³/s²
+
+# eq. 6.2
+PRINCIPAL_INERTIA = np.array(k.PRINCIPAL_INERTIA_KG_M2)
 # eq. 6.3: rotates SCB vectors into SCP
 A_SCB_TO_SCP_PRINTED = np.array(
     [[0.9790, 0.2031, -0.0183], [-0.2031, 0.9791, 0.0001], [0.0179, 0.0037, 0.9998]]
@@ -46,12 +48,12 @@ def gravity_gradient_torque(r_body_m: np.ndarray, inertia: np.ndarray) -> np.nda
     return 3.0 * MU_EARTH / r**3 * np.cross(u, inertia @ u)
 
 
-def _deriv(q, w, tau, j, ji):
+def _deriv(q, w, tau, j, ji, hw=(0.0, 0.0, 0.0)):
     w1, w2, w3 = w
-    h1 = j[0][0] * w1 + j[0][1] * w2 + j[0][2] * w3
-    h2 = j[1][0] * w1 + j[1][1] * w2 + j[1][2] * w3
-    h3 = j[2][0] * w1 + j[2][1] * w2 + j[2][2] * w3
-    # J ω̇ = τ − ω × (J ω)   (eq. 11.2)
+    h1 = j[0][0] * w1 + j[0][1] * w2 + j[0][2] * w3 + hw[0]
+    h2 = j[1][0] * w1 + j[1][1] * w2 + j[1][2] * w3 + hw[1]
+    h3 = j[2][0] * w1 + j[2][1] * w2 + j[2][2] * w3 + hw[2]
+    # J ω̇ = τ − ω × (J ω + h_wheels)   (eq. 11.2; with wheels eq. 5.11–5.12)
     r1 = tau[0] - (w2 * h3 - w3 * h2)
     r2 = tau[1] - (w3 * h1 - w1 * h3)
     r3 = tau[2] - (w1 * h2 - w2 * h1)
@@ -71,23 +73,27 @@ def _deriv(q, w, tau, j, ji):
     return dq, dw
 
 
-def rk4_step(q, w, tau, dt: float, j, ji) -> tuple[list[float], list[float]]:
+def rk4_step(
+    q, w, tau, dt: float, j, ji, wheel_momentum=(0.0, 0.0, 0.0)
+) -> tuple[list[float], list[float]]:
     """One RK4 step of attitude and rate (plain floats for speed; ``j``, ``ji`` as nested
-    lists); the quaternion comes back normalised."""
+    lists); the quaternion comes back normalised. ``wheel_momentum`` (N·m·s, SCB, held
+    over the step) adds the wheels' gyroscopic coupling; their motor torque is in ``tau``."""
+    hw = tuple(float(x) for x in wheel_momentum)
     q0 = tuple(float(x) for x in q)
     w0 = tuple(float(x) for x in w)
     tau = tuple(float(x) for x in tau)
     h = dt
-    k1q, k1w = _deriv(q0, w0, tau, j, ji)
+    k1q, k1w = _deriv(q0, w0, tau, j, ji, hw)
     qa = [a + 0.5 * h * b for a, b in zip(q0, k1q)]  # noqa: B905
     wa = [a + 0.5 * h * b for a, b in zip(w0, k1w)]  # noqa: B905
-    k2q, k2w = _deriv(qa, wa, tau, j, ji)
+    k2q, k2w = _deriv(qa, wa, tau, j, ji, hw)
     qa = [a + 0.5 * h * b for a, b in zip(q0, k2q)]  # noqa: B905
     wa = [a + 0.5 * h * b for a, b in zip(w0, k2w)]  # noqa: B905
-    k3q, k3w = _deriv(qa, wa, tau, j, ji)
+    k3q, k3w = _deriv(qa, wa, tau, j, ji, hw)
     qa = [a + h * b for a, b in zip(q0, k3q)]  # noqa: B905
     wa = [a + h * b for a, b in zip(w0, k3w)]  # noqa: B905
-    k4q, k4w = _deriv(qa, wa, tau, j, ji)
+    k4q, k4w = _deriv(qa, wa, tau, j, ji, hw)
     s = h / 6
     qn = [a + s * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(q0, k1q, k2q, k3q, k4q)]  # noqa: B905
     wn = [a + s * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(w0, k1w, k2w, k3w, k4w)]  # noqa: B905

@@ -180,6 +180,17 @@ class Mekf:
 
     # --- health ------------------------------------------------------------------------
 
+    MAX_RATE_RAD_S = 1.0  # 57°/s: far beyond any tumble the satellite can be in
+
+    def diverged(self) -> bool:
+        """The state or covariance is non-finite, or the rate is beyond physics."""
+        return not (
+            np.all(np.isfinite(self.q))
+            and np.all(np.isfinite(self.w))
+            and np.all(np.isfinite(self.p))
+            and float(np.linalg.norm(self.w)) < self.MAX_RATE_RAD_S
+        )
+
     @property
     def attitude_sigma_deg(self) -> float:
         """1σ attitude uncertainty (the largest axis), degrees (δq is a half angle)."""

@@ -18,7 +18,7 @@ from flightsw import constants as k
 from flightsw.ads import processing
 from flightsw.ads.config import AlbedoCorrection, ProcessingConfig
 from flightsw.ads.deterministic import DeterministicEstimator
-from flightsw.ads.dynamics import INERTIA_SCB, gravity_gradient_torque
+from flightsw.ads.dynamics import INERTIA_SCB, PRINCIPAL_INERTIA, gravity_gradient_torque
 from flightsw.ads.ekf import EkfConfig, Mekf
 from flightsw.ads.models import albedo, frames, igrf, sun
 from flightsw.ads.models.orbit import Orbit
@@ -74,11 +74,13 @@ def build_selector(
     ekf_config: EkfConfig | None = None,
 ) -> Selector:
     """A selector whose deterministic weights and EKF noise follow the configured errors:
-    ``a_i ∝ 1/σ_i²`` (Markley's weights) and ``R = diag(σ_b², σ_s²)`` (eq. 11.32)."""
+    ``a_i ∝ 1/σ_i²`` (Markley's weights) and ``R = diag(σ_b², σ_s²)`` (eq. 11.32); the rate
+    process noise of Q (eq. 11.31) grows by the unmodelled torque's ``(σ_τ/J_min)²``."""
     sb, ss = math.radians(config.field_sigma()), math.radians(config.sun_sigma_deg)
     sun_weight = (1 / ss**2) / (1 / sb**2 + 1 / ss**2)
     base = ekf_config or EkfConfig()
-    ekf = EkfConfig(**{**base.__dict__, "sigma_field": sb, "sigma_sun": ss})
+    q_rate = base.q_rate + (config.unmodelled_torque_nm / float(np.min(PRINCIPAL_INERTIA))) ** 2
+    ekf = EkfConfig(**{**base.__dict__, "sigma_field": sb, "sigma_sun": ss, "q_rate": q_rate})
     return Selector(
         selector_config or SelectorConfig(operation=config.operation),
         Mekf(ekf),
@@ -126,7 +128,15 @@ class AttitudeDetermination:
             model_eclipse=refs.eclipse,
         )
 
-    def tick(self, unix_time: float, hk: Housekeeping, panel_readings=None) -> AdsOutput:
+    def tick(
+        self,
+        unix_time: float,
+        hk: Housekeeping,
+        panel_readings=None,
+        actuator_torque_body: np.ndarray | None = None,
+    ) -> AdsOutput:
+        """One tick. ``actuator_torque_body``: torque of actuators the housekeeping does
+        not report (reaction wheels), over the interval since the last tick, N·m."""
         c = self.config
         refs = reference_vectors(self.orbit, unix_time, c.igrf_degree)
         believed = self._believed_attitude()
@@ -158,6 +168,8 @@ class AttitudeDetermination:
         dt = 1.0 if self._last_t is None else unix_time - self._last_t
         self._last_t = unix_time
         torque = coil_torque_body(hk, m.field_body_t)  # eq. 11.18
+        if actuator_torque_body is not None:
+            torque = torque + actuator_torque_body
         if a_believed is not None:  # gravity gradient is known too: the orbit gives r
             torque = torque + gravity_gradient_torque(a_believed @ refs.r_eci_m, INERTIA_SCB)
         estimate = self.selector.step(

@@ -177,6 +177,14 @@ class Selector:
 
         self.ekf.predict(dt, torque_body)
         self.ekf.update(field_body, field_ref, sun_body, sun_ref)
+        if self.ekf.diverged():
+            # Never fly a filter that has left physics: drop it and start again the way
+            # the operation starts it (primary: at the next deterministic solution).
+            self.ekf.initialised = False
+            self._bank = []
+            self._switch(t, "ekf dropped", "filter diverged (non-finite or impossible rate)")
+            source = "none" if det.q is None else ("held" if det.held else "deterministic")
+            return Estimate(det.q, w_det, source, c.operation, False, det.held, det.reason)
         if self._bank:
             self._run_bank(t, dt, torque_body, field_body, field_ref, sun_body, sun_ref)
         converged = self.ekf.converged() and not self._bank

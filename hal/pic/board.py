@@ -10,6 +10,7 @@ break it the way hardware breaks.
 from __future__ import annotations
 
 import enum
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -212,3 +213,30 @@ class CoilDrivers:
     def dipole(self) -> np.ndarray:
         """Magnetic dipole of the three coils in SCB, A·m² (coils along SCB X, Y, Z)."""
         return k.COIL_TURNS * k.COIL_AREA_M2 * self.currents()
+
+
+@dataclass
+class WheelDrivers:
+    """Three reaction-wheel motor drivers along SCB X, Y, Z (the optional wheel board).
+
+    The firmware commands a motor torque per wheel (N·m, limited to ``max_torque_nm``);
+    ``tachometer()`` gives the wheels' angular momentum (N·m·s, SCB), measured by whoever
+    spins them (the truth world in simulation). A wheel at ``max_momentum_nms`` cannot be
+    sped up further: its torque in that direction is cut (wheel saturation).
+    """
+
+    tachometer: Callable[[], np.ndarray]
+    max_torque_nm: float = 1.0e-4
+    max_momentum_nms: float = 1.0e-3
+    torque_nm: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def momentum(self) -> np.ndarray:
+        return np.asarray(self.tachometer(), dtype=float)
+
+    def command(self, torque_nm: np.ndarray) -> None:
+        torque = np.clip(
+            np.asarray(torque_nm, dtype=float), -self.max_torque_nm, self.max_torque_nm
+        )
+        h = self.momentum()
+        saturated = (np.abs(h) >= self.max_momentum_nms) & (np.sign(torque) == np.sign(h))
+        self.torque_nm = np.where(saturated, 0.0, torque)

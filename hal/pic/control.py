@@ -1,22 +1,34 @@
 """Control laws the PIC runs once a second, one per mode.
 
 The interface every law implements: :class:`ControlLaw` takes :class:`ControlInputs` (the
-field the firmware just measured, the previous one, and the latest reference from the OBC)
-and returns the wanted magnetic dipole in SCB, A·m². The firmware saturates it and turns it
-into PWM duty. INIT and FS keep the coils off; DT runs :class:`BDot`; PS and CAM run
-whatever pointing law the emulator is given (none until the attitude-control work
-supplies one).
+field the firmware just measured, the previous one, the latest reference from the OBC with
+its age, and the wheel momentum when the board has wheels) and returns an
+:class:`Actuation`: the wanted magnetic dipole in SCB (A·m²) and, on a board with reaction
+wheels, the wanted wheel motor torque. The firmware saturates the dipole and turns it into
+PWM duty. INIT and FS keep the coils off; DT runs :class:`BDot`; PS and CAM run the
+pointing law the emulator is configured with.
+
+The reference of module 2 is the attitude error ``δq`` (body relative to the reference,
+scalar last, ``δq₄ ≥ 0``) and the body rate relative to the reference ``δω`` (DESIGN §3).
+For small errors the vector part is half the rotation angle: ``δq₁₋₃ ≈ θ/2``.
+
+Magnetorquers can only make torque perpendicular to the field. The pointing laws ask for a
+torque ``τ`` and use the cross-product law ``m = B × τ / |B|²``, whose torque
+``m × B = τ − (τ·b̂) b̂`` is the wanted torque less its part along the field.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
 from flightsw import constants as k
 from flightsw.protocol import Reference
+
+REFERENCE_MAX_AGE_S = 5.0  # an older reference is not flown: the OBC has stopped steering
 
 
 @dataclass(frozen=True)
@@ -25,46 +37,213 @@ class ControlInputs:
     b_previous_t: np.ndarray | None  # the same one second earlier
     dt_s: float
     reference: Reference | None  # error quaternion and rate from the OBC (module 2)
+    reference_age_s: float = 0.0  # seconds since the OBC last wrote module 2
+    wheel_momentum_nms: np.ndarray | None = None  # tachometers, SCB (boards with wheels)
+
+
+@dataclass(frozen=True)
+class Actuation:
+    dipole_am2: np.ndarray
+    wheel_torque_nm: np.ndarray | None = None  # motor torque on the wheels (ḣ = this)
 
 
 class ControlLaw(Protocol):
-    def dipole(self, inputs: ControlInputs) -> np.ndarray:
-        """Wanted dipole in SCB, A·m²."""
+    def actuate(self, inputs: ControlInputs) -> Actuation:
+        """What the actuators should do this second."""
         ...
 
 
-class CoilsOff:
+class MagnetorquerLaw:
+    """A law that uses the coils only: subclasses give :meth:`dipole`."""
+
+    def dipole(self, inputs: ControlInputs) -> np.ndarray:
+        raise NotImplementedError
+
+    def actuate(self, inputs: ControlInputs) -> Actuation:
+        return Actuation(self.dipole(inputs))
+
+
+def saturate_vector(v: np.ndarray, limit: float) -> np.ndarray:
+    """Scale ``v`` so that no component exceeds ``limit``, keeping its direction."""
+    peak = float(np.max(np.abs(v)))
+    return v if peak <= limit else v * (limit / peak)
+
+
+def cross_product_dipole(torque: np.ndarray, b_body_t: np.ndarray, limit: float) -> np.ndarray:
+    """``m = B × τ / |B|²``, saturated along its direction."""
+    b = np.asarray(b_body_t, dtype=float)
+    return saturate_vector(np.cross(b, torque) / float(b @ b), limit)
+
+
+def _reference_arrays(inputs: ControlInputs) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(δq vector part, δω)`` if the reference is fresh enough to fly."""
+    ref = inputs.reference
+    if ref is None or inputs.reference_age_s > REFERENCE_MAX_AGE_S:
+        return None
+    dq = np.asarray(ref.q, dtype=float)
+    if dq[3] < 0:  # the shortest way round
+        dq = -dq
+    return dq[:3], np.asarray(ref.w, dtype=float)
+
+
+class CoilsOff(MagnetorquerLaw):
     """INIT and FS: no actuation."""
 
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
         return np.zeros(3)
 
 
-@dataclass
-class BDot:
-    """B-dot detumbling, ``m = −k·dB/dt`` with the derivative from successive samples.
+def bdot_gain(
+    orbit_rate_rad_s: float = k.ORBIT_RATE_RAD_S,
+    inclination_rad: float = math.radians(98.2),
+    inertia_min_kg_m2: float = min(k.PRINCIPAL_INERTIA_KG_M2),
+) -> float:
+    """The B-dot gain rule used here: ``k = 2 ω₀ (1 + sin ξ) J_min`` (N·m·s).
 
-    ``gain`` in A·m² per (T/s); the dipole saturates per axis at ``max_dipole``.
+    Avanzini & Giulietti, "Magnetic detumbling of a rigid spacecraft", JGCD 35(4), 2012,
+    eq. 30: the gain that makes the slowest closed-loop decay of ``m = −(k/|B|²) Ḃ`` as fast
+    as the field's rotation along the orbit allows; ξ is the inclination of the
+    geomagnetic equator seen from the orbit (≈ the orbit inclination for a polar orbit).
+    Larger gains only saturate the coils sooner; smaller ones detumble slower.
+    """
+    return 2.0 * orbit_rate_rad_s * (1.0 + math.sin(inclination_rad)) * inertia_min_kg_m2
+
+
+@dataclass
+class BDot(MagnetorquerLaw):
+    """B-dot detumbling, ``m = −(k/|B|²)·Ḃ`` with Ḃ from the last two samples (SCB).
+
+    ``gain`` is ``k`` of :func:`bdot_gain` (N·m·s); the dipole saturates at ``max_dipole``
+    along its direction (a saturated B-dot keeps the sign of every axis, so it still
+    takes energy out).
     """
 
-    gain: float = 4.0e4
+    gain: float = field(default_factory=bdot_gain)
     max_dipole: float = k.COIL_MAX_DIPOLE_AM2
 
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
         if inputs.b_body_t is None or inputs.b_previous_t is None or inputs.dt_s <= 0:
             return np.zeros(3)
-        b_dot = (inputs.b_body_t - inputs.b_previous_t) / inputs.dt_s
-        return np.clip(-self.gain * b_dot, -self.max_dipole, self.max_dipole)
+        b = inputs.b_body_t
+        b_dot = (b - inputs.b_previous_t) / inputs.dt_s
+        return saturate_vector(-self.gain * b_dot / float(b @ b), self.max_dipole)
 
 
 @dataclass
-class ConstantDipole:
-    """A fixed dipole: for bench tests of the coil chain and as the simplest PS/CAM law."""
+class ConstantDipole(MagnetorquerLaw):
+    """A fixed dipole: for bench tests of the coil chain."""
 
     m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
         return np.asarray(self.m, dtype=float)
+
+
+def pd_gains(natural_frequency_rad_s: float, damping: float, inertia_kg_m2: float):
+    """``(k_p, k_d)`` for ``τ = −k_p δq₁₋₃ − k_d δω``: with ``δq₁₋₃ ≈ θ/2`` the loop
+    ``J θ̈ + k_d θ̇ + k_p θ/2 = 0`` has ``ω_n² = k_p / 2J`` and ``2 ζ ω_n = k_d / J``."""
+    wn = natural_frequency_rad_s
+    return 2.0 * inertia_kg_m2 * wn * wn, 2.0 * damping * inertia_kg_m2 * wn
+
+
+@dataclass
+class CrossProductPD(MagnetorquerLaw):
+    """PS/CAM with magnetorquers only: PD torque ``τ = −k_p δq₁₋₃ − k_d δω`` through the
+    cross-product law.
+
+    Gains: a magnetorquer can only act across the field, so the loop is stable only when
+    it is slow against the field's turning along the orbit (Lovera & Astolfi, "Spacecraft
+    attitude control using magnetic actuators", Automatica 40, 2004: gains ``ε² k_p``,
+    ``ε k_d`` with ε small). Faster loops let the body fall into turning about the field
+    line, which no coil can stop (measured: ``ω_n`` = 0.005 rad/s and above lose the Sun
+    altogether); the default ``ω_n`` = 0.002 rad/s is about twice the orbit rate.
+
+    ``residual_dipole_am2``: the satellite's own dipole as measured on ground, subtracted
+    from every command (at this stiffness an uncompensated 1e-3 A·m² pulls the attitude
+    tens of degrees off).
+    """
+
+    natural_frequency_rad_s: float = 0.002
+    damping: float = 1.0
+    inertia_kg_m2: float = float(np.mean(k.PRINCIPAL_INERTIA_KG_M2))
+    max_dipole: float = k.COIL_MAX_DIPOLE_AM2
+    residual_dipole_am2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def torque(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray:
+        kp, kd = pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
+        return -kp * dq - kd * dw
+
+    def dipole(self, inputs: ControlInputs) -> np.ndarray:
+        ref = _reference_arrays(inputs)
+        if ref is None or inputs.b_body_t is None:
+            return np.zeros(3)
+        m = cross_product_dipole(self.torque(*ref), inputs.b_body_t, self.max_dipole)
+        return saturate_vector(m - np.asarray(self.residual_dipole_am2), self.max_dipole)
+
+
+@dataclass
+class SlidingMode(MagnetorquerLaw):
+    """PS/CAM sliding-mode law (formation report ch. 5: "given the nonlinear nature of the
+    system a SMC is implemented"), magnetorquers only.
+
+    Sliding surface ``s = δω + λ δq₁₋₃``; on it the error decays as ``e^{−λt/2}``. The
+    switching torque ``τ = −J λ ½ δω − K sat(s/φ)`` (the first term is the equivalent
+    control of ``ṡ`` for small errors; ``sat`` is the boundary layer of width ``φ`` that
+    keeps the coils from chattering at the 1 Hz sample rate), then the cross-product law.
+    """
+
+    slope_rad_s: float = 0.03  # λ
+    switching_torque_nm: float = 1.5e-6  # K, about half what the coils can give
+    boundary_rad_s: float = 0.004  # φ
+    inertia_kg_m2: float = float(np.mean(k.PRINCIPAL_INERTIA_KG_M2))
+    max_dipole: float = k.COIL_MAX_DIPOLE_AM2
+
+    def torque(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray:
+        s = dw + self.slope_rad_s * dq
+        equivalent = -self.inertia_kg_m2 * self.slope_rad_s * 0.5 * dw
+        return equivalent - self.switching_torque_nm * np.clip(s / self.boundary_rad_s, -1, 1)
+
+    def dipole(self, inputs: ControlInputs) -> np.ndarray:
+        ref = _reference_arrays(inputs)
+        if ref is None or inputs.b_body_t is None:
+            return np.zeros(3)
+        return cross_product_dipole(self.torque(*ref), inputs.b_body_t, self.max_dipole)
+
+
+@dataclass
+class WheelPD:
+    """PS/CAM with three reaction wheels along SCB X, Y, Z and magnetorquer momentum
+    dumping (formation report §2.2, §5.1).
+
+    The wheels make the PD torque ``N_c = −k_p δq₁₋₃ − k_d δω`` on the body; the wheel
+    momentum then changes as ``ḣ = −N_c`` (eq. 5.13), so the motor torque commanded is
+    ``−N_c``, limited to ``max_wheel_torque``. The coils dump momentum with
+    ``m = k_dump (h × B)/|B|²``, whose torque ``m × B`` is ``−k_dump h`` less its part
+    along the field: the wheels then absorb that torque and slow down.
+    """
+
+    natural_frequency_rad_s: float = 0.03  # = flightsw ControlConfig: the OBC models it
+    damping: float = 0.9
+    inertia_kg_m2: float = float(np.mean(k.PRINCIPAL_INERTIA_KG_M2))
+    max_wheel_torque_nm: float = 1.0e-4
+    dump_gain_per_s: float = 1.0e-3
+    max_dipole: float = k.COIL_MAX_DIPOLE_AM2
+
+    def actuate(self, inputs: ControlInputs) -> Actuation:
+        h = inputs.wheel_momentum_nms
+        m = np.zeros(3)
+        if h is not None and inputs.b_body_t is not None:
+            m = cross_product_dipole(-self.dump_gain_per_s * h, inputs.b_body_t, self.max_dipole)
+        ref = _reference_arrays(inputs)
+        if ref is None:
+            return Actuation(m, np.zeros(3))
+        kp, kd = pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
+        body_torque = -kp * ref[0] - kd * ref[1]
+        motor = np.clip(-body_torque, -self.max_wheel_torque_nm, self.max_wheel_torque_nm)
+        return Actuation(m, motor)
+
+
+POINTING_LAWS = {"pd": CrossProductPD, "smc": SlidingMode, "wheels": WheelPD}
 
 
 def dipole_to_duty(m: np.ndarray) -> np.ndarray:

@@ -52,6 +52,7 @@ from hal.pic.board import (
     InterlockViolation,
     SetResetDriver,
     Strap,
+    WheelDrivers,
 )
 from hal.pic.control import BDot, CoilsOff, ControlInputs, ControlLaw, dipole_to_duty
 
@@ -105,8 +106,10 @@ class Firmware:
         analog: AnalogInputs,
         config: FirmwareConfig | None = None,
         pointing_law: ControlLaw | None = None,
+        wheels: WheelDrivers | None = None,
     ) -> None:
         self.analog = analog
+        self.wheels = wheels
         self.config = config or FirmwareConfig()
         self.pointing_law: ControlLaw = pointing_law or CoilsOff()
         self.adc = Adc()
@@ -147,10 +150,12 @@ class Firmware:
         self._mode = _Guarded(p.Mode.INIT)
         self._alg = _Guarded(p.ALG_ONOFF_DEFAULT)
         self.alg_onoff = p.ALG_ONOFF_DEFAULT
-        self.reference: p.Reference | None = None
+        self.reference = None
         self.hw_error = E.NONE
         self.i2c_error = False
         self.coils.command(np.zeros(3))
+        if self.wheels is not None:
+            self.wheels.command(np.zeros(3))
         self._init_until = t + self.config.init_self_test_s
         self._b_previous: np.ndarray | None = None
         self._mag_history: list[list[tuple[int, int]]] = [[], [], []]
@@ -159,6 +164,16 @@ class Firmware:
             self.samples[f"current_{axis}"] = k.ADC_MID
             self.samples[f"mag_{axis}"] = k.ADC_MID
         self.current_window_counts = [k.ADC_MID] * 3
+
+    @property
+    def reference(self) -> p.Reference | None:
+        """The last module-2 reference from the OBC (None after a reset)."""
+        return self._reference
+
+    @reference.setter
+    def reference(self, value: p.Reference | None) -> None:
+        self._reference = value
+        self._reference_time = self._time
 
     @property
     def error(self) -> p.ErrorFlags:
@@ -217,6 +232,26 @@ class Firmware:
         """Dipole of the coils at time ``t`` (after running the firmware up to it)."""
         self.advance_to(t)
         return self.coils.dipole()
+
+    def mean_coil_dipole(self, t0: float, t1: float) -> np.ndarray:
+        """Mean dipole over ``[t0, t1]`` for a step that ends before the next second
+        starts: the command of the second in progress, off while the magnetometer window
+        is still open. (The dipole is what acts on the body: its torque is linear in it.)"""
+        self.advance_to(t0)
+        if t1 <= t0:
+            return self.coils.dipole()
+        on_from = t0 if self._window_closes is None else max(t0, self._window_closes)
+        fraction = max(0.0, t1 - on_from) / (t1 - t0)
+        saved, self.coils.window = self.coils.window, False
+        try:
+            return fraction * self.coils.dipole()
+        finally:
+            self.coils.window = saved
+
+    @property
+    def next_second(self) -> float:
+        """When the next firmware second starts (the coil command changes then)."""
+        return self._next_second
 
     def _run_second(self, t0: float) -> None:
         try:
@@ -282,8 +317,19 @@ class Firmware:
                 law = self.pointing_law
             else:
                 law = CoilsOff()
-            m = law.dipole(ControlInputs(b_body, self._b_previous, 1.0, self.reference))
-            self.coils.command(dipole_to_duty(m))
+            inputs = ControlInputs(
+                b_body,
+                self._b_previous,
+                1.0,
+                self.reference,
+                reference_age_s=t0 - self._reference_time,
+                wheel_momentum_nms=None if self.wheels is None else self.wheels.momentum(),
+            )
+            act = law.actuate(inputs)
+            self.coils.command(dipole_to_duty(act.dipole_am2))
+            if self.wheels is not None:
+                torque = act.wheel_torque_nm
+                self.wheels.command(np.zeros(3) if torque is None else torque)
             self._mid_drive_at = t0 + c.current_sample_s
         if mode is p.Mode.INIT:
             self.hw_error = error  # the self-test gave fresh coil verdicts

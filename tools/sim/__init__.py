@@ -1,4 +1,5 @@
-"""``adcs sim`` scenarios, named after the ADS report's test specifications."""
+"""``adcs sim`` scenarios: the ADS report's test specifications (open loop) and the
+closed-loop ones (:mod:`tools.sim.closed_loop`)."""
 
 from __future__ import annotations
 
@@ -31,7 +32,26 @@ def _ts5(name: str) -> Callable[[argparse.Namespace], dict]:
     return run
 
 
+def _closed(name: str) -> Callable[[argparse.Namespace], dict]:
+    def run(args: argparse.Namespace) -> dict:
+        from tools.sim import closed_loop
+
+        return closed_loop.run(
+            name,
+            seed=args.seed,
+            duration=args.duration,
+            law=args.law,
+            wheels=args.wheels,
+            keep_series=bool(args.plot),
+        )
+
+    return run
+
+
+CLOSED_LOOP = ("detumble", "sun-pointing", "camera", "mission")
+
 SCENARIOS: dict[str, Callable[[argparse.Namespace], dict]] = {
+    **{name: _closed(name) for name in CLOSED_LOOP},
     "ts4.4": _ts4_4,
     **{name: _ts5(name) for name in ("ts5.1a", "ts5.1b", "ts5.1c", "ts5.3a", "ts5.3b", "ts5.3c")},
 }

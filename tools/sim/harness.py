@@ -22,6 +22,7 @@ from fakes.frontends import SensorFrontEnds
 from fakes.simbus import SimBus
 from fakes.world import World, WorldConfig, WorldState
 from flightsw.pic_client import PicClient
+from hal.pic.board import WheelDrivers
 from hal.pic.control import ControlLaw
 from hal.pic.emulator import PicEmulator
 
@@ -42,6 +43,8 @@ class Loop:
         start = config.start_unix
         front_ends = SensorFrontEnds(environment=lambda t: world.state().environment(), seed=seed)
         emulator = PicEmulator(front_ends, pointing_law=pointing_law)
+        if config.reaction_wheels:
+            emulator.firmware.wheels = WheelDrivers(tachometer=lambda: world.wheel_momentum)
         bus = SimBus(emulator, clock=lambda: world.t - start)
         return cls(world, front_ends, emulator, bus, PicClient(bus))
 
@@ -50,9 +53,23 @@ class Loop:
         return self.world.t - self.world.config.start_unix
 
     def advance(self, dt: float) -> WorldState:
-        """Step the world by ``dt`` with the dipole the coils carry at the start of it."""
-        dipole = self.emulator.firmware.coil_dipole(self.elapsed)
-        return self.world.step(dt, dipole)
+        """Step the world by ``dt`` (not past the next firmware second) with the coils'
+        mean dipole over the step and the wheel torque the firmware commands."""
+        t0 = self.elapsed
+        firmware = self.emulator.firmware
+        dipole = firmware.mean_coil_dipole(t0, t0 + dt)
+        wheels = None if firmware.wheels is None else firmware.wheels.torque_nm
+        return self.world.step(dt, dipole, wheels)
+
+    def advance_to(self, elapsed: float) -> WorldState:
+        """Step the world to ``elapsed`` seconds, cutting the steps at firmware seconds."""
+        state = self.world.state()
+        while self.elapsed < elapsed - 1e-9:
+            firmware = self.emulator.firmware
+            firmware.advance_to(self.elapsed)
+            end = min(elapsed, firmware.next_second)
+            state = self.advance(end - self.elapsed)
+        return state
 
 
 class Progress:
@@ -93,3 +110,15 @@ def sun_plane_raan(unix_time: float, offset_deg: float = 0.0) -> float:
 
 def rms(values: list[float]) -> float | None:
     return float(np.sqrt(np.mean(np.square(values)))) if values else None
+
+
+def error_stats(values) -> dict | None:
+    """``{rms, p95, max}`` of a series of errors, None when empty."""
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        return None
+    return {
+        "rms": float(np.sqrt(np.mean(v**2))),
+        "p95": float(np.percentile(v, 95)),
+        "max": float(v.max()),
+    }

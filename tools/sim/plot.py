@@ -41,3 +41,48 @@ def plot_attitude(series: dict, result: dict, path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+MODES = ["OFF", "INIT", "FS", "DT", "PS", "CAM"]
+
+
+def plot_mission(series: dict, result: dict, path: str) -> None:
+    """Closed loop: body rate, pointing error of the mode, mode timeline; eclipses shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.array(series["t"]) / 3600.0
+    sunlit = np.array(series["sunlit"], dtype=bool)
+    mode = np.array(series["mode"])
+    fig, (ax1, ax2, ax3) = plt.subplots(
+        3, 1, figsize=(11, 7.5), sharex=True, gridspec_kw={"height_ratios": [2, 2, 1]}
+    )
+    for ax in (ax1, ax2, ax3):
+        _shade_eclipses(ax, t, sunlit)
+    ax1.plot(t, series["rate_deg_s"], lw=0.7)
+    ax1.axhline(0.5, color="r", lw=0.5, ls="--")
+    ax1.set_yscale("log")
+    ax1.set_ylabel("body rate [°/s]")
+    sun = np.where(mode == "PS", series["sun_pointing_error_deg"], np.nan)
+    cam = np.where(mode == "CAM", series["camera_error_deg"], np.nan)
+    ax2.plot(t, sun, lw=0.7, label="PS: Sun corner to Sun")
+    ax2.plot(t, cam, lw=0.9, color="C3", label="CAM: camera axis to target")
+    ax2.plot(t, series["knowledge_error_deg"], lw=0.5, color="0.4", label="knowledge (ADS)")
+    ax2.axhline(5.0, color="r", lw=0.5, ls="--")
+    ax2.set_yscale("log")
+    ax2.set_ylabel("error [°]")
+    ax2.legend(loc="upper right", fontsize=8)
+    ax3.step(t, [MODES.index(m) for m in mode], where="post", lw=1.0)
+    ax3.set_yticks(range(len(MODES)), MODES)
+    ax3.set_ylabel("OBC mode")
+    ax3.set_xlabel("time [h] (grey: eclipse)")
+    cond = result.get("conditions", {})
+    ax1.set_title(
+        f"{result['scenario']} (law {cond.get('law')}, seed {cond.get('seed')}): "
+        f"detumble {result.get('detumble_time_s')} s, {result.get('speed_x', 0):.0f}× real time"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -31,7 +31,7 @@ from flightsw.ads.models.orbit import Orbit
 from flightsw.ads.pipeline import AttitudeDetermination, build_selector
 from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_angle, multiply
 from flightsw.ads.selector import SelectorConfig
-from tools.sim.harness import Loop, Progress, sun_plane_raan
+from tools.sim.harness import Loop, Progress, error_stats, sun_plane_raan
 
 START = 1056199500.0  # 2003-06-21 12:45:00 UTC
 DURATION = 9000.0
@@ -72,17 +72,6 @@ def world_config(
         residual_dipole_am2=(0.0, 0.0, 0.0),
         seed=seed,
     )
-
-
-def _stats(values: list[float]) -> dict | None:
-    if not values:
-        return None
-    v = np.array(values)
-    return {
-        "rms": float(np.sqrt(np.mean(v**2))),
-        "p95": float(np.percentile(v, 95)),
-        "max": float(v.max()),
-    }
 
 
 def summarise(
@@ -126,9 +115,9 @@ def summarise(
         "wall_s": wall,
         "convergence_time_s": (float(t[conv_index] - START) if conv_index is not None else None),
         "attitude_error_deg": {
-            "all": _stats(list(e_after)),
-            "sunlit": _stats(list(e_after[s_after])),
-            "eclipse": _stats(list(e_after[~s_after])),
+            "all": error_stats(list(e_after)),
+            "sunlit": error_stats(list(e_after[s_after])),
+            "eclipse": error_stats(list(e_after[~s_after])),
         },
         "rate_error_deg_s": {"rms": float(np.sqrt(np.mean(r_after**2))) if len(r_after) else None},
         "collinear_s": collinear_s,
@@ -166,6 +155,7 @@ def run_pipeline(
         igrf_degree=onboard_degree,
         operation=operation,
         blacklist=blacklist,
+        unmodelled_torque_nm=0.0,  # table 11.1's satellite has no residual dipole
     )
     selector_cfg = SelectorConfig(operation=operation)
     if default_attitude is not None:
@@ -257,7 +247,7 @@ def ts5_1a(seed: int = 0, duration: float | None = None, **_) -> dict:
             except DegenerateGeometry:
                 continue
             err.append(math.degrees(angle_between(q, s.q)))
-        results[label] = _stats(err)
+        results[label] = error_stats(err)
     return {
         "scenario": "ts5.1a",
         "duration_s": duration,

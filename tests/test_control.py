@@ -1,0 +1,180 @@
+"""Attitude control: the PIC's laws, the OBC's references, and the closed loop (issue 8)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flightsw import protocol as p
+from flightsw.ads.dynamics import _deriv
+from flightsw.ads.quaternion import from_axis_angle, multiply
+from flightsw.config import AdcsConfig, ConfigError, ControlConfig, dumps, loads
+from flightsw.reference import error_reference, reference_rate
+from hal.pic.board import WheelDrivers
+from hal.pic.control import (
+    REFERENCE_MAX_AGE_S,
+    BDot,
+    ControlInputs,
+    CrossProductPD,
+    SlidingMode,
+    WheelPD,
+    bdot_gain,
+    cross_product_dipole,
+    saturate_vector,
+)
+
+B = np.array([2.1e-5, -1.2e-5, 3.3e-5])
+
+
+def inputs(dq=(0.05, -0.02, 0.03), dw=(1e-3, 0.0, -2e-3), age=1.0, b=B, h=None):
+    q = np.array([*dq, 0.0])
+    q[3] = math.sqrt(1 - q[:3] @ q[:3])
+    return ControlInputs(b, b, 1.0, p.Reference(tuple(q), tuple(dw)), age, h)
+
+
+def test_bdot_gain_rule_matches_its_formula_and_opposes_the_field_change():
+    k = bdot_gain(1.06e-3, math.radians(98.0), 1.88e-3)
+    assert k == pytest.approx(2 * 1.06e-3 * (1 + math.sin(math.radians(98.0))) * 1.88e-3)
+    law = BDot()
+    b_prev = B
+    b_now = B + np.array([1e-7, -2e-7, 0.5e-7])
+    m = law.dipole(ControlInputs(b_now, b_prev, 1.0, None))
+    assert m @ (b_now - b_prev) < 0  # m = −k Ḃ/|B|²
+    flipped = law.dipole(ControlInputs(-B, B, 1.0, None))  # a fast tumble
+    assert np.max(np.abs(flipped)) == pytest.approx(law.max_dipole)  # saturated ...
+    assert np.allclose(flipped / np.linalg.norm(flipped), B / np.linalg.norm(B))  # ... along −Ḃ
+
+
+def test_cross_product_law_gives_the_wanted_torque_less_its_part_along_the_field():
+    tau = np.array([3e-7, -1e-7, 2e-7])
+    m = cross_product_dipole(tau, B, limit=1.0)
+    b_hat = B / np.linalg.norm(B)
+    assert np.allclose(np.cross(m, B), tau - (tau @ b_hat) * b_hat, atol=1e-18)
+    assert np.allclose(saturate_vector(np.array([2.0, -1.0, 0.5]), 1.0), [1.0, -0.5, 0.25])
+
+
+@pytest.mark.parametrize("law", [CrossProductPD(), SlidingMode()])
+def test_pointing_laws_push_back_against_the_error_and_stop_on_a_stale_reference(law):
+    inp = inputs()
+    m = law.dipole(inp)
+    torque = np.cross(m, B)
+    dq = np.array(inp.reference.q[:3])
+    dw = np.array(inp.reference.w)
+    assert torque @ (law.torque(dq, dw)) > 0  # the torque made is the one asked for ...
+    assert law.torque(dq, np.zeros(3)) @ dq < 0  # ... and it turns the body back
+    assert np.all(law.dipole(inputs(age=REFERENCE_MAX_AGE_S + 1)) == 0)
+    assert np.all(law.dipole(ControlInputs(B, B, 1.0, None)) == 0)
+
+
+def test_wheel_law_spins_the_wheels_against_the_torque_it_wants_and_dumps_momentum():
+    law = WheelPD()
+    h = np.array([4e-4, -1e-4, 2e-4])
+    act = law.actuate(inputs(h=h))
+    dq = np.array(inputs().reference.q[:3])
+    body_torque = -act.wheel_torque_nm  # eq. 5.13: ḣ = −N_c
+    assert body_torque @ dq < 0
+    dump_torque = np.cross(act.dipole_am2, B)
+    assert dump_torque @ h < 0  # the field's torque takes momentum out of the wheels
+    held = law.actuate(inputs(age=REFERENCE_MAX_AGE_S + 1, h=h))
+    assert np.all(held.wheel_torque_nm == 0)
+
+
+def test_wheel_driver_cuts_torque_that_would_spin_a_full_wheel_faster():
+    h = np.array([1.0e-3, -1.0e-3, 0.0])
+    drivers = WheelDrivers(tachometer=lambda: h)
+    drivers.command(np.array([5e-5, 5e-5, 1.0]))
+    assert drivers.torque_nm[0] == 0.0  # would speed wheel X up further
+    assert drivers.torque_nm[1] == 5e-5  # slows wheel Y down: allowed
+    assert drivers.torque_nm[2] == drivers.max_torque_nm  # limited
+
+
+def test_reference_rate_recovers_the_rate_of_a_turning_frame():
+    q = from_axis_angle(np.array([1.0, 2.0, 3.0]), 0.7)
+    w = np.array([0.01, -0.02, 0.005])
+    ident = [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]
+    q1 = np.array(q)
+    for _ in range(1000):
+        dq, _ = _deriv(q1, w, (0.0, 0.0, 0.0), ident, ident)
+        q1 = q1 + 1e-3 * np.array(dq)
+    q1 /= np.linalg.norm(q1)
+    assert np.allclose(reference_rate(q, q1, 1.0), w, rtol=1e-4)
+    # A body that flies the moving reference exactly has no error and no relative rate.
+    ref = error_reference(q, w, q, w)
+    assert np.allclose(ref.q, [0, 0, 0, 1]) and np.allclose(ref.w, 0, atol=1e-12)
+    off = multiply(from_axis_angle(np.array([0.0, 0.0, 1.0]), 0.1), q)
+    assert error_reference(off, w, q, w).q[2] > 0  # body turned +z from the reference
+
+
+def test_control_config_round_trips_and_rejects_bad_values():
+    c = AdcsConfig(control=ControlConfig("wheels", 0.05, 0.8, 2e-4))
+    assert loads(dumps(c)) == c
+    with pytest.raises(ConfigError, match="control.actuator"):
+        ControlConfig("thrusters")
+    with pytest.raises(ConfigError, match="wheel_damping"):
+        ControlConfig(wheel_damping=-1.0)
+
+
+def test_obc_gives_the_wheel_torque_it_asked_for_to_the_ekf_two_ticks_later():
+    """The PIC flies a reference in its next second: the torque of the interval ending at
+    tick k comes from the reference written at tick k−2."""
+    from flightsw.adcs_thread import AdcsThread
+    from flightsw.modes import ObcMode
+    from flightsw.pic_client import PicClient
+    from flightsw.scheduler import Tick
+    from tools.sim.closed_loop import world_config
+    from tools.sim.harness import Loop
+
+    cfg = world_config(0, True, 0.2)
+    loop = Loop.build(cfg, pointing_law=WheelPD())
+    config = AdcsConfig(tle=cfg.tle, control=ControlConfig("wheels"))
+    thread = AdcsThread(
+        PicClient(loop.bus), utc_now=lambda: cfg.start_unix + loop.elapsed, config=config
+    )
+    seen = []
+    real_tick = thread.ads.tick
+
+    def spy(utc, hk, panels=None, actuator_torque_body=None):
+        seen.append(actuator_torque_body)
+        return real_tick(utc, hk, panels, actuator_torque_body)
+
+    thread.ads.tick = spy
+    asked = []
+    for k in range(10):
+        loop.advance_to(float(k))
+        if k == 2:
+            thread.modes.command(ObcMode.PS)
+        thread.tick(Tick(k, float(k), float(k)))
+        asked.append(thread._wheel_torque[-1])
+    assert thread.modes.mode is ObcMode.PS and thread.reference_writes >= 5
+    flown = [k for k in range(2, 10) if asked[k - 2] is not None]
+    assert len(flown) >= 4
+    for k in flown:
+        assert np.array_equal(seen[k], asked[k - 2])
+    assert seen[0] is None and seen[1] is None
+
+
+def test_closed_loop_detumble_brings_the_rate_down_and_hands_over_to_ps():
+    """A short closed loop through the real ADCS thread, codec, emulated PIC and world."""
+    from tools.sim.closed_loop import run
+
+    r = run("detumble", seed=1, duration=1600.0)
+    assert r["conditions"]["initial_rate_deg_s"][2] > 5  # a real tumble
+    assert r["detumble_time_s"] is not None and r["detumble_time_s"] < 1500
+    assert [tr[2] for tr in r["transitions"]] == ["A", "B", "E", "F"]  # DT→PS by itself
+    assert r["scheduler"]["missed"] == 0
+    assert r["housekeeping"] == {"stored": 1600, "integrity": True}
+    assert r["faults"]["pic_watchdog_resets"] == 0 and r["faults"]["bus_failures"] == 0
+
+
+def test_a_diverged_filter_is_dropped_not_flown():
+    from flightsw.ads.ekf import Mekf
+
+    f = Mekf()
+    f.initialise(np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3))
+    assert not f.diverged()
+    f.w = np.array([2.0, 0.0, 0.0])  # 115°/s: no satellite of this kind spins so
+    assert f.diverged()
+    f.w = np.array([np.nan, 0.0, 0.0])
+    assert f.diverged()

@@ -1,0 +1,356 @@
+"""Closed-loop scenarios: the whole flight software steering the truth world.
+
+    AdcsThread (real, 1 Hz, on the world's clock) ── module 2/3 ──► emulated PIC ──► coils
+         ▲  housekeeping (the real codec over the in-memory bus)          │ (and wheels)
+         └────────────── front ends ◄──────── truth world ◄───────────────┘
+
+The scheduler is the flight one (:class:`flightsw.scheduler.PeriodicScheduler`); its clock
+is :class:`WorldClock`, whose ``sleep_until`` steps the world, so a tick happens when the
+world has reached its deadline and the run goes as fast as the code allows. Ground acts
+through the DHCS request path (:meth:`AdcsThread.serve`): a mode command, a flight-plan
+entry. The truth is sampled after every tick for the report.
+
+========== ==================================================================================
+detumble   random rates up to 10°/s per axis; ground commands DT; B-dot until DT→PS fires
+sun-pointing  from a slow tumble, ground commands PS: the Sun corner on the Sun (§3.2)
+camera     PS, then a flight-plan window over Aalborg (57.05° N 9.92° E) on a daylit pass
+mission    one day: deployment tumble → DT → PS → CAM photo → PS, eclipses included
+========== ==================================================================================
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fakes.world import WorldConfig
+from fakes.world.orbit import make_tle
+from flightsw.adcs_thread import AdcsThread
+from flightsw.config import AdcsConfig, ControlConfig
+from flightsw.dhcs import Request
+from flightsw.hkstore import HousekeepingStore, integrity_ok
+from flightsw.reference import CAMERA_AXIS_BODY, SUN_CORNER_BODY, site_eci_m
+from flightsw.scheduler import PeriodicScheduler
+from hal.pic.control import POINTING_LAWS, WheelPD
+from tools.sim.harness import Loop, Progress, error_stats, sun_plane_raan
+
+START = 1056199500.0  # 2003-06-21 12:45:00 UTC, the date of table 11.1
+ORBIT_S = 2 * math.pi / math.sqrt(3.986004418e14 / (6_378_137.0 + 700e3) ** 3)
+AALBORG = (57.05, 9.92)
+DETUMBLED_DEG_S = 0.5
+PHOTO_ELEVATION_DEG = 30.0  # the photo window: the target at least this high
+
+
+class WorldClock:
+    """The flight scheduler's clock in simulation: waiting steps the world."""
+
+    def __init__(self, loop: Loop) -> None:
+        self.loop = loop
+
+    def now(self) -> float:
+        return self.loop.elapsed
+
+    def sleep_until(self, t: float) -> None:
+        self.loop.advance_to(t)
+
+
+@dataclass
+class Scenario:
+    name: str
+    duration_s: float
+    initial_rate_deg_s: float  # each axis uniform in ±this
+    ground: list[tuple[float, dict]] = field(default_factory=list)  # (elapsed s, request)
+    photo: bool = False  # plan a photo of Aalborg on the first daylit pass
+    photo_after_s: float = 0.0  # ... that starts after this
+    settle_s: float = 0.0  # pointing statistics from this long after PS is first entered
+    lead_s: float | None = None  # start the world this long before the photo window
+
+
+SCENARIOS = {
+    "detumble": Scenario(
+        "detumble", 1.5 * ORBIT_S + 600, 10.0, [(3.0, {"cmd": "mode", "mode": "DT"})]
+    ),
+    "sun-pointing": Scenario(
+        "sun-pointing",
+        3 * ORBIT_S,
+        0.5,
+        [(3.0, {"cmd": "mode", "mode": "PS"})],
+        settle_s=ORBIT_S,
+    ),
+    "camera": Scenario(
+        "camera",
+        0.0,  # set from the pass found
+        0.2,
+        [(3.0, {"cmd": "mode", "mode": "PS"})],
+        photo=True,
+        photo_after_s=0.0,
+        settle_s=ORBIT_S,
+        lead_s=1.5 * ORBIT_S,
+    ),
+    "mission": Scenario(
+        "mission",
+        86400.0,
+        5.0,
+        [(60.0, {"cmd": "mode", "mode": "DT"})],
+        photo=True,
+        photo_after_s=6 * 3600.0,
+        settle_s=ORBIT_S,
+    ),
+}
+
+
+def world_config(
+    seed: int, wheels: bool, rate_deg_s: float, start: float = START, tle_epoch: float = START
+) -> WorldConfig:
+    rng = np.random.default_rng([seed, 8])
+    q0 = rng.normal(size=4)
+    w0 = np.radians(rng.uniform(-rate_deg_s, rate_deg_s, 3))
+    return WorldConfig(
+        start_unix=start,
+        # 10:30 descending node on the TLE's epoch
+        tle=make_tle(tle_epoch, raan_rad=sun_plane_raan(tle_epoch, -22.5)),
+        q0=tuple(q0 / np.linalg.norm(q0)),
+        w0_rad_s=tuple(w0),
+        substep_s=0.5,
+        reaction_wheels=wheels,
+        seed=seed,
+    )
+
+
+def elevation_deg(site_eci: np.ndarray, r_eci: np.ndarray) -> float:
+    up = site_eci / np.linalg.norm(site_eci)
+    los = r_eci - site_eci
+    return math.degrees(math.asin(float(up @ los) / float(np.linalg.norm(los))))
+
+
+def find_photo_pass(
+    config: WorldConfig, after_s: float, within_s: float = 2 * 86400.0
+) -> tuple[float, float, float]:
+    """The first daylit pass of Aalborg above :data:`PHOTO_ELEVATION_DEG` after
+    ``after_s``: ``(window start, window end, culmination elevation)``, elapsed seconds.
+    Planned on the ground from the same TLE the OBC flies."""
+    from fakes.world.ephemeris import sun_position_teme
+    from fakes.world.orbit import Sgp4Orbit
+
+    orbit = Sgp4Orbit(*config.tle)
+    start = config.start_unix
+    t, inside, best = after_s, None, 0.0
+    while t < after_s + within_s:
+        u = start + t
+        r, _ = orbit.position_velocity(u)
+        site = site_eci_m(*AALBORG, u)
+        el = elevation_deg(site, r)
+        sun, _ = sun_position_teme(u)
+        daylit = float(site @ sun) > 0
+        if el >= PHOTO_ELEVATION_DEG and daylit:
+            inside = t if inside is None else inside
+            best = max(best, el)
+        elif inside is not None:
+            return inside, t, best
+        t += 5.0
+    raise RuntimeError("no daylit pass of the target found in two days")
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    c = float(a @ b) / float(np.linalg.norm(a) * np.linalg.norm(b))
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+
+
+def run(
+    scenario: str,
+    seed: int = 0,
+    duration: float | None = None,
+    law: str = "pd",
+    wheels: bool = False,
+    keep_series: bool = False,
+    db_dir: str | None = None,
+) -> dict:
+    """Run one closed-loop scenario; returns the report (``--json``)."""
+    spec = SCENARIOS[scenario]
+    if wheels:
+        law = "wheels"
+    elif law == "wheels":
+        wheels = True
+    wall = time.perf_counter()
+    cfg = world_config(seed, wheels, spec.initial_rate_deg_s)
+    photo_window = None
+    total = spec.duration_s if duration is None else duration
+    plan = None
+    if spec.photo:
+        w0, w1, culmination = find_photo_pass(cfg, spec.photo_after_s)
+        if spec.lead_s is not None:  # start the run this long before the window
+            shift = max(0.0, w0 - spec.lead_s)
+            cfg = world_config(seed, wheels, spec.initial_rate_deg_s, START + shift)
+            w0, w1 = w0 - shift, w1 - shift
+        photo_window = (w0, w1, culmination)
+        # CAM from 10 minutes before the window (the slew) to its end (transition G).
+        plan = {
+            "cmd": "plan_add",
+            "start": cfg.start_unix + w0 - 600.0,
+            "end": cfg.start_unix + w1,
+            "lat": AALBORG[0],
+            "lon": AALBORG[1],
+        }
+        if duration is None and spec.duration_s == 0.0:
+            total = w1 + 1200.0
+    config = AdcsConfig(tle=cfg.tle, control=ControlConfig("wheels" if wheels else "magnetorquers"))
+    if wheels:  # the board flies the gains the OBC is configured with
+        c = config.control
+        pointing_law = WheelPD(
+            natural_frequency_rad_s=c.wheel_natural_frequency_rad_s,
+            damping=c.wheel_damping,
+            max_wheel_torque_nm=c.max_wheel_torque_nm,
+        )
+    else:
+        pointing_law = POINTING_LAWS[law]()
+    loop = Loop.build(cfg, seed=seed, pointing_law=pointing_law)
+    with tempfile.TemporaryDirectory(dir=db_dir) as tmp:
+        store = HousekeepingStore(
+            str(Path(tmp) / "hk.sqlite"),
+            config.housekeeping.retention_days,
+            config.housekeeping.commit_every,
+        )
+        thread = AdcsThread(
+            loop.pic,
+            utc_now=lambda: cfg.start_unix + loop.elapsed,
+            utc_of_tick=lambda t: cfg.start_unix + t.index * 1.0,
+            store=store,
+            config=config,
+        )
+        requests = sorted(spec.ground + ([(1.0, plan)] if plan else []), key=lambda x: x[0])
+        series = _Series()
+        progress = Progress(scenario, total)
+
+        def tick(t) -> None:
+            while requests and requests[0][0] <= t.index:
+                _, body = requests.pop(0)
+                reply = thread.serve(Request(dict(body)))
+                if not reply.get("ok"):
+                    raise RuntimeError(f"ground request {body} refused: {reply}")
+            record = thread.tick(t)
+            series.sample(loop, thread, record, photo_window)
+            progress.update(t.index)
+
+        scheduler = PeriodicScheduler(WorldClock(loop), period=1.0)
+        stats = scheduler.run(tick, duration=total)
+        progress.close()
+        stored = store.count()
+        store.close()
+        integrity = integrity_ok(Path(tmp) / "hk.sqlite")
+    wall_s = time.perf_counter() - wall
+    result = series.report(scenario, total, wall_s, thread, photo_window, spec, cfg.start_unix)
+    result["conditions"] = {
+        "seed": seed,
+        "law": law,
+        "reaction_wheels": wheels,
+        "initial_rate_deg_s": [math.degrees(x) for x in cfg.w0_rad_s],
+        "tle": list(cfg.tle),
+    }
+    result["scheduler"] = {"ticks": stats.ticks, "missed": stats.missed}
+    result["housekeeping"] = {"stored": stored, "integrity": integrity}
+    result["faults"] = {
+        "pic_watchdog_resets": loop.emulator.firmware.watchdog_resets,
+        "frames_rejected": loop.emulator.frames_rejected,
+        "bus_failures": thread.pic.counters.failures,
+        "ads_failures": thread.ads_failures,
+    }
+    if keep_series:
+        result["series"] = series.as_dict()
+    return result
+
+
+class _Series:
+    """The truth after each tick."""
+
+    def __init__(self) -> None:
+        self.t: list[float] = []
+        self.rate: list[float] = []
+        self.mode: list[str] = []
+        self.sun_error: list[float] = []
+        self.camera_error: list[float] = []
+        self.knowledge: list[float] = []
+        self.sunlit: list[bool] = []
+        self.duty: list[float] = []
+
+    def sample(self, loop: Loop, thread: AdcsThread, record, photo_window) -> None:
+        from flightsw.ads.quaternion import angle_between, attitude_matrix
+
+        s = loop.world.state()
+        a_t = attitude_matrix(s.q).T  # body -> ECI
+        self.t.append(loop.elapsed)
+        self.rate.append(math.degrees(float(np.linalg.norm(s.w_body))))
+        self.mode.append(thread.modes.mode.value)
+        self.sun_error.append(_angle_deg(a_t @ SUN_CORNER_BODY, s.sun_eci))
+        line_of_sight = site_eci_m(*AALBORG, s.t) - s.r_eci_m
+        self.camera_error.append(_angle_deg(a_t @ CAMERA_AXIS_BODY, line_of_sight))
+        est = record.ads.estimate if record.ads else None
+        self.knowledge.append(
+            math.degrees(angle_between(est.q, s.q))
+            if est is not None and est.q is not None
+            else math.nan
+        )
+        self.sunlit.append(s.eclipse_fraction >= 1.0)
+        self.duty.append(float(np.mean(np.abs(loop.emulator.firmware.coils.duty))))
+
+    def as_dict(self) -> dict:
+        return {
+            "t": self.t,
+            "rate_deg_s": self.rate,
+            "mode": self.mode,
+            "sun_pointing_error_deg": self.sun_error,
+            "camera_error_deg": self.camera_error,
+            "knowledge_error_deg": self.knowledge,
+            "sunlit": self.sunlit,
+        }
+
+    def report(self, name, duration, wall_s, thread, photo_window, spec: Scenario, start) -> dict:
+        t = np.array(self.t)
+        rate = np.array(self.rate)
+        mode = np.array(self.mode)
+        sunlit = np.array(self.sunlit, dtype=bool)
+        sun_err = np.array(self.sun_error)
+        cam_err = np.array(self.camera_error)
+        transitions = [
+            [tr.t - start, tr.target.value, tr.label, tr.cause] for tr in thread.modes.transitions
+        ]
+        timeline = [[tr[0], tr[1]] for tr in transitions]
+        detumble_time = None
+        in_dt = np.nonzero(mode == "DT")[0]
+        if len(in_dt):
+            # From entering DT to the rate falling below 0.5°/s for the rest of DT.
+            first, last = in_dt[0], in_dt[-1]
+            fast = np.nonzero(rate[first : last + 1] >= DETUMBLED_DEG_S)[0]
+            settled = first + (fast[-1] + 1 if len(fast) else 0)
+            if settled <= last:
+                detumble_time = float(t[settled] - t[first])
+        ps_entered = next((tr[0] for tr in transitions if tr[1] == "PS"), None)
+        pointing = {"sunlit": None, "eclipse": None, "photo": None}
+        if ps_entered is not None:
+            judged = (mode == "PS") & (t >= ps_entered + spec.settle_s)
+            pointing["sunlit"] = error_stats(sun_err[judged & sunlit])
+            pointing["eclipse"] = error_stats(sun_err[judged & ~sunlit])
+        if photo_window is not None:
+            in_photo = (t >= photo_window[0]) & (t < photo_window[1]) & (mode == "CAM")
+            pointing["photo"] = error_stats(cam_err[in_photo])
+        knowledge = np.array(self.knowledge)
+        judged_k = np.isfinite(knowledge) & np.isin(mode, ["PS", "CAM"])
+        return {
+            "scenario": name,
+            "duration_s": duration,
+            "wall_s": wall_s,
+            "speed_x": duration / wall_s if wall_s > 0 else None,
+            "detumble_time_s": detumble_time,
+            "pointing_error_deg": pointing,
+            "knowledge_error_deg": error_stats(knowledge[judged_k]),
+            "mode_timeline": timeline,
+            "transitions": transitions,
+            "modes_visited": sorted(set(self.mode)),
+            "coil_duty_mean": float(np.mean(self.duty)) if self.duty else None,
+            "photo_window_s": None if photo_window is None else list(photo_window),
+            "final_rate_deg_s": float(rate[-1]) if len(rate) else None,
+        }
