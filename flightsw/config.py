@@ -54,7 +54,7 @@ class ControlConfig:
     """
 
     actuator: str = "magnetorquers"  # or "wheels"
-    wheel_natural_frequency_rad_s: float = 0.03
+    wheel_natural_frequency_rad_s: float = 0.1
     wheel_damping: float = 0.9
     max_wheel_torque_nm: float = 1.0e-4
 

@@ -23,6 +23,7 @@ from flightsw.ads.deterministic import triad
 from flightsw.ads.models import frames
 from flightsw.ads.quaternion import attitude_matrix, conjugate, multiply
 from flightsw.protocol import Reference
+from flightsw.vec import cross3
 
 SUN_CORNER_BODY = np.array([-1.0, 1.0, 1.0]) / math.sqrt(3.0)
 CAMERA_AXIS_BODY = np.array([1.0, 0.0, 0.0])
@@ -31,7 +32,7 @@ EARTH_RADIUS_M = 6_378_137.0
 
 
 def orbit_normal(r_eci: np.ndarray, v_eci: np.ndarray) -> np.ndarray:
-    h = np.cross(r_eci, v_eci)
+    h = cross3(r_eci, v_eci)
     return h / np.linalg.norm(h)
 
 

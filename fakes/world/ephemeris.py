@@ -4,7 +4,8 @@ The Sun comes from ERFA (``pyerfa``, the SOFA-derived library behind astropy): E
 heliocentric and barycentric position and velocity (``epv00``, VSOP2000-fitted, a few km),
 the aberration of light for an observer moving with the Earth and the satellite (``ab``),
 and the IAU 2006/2000A bias-precession-nutation (``pnm06a``) into the true equator and
-equinox of date, then into TEME by the equation of the equinoxes. Error well below 0.01°.
+equinox of date, then into TEME by the equation of the equinoxes (both rotations held for
+an hour: they move less than 0.01″ in it). Error well below 0.01°.
 """
 
 from __future__ import annotations
@@ -36,6 +37,21 @@ def _tt(unix_time: float) -> tuple[float, float]:
     return erfa.taitt(tai1, tai2)
 
 
+_FRAME_CACHE_S = 3600.0  # precession-nutation moves < 0.01″ in an hour of the cache
+_frame_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _frames(unix_time: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(NPB, R_z(ee))`` of the hour: the GCRS -> true-of-date and TOD -> TEME rotations."""
+    key = int(unix_time // _FRAME_CACHE_S)
+    if key not in _frame_cache:
+        tt1, tt2 = _tt(key * _FRAME_CACHE_S)
+        if len(_frame_cache) > 64:
+            _frame_cache.clear()
+        _frame_cache[key] = (erfa.pnm06a(tt1, tt2), rotation_z(float(erfa.ee06a(tt1, tt2))))
+    return _frame_cache[key]
+
+
 def sun_position_teme(
     unix_time: float, observer_velocity_teme_m_s: np.ndarray | None = None
 ) -> tuple[np.ndarray, float]:
@@ -48,8 +64,7 @@ def sun_position_teme(
     sun_gcrs_au = -np.asarray(pvh["p"], dtype=float)
     distance_au = float(np.linalg.norm(sun_gcrs_au))
     v_obs = np.asarray(pvb["v"], dtype=float) * AU_M / DAY_S  # m/s, GCRS axes
-    npb = erfa.pnm06a(tt1, tt2)  # GCRS -> true equator and equinox of date
-    teme_from_tod = rotation_z(float(erfa.ee06a(tt1, tt2)))
+    npb, teme_from_tod = _frames(unix_time)  # GCRS -> true of date -> TEME
     if observer_velocity_teme_m_s is not None:
         v_obs = v_obs + npb.T @ teme_from_tod.T @ np.asarray(observer_velocity_teme_m_s)
     beta = v_obs / SPEED_OF_LIGHT_M_S

@@ -51,6 +51,7 @@ class WorldConfig:
     w0_rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     substep_s: float = 0.1
     environment_interval_s: float = 1.0
+    field_interval_s: float | None = None  # field knots (None: the environment interval)
     igrf_degree: int = 13
     field_error_nt: float = 0.0  # RMS of the crustal/external stand-in (0: pure IGRF)
     albedo_reflectivity: float = 0.30
@@ -153,7 +154,8 @@ class World:
         return self.field_eci_t(t, r)
 
     def _interpolated_field(self, t: float) -> np.ndarray:
-        step = self.config.environment_interval_s
+        c = self.config
+        step = c.field_interval_s if c.field_interval_s is not None else c.environment_interval_s
         k0 = math.floor((t - self.config.start_unix) / step + 1e-9)
         t0 = self.config.start_unix + k0 * step
         if self._b_knots is None or self._b_knots[0] != t0:

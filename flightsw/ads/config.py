@@ -95,10 +95,15 @@ class ProcessingConfig:
     # 0.2° with the truncation error of the on-board IGRF degree (its own spectrum).
     field_sigma_deg: float | None = None
     sun_sigma_deg: float = 1.0
-    # Torque the EKF's model does not know, 1σ (N·m): the satellite's residual dipole
-    # (~1e-3 A·m² in a 30 µT field) and the coil dipole's error. It widens the filter's
-    # rate process noise by (σ/J)² per second; 0 for a satellite with no residual dipole.
+    # The satellite's own magnetic dipole as calibrated on ground (A·m², SCB): the EKF
+    # knows its torque in the measured field as it knows the coils' (eq. 11.18).
+    residual_dipole_am2: tuple[float, ...] = (0.0, 0.0, 0.0)
+    # Torque the EKF's model does not know, 1σ (N·m): what is left of the residual dipole
+    # after calibration (an uncalibrated ~1e-3 A·m² in a 30 µT field is 3e-8), the coil
+    # dipole's error. It widens the filter's rate process noise by (σ/J)² per second.
     unmodelled_torque_nm: float = 3e-8
+    # The EKF estimates what calibration left of the residual dipole (three more states).
+    estimate_residual_dipole: bool = True
 
     def field_sigma(self) -> float:
         """1σ direction error of the field pair, degrees."""
@@ -118,6 +123,11 @@ class ProcessingConfig:
         )
         put(self, "mag_scale", _floats("mag_scale", self.mag_scale, 3, 0.2, 5))
         put(self, "mag_offset_t", _floats("mag_offset_t", self.mag_offset_t, 3, -1e-4, 1e-4))
+        put(
+            self,
+            "residual_dipole_am2",
+            _floats("residual_dipole_am2", self.residual_dipole_am2, 3, -0.1, 0.1),
+        )
         if not isinstance(self.blacklist, Blacklist):
             raise ConfigError("blacklist: expected a Blacklist")
         put(
@@ -145,7 +155,7 @@ class ProcessingConfig:
             raise ConfigError(f"field_sigma_deg = {self.field_sigma_deg!r}: expected 0.01-30")
         if not isinstance(self.sun_sigma_deg, int | float) or not 0.01 <= self.sun_sigma_deg <= 30:
             raise ConfigError(f"sun_sigma_deg = {self.sun_sigma_deg!r}: expected 0.01-30")
-        for name in ("set_reset", "albedo_auto_off"):
+        for name in ("set_reset", "albedo_auto_off", "estimate_residual_dipole"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: expected true or false")
         if isinstance(self.igrf_degree, bool) or self.igrf_degree not in range(1, 14):

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flightsw.ads.quaternion import attitude_matrix, conjugate, multiply
+from flightsw.vec import cross3
 
 
 class DegenerateGeometry(ValueError):
@@ -45,7 +46,7 @@ def optimal_two_observation(
     collinear, or when ``1 + b_n·r_n`` vanishes (frames rotated by 180°, §10.10.2).
     """
     b1, b2, r1, r2 = (_unit(v) for v in (b1, b2, r1, r2))
-    cross_b, cross_r = np.cross(b1, b2), np.cross(r1, r2)
+    cross_b, cross_r = cross3(b1, b2), cross3(r1, r2)
     limit = math.sin(math.radians(min_angle_deg))
     if np.linalg.norm(cross_b) < limit or np.linalg.norm(cross_r) < limit:
         raise DegenerateGeometry(
@@ -58,19 +59,19 @@ def optimal_two_observation(
     one_plus = 1.0 + float(b_n @ r_n)
     if one_plus < 1e-6:
         raise DegenerateGeometry("body and reference frames rotated by 180° (§10.10.2)")
-    weighted_cross = a1 * np.cross(b1, r1) + a2 * np.cross(b2, r2)
+    weighted_cross = a1 * cross3(b1, r1) + a2 * cross3(b2, r2)
     alpha = one_plus * (a1 * float(b1 @ r1) + a2 * float(b2 @ r2)) + float(
-        np.cross(b_n, r_n) @ weighted_cross
+        cross3(b_n, r_n) @ weighted_cross
     )  # eq. 10.23
     beta = float((b_n + r_n) @ weighted_cross)  # eq. 10.24
     gamma = math.hypot(alpha, beta)
     if alpha >= 0:
         scale = 1.0 / (2.0 * math.sqrt(gamma * (gamma + alpha) * one_plus))
-        vec = (gamma + alpha) * np.cross(b_n, r_n) + beta * (b_n + r_n)
+        vec = (gamma + alpha) * cross3(b_n, r_n) + beta * (b_n + r_n)
         q = np.concatenate([vec, [(gamma + alpha) * one_plus]]) * scale
     else:
         scale = 1.0 / (2.0 * math.sqrt(gamma * (gamma - alpha) * one_plus))
-        vec = beta * np.cross(b_n, r_n) + (gamma - alpha) * (b_n + r_n)
+        vec = beta * cross3(b_n, r_n) + (gamma - alpha) * (b_n + r_n)
         q = np.concatenate([vec, [beta * one_plus]]) * scale
     q = q / np.linalg.norm(q)
     return q if q[3] >= 0 else -q
@@ -135,8 +136,8 @@ def triad(b1: np.ndarray, b2: np.ndarray, r1: np.ndarray, r2: np.ndarray) -> np.
 
     def frame(v1, v2):
         t1 = _unit(v1)
-        t2 = _unit(np.cross(v1, v2))
-        return np.column_stack([t1, t2, np.cross(t1, t2)])
+        t2 = _unit(cross3(v1, v2))
+        return np.column_stack([t1, t2, cross3(t1, t2)])
 
     return quaternion_from_matrix(frame(b1, b2) @ frame(r1, r2).T)
 
@@ -171,8 +172,8 @@ class DeterministicEstimator:
             if "180" not in str(exc):
                 raise
         # Sequential rotation: turn the references by 180° about an axis normal to r_n.
-        r_n = _unit(np.cross(b_ref, s_ref))
-        axis = _unit(np.cross(r_n, [1.0, 0.0, 0.0] if abs(r_n[0]) < 0.9 else [0.0, 1.0, 0.0]))
+        r_n = _unit(cross3(b_ref, s_ref))
+        axis = _unit(cross3(r_n, [1.0, 0.0, 0.0] if abs(r_n[0]) < 0.9 else [0.0, 1.0, 0.0]))
         flip = np.concatenate([axis, [0.0]])  # 180° about axis
         a_flip = attitude_matrix(flip)
         q_rot = optimal_two_observation(

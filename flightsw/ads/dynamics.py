@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from flightsw import constants as k
+from flightsw.vec import cross3
 
 MU_EARTH = k.MU_EARTH_M3_S2  # m³/s²
 
@@ -45,7 +46,7 @@ def gravity_gradient_torque(r_body_m: np.ndarray, inertia: np.ndarray) -> np.nda
     """``3 μ / r³ · r̂ × (J r̂)`` with ``r̂`` the geocentric position in the body frame."""
     r = float(np.linalg.norm(r_body_m))
     u = r_body_m / r
-    return 3.0 * MU_EARTH / r**3 * np.cross(u, inertia @ u)
+    return 3.0 * MU_EARTH / r**3 * cross3(u, inertia @ u)
 
 
 def _deriv(q, w, tau, j, ji, hw=(0.0, 0.0, 0.0)):

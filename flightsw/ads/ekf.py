@@ -15,6 +15,12 @@ with ``q̄ = δq̄ ⊗ q̂`` (eq. 11.14).
   or by eq. 11.17 when ``|δq| ≥ 1`` (the small-angle assumption broken, e.g. while
   converging from a large initial error).
 * Q (eq. 11.31) and R (eq. 11.32-11.33) are tunable: :class:`EkfConfig`.
+* Optional (``estimate_residual_dipole``, beyond the report): three more states, the error
+  of the satellite's residual magnetic dipole ``m`` (A·m², SCB, a slow random walk), whose
+  torque ``m × B`` in the measured field enters the propagation; ``∂ω̇/∂m = −J⁻¹[B×]``.
+  A few 1e-4 A·m² left after ground calibration turn a 2 g·m² body by degrees per eclipse;
+  the sun and field vectors of the sunlit arcs make the dipole observable. The estimate is
+  a property of the satellite and survives a re-initialisation of the attitude.
 
 Beyond the report: while the innovations show that the linearisation cannot be right
 (one huge, or a window of them too large for a right attitude), the attitude covariance
@@ -32,8 +38,10 @@ import numpy as np
 
 from flightsw.ads.dynamics import INERTIA_SCB, as_lists, rk4_step
 from flightsw.ads.quaternion import attitude_matrix, multiply
+from flightsw.vec import cross3
 
 STATE_SIZE = 6  # [δq, Δω]  (eq. 11.13)
+STATE_SIZE_WITH_DIPOLE = 9  # [δq, Δω, Δm]
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -61,6 +69,9 @@ class EkfConfig:
     # ... and while the innovations of the last window are consistently larger than a
     # right attitude can give (a false solution, e.g. magnetometer-only from far off).
     reinflate_window_deg: float = 6.0
+    estimate_residual_dipole: bool = False
+    p0_residual_dipole: float = 1e-6  # initial variance of the dipole error, (A·m²)²
+    q_residual_dipole: float = 1e-16  # its random walk, (A·m²)² per second
 
 
 class Mekf:
@@ -71,10 +82,15 @@ class Mekf:
         self.inertia = np.asarray(inertia, dtype=float)
         self.inertia_inv = np.linalg.inv(self.inertia)
         self._j, self._ji = as_lists(self.inertia), as_lists(self.inertia_inv)
+        self.n = STATE_SIZE_WITH_DIPOLE if c.estimate_residual_dipole else STATE_SIZE
         self.q = np.array([0.0, 0.0, 0.0, 1.0])
         self.w = np.zeros(3)
+        self.m = np.zeros(3)  # residual dipole estimate (with estimate_residual_dipole)
         self.p = self._p0(c.p0_attitude)
-        self.q_noise = np.diag([c.q_attitude] * 3 + [c.q_rate] * 3)
+        noise = [c.q_attitude] * 3 + [c.q_rate] * 3
+        if self.n == STATE_SIZE_WITH_DIPOLE:
+            noise += [c.q_residual_dipole] * 3
+        self.q_noise = np.diag(noise)
         self.initialised = False
         self._innovations: deque[float] = deque(maxlen=c.innovation_window_s)
         self.large_angle_updates = 0
@@ -82,7 +98,10 @@ class Mekf:
 
     def _p0(self, p0_attitude: float) -> np.ndarray:
         c = self.config
-        return np.diag([p0_attitude] * 3 + [c.p0_rate] * 3)
+        diagonal = [p0_attitude] * 3 + [c.p0_rate] * 3
+        if self.n == STATE_SIZE_WITH_DIPOLE:
+            diagonal += [c.p0_residual_dipole] * 3
+        return np.diag(diagonal)
 
     def initialise(
         self, q: np.ndarray, w: np.ndarray | None = None, p0_attitude: float | None = None
@@ -90,24 +109,38 @@ class Mekf:
         c = self.config
         self.q = np.asarray(q, dtype=float) / np.linalg.norm(q)
         self.w = np.zeros(3) if w is None else np.asarray(w, dtype=float)
+        dipole_p = self.p[6:9, 6:9].copy() if self.initialised and self.n > STATE_SIZE else None
         self.p = self._p0(c.p0_attitude if p0_attitude is None else p0_attitude)
+        if dipole_p is not None:  # what was learnt of the dipole is kept
+            self.p[6:9, 6:9] = dipole_p
         self._innovations.clear()
         self.initialised = True
 
     # --- propagation -------------------------------------------------------------------
 
-    def transition(self, dt: float) -> np.ndarray:
+    def transition(self, dt: float, field_body_t: np.ndarray | None = None) -> np.ndarray:
         """``Φ = I + F·Ts`` (eq. 11.25) with F₁ of eq. 11.22 and F₂ of the full inertia."""
         w = self.w
-        f = np.zeros((STATE_SIZE, STATE_SIZE))
+        f = np.zeros((self.n, self.n))
         f[:3, :3] = -skew(w)
         f[:3, 3:6] = 0.5 * np.eye(3)
         f[3:6, 3:6] = self.inertia_inv @ (skew(self.inertia @ w) - skew(w) @ self.inertia)
-        return np.eye(STATE_SIZE) + f * dt
+        if self.n > STATE_SIZE and field_body_t is not None:
+            f[3:6, 6:9] = -self.inertia_inv @ skew(field_body_t)  # ∂(J⁻¹ m×B)/∂m
+        return np.eye(self.n) + f * dt
 
-    def predict(self, dt: float, torque_body: np.ndarray | None = None) -> None:
+    def predict(
+        self,
+        dt: float,
+        torque_body: np.ndarray | None = None,
+        field_body_t: np.ndarray | None = None,
+    ) -> None:
+        """Propagate by ``dt`` with the known torque; ``field_body_t`` (the measured field,
+        T) carries the estimated residual dipole's torque when that is estimated."""
         tau = np.zeros(3) if torque_body is None else torque_body
-        phi = self.transition(dt)
+        phi = self.transition(dt, field_body_t)
+        if self.n > STATE_SIZE and field_body_t is not None:
+            tau = tau + cross3(self.m, field_body_t)
         q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
         self.q, self.w = np.array(q), np.array(w)
         self.p = phi @ self.p @ phi.T + self.q_noise * dt
@@ -133,7 +166,7 @@ class Mekf:
             if meas is None or ref is None:
                 continue
             predicted = a @ (ref / np.linalg.norm(ref))
-            h = np.zeros((3, STATE_SIZE))
+            h = np.zeros((3, self.n))
             h[:, :3] = 2.0 * skew(predicted)  # eq. 11.30
             rows.append(h)
             residuals.append(meas / np.linalg.norm(meas) - predicted)
@@ -157,7 +190,7 @@ class Mekf:
         s = h @ self.p @ h.T + r
         k = np.linalg.solve(s, h @ self.p).T  # K = P Hᵀ S⁻¹ (S symmetric)
         dx = k @ y
-        i_kh = np.eye(STATE_SIZE) - k @ h
+        i_kh = np.eye(self.n) - k @ h
         self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
         self.p = 0.5 * (self.p + self.p.T)
         self._apply(dx)
@@ -177,6 +210,8 @@ class Mekf:
         if self.q[3] < 0:
             self.q = -self.q
         self.w = self.w + dx[3:6]  # eq. 11.15
+        if self.n > STATE_SIZE:
+            self.m = self.m + dx[6:9]
 
     # --- health ------------------------------------------------------------------------
 
@@ -188,6 +223,7 @@ class Mekf:
             np.all(np.isfinite(self.q))
             and np.all(np.isfinite(self.w))
             and np.all(np.isfinite(self.p))
+            and np.all(np.isfinite(self.m))
             and float(np.linalg.norm(self.w)) < self.MAX_RATE_RAD_S
         )
 

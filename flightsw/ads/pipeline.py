@@ -26,6 +26,7 @@ from flightsw.ads.models.timescales import decimal_year
 from flightsw.ads.quaternion import attitude_matrix
 from flightsw.ads.selector import Estimate, Selector, SelectorConfig
 from flightsw.protocol import Housekeeping
+from flightsw.vec import cross3
 
 EARTH_RADIUS_M = 6_378_137.0
 
@@ -59,13 +60,17 @@ def reference_vectors(orbit: Orbit, unix_time: float, igrf_degree: int) -> Refer
     return ReferenceVectors(r, v_km * 1e3, m.T @ b_ecef, s, eclipse)
 
 
-def coil_torque_body(hk: Housekeeping, field_body_t: np.ndarray | None) -> np.ndarray:
-    """Eq. 11.18: ``n = n·A·I × B`` with the measured coil currents and field."""
+def coil_torque_body(
+    hk: Housekeeping, field_body_t: np.ndarray | None, residual_dipole_am2=(0.0, 0.0, 0.0)
+) -> np.ndarray:
+    """Eq. 11.18: ``n = n·A·I × B`` with the measured coil currents and field, plus the
+    satellite's own (ground-calibrated) residual dipole in the same field."""
     if field_body_t is None:
         return np.zeros(3)
     volts = k.counts_to_volts(np.array(hk.current))
     amps = (volts - k.CURRENT_SENSE_ZERO_V) / k.CURRENT_SENSE_V_PER_A
-    return np.cross(k.COIL_TURNS * k.COIL_AREA_M2 * amps, field_body_t)
+    dipole = k.COIL_TURNS * k.COIL_AREA_M2 * amps + np.asarray(residual_dipole_am2)
+    return cross3(dipole, field_body_t)
 
 
 def build_selector(
@@ -80,7 +85,15 @@ def build_selector(
     sun_weight = (1 / ss**2) / (1 / sb**2 + 1 / ss**2)
     base = ekf_config or EkfConfig()
     q_rate = base.q_rate + (config.unmodelled_torque_nm / float(np.min(PRINCIPAL_INERTIA))) ** 2
-    ekf = EkfConfig(**{**base.__dict__, "sigma_field": sb, "sigma_sun": ss, "q_rate": q_rate})
+    ekf = EkfConfig(
+        **{
+            **base.__dict__,
+            "sigma_field": sb,
+            "sigma_sun": ss,
+            "q_rate": q_rate,
+            "estimate_residual_dipole": config.estimate_residual_dipole,
+        }
+    )
     return Selector(
         selector_config or SelectorConfig(operation=config.operation),
         Mekf(ekf),
@@ -167,7 +180,7 @@ class AttitudeDetermination:
         field_ref = refs.field_eci_t / np.linalg.norm(refs.field_eci_t)
         dt = 1.0 if self._last_t is None else unix_time - self._last_t
         self._last_t = unix_time
-        torque = coil_torque_body(hk, m.field_body_t)  # eq. 11.18
+        torque = coil_torque_body(hk, m.field_body_t, c.residual_dipole_am2)  # eq. 11.18
         if actuator_torque_body is not None:
             torque = torque + actuator_torque_body
         if a_believed is not None:  # gravity gradient is known too: the orbit gives r
@@ -181,5 +194,6 @@ class AttitudeDetermination:
             sun_ref if m.sun.valid else None,
             m.eclipse,
             torque,
+            m.field_body_t,
         )
         return AdsOutput(estimate, m, refs, sun_ref)

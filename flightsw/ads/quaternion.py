@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from flightsw.vec import cross3
+
 
 def attitude_matrix(q: np.ndarray) -> np.ndarray:
     """``A(q)``, ECI -> body, for a unit scalar-last quaternion."""
@@ -52,4 +54,4 @@ def angle_between(q: np.ndarray, p: np.ndarray) -> float:
 
 def vector_angle(a: np.ndarray, b: np.ndarray) -> float:
     """Angle (rad) between two vectors, accurate at small angles."""
-    return math.atan2(float(np.linalg.norm(np.cross(a, b))), float(np.dot(a, b)))
+    return math.atan2(float(np.linalg.norm(cross3(a, b))), float(np.dot(a, b)))

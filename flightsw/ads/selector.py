@@ -116,13 +116,13 @@ class Selector:
         return f
 
     def _run_bank(
-        self, t: float, dt: float, torque, field_body, field_ref, sun_body, sun_ref
+        self, t: float, dt: float, torque, field_body, field_ref, sun_body, sun_ref, field_t=None
     ) -> None:
         """Advance every hypothesis; at the end of acquisition keep the most consistent."""
         filters = [self.ekf, *self._bank]
         for i, f in enumerate(filters):
             if i:
-                f.predict(dt, torque)
+                f.predict(dt, torque, field_t)
                 f.update(field_body, field_ref, sun_body, sun_ref)
             if f.last_innovation_deg is not None:
                 self._bank_score[i] += f.last_innovation_deg**2
@@ -147,8 +147,10 @@ class Selector:
         sun_ref,
         eclipse: bool,
         torque_body: np.ndarray | None = None,
+        field_body_t: np.ndarray | None = None,
     ) -> Estimate:
-        """One tick with unit vectors (None where unavailable)."""
+        """One tick with unit vectors (None where unavailable); ``field_body_t`` is the
+        measured field in tesla (the residual dipole's torque, when the EKF estimates it)."""
         c = self.config
         if self._start is None:
             self._start = t
@@ -175,7 +177,7 @@ class Selector:
             source = "none" if det.q is None else ("held" if det.held else "deterministic")
             return Estimate(det.q, w_det, source, c.operation, False, det.held, det.reason)
 
-        self.ekf.predict(dt, torque_body)
+        self.ekf.predict(dt, torque_body, field_body_t)
         self.ekf.update(field_body, field_ref, sun_body, sun_ref)
         if self.ekf.diverged():
             # Never fly a filter that has left physics: drop it and start again the way
@@ -186,7 +188,9 @@ class Selector:
             source = "none" if det.q is None else ("held" if det.held else "deterministic")
             return Estimate(det.q, w_det, source, c.operation, False, det.held, det.reason)
         if self._bank:
-            self._run_bank(t, dt, torque_body, field_body, field_ref, sun_body, sun_ref)
+            self._run_bank(
+                t, dt, torque_body, field_body, field_ref, sun_body, sun_ref, field_body_t
+            )
         converged = self.ekf.converged() and not self._bank
         if converged:
             self._last_converged = t

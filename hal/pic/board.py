@@ -10,6 +10,7 @@ break it the way hardware breaks.
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -55,6 +56,9 @@ class AnalogInputs(Protocol):
         ...
 
 
+_COUNTS_PER_VOLT = k.ADC_COUNTS / k.ADC_FULL_SCALE_V
+
+
 class Adc:
     """12-bit successive-approximation ADC, 0-5 V. Fault: stuck at one code."""
 
@@ -70,7 +74,12 @@ class Adc:
 
     def oversample(self, volts: np.ndarray) -> int:
         """Mean of the conversions, rounded to a 12-bit count (16× oversampling, §5.6.1)."""
-        return int(np.floor(self.convert(volts).mean() + 0.5))
+        self.conversions += volts.size
+        if self.stuck_at is not None:
+            return int(self.stuck_at)
+        # volts_to_counts, summed: floor per conversion, the rails clipped
+        counts = np.minimum(np.floor(np.maximum(volts, 0.0) * _COUNTS_PER_VOLT), k.ADC_MAX)
+        return math.floor(float(counts.sum()) / volts.size + 0.5)
 
 
 class AnalogMux:

@@ -222,7 +222,7 @@ class WheelPD:
     along the field: the wheels then absorb that torque and slow down.
     """
 
-    natural_frequency_rad_s: float = 0.03  # = flightsw ControlConfig: the OBC models it
+    natural_frequency_rad_s: float = 0.1  # = flightsw ControlConfig: the OBC models it
     damping: float = 0.9
     inertia_kg_m2: float = float(np.mean(k.PRINCIPAL_INERTIA_KG_M2))
     max_wheel_torque_nm: float = 1.0e-4

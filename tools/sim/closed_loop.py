@@ -20,6 +20,7 @@ mission    one day: deployment tumble → DT → PS → CAM photo → PS, eclips
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tempfile
 import time
@@ -31,12 +32,13 @@ import numpy as np
 from fakes.world import WorldConfig
 from fakes.world.orbit import make_tle
 from flightsw.adcs_thread import AdcsThread
+from flightsw.ads.config import ProcessingConfig
 from flightsw.config import AdcsConfig, ControlConfig
 from flightsw.dhcs import Request
 from flightsw.hkstore import HousekeepingStore, integrity_ok
 from flightsw.reference import CAMERA_AXIS_BODY, SUN_CORNER_BODY, site_eci_m
 from flightsw.scheduler import PeriodicScheduler
-from hal.pic.control import POINTING_LAWS, WheelPD
+from hal.pic.control import POINTING_LAWS, CrossProductPD, WheelPD
 from tools.sim.harness import Loop, Progress, error_stats, sun_plane_raan
 
 START = 1056199500.0  # 2003-06-21 12:45:00 UTC, the date of table 11.1
@@ -116,7 +118,8 @@ def world_config(
         tle=make_tle(tle_epoch, raan_rad=sun_plane_raan(tle_epoch, -22.5)),
         q0=tuple(q0 / np.linalg.norm(q0)),
         w0_rad_s=tuple(w0),
-        substep_s=0.5,
+        field_interval_s=10.0,  # 3.4 nT worst against 1 s knots; one ADC count is 49 nT
+        substep_s=1.0,  # RK4 at 1 s: 0.07° apart from 0.01 s steps after 1000 s at 10°/s/axis
         reaction_wheels=wheels,
         seed=seed,
     )
@@ -169,6 +172,7 @@ def run(
     wheels: bool = False,
     keep_series: bool = False,
     db_dir: str | None = None,
+    calibration_error: float = 0.1,
 ) -> dict:
     """Run one closed-loop scenario; returns the report (``--json``)."""
     spec = SCENARIOS[scenario]
@@ -198,7 +202,23 @@ def run(
         }
         if duration is None and spec.duration_s == 0.0:
             total = w1 + 1200.0
-    config = AdcsConfig(tle=cfg.tle, control=ControlConfig("wheels" if wheels else "magnetorquers"))
+    # Ground calibrated the satellite's residual dipole to within ``calibration_error`` of
+    # its magnitude (a seeded error in a random direction): the OBC's EKF and the
+    # magnetorquer law both use the calibrated value.
+    truth_residual = np.asarray(cfg.residual_dipole_am2)
+    direction = np.random.default_rng([seed, 9]).normal(size=3)
+    calibrated = truth_residual + calibration_error * np.linalg.norm(truth_residual) * (
+        direction / np.linalg.norm(direction)
+    )
+    left_nm = max(1e-9, calibration_error * float(np.linalg.norm(truth_residual)) * 5e-5)
+    ads = dataclasses.replace(
+        ProcessingConfig(),
+        residual_dipole_am2=tuple(calibrated),
+        unmodelled_torque_nm=left_nm,  # what calibration left, in a field up to 50 µT
+    )
+    config = AdcsConfig(
+        ads=ads, tle=cfg.tle, control=ControlConfig("wheels" if wheels else "magnetorquers")
+    )
     if wheels:  # the board flies the gains the OBC is configured with
         c = config.control
         pointing_law = WheelPD(
@@ -206,6 +226,8 @@ def run(
             damping=c.wheel_damping,
             max_wheel_torque_nm=c.max_wheel_torque_nm,
         )
+    elif law == "pd":
+        pointing_law = CrossProductPD(residual_dipole_am2=tuple(calibrated))
     else:
         pointing_law = POINTING_LAWS[law]()
     loop = Loop.build(cfg, seed=seed, pointing_law=pointing_law)
@@ -250,6 +272,8 @@ def run(
         "reaction_wheels": wheels,
         "initial_rate_deg_s": [math.degrees(x) for x in cfg.w0_rad_s],
         "tle": list(cfg.tle),
+        "residual_dipole_am2": {"truth": list(truth_residual), "calibrated": list(calibrated)},
+        "unmodelled_torque_nm": left_nm,
     }
     result["scheduler"] = {"ticks": stats.ticks, "missed": stats.missed}
     result["housekeeping"] = {"stored": stored, "integrity": integrity}

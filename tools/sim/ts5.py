@@ -156,6 +156,7 @@ def run_pipeline(
         operation=operation,
         blacklist=blacklist,
         unmodelled_torque_nm=0.0,  # table 11.1's satellite has no residual dipole
+        estimate_residual_dipole=False,
     )
     selector_cfg = SelectorConfig(operation=operation)
     if default_attitude is not None:

@@ -27,6 +27,7 @@ from functools import lru_cache
 import numpy as np
 
 from flightsw import constants as k
+from flightsw.vec import cross3
 
 EARTH_RADIUS_M = 6_378_137.0
 SOLAR_FLUX_W_M2 = 1361.0
@@ -54,9 +55,9 @@ def visible_cap(
         2 * math.pi * EARTH_RADIUS_M**2 * (np.cos(edge_angles[:-1]) - np.cos(edge_angles[1:]))
     )
     helper = np.array([1.0, 0.0, 0.0]) if abs(zenith[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(zenith, helper)
+    e1 = cross3(zenith, helper)
     e1 /= np.linalg.norm(e1)
-    e2 = np.cross(zenith, e1)
+    e2 = cross3(zenith, e1)
     sg, cg = np.sin(gamma)[:, None, None], np.cos(gamma)[:, None, None]
     around = np.cos(beta)[:, None] * e1 + np.sin(beta)[:, None] * e2  # (sectors, 3)
     points = cg * zenith + sg * around[None, :, :]
