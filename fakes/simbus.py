@@ -1,13 +1,22 @@
-"""``sim://``: an emulated attitude board in the same process, behind an :class:`I2CBus`."""
+"""``sim://``: an emulated attitude board in the same process, behind an :class:`I2CBus`.
+
+With a truth world (:mod:`fakes.simworld`) the bus steps the world to the clock before
+every transaction, so the board's sensors see the orbit, the Sun, the field and the
+attitude that the coils turn; without one the board sees a fixed sunlit scene.
+"""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from fakes.frontends import SensorFrontEnds
 from hal.bus import BusNak, I2CBus, _check_address
 from hal.pic.emulator import PicEmulator
+
+if TYPE_CHECKING:  # the world needs pyerfa (the "world" extra): imported only when used
+    from fakes.world import World
 
 
 def emulated_board(seed: int = 0) -> PicEmulator:
@@ -23,9 +32,13 @@ class SimBus(I2CBus):
     """
 
     def __init__(
-        self, emulator: PicEmulator | None = None, clock: Callable[[], float] | None = None
+        self,
+        emulator: PicEmulator | None = None,
+        clock: Callable[[], float] | None = None,
+        world: World | None = None,
     ) -> None:
         self.emulator = emulator if emulator is not None else emulated_board()
+        self.world = world
         if clock is None:
             start = time.monotonic()
             clock = lambda: time.monotonic() - start  # noqa: E731
@@ -35,7 +48,12 @@ class SimBus(I2CBus):
         _check_address(addr7)
         if addr7 != self.emulator.address:
             raise BusNak(f"no device at 0x{addr7:02X}")
-        self.emulator.advance_to(self.clock())
+        now = self.clock()
+        if self.world is not None:
+            from fakes.simworld import step_world
+
+            step_world(self.world, self.emulator.firmware, now)
+        self.emulator.advance_to(now)
         return self.emulator
 
     def write(self, addr7: int, data: bytes) -> None:
@@ -47,3 +65,21 @@ class SimBus(I2CBus):
         if answer is None:
             raise BusNak(f"0x{addr7:02X} did not acknowledge the read request")
         return answer
+
+
+def world_bus(
+    tle: tuple[str, str],
+    start_unix: float,
+    clock: Callable[[], float],
+    seed: int = 0,
+    rate_deg_s: float = 3.0,
+) -> SimBus:
+    """``sim://`` with the truth world on the OBC's orbit, starting at ``start_unix``; the
+    board flies the magnetorquer pointing law in PS and CAM."""
+    from fakes.simworld import tumbling_config, world_board
+    from hal.pic.control import CrossProductPD
+
+    world, _, emulator = world_board(
+        tumbling_config(tle, start_unix, rate_deg_s, seed), seed, CrossProductPD()
+    )
+    return SimBus(emulator, clock=clock, world=world)

@@ -111,6 +111,9 @@ class AdcsThread:
         # reference in its next second, so the torque of the interval ending at this tick
         # comes from the reference written two ticks ago.
         self._wheel_torque: deque[np.ndarray | None] = deque([None, None], maxlen=2)
+        # The wheels' momentum as the OBC books it: ḣ = −N_c (eq. 5.13) for the torque it
+        # asked for; its gyroscopic torque −ω × h (eq. 5.12) is a known input too.
+        self.wheel_momentum_nms = np.zeros(3)
         self._wheel_torque_now: np.ndarray | None = None
 
     # --- configuration ---------------------------------------------------------------------
@@ -153,7 +156,7 @@ class AdcsThread:
             failure = str(exc)
         if hk is not None:
             try:
-                ads_out = self.ads.tick(utc, hk, self.panels, self._wheel_torque[0])
+                ads_out = self.ads.tick(utc, hk, self.panels, self._wheel_torque_known())
             except (PropagationError, ValueError) as exc:
                 self.ads_failures += 1
                 failure = f"ADS: {exc}"
@@ -215,6 +218,18 @@ class AdcsThread:
             self._wheel_torque_now = self._expected_wheel_torque(reference)
             self._wheel_torque.append(self._wheel_torque_now)
         return None
+
+    def _wheel_torque_known(self) -> np.ndarray | None:
+        """Body torque of the wheels over the interval ending now: the torque asked for
+        two ticks ago and the gyroscopic torque of the momentum booked so far."""
+        if self.config.control.actuator != "wheels":
+            return None
+        asked = self._wheel_torque[0]
+        torque = np.zeros(3) if asked is None else asked
+        last = self.last.ads.estimate.w if self.last and self.last.ads else None
+        gyroscopic = np.zeros(3) if last is None else -np.cross(last, self.wheel_momentum_nms)
+        self.wheel_momentum_nms = self.wheel_momentum_nms - torque  # ḣ = −N_c over 1 s
+        return torque + gyroscopic
 
     def _expected_wheel_torque(self, reference: p.Reference) -> np.ndarray:
         """The body torque the PIC's wheel law makes of ``reference`` (ControlConfig)."""

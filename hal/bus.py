@@ -12,7 +12,9 @@ URL                                        back end
 ========================================  ================================================
 
 Serial-bridge URLs also take ``timeout`` (seconds per attempt) and ``retries``;
-``sim://?seed=N`` seeds the emulated board's sensor noise.
+``sim://`` puts the emulated board in the truth world (the ``world`` extra) on the OBC's
+orbit, tumbling after deployment; ``?seed=N`` seeds it, ``?rate=DEG`` bounds the initial
+tumble per axis (°/s, default 3), ``?scene=constant`` gives a fixed sunlit scene instead.
 """
 
 from __future__ import annotations
@@ -91,20 +93,41 @@ def _query_int(query: dict[str, list[str]], key: str, default: int) -> int:
         raise BusUrlError(f"bus URL parameter {key}={query[key][-1]!r} is not an integer") from None
 
 
-def open_bus(url: str, *, clock: Callable[[], float] | None = None) -> I2CBus:
+def open_bus(
+    url: str,
+    *,
+    clock: Callable[[], float] | None = None,
+    orbit: tuple[tuple[str, str], float] | None = None,
+) -> I2CBus:
     """Open the I²C back end that ``url`` names (see the module docstring).
 
-    ``clock`` only concerns ``sim://``: the time base the emulated PIC runs on.
+    ``clock`` and ``orbit`` only concern ``sim://``: the time base the emulated PIC runs
+    on, and the TLE and UTC start (unix s) of the truth world it sits in.
     """
     parts = urlsplit(url)
     query = parse_qs(parts.query)
     if parts.scheme == "sim":
         # The emulated board with its sensor models is a fake by definition; it is
         # imported only when asked for, so flight code never loads it.
-        from fakes.simbus import SimBus, emulated_board
+        from fakes.simbus import SimBus, emulated_board, world_bus
 
         seed = _query_int(query, "seed", 0)
-        return SimBus(emulated_board(seed), clock=clock)
+        scene = query.get("scene", ["world"])[-1]
+        if scene == "constant":
+            return SimBus(emulated_board(seed), clock=clock)
+        if scene != "world":
+            raise BusUrlError(f"{url!r}: scene must be world or constant, got {scene!r}")
+        if orbit is None:
+            raise BusUrlError(f"{url!r}: the world needs the orbit (TLE and start time)")
+        try:
+            import erfa  # noqa: F401 - the world's Sun comes from ERFA
+        except ModuleNotFoundError:
+            raise BusUrlError(
+                "sim:// simulates the world with pyerfa: pip install 'aau-adcs[world]' "
+                "(or use sim://?scene=constant for a fixed sunlit scene)"
+            ) from None
+        rate = _query_float(query, "rate", 3.0)
+        return world_bus(orbit[0], orbit[1], clock or (lambda: 0.0), seed, rate)
     if parts.scheme == "i2c":
         from hal.smbus_backend import SMBusI2C
 

@@ -140,19 +140,25 @@ def test_obc_gives_the_wheel_torque_it_asked_for_to_the_ekf_two_ticks_later():
         return real_tick(utc, hk, panels, actuator_torque_body)
 
     thread.ads.tick = spy
-    asked = []
+    asked, gyroscopic = [], []
     for k in range(10):
         loop.advance_to(float(k))
         if k == 2:
             thread.modes.command(ObcMode.PS)
+        w_last = thread.last.ads.estimate.w if thread.last and thread.last.ads else None
+        h_booked = thread.wheel_momentum_nms.copy()
+        gyroscopic.append(np.zeros(3) if w_last is None else -np.cross(w_last, h_booked))
         thread.tick(Tick(k, float(k), float(k)))
         asked.append(thread._wheel_torque[-1])
     assert thread.modes.mode is ObcMode.PS and thread.reference_writes >= 5
     flown = [k for k in range(2, 10) if asked[k - 2] is not None]
     assert len(flown) >= 4
-    for k in flown:
-        assert np.array_equal(seen[k], asked[k - 2])
-    assert seen[0] is None and seen[1] is None
+    for k in flown:  # the asked torque, plus the gyroscopic torque −ω×h of the booked momentum
+        assert np.allclose(seen[k], asked[k - 2] + gyroscopic[k], rtol=1e-12, atol=0)
+    assert not seen[0].any() and not seen[1].any()  # nothing asked yet
+    # The wheel momentum booked is minus the body torque asked for (eq. 5.13), summed.
+    booked = -sum(a for a in asked[:-2] if a is not None)
+    assert np.allclose(thread.wheel_momentum_nms, booked)
 
 
 def test_closed_loop_detumble_brings_the_rate_down_and_hands_over_to_ps():

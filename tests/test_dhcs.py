@@ -28,7 +28,7 @@ def start_run(tmp: Path, speed: float = 4.0) -> subprocess.Popen:
             "tools.cli",
             "run",
             "--bus",
-            "sim://",
+            "sim://?scene=constant",  # the fixed scene the panel readings are taken from
             "--speed",
             str(speed),
             "--socket",

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from fakes.simbus import SimBus, emulated_board
 from flightsw import protocol as p
 from flightsw.pic_client import PicClient, PicUnavailable
 from flightsw.scheduler import SimulatedClock
-from hal.bus import BusNak, open_bus
+from hal.bus import BusNak, BusUrlError, open_bus
 
 
 @pytest.fixture
@@ -98,5 +99,28 @@ def test_over_long_read_gets_released_bus_bytes(board):
 
 
 def test_sim_url_opens_the_emulated_board():
-    bus = open_bus("sim://")
+    bus = open_bus("sim://?scene=constant")
     assert PicClient(bus).read_housekeeping().mode is p.Mode.INIT
+
+
+def test_sim_url_puts_the_board_in_the_truth_world_on_the_obc_orbit():
+    from flightsw.ads.models.orbit import tle_epoch_unix
+    from flightsw.config import DEFAULT_TLE
+
+    now = [0.0]
+    start = tle_epoch_unix(DEFAULT_TLE[0])
+    bus = open_bus("sim://?seed=3&rate=5", clock=lambda: now[0], orbit=(DEFAULT_TLE, start))
+    pic = PicClient(bus)
+    fields = []
+    for t in range(0, 30, 5):
+        now[0] = float(t)
+        hk = pic.read_housekeeping()
+        fields.append(hk.mag)
+    assert bus.world is not None and bus.world.t == start + 25.0  # stepped with the clock
+    assert len(set(fields)) > 3  # a tumbling body sees the field turn
+    w = np.degrees(bus.world.state().w_body)
+    assert np.all(np.abs(w) <= 5.0) and np.linalg.norm(w) > 0.5
+    with pytest.raises(BusUrlError, match="orbit"):
+        open_bus("sim://")
+    with pytest.raises(BusUrlError, match="scene"):
+        open_bus("sim://?scene=moon", orbit=(DEFAULT_TLE, start))

@@ -77,7 +77,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         utc_origin = time.time()
     try:
-        bus = open_bus(args.bus, clock=lambda: clock.now() - origin)
+        bus = open_bus(args.bus, clock=lambda: clock.now() - origin, orbit=(config.tle, utc_origin))
     except (BusUrlError, OSError) as exc:
         print(f"adcs run: cannot open bus {args.bus}: {exc}", file=sys.stderr)
         return 2

@@ -20,9 +20,9 @@ import numpy as np
 
 from fakes.frontends import SensorFrontEnds
 from fakes.simbus import SimBus
+from fakes.simworld import step_once, step_world, world_board
 from fakes.world import World, WorldConfig, WorldState
 from flightsw.pic_client import PicClient
-from hal.pic.board import WheelDrivers
 from hal.pic.control import ControlLaw
 from hal.pic.emulator import PicEmulator
 
@@ -39,12 +39,8 @@ class Loop:
     def build(
         cls, config: WorldConfig, seed: int = 0, pointing_law: ControlLaw | None = None
     ) -> Loop:
-        world = World(config)
+        world, front_ends, emulator = world_board(config, seed, pointing_law)
         start = config.start_unix
-        front_ends = SensorFrontEnds(environment=lambda t: world.state().environment(), seed=seed)
-        emulator = PicEmulator(front_ends, pointing_law=pointing_law)
-        if config.reaction_wheels:
-            emulator.firmware.wheels = WheelDrivers(tachometer=lambda: world.wheel_momentum)
         bus = SimBus(emulator, clock=lambda: world.t - start)
         return cls(world, front_ends, emulator, bus, PicClient(bus))
 
@@ -53,23 +49,12 @@ class Loop:
         return self.world.t - self.world.config.start_unix
 
     def advance(self, dt: float) -> WorldState:
-        """Step the world by ``dt`` (not past the next firmware second) with the coils'
-        mean dipole over the step and the wheel torque the firmware commands."""
-        t0 = self.elapsed
-        firmware = self.emulator.firmware
-        dipole = firmware.mean_coil_dipole(t0, t0 + dt)
-        wheels = None if firmware.wheels is None else firmware.wheels.torque_nm
-        return self.world.step(dt, dipole, wheels)
+        """Step the world by ``dt`` (not past the next firmware second)."""
+        return step_once(self.world, self.emulator.firmware, dt)
 
     def advance_to(self, elapsed: float) -> WorldState:
         """Step the world to ``elapsed`` seconds, cutting the steps at firmware seconds."""
-        state = self.world.state()
-        while self.elapsed < elapsed - 1e-9:
-            firmware = self.emulator.firmware
-            firmware.advance_to(self.elapsed)
-            end = min(elapsed, firmware.next_second)
-            state = self.advance(end - self.elapsed)
-        return state
+        return step_world(self.world, self.emulator.firmware, elapsed)
 
 
 class Progress:

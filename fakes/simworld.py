@@ -1,0 +1,81 @@
+"""The truth world driving the emulated board: the one place the two are stepped together.
+
+``step_world(world, firmware, t)`` advances the world to ``t`` seconds after its start,
+cutting the steps at the firmware's seconds (the coil command changes only there) and
+giving each step the coils' mean dipole over it and the wheel torque commanded. Used by
+``sim://`` (``adcs run``) and by the ``adcs sim`` harness.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fakes.frontends import SensorFrontEnds
+from fakes.world import World, WorldConfig, WorldState
+from hal.pic.board import WheelDrivers
+from hal.pic.control import ControlLaw
+from hal.pic.emulator import PicEmulator
+from hal.pic.firmware import Firmware
+
+
+def elapsed(world: World) -> float:
+    return world.t - world.config.start_unix
+
+
+def step_once(world: World, firmware: Firmware, dt: float) -> WorldState:
+    """One step of ``dt`` (not past the firmware's next second)."""
+    t0 = elapsed(world)
+    dipole = firmware.mean_coil_dipole(t0, t0 + dt)
+    wheels = None if firmware.wheels is None else firmware.wheels.torque_nm
+    return world.step(dt, dipole, wheels)
+
+
+RESOLUTION_S = 1e-6  # unix seconds near 1e9 hold ~0.2 µs: finer steps would not move
+
+
+def step_world(world: World, firmware: Firmware, t: float) -> WorldState:
+    """Step ``world`` to ``t`` seconds after its start (to a microsecond)."""
+    state = world.state()
+    while elapsed(world) < t - RESOLUTION_S:
+        firmware.advance_to(elapsed(world))
+        end = min(t, firmware.next_second)
+        if end - elapsed(world) < RESOLUTION_S:  # a firmware second due within a µs: run it
+            firmware.advance_to(firmware.next_second)
+            continue
+        state = step_once(world, firmware, end - elapsed(world))
+    return state
+
+
+def world_board(
+    config: WorldConfig, seed: int = 0, pointing_law: ControlLaw | None = None
+) -> tuple[World, SensorFrontEnds, PicEmulator]:
+    """A truth world and the emulated board whose sensors it drives (with wheels when the
+    world has them)."""
+    world = World(config)
+    front_ends = SensorFrontEnds(environment=lambda t: world.state().environment(), seed=seed)
+    emulator = PicEmulator(front_ends, pointing_law=pointing_law)
+    if config.reaction_wheels:
+        emulator.firmware.wheels = WheelDrivers(tachometer=lambda: world.wheel_momentum)
+    return world, front_ends, emulator
+
+
+def tumbling_config(
+    tle: tuple[str, str], start_unix: float, rate_deg_s: float, seed: int
+) -> WorldConfig:
+    """The ``sim://`` world: the OBC's own orbit, a seeded attitude and a tumble of up to
+    ``rate_deg_s`` per axis, as after deployment."""
+    rng = np.random.default_rng([seed, 8])
+    q0 = rng.normal(size=4)
+    w0 = np.radians(rng.uniform(-rate_deg_s, rate_deg_s, 3))
+    return WorldConfig(
+        start_unix=start_unix,
+        tle=tle,
+        q0=tuple(q0 / np.linalg.norm(q0)),
+        w0_rad_s=tuple(w0),
+        substep_s=1.0,
+        field_interval_s=10.0,
+        seed=seed,
+    )
+
+
+__all__ = ["elapsed", "step_once", "step_world", "tumbling_config", "world_board"]

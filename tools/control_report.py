@@ -1,0 +1,38 @@
+"""Closed-loop pointing over seeds and laws: ``python -m tools.control_report [SEEDS]``.
+
+For each law (magnetorquer PD, sliding mode, reaction wheels) runs ``sun-pointing`` and
+``camera`` and prints the pointing error after settling (PS: Sun corner to Sun, sunlit and
+eclipse; CAM: camera axis to Aalborg during the photo window), the ADS knowledge error
+and the speed. About 25 s of wall time per run.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from tools.sim.closed_loop import run
+
+
+def _rms(stats: dict | None) -> str:
+    return "   -  " if stats is None else f"{stats['rms']:6.2f}"
+
+
+def main(seeds: int = 3) -> int:
+    print("scenario      law     seed  PS sunlit  PS eclipse  photo   knowledge   speed")
+    for scenario in ("sun-pointing", "camera"):
+        for law in ("pd", "smc", "wheels"):
+            for seed in range(seeds):
+                r = run(scenario, seed, law=law)
+                p = r["pointing_error_deg"]
+                print(
+                    f"{scenario:12s}  {law:6s}  {seed:4d}  {_rms(p['sunlit'])}     "
+                    f"{_rms(p['eclipse'])}      {_rms(p['photo'])}  "
+                    f"{_rms(r['knowledge_error_deg'])}     {r['speed_x']:5.0f}×",
+                    flush=True,
+                )
+    print("(RMS in degrees; '-' where the scenario has no such phase)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(int(sys.argv[1]) if len(sys.argv) > 1 else 3))
