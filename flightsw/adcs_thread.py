@@ -25,9 +25,11 @@ import numpy as np
 from flightsw import config as cfgmod
 from flightsw import protocol as p
 from flightsw.ads.config import ConfigError
-from flightsw.ads.dynamics import PRINCIPAL_INERTIA
+from flightsw.ads.dynamics import INERTIA_SCB, PRINCIPAL_INERTIA, gravity_gradient_torque
+from flightsw.ads.ekf import STATE_SIZE
 from flightsw.ads.models.orbit import Orbit, PropagationError, TleError
 from flightsw.ads.pipeline import AdsOutput, AttitudeDetermination
+from flightsw.ads.quaternion import attitude_matrix
 from flightsw.dhcs import CommandServer, Request
 from flightsw.hkstore import HkRecord, HousekeepingStore
 from flightsw.modes import ModeMachine, ObcMode, PlanEntry, TickInput
@@ -207,6 +209,7 @@ class AdcsThread:
             q_ref = power_save_reference(refs.sun_eci, refs.r_eci_m, refs.v_eci_m_s)
         try:
             reference = error_reference(est.q, est.w, q_ref, w_ref)
+            reference = self._feed_forward(reference, ads_out)
         except p.ValueRangeError as exc:
             return f"reference not sent: {exc}"
         try:
@@ -218,6 +221,34 @@ class AdcsThread:
             self._wheel_torque_now = self._expected_wheel_torque(reference)
             self._wheel_torque.append(self._wheel_torque_now)
         return None
+
+    def _feed_forward(self, reference: p.Reference, ads_out: AdsOutput) -> p.Reference:
+        """Magnetorquers: add the known disturbance torque ``τ_d`` to the error as
+        ``δq₁₋₃ += τ_d/k_p``, so that the PIC's PD asks for ``−k_p δq − k_d δω − τ_d`` and
+        cancels it. ``τ_d``: the residual dipole the EKF estimates beyond the calibrated
+        one, in the measured field, and the gravity gradient at the estimated attitude."""
+        c = self.config.control
+        ekf = self.ads.selector.ekf
+        b = ads_out.measurements.field_body_t
+        if (
+            c.actuator != "magnetorquers"
+            or not c.disturbance_feed_forward
+            or b is None
+            or not ekf.initialised
+            or ekf.n == STATE_SIZE
+        ):
+            return reference
+        a = attitude_matrix(ads_out.estimate.q)
+        disturbance = np.cross(ekf.m, b) + gravity_gradient_torque(
+            a @ ads_out.references.r_eci_m, INERTIA_SCB
+        )
+        kp, _ = c.magnetorquer_gains(float(np.mean(PRINCIPAL_INERTIA)))
+        v = np.asarray(reference.q[:3]) + disturbance / kp
+        n = float(np.linalg.norm(v))
+        if n > 0.99:  # keep a unit quaternion: the direction, at most 0.99
+            v = v * (0.99 / n)
+        q = (*v, math.sqrt(1.0 - float(v @ v)))
+        return p.Reference(tuple(float(x) for x in q), reference.w)
 
     def _wheel_torque_known(self) -> np.ndarray | None:
         """Body torque of the wheels over the interval ending now: the torque asked for

@@ -54,6 +54,12 @@ class ControlConfig:
     """
 
     actuator: str = "magnetorquers"  # or "wheels"
+    # The PIC's magnetorquer PD (hal.pic.control.CrossProductPD) and the known disturbance
+    # torque fed forward through module 2: the residual dipole the EKF estimates beyond the
+    # calibrated one, and gravity gradient, as the equivalent attitude error δq += τ/k_p.
+    magnetorquer_natural_frequency_rad_s: float = 0.002
+    magnetorquer_damping: float = 1.0
+    disturbance_feed_forward: bool = True
     wheel_natural_frequency_rad_s: float = 0.1
     wheel_damping: float = 0.9
     max_wheel_torque_nm: float = 1.0e-4
@@ -63,7 +69,11 @@ class ControlConfig:
             raise ConfigError(
                 f"control.actuator = {self.actuator!r}: expected magnetorquers or wheels"
             )
+        if not isinstance(self.disturbance_feed_forward, bool):
+            raise ConfigError("control.disturbance_feed_forward: expected true or false")
         for name, low, high in (
+            ("magnetorquer_natural_frequency_rad_s", 1e-4, 0.1),
+            ("magnetorquer_damping", 0.1, 5.0),
             ("wheel_natural_frequency_rad_s", 1e-4, 1.0),
             ("wheel_damping", 0.1, 5.0),
             ("max_wheel_torque_nm", 1e-7, 1e-1),
@@ -74,8 +84,17 @@ class ControlConfig:
 
     def wheel_gains(self, inertia_kg_m2: float) -> tuple[float, float]:
         """``(k_p, k_d)`` of the wheel law: ``ω_n² = k_p/2J``, ``2ζω_n = k_d/J``."""
-        wn = self.wheel_natural_frequency_rad_s
-        return 2.0 * inertia_kg_m2 * wn * wn, 2.0 * self.wheel_damping * inertia_kg_m2 * wn
+        return _pd(self.wheel_natural_frequency_rad_s, self.wheel_damping, inertia_kg_m2)
+
+    def magnetorquer_gains(self, inertia_kg_m2: float) -> tuple[float, float]:
+        """``(k_p, k_d)`` of the magnetorquer PD law, the same rule."""
+        return _pd(
+            self.magnetorquer_natural_frequency_rad_s, self.magnetorquer_damping, inertia_kg_m2
+        )
+
+
+def _pd(wn: float, damping: float, inertia: float) -> tuple[float, float]:
+    return 2.0 * inertia * wn * wn, 2.0 * damping * inertia * wn
 
 
 @dataclass(frozen=True)

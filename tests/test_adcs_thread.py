@@ -16,7 +16,7 @@ from flightsw.config import AdcsConfig, ConfigFile, ModeConfig
 from flightsw.hkstore import HkRecord, HousekeepingStore, integrity_ok
 from flightsw.modes import ModeMachine, ObcMode, PlanEntry, TickInput
 from flightsw.pic_client import PicClient
-from flightsw.scheduler import PeriodicScheduler, SimulatedClock
+from flightsw.scheduler import PeriodicScheduler, SimulatedClock, Tick
 
 START = 1056199500.0
 
@@ -340,7 +340,14 @@ def test_24_simulated_hours_keep_memory_growth_under_10_mb(tmp_path):
 
 
 def test_in_ps_the_attitude_error_against_the_sun_corner_reaches_the_pic():
+    import dataclasses
+
+    from flightsw.config import ControlConfig
+
     clock, bus, thread = make_thread()
+    thread.config = dataclasses.replace(
+        thread.config, control=ControlConfig(disturbance_feed_forward=False)
+    )
     thread.modes.command(ObcMode.PS)
     PeriodicScheduler(clock).run(thread.tick, duration=6)
     assert thread.reference_writes >= 3
@@ -356,6 +363,36 @@ def test_in_ps_the_attitude_error_against_the_sun_corner_reaches_the_pic():
         ),
     )
     assert max(abs(a - b) for a, b in zip(written.q, expected.q, strict=True)) < 1e-4
+
+
+def test_the_known_disturbance_is_fed_forward_as_an_equivalent_attitude_error():
+    """δq₁₋₃ += τ_d/k_p, τ_d = m̂ × B + gravity gradient: the PIC's PD then cancels τ_d."""
+    import numpy as np
+
+    from flightsw.ads.dynamics import INERTIA_SCB, PRINCIPAL_INERTIA, gravity_gradient_torque
+    from flightsw.ads.quaternion import attitude_matrix
+    from flightsw.reference import error_reference, power_save_reference
+
+    clock, bus, thread = make_thread()
+    thread.modes.command(ObcMode.PS)
+    PeriodicScheduler(clock).run(thread.tick, duration=6)
+    thread.ads.selector.ekf.m = np.array([2e-4, -1e-4, 3e-4])  # as if estimated
+    sent = []
+    real = thread.pic.set_reference
+    thread.pic.set_reference = lambda ref: (sent.append(ref), real(ref))[1]
+    record = thread.tick(Tick(6, 6.0, 6.0))
+    est, refs = record.ads.estimate, record.ads.references
+    plain = error_reference(
+        est.q, est.w, power_save_reference(refs.sun_eci, refs.r_eci_m, refs.v_eci_m_s)
+    )
+    b = record.ads.measurements.field_body_t
+    tau = np.cross(thread.ads.selector.ekf.m, b) + gravity_gradient_torque(
+        attitude_matrix(est.q) @ refs.r_eci_m, INERTIA_SCB
+    )
+    kp, _ = thread.config.control.magnetorquer_gains(float(np.mean(PRINCIPAL_INERTIA)))
+    assert np.allclose(np.array(sent[-1].q[:3]), np.array(plain.q[:3]) + tau / kp, atol=1e-12)
+    assert sent[-1].w == plain.w
+    assert abs(np.linalg.norm(sent[-1].q) - 1) < 1e-12
 
 
 def test_the_sun_corner_reference_points_the_corner_at_the_sun():

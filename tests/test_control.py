@@ -108,7 +108,14 @@ def test_reference_rate_recovers_the_rate_of_a_turning_frame():
 
 
 def test_control_config_round_trips_and_rejects_bad_values():
-    c = AdcsConfig(control=ControlConfig("wheels", 0.05, 0.8, 2e-4))
+    c = AdcsConfig(
+        control=ControlConfig(
+            "wheels",
+            wheel_natural_frequency_rad_s=0.05,
+            wheel_damping=0.8,
+            max_wheel_torque_nm=2e-4,
+        )
+    )
     assert loads(dumps(c)) == c
     with pytest.raises(ConfigError, match="control.actuator"):
         ControlConfig("thrusters")

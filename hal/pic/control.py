@@ -163,7 +163,7 @@ class CrossProductPD(MagnetorquerLaw):
     tens of degrees off).
     """
 
-    natural_frequency_rad_s: float = 0.002
+    natural_frequency_rad_s: float = 0.002  # = flightsw ControlConfig (its feed-forward)
     damping: float = 1.0
     inertia_kg_m2: float = float(np.mean(k.PRINCIPAL_INERTIA_KG_M2))
     max_dipole: float = k.COIL_MAX_DIPOLE_AM2

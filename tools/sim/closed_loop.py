@@ -5,8 +5,9 @@
          └────────────── front ends ◄──────── truth world ◄───────────────┘
 
 The scheduler is the flight one (:class:`flightsw.scheduler.PeriodicScheduler`); its clock
-is :class:`WorldClock`, whose ``sleep_until`` steps the world, so a tick happens when the
-world has reached its deadline and the run goes as fast as the code allows. Ground acts
+is the board side (:class:`tools.sim.sides.InProcessSide`), whose ``sleep_until`` steps
+the world, so a tick happens when the world has reached its deadline and the run goes as
+fast as the code allows. Ground acts
 through the DHCS request path (:meth:`AdcsThread.serve`): a mode command, a flight-plan
 entry. The truth is sampled after every tick for the report.
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -36,29 +38,18 @@ from flightsw.ads.config import ProcessingConfig
 from flightsw.config import AdcsConfig, ControlConfig
 from flightsw.dhcs import Request
 from flightsw.hkstore import HousekeepingStore, integrity_ok
+from flightsw.pic_client import PicClient
 from flightsw.reference import CAMERA_AXIS_BODY, SUN_CORNER_BODY, site_eci_m
 from flightsw.scheduler import PeriodicScheduler
 from hal.pic.control import POINTING_LAWS, CrossProductPD, WheelPD
-from tools.sim.harness import Loop, Progress, error_stats, sun_plane_raan
+from tools.sim.harness import Progress, error_stats, sun_plane_raan
+from tools.sim.sides import InProcessSide, Truth
 
 START = 1056199500.0  # 2003-06-21 12:45:00 UTC, the date of table 11.1
 ORBIT_S = 2 * math.pi / math.sqrt(3.986004418e14 / (6_378_137.0 + 700e3) ** 3)
 AALBORG = (57.05, 9.92)
 DETUMBLED_DEG_S = 0.5
 PHOTO_ELEVATION_DEG = 30.0  # the photo window: the target at least this high
-
-
-class WorldClock:
-    """The flight scheduler's clock in simulation: waiting steps the world."""
-
-    def __init__(self, loop: Loop) -> None:
-        self.loop = loop
-
-    def now(self) -> float:
-        return self.loop.elapsed
-
-    def sleep_until(self, t: float) -> None:
-        self.loop.advance_to(t)
 
 
 @dataclass
@@ -79,10 +70,10 @@ SCENARIOS = {
     ),
     "sun-pointing": Scenario(
         "sun-pointing",
-        3 * ORBIT_S,
+        5 * ORBIT_S,
         0.5,
         [(3.0, {"cmd": "mode", "mode": "PS"})],
-        settle_s=ORBIT_S,
+        settle_s=2 * ORBIT_S,  # the magnetorquer loop takes about two orbits
     ),
     "camera": Scenario(
         "camera",
@@ -230,7 +221,9 @@ def run(
         pointing_law = CrossProductPD(residual_dipole_am2=tuple(calibrated))
     else:
         pointing_law = POINTING_LAWS[law]()
-    loop = Loop.build(cfg, seed=seed, pointing_law=pointing_law)
+    side = InProcessSide(cfg, seed, pointing_law)
+    if db_dir is None and os.path.isdir("/dev/shm"):
+        db_dir = "/dev/shm"  # RAM: the store's fsync per tick costs the disk, not the sim
     with tempfile.TemporaryDirectory(dir=db_dir) as tmp:
         store = HousekeepingStore(
             str(Path(tmp) / "hk.sqlite"),
@@ -238,8 +231,8 @@ def run(
             config.housekeeping.commit_every,
         )
         thread = AdcsThread(
-            loop.pic,
-            utc_now=lambda: cfg.start_unix + loop.elapsed,
+            PicClient(side.bus),
+            utc_now=lambda: cfg.start_unix + side.now(),
             utc_of_tick=lambda t: cfg.start_unix + t.index * 1.0,
             store=store,
             config=config,
@@ -255,11 +248,15 @@ def run(
                 if not reply.get("ok"):
                     raise RuntimeError(f"ground request {body} refused: {reply}")
             record = thread.tick(t)
-            series.sample(loop, thread, record, photo_window)
+            series.sample(side.truth(), thread, record)
             progress.update(t.index)
 
-        scheduler = PeriodicScheduler(WorldClock(loop), period=1.0)
-        stats = scheduler.run(tick, duration=total)
+        scheduler = PeriodicScheduler(side, period=1.0)
+        try:
+            stats = scheduler.run(tick, duration=total)
+            faults = side.faults()
+        finally:
+            side.close()
         progress.close()
         stored = store.count()
         store.close()
@@ -278,8 +275,7 @@ def run(
     result["scheduler"] = {"ticks": stats.ticks, "missed": stats.missed}
     result["housekeeping"] = {"stored": stored, "integrity": integrity}
     result["faults"] = {
-        "pic_watchdog_resets": loop.emulator.firmware.watchdog_resets,
-        "frames_rejected": loop.emulator.frames_rejected,
+        **faults,
         "bus_failures": thread.pic.counters.failures,
         "ads_failures": thread.ads_failures,
     }
@@ -301,16 +297,15 @@ class _Series:
         self.sunlit: list[bool] = []
         self.duty: list[float] = []
 
-    def sample(self, loop: Loop, thread: AdcsThread, record, photo_window) -> None:
+    def sample(self, s: Truth, thread: AdcsThread, record) -> None:
         from flightsw.ads.quaternion import angle_between, attitude_matrix
 
-        s = loop.world.state()
         a_t = attitude_matrix(s.q).T  # body -> ECI
-        self.t.append(loop.elapsed)
+        self.t.append(s.elapsed_s)
         self.rate.append(math.degrees(float(np.linalg.norm(s.w_body))))
         self.mode.append(thread.modes.mode.value)
         self.sun_error.append(_angle_deg(a_t @ SUN_CORNER_BODY, s.sun_eci))
-        line_of_sight = site_eci_m(*AALBORG, s.t) - s.r_eci_m
+        line_of_sight = site_eci_m(*AALBORG, s.t_unix) - s.r_eci_m
         self.camera_error.append(_angle_deg(a_t @ CAMERA_AXIS_BODY, line_of_sight))
         est = record.ads.estimate if record.ads else None
         self.knowledge.append(
@@ -319,7 +314,7 @@ class _Series:
             else math.nan
         )
         self.sunlit.append(s.eclipse_fraction >= 1.0)
-        self.duty.append(float(np.mean(np.abs(loop.emulator.firmware.coils.duty))))
+        self.duty.append(float(np.mean(np.abs(s.coil_duty))))
 
     def as_dict(self) -> dict:
         return {
