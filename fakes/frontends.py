@@ -24,6 +24,11 @@ from hal.pic.board import Strap
 VOLTS_PER_COUNT = k.ADC_FULL_SCALE_V / k.ADC_COUNTS
 
 
+def _rails(v: np.ndarray) -> np.ndarray:
+    """An amplifier output between its 0 V and 5 V rails (in place)."""
+    return np.minimum(np.maximum(v, 0.0, out=v), k.ADC_FULL_SCALE_V, out=v)
+
+
 @dataclass
 class Environment:
     """What the sensors are exposed to at one instant (SI units, SCB frame)."""
@@ -92,7 +97,7 @@ class SunSensor:
             return np.zeros(n)
         v = self.current_a(env, face) / k.SUN_FULL_SCALE_A * k.ADC_FULL_SCALE_V
         v = v + rng.normal(0.0, self.noise_counts * VOLTS_PER_COUNT, n)
-        return np.clip(v, 0.0, k.ADC_FULL_SCALE_V)
+        return _rails(v)
 
 
 # --- thermistors (§5.3) ---------------------------------------------------------------------
@@ -128,7 +133,7 @@ class Thermistor:
         v = k.THERMISTOR_AMP_GAIN * divider + rng.normal(
             0.0, self.noise_counts * VOLTS_PER_COUNT, n
         )
-        return np.clip(v, 0.0, k.ADC_FULL_SCALE_V)
+        return _rails(v)
 
 
 # --- magnetometer (§5.4) --------------------------------------------------------------------
@@ -165,7 +170,7 @@ class MagnetoresistiveBridge:
         sign = -1.0 if strap is Strap.RESET else 1.0
         bridge = sign * k.MAG_SENSITIVITY_V_PER_T * b + self.residual_offset_v
         bridge = bridge + rng.normal(0.0, self.noise_v, n)
-        return np.clip(k.MAG_ZERO_V + k.MAG_AMP_GAIN * bridge, 0.0, k.ADC_FULL_SCALE_V)
+        return _rails(k.MAG_ZERO_V + k.MAG_AMP_GAIN * bridge)
 
 
 # --- coil current sense, references -----------------------------------------------------------
@@ -180,7 +185,7 @@ class CurrentSense:
     def volts(self, amps: float, n: int, rng: np.random.Generator) -> np.ndarray:
         v = k.CURRENT_SENSE_ZERO_V + k.CURRENT_SENSE_V_PER_A * amps
         v = v + rng.normal(0.0, self.noise_counts * VOLTS_PER_COUNT, n)
-        return np.clip(v, 0.0, k.ADC_FULL_SCALE_V)
+        return _rails(v)
 
 
 @dataclass

@@ -41,6 +41,7 @@ from flightsw.reference import (
     reference_rate,
 )
 from flightsw.scheduler import Tick
+from flightsw.vec import norm
 
 
 def _listed(v) -> list[float] | None:
@@ -164,7 +165,7 @@ class AdcsThread:
                 failure = f"ADS: {exc}"
         rate = None
         if ads_out is not None and ads_out.estimate.w is not None:
-            rate = math.degrees(float(np.linalg.norm(ads_out.estimate.w)))
+            rate = math.degrees(float(norm(ads_out.estimate.w)))
         command = self.modes.step(TickInput(utc, hk.mode if hk else None, rate))
         if command is not None:
             try:
@@ -244,7 +245,7 @@ class AdcsThread:
         )
         kp, _ = c.magnetorquer_gains(float(np.mean(PRINCIPAL_INERTIA)))
         v = np.asarray(reference.q[:3]) + disturbance / kp
-        n = float(np.linalg.norm(v))
+        n = float(norm(v))
         if n > 0.99:  # keep a unit quaternion: the direction, at most 0.99
             v = v * (0.99 / n)
         q = (*v, math.sqrt(1.0 - float(v @ v)))

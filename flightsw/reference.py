@@ -23,7 +23,7 @@ from flightsw.ads.deterministic import triad
 from flightsw.ads.models import frames
 from flightsw.ads.quaternion import attitude_matrix, conjugate, multiply
 from flightsw.protocol import Reference
-from flightsw.vec import cross3
+from flightsw.vec import cross3, norm
 
 SUN_CORNER_BODY = np.array([-1.0, 1.0, 1.0]) / math.sqrt(3.0)
 CAMERA_AXIS_BODY = np.array([1.0, 0.0, 0.0])
@@ -33,7 +33,7 @@ EARTH_RADIUS_M = 6_378_137.0
 
 def orbit_normal(r_eci: np.ndarray, v_eci: np.ndarray) -> np.ndarray:
     h = cross3(r_eci, v_eci)
-    return h / np.linalg.norm(h)
+    return h / norm(h)
 
 
 def point_and_constrain(
@@ -41,7 +41,7 @@ def point_and_constrain(
 ) -> np.ndarray:
     """The attitude putting ``axis_body`` on ``target_eci`` exactly and body +Z as near the
     orbit normal as that allows (TRIAD on the two pairs)."""
-    return triad(axis_body, Z_BODY, target_eci / np.linalg.norm(target_eci), normal_eci)
+    return triad(axis_body, Z_BODY, target_eci / norm(target_eci), normal_eci)
 
 
 def power_save_reference(sun_eci: np.ndarray, r_eci: np.ndarray, v_eci: np.ndarray) -> np.ndarray:
@@ -74,7 +74,7 @@ def reference_rate(q_ref: np.ndarray, q_ref_next: np.ndarray, dt: float) -> np.n
     d = multiply(q_ref_next, conjugate(q_ref))
     if d[3] < 0:
         d = -d
-    s = float(np.linalg.norm(d[:3]))
+    s = float(norm(d[:3]))
     if s == 0.0:
         return np.zeros(3)
     angle = 2.0 * math.atan2(s, float(d[3]))
@@ -91,7 +91,7 @@ def error_reference(
     reference's, ``δω = ω − A(δq) ω_ref`` (``w_ref`` in the reference frame; None: an
     inertial reference)."""
     dq = multiply(q, conjugate(q_ref))
-    dq = dq / np.linalg.norm(dq)
+    dq = dq / norm(dq)
     if dq[3] < 0:
         dq = -dq
     rate = np.zeros(3) if w is None else np.asarray(w, dtype=float)

@@ -3,6 +3,8 @@ most of it argument handling; this is ~1 µs)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -11,3 +13,10 @@ def cross3(a, b) -> np.ndarray:
     a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
     b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def norm(v) -> float:
+    """Euclidean norm (Frobenius for a matrix), as ``np.linalg.norm(v)`` without its
+    argument handling."""
+    flat = np.asarray(v, dtype=float).ravel()
+    return math.sqrt(float(flat @ flat))

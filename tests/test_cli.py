@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -66,3 +67,25 @@ def test_pic_emulator_reports_a_missing_port():
     result = adcs("pic-emulator", "--serial", "/dev/does-not-exist")
     assert result.returncode == 2
     assert "cannot open /dev/does-not-exist" in result.stderr
+
+
+def test_sim_closed_loop_reports_what_the_issue_asks(tmp_path):
+    """``adcs sim detumble``: the whole flight software against the truth world."""
+    path = tmp_path / "detumble.json"
+    result = adcs("sim", "detumble", "--duration", "120", "--seed", "1", "--json", str(path))
+    assert result.returncode == 0, result.stderr
+    report = json.loads(path.read_text())
+    for key in ("detumble_time_s", "mode_timeline", "coil_duty_mean", "wall_s", "speed_x"):
+        assert key in report
+    assert set(report["pointing_error_deg"]) == {"sunlit", "eclipse", "photo"}
+    assert [m for _, m in report["mode_timeline"]] == ["INIT", "FS", "DT"]
+    assert report["coil_duty_mean"] > 0.05  # B-dot is working the coils
+    assert report["scheduler"] == {"ticks": 120, "missed": 0}
+
+
+def test_sim_mission_plot_is_drawn(tmp_path):
+    pytest.importorskip("matplotlib")
+    png = tmp_path / "m.png"
+    result = adcs("sim", "detumble", "--duration", "60", "--plot", str(png))
+    assert result.returncode == 0, result.stderr
+    assert png.stat().st_size > 10_000

@@ -272,7 +272,16 @@ def cmd_sim(args: argparse.Namespace) -> int:
             from tools.sim.plot import plot_attitude, plot_mission
 
             draw = plot_mission if args.scenario in CLOSED_LOOP else plot_attitude
-            draw(series, result, args.plot)
+            try:
+                draw(series, result, args.plot)
+            except ModuleNotFoundError as exc:
+                print(
+                    f"adcs sim: --plot needs the 'sim' extra ({exc.name} is missing): "
+                    "pip install 'aau-adcs[sim]'",
+                    file=sys.stderr,
+                )
+                emit_json(result, args.json)
+                return 2
     return emit_json(result, args.json)
 
 

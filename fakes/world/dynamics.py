@@ -32,6 +32,7 @@ from flightsw.ads.dynamics import (
     rk4_step,
 )
 from flightsw.ads.quaternion import attitude_matrix
+from flightsw.vec import norm
 
 __all__ = [
     "A_SCB_TO_SCP",
@@ -57,7 +58,7 @@ class RigidBody:
     inertia: np.ndarray = field(default_factory=lambda: INERTIA_SCB.copy())
 
     def __post_init__(self) -> None:
-        self.q = np.asarray(self.q, dtype=float) / np.linalg.norm(self.q)
+        self.q = np.asarray(self.q, dtype=float) / norm(self.q)
         self.w = np.asarray(self.w, dtype=float)
         self._j = as_lists(self.inertia)
         self._ji = as_lists(np.linalg.inv(self.inertia))
@@ -112,7 +113,7 @@ class SurfaceModel:
         return cross(self.arms[lit], force).sum(axis=0)
 
     def aerodynamic_torque(self, v_rel_body_m_s: np.ndarray, density_kg_m3: float) -> np.ndarray:
-        speed = float(np.linalg.norm(v_rel_body_m_s))
+        speed = float(norm(v_rel_body_m_s))
         if speed == 0 or density_kg_m3 <= 0:
             return np.zeros(3)
         v_hat = v_rel_body_m_s / speed

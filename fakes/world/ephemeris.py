@@ -18,6 +18,7 @@ import numpy as np
 
 from flightsw.ads.models.frames import rotation_z
 from flightsw.ads.models.timescales import julian_date_split
+from flightsw.vec import norm
 
 AU_M = 149_597_870_700.0
 SPEED_OF_LIGHT_M_S = 299_792_458.0
@@ -62,7 +63,7 @@ def sun_position_teme(
     tt1, tt2 = _tt(unix_time)
     pvh, pvb = erfa.epv00(tt1, tt2)
     sun_gcrs_au = -np.asarray(pvh["p"], dtype=float)
-    distance_au = float(np.linalg.norm(sun_gcrs_au))
+    distance_au = float(norm(sun_gcrs_au))
     v_obs = np.asarray(pvb["v"], dtype=float) * AU_M / DAY_S  # m/s, GCRS axes
     npb, teme_from_tod = _frames(unix_time)  # GCRS -> true of date -> TEME
     if observer_velocity_teme_m_s is not None:
@@ -71,7 +72,7 @@ def sun_position_teme(
     bm1 = math.sqrt(1.0 - float(beta @ beta))
     apparent = erfa.ab(sun_gcrs_au / distance_au, beta, distance_au, bm1)
     direction = teme_from_tod @ (npb @ apparent)
-    return direction / np.linalg.norm(direction), distance_au * AU_M
+    return direction / norm(direction), distance_au * AU_M
 
 
 def solar_flux(distance_m: float) -> float:
@@ -92,8 +93,8 @@ def eclipse_fraction(
     """
     r = np.asarray(r_sat_m, dtype=float)
     to_sun = sun_dir * sun_distance_m - r
-    d_sun = float(np.linalg.norm(to_sun))
-    d_earth = float(np.linalg.norm(r))
+    d_sun = float(norm(to_sun))
+    d_earth = float(norm(r))
     a = math.asin(min(1.0, SUN_RADIUS_M / d_sun))  # apparent radius of the Sun
     b = math.asin(min(1.0, earth_radius_m / d_earth))  # apparent radius of the Earth
     cos_c = float(np.dot(to_sun, -r)) / (d_sun * d_earth)

@@ -39,6 +39,7 @@ from flightsw.ads.models import igrf
 from flightsw.ads.models.frames import teme_to_ecef
 from flightsw.ads.models.timescales import decimal_year, unix_time
 from flightsw.ads.quaternion import attitude_matrix
+from flightsw.vec import norm
 
 TABLE_11_1_START = unix_time(2003, 6, 21, 12, 45)  # ADS report table 11.1
 
@@ -57,6 +58,7 @@ class WorldConfig:
     albedo_reflectivity: float = 0.30
     albedo_cloud_variation: float = 0.0
     albedo_enabled: bool = True
+    albedo_grid: tuple[int, int] = (40, 72)  # rings × sectors of the visible cap
     gravity_gradient: bool = True
     solar_radiation: bool = True
     aerodynamic: bool = True
@@ -109,7 +111,7 @@ class FieldError:
         rng = np.random.default_rng([seed, 77])
         self.rms = rms_nt
         d = rng.normal(size=3)
-        self.external = rms_nt * d / np.linalg.norm(d)
+        self.external = rms_nt * d / norm(d)
         self.k = rng.normal(size=(8, 3)) * 6.0
         self.phase = rng.uniform(0, 2 * math.pi, 8)
         self.amp = rng.normal(size=(8, 3)) * rms_nt / 2.0
@@ -117,7 +119,7 @@ class FieldError:
     def at(self, r_ecef_m: np.ndarray) -> np.ndarray:
         if self.rms == 0:
             return np.zeros(3)
-        u = r_ecef_m / np.linalg.norm(r_ecef_m)
+        u = r_ecef_m / norm(r_ecef_m)
         return self.external + np.sin(self.k @ u + self.phase) @ self.amp
 
 
@@ -130,7 +132,9 @@ class World:
         self.orbit = Sgp4Orbit(*tle)
         self.body = RigidBody(q=np.array(c.q0), w=np.array(c.w0_rad_s))
         self.thermal = FaceThermalModel()
-        self.albedo_model = AlbedoModel(c.albedo_reflectivity, c.albedo_cloud_variation, c.seed)
+        self.albedo_model = AlbedoModel(
+            c.albedo_reflectivity, c.albedo_cloud_variation, c.seed, *c.albedo_grid
+        )
         self.field_error = FieldError(c.field_error_nt, c.seed)
         self.wheel_momentum = np.zeros(3)  # N·m·s, SCB (stays 0 without wheels)
         self.t = c.start_unix
@@ -245,13 +249,13 @@ class World:
             t["solar_radiation"] = c.surface.solar_radiation_torque(a @ self._sun_eci, pressure)
         if c.aerodynamic:
             v_rel = v - cross(np.array([0.0, 0.0, EARTH_ROTATION_RAD_S]), r)
-            density = exponential_density(float(np.linalg.norm(r)) - EARTH_RADIUS_M)
+            density = exponential_density(float(norm(r)) - EARTH_RADIUS_M)
             t["aerodynamic"] = c.surface.aerodynamic_torque(a @ v_rel, density)
         return sum(t.values()), t
 
     def _thermal_step(self, h: float, r: np.ndarray, a: np.ndarray, fraction: float) -> None:
         direct = self._flux * fraction * np.clip(FACE_NORMALS @ (a @ self._sun_eci), 0, None)
-        distance = float(np.linalg.norm(r))
+        distance = float(norm(r))
         nadir_body = -(a @ r) / distance
         view = (EARTH_RADIUS_M / distance) ** 2 * np.clip(FACE_NORMALS @ nadir_body, 0, None)
         self.thermal.step(h, direct + self._albedo, view)

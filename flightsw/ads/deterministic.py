@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flightsw.ads.quaternion import attitude_matrix, conjugate, multiply
-from flightsw.vec import cross3
+from flightsw.vec import cross3, norm
 
 
 class DegenerateGeometry(ValueError):
@@ -28,7 +28,7 @@ class DegenerateGeometry(ValueError):
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    return np.asarray(v, dtype=float) / np.linalg.norm(v)
+    return np.asarray(v, dtype=float) / norm(v)
 
 
 def optimal_two_observation(
@@ -48,14 +48,14 @@ def optimal_two_observation(
     b1, b2, r1, r2 = (_unit(v) for v in (b1, b2, r1, r2))
     cross_b, cross_r = cross3(b1, b2), cross3(r1, r2)
     limit = math.sin(math.radians(min_angle_deg))
-    if np.linalg.norm(cross_b) < limit or np.linalg.norm(cross_r) < limit:
+    if norm(cross_b) < limit or norm(cross_r) < limit:
         raise DegenerateGeometry(
             f"observations within {min_angle_deg}° of collinear "
-            f"(body {math.degrees(math.asin(min(1.0, np.linalg.norm(cross_b)))):.2f}°, "
-            f"reference {math.degrees(math.asin(min(1.0, np.linalg.norm(cross_r)))):.2f}°)"
+            f"(body {math.degrees(math.asin(min(1.0, norm(cross_b)))):.2f}°, "
+            f"reference {math.degrees(math.asin(min(1.0, norm(cross_r)))):.2f}°)"
         )
-    b_n = cross_b / np.linalg.norm(cross_b)  # eq. 10.21
-    r_n = cross_r / np.linalg.norm(cross_r)
+    b_n = cross_b / norm(cross_b)  # eq. 10.21
+    r_n = cross_r / norm(cross_r)
     one_plus = 1.0 + float(b_n @ r_n)
     if one_plus < 1e-6:
         raise DegenerateGeometry("body and reference frames rotated by 180° (§10.10.2)")
@@ -73,7 +73,7 @@ def optimal_two_observation(
         scale = 1.0 / (2.0 * math.sqrt(gamma * (gamma - alpha) * one_plus))
         vec = beta * cross3(b_n, r_n) + (gamma - alpha) * (b_n + r_n)
         q = np.concatenate([vec, [beta * one_plus]]) * scale
-    q = q / np.linalg.norm(q)
+    q = q / norm(q)
     return q if q[3] >= 0 else -q
 
 
@@ -101,7 +101,7 @@ def quaternion_from_matrix(a: np.ndarray) -> np.ndarray:
         q3 = 0.5 * math.sqrt(1 + 2 * a[2, 2] - tr)
         q = np.array([a[0, 2] + a[2, 0], a[1, 2] + a[2, 1], 0, a[0, 1] - a[1, 0]]) / (4 * q3)
         q[2] = q3
-    q = q / np.linalg.norm(q)
+    q = q / norm(q)
     return q if q[3] >= 0 else -q
 
 
@@ -180,7 +180,7 @@ class DeterministicEstimator:
             b_body, s_body, a_flip @ b_ref, a_flip @ s_ref, a1, a2, self.min_angle_deg
         )
         q = multiply(q_rot, flip)  # A(q) = A(q_rot) A(flip)
-        q = q / np.linalg.norm(q)
+        q = q / norm(q)
         return q if q[3] >= 0 else -q
 
     def update(self, b_body, s_body, b_ref, s_ref) -> DeterministicResult:
@@ -225,8 +225,8 @@ class RateEstimator:
             dq = multiply(q, conjugate(self.previous))
             if dq[3] < 0:
                 dq = -dq
-            angle = 2 * math.atan2(float(np.linalg.norm(dq[:3])), float(dq[3]))
-            axis = dq[:3] / np.linalg.norm(dq[:3]) if angle > 1e-12 else np.zeros(3)
+            angle = 2 * math.atan2(float(norm(dq[:3])), float(dq[3]))
+            axis = dq[:3] / norm(dq[:3]) if angle > 1e-12 else np.zeros(3)
             # A(dq) = A(q_k) A(q_{k-1})ᵀ takes the old body frame into the new one; for a
             # body turning at ω it is I − [ωΔt×] ≈ I − 2[dq×], so dq ≈ [ωΔt/2, 1].
             measured = axis * angle / dt

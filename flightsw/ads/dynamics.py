@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from flightsw import constants as k
-from flightsw.vec import cross3
+from flightsw.vec import cross3, norm
 
 MU_EARTH = k.MU_EARTH_M3_S2  # m³/s²
 
@@ -44,7 +44,7 @@ INERTIA_SCB = A_SCB_TO_SCP.T @ np.diag(PRINCIPAL_INERTIA) @ A_SCB_TO_SCP
 
 def gravity_gradient_torque(r_body_m: np.ndarray, inertia: np.ndarray) -> np.ndarray:
     """``3 μ / r³ · r̂ × (J r̂)`` with ``r̂`` the geocentric position in the body frame."""
-    r = float(np.linalg.norm(r_body_m))
+    r = float(norm(r_body_m))
     u = r_body_m / r
     return 3.0 * MU_EARTH / r**3 * cross3(u, inertia @ u)
 

@@ -38,7 +38,7 @@ import numpy as np
 
 from flightsw.ads.dynamics import INERTIA_SCB, as_lists, rk4_step
 from flightsw.ads.quaternion import attitude_matrix, multiply
-from flightsw.vec import cross3
+from flightsw.vec import cross3, norm
 
 STATE_SIZE = 6  # [δq, Δω]  (eq. 11.13)
 STATE_SIZE_WITH_DIPOLE = 9  # [δq, Δω, Δm]
@@ -107,7 +107,7 @@ class Mekf:
         self, q: np.ndarray, w: np.ndarray | None = None, p0_attitude: float | None = None
     ) -> None:
         c = self.config
-        self.q = np.asarray(q, dtype=float) / np.linalg.norm(q)
+        self.q = np.asarray(q, dtype=float) / norm(q)
         self.w = np.zeros(3) if w is None else np.asarray(w, dtype=float)
         dipole_p = self.p[6:9, 6:9].copy() if self.initialised and self.n > STATE_SIZE else None
         self.p = self._p0(c.p0_attitude if p0_attitude is None else p0_attitude)
@@ -165,19 +165,17 @@ class Mekf:
         ):
             if meas is None or ref is None:
                 continue
-            predicted = a @ (ref / np.linalg.norm(ref))
+            predicted = a @ (ref / norm(ref))
             h = np.zeros((3, self.n))
             h[:, :3] = 2.0 * skew(predicted)  # eq. 11.30
             rows.append(h)
-            residuals.append(meas / np.linalg.norm(meas) - predicted)
+            residuals.append(meas / norm(meas) - predicted)
             variances += [sigma * sigma] * 3
         if not rows:
             return
         h = np.vstack(rows)
         y = np.concatenate(residuals)
-        worst = max(
-            math.degrees(2 * math.asin(min(1.0, float(np.linalg.norm(e)) / 2))) for e in residuals
-        )
+        worst = max(math.degrees(2 * math.asin(min(1.0, float(norm(e)) / 2))) for e in residuals)
         window_full = len(self._innovations) >= max(10, c.innovation_window_s // 2)
         if worst > c.reinflate_deg or (
             window_full and self.innovation_rms_deg > c.reinflate_window_deg
@@ -194,7 +192,7 @@ class Mekf:
         self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
         self.p = 0.5 * (self.p + self.p.T)
         self._apply(dx)
-        rms_chord = float(np.linalg.norm(y)) / (2 * len(rows) ** 0.5)
+        rms_chord = float(norm(y)) / (2 * len(rows) ** 0.5)
         self._innovations.append(math.degrees(2 * math.asin(min(1.0, rms_chord))))
 
     def _apply(self, dx: np.ndarray) -> None:
@@ -206,7 +204,7 @@ class Mekf:
             dq_bar = np.concatenate([dq, [1.0]]) / math.sqrt(1.0 + n2)  # eq. 11.17
             self.large_angle_updates += 1
         q = multiply(dq_bar, self.q)  # q̄ = δq̄ ⊗ q̂  (eq. 11.14)
-        self.q = q / np.linalg.norm(q)
+        self.q = q / norm(q)
         if self.q[3] < 0:
             self.q = -self.q
         self.w = self.w + dx[3:6]  # eq. 11.15
@@ -224,7 +222,7 @@ class Mekf:
             and np.all(np.isfinite(self.w))
             and np.all(np.isfinite(self.p))
             and np.all(np.isfinite(self.m))
-            and float(np.linalg.norm(self.w)) < self.MAX_RATE_RAD_S
+            and float(norm(self.w)) < self.MAX_RATE_RAD_S
         )
 
     @property

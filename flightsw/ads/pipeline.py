@@ -26,7 +26,7 @@ from flightsw.ads.models.timescales import decimal_year
 from flightsw.ads.quaternion import attitude_matrix
 from flightsw.ads.selector import Estimate, Selector, SelectorConfig
 from flightsw.protocol import Housekeeping
-from flightsw.vec import cross3
+from flightsw.vec import cross3, norm
 
 EARTH_RADIUS_M = 6_378_137.0
 
@@ -56,7 +56,7 @@ def reference_vectors(orbit: Orbit, unix_time: float, igrf_degree: int) -> Refer
     b_ecef = igrf.field_ecef(m @ r, decimal_year(unix_time), igrf_degree) * 1e-9
     s = sun.sun_direction(unix_time)
     along = float(r @ s)
-    eclipse = along < 0 and float(np.linalg.norm(r - along * s)) < EARTH_RADIUS_M
+    eclipse = along < 0 and float(norm(r - along * s)) < EARTH_RADIUS_M
     return ReferenceVectors(r, v_km * 1e3, m.T @ b_ecef, s, eclipse)
 
 
@@ -136,7 +136,7 @@ class AttitudeDetermination:
             c,
             panel_readings,
             predicted_albedo,
-            model_field_t=float(np.linalg.norm(refs.field_eci_t)),
+            model_field_t=float(norm(refs.field_eci_t)),
             previous_field_body_t=self._last_field_body,
             model_eclipse=refs.eclipse,
         )
@@ -177,7 +177,7 @@ class AttitudeDetermination:
             m.albedo_visible or not c.albedo_auto_off
         ):
             sun_ref = albedo.report_correction(refs.sun_eci, refs.r_eci_m, c.albedo_fraction)
-        field_ref = refs.field_eci_t / np.linalg.norm(refs.field_eci_t)
+        field_ref = refs.field_eci_t / norm(refs.field_eci_t)
         dt = 1.0 if self._last_t is None else unix_time - self._last_t
         self._last_t = unix_time
         torque = coil_torque_body(hk, m.field_body_t, c.residual_dipole_am2)  # eq. 11.18

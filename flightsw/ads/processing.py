@@ -17,6 +17,7 @@ from flightsw import constants as k
 from flightsw.ads.config import ProcessingConfig
 from flightsw.ads.models.albedo import albedo_visible
 from flightsw.protocol import Housekeeping
+from flightsw.vec import norm
 
 # Solar panels (S1.4) sit on the five faces other than +X, the camera face: panel i lies
 # on the face of sun sensor PANEL_FACES[i].
@@ -79,6 +80,11 @@ def temperatures_c(counts: np.ndarray, offset_c: float) -> np.ndarray:
 # --- S3.2-S3.4 sun sensors and solar panels ----------------------------------------------------
 
 
+def _finite_or_zero(x) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    return np.where(np.isnan(x), 0.0, x)
+
+
 def sun_sensor_currents_a(counts: np.ndarray) -> np.ndarray:
     """Zero-bias amplifier of §5.2.3 inverted: 0-5 V is 0-1.7 mA."""
     return k.counts_to_volts(counts) / k.ADC_FULL_SCALE_V * k.SUN_FULL_SCALE_A
@@ -92,7 +98,7 @@ def calibrate(currents_a: np.ndarray, factors: tuple[float, ...]) -> np.ndarray:
 def temperature_compensate(currents_a: np.ndarray, temperatures: np.ndarray) -> np.ndarray:
     """S3.4: undo the −0.233 %/°C of §5.2.2, ``I₂₅ = I / (1 + TC (T − 25))``. A sensor
     whose temperature is unknown is left uncompensated."""
-    dt = np.nan_to_num(np.asarray(temperatures) - k.SUN_REFERENCE_TEMPERATURE_C, nan=0.0)
+    dt = _finite_or_zero(np.asarray(temperatures) - k.SUN_REFERENCE_TEMPERATURE_C)
     return np.asarray(currents_a) / (1.0 + k.SUN_TEMPERATURE_COEFFICIENT * dt)
 
 
@@ -137,10 +143,10 @@ def sun_vector_body(
         rest = float(components @ components)
         components[axis] = sign * math.sqrt(max(0.0, full_sun_a**2 - rest))
         degraded = f"axis {axis} rebuilt from the full-sun magnitude"
-    norm = float(np.linalg.norm(components))
-    if norm < 0.05 * full_sun_a:
+    magnitude = norm(components)
+    if magnitude < 0.05 * full_sun_a:
         return VectorMeasurement(None, "too little light for a direction")
-    return VectorMeasurement(components / norm, degraded=degraded)
+    return VectorMeasurement(components / magnitude, degraded=degraded)
 
 
 # --- S3.5 magnetometer ---------------------------------------------------------------------
@@ -207,8 +213,8 @@ def process(
         eclipse = model_eclipse
     else:
         eclipse = False  # cannot be told; a dark reading then gives no sun vector below
-    seen_albedo = albedo_visible(np.nan_to_num(currents), available, config.lit_threshold_a)
-    face = np.nan_to_num(currents)
+    seen_albedo = albedo_visible(_finite_or_zero(currents), available, config.lit_threshold_a)
+    face = _finite_or_zero(currents)
     if albedo_currents_a is not None and (seen_albedo or not config.albedo_auto_off):
         face = np.clip(face - albedo_currents_a, 0.0, None)
     if eclipse:
@@ -226,11 +232,11 @@ def process(
         b_body, field_meas = _field_without(b_mag, bl.mag, model_field_t, previous_field_body_t)
     else:
         b_body = field_body_t(b_mag)
-        norm = float(np.linalg.norm(b_body))
+        magnitude = norm(b_body)
         field_meas = (
-            VectorMeasurement(b_body / norm)
-            if norm > 1e-7
-            else VectorMeasurement(None, f"field of {norm * 1e9:.0f} nT is implausibly weak")
+            VectorMeasurement(b_body / magnitude)
+            if magnitude > 1e-7
+            else VectorMeasurement(None, f"field of {magnitude * 1e9:.0f} nT is implausibly weak")
         )
     return Measurements(
         temps, currents, sun, b_body, field_meas, eclipse, seen_albedo, tuple(notes)
@@ -259,5 +265,5 @@ def _field_without(
     b[axis] = math.copysign(magnitude, previous_mag[axis])
     body = field_body_t(b)
     return body, VectorMeasurement(
-        body / np.linalg.norm(body), degraded=f"axis {axis} rebuilt from the model strength"
+        body / norm(body), degraded=f"axis {axis} rebuilt from the model strength"
     )

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from flightsw.vec import cross3
+from flightsw.vec import cross3, norm
 
 
 def attitude_matrix(q: np.ndarray) -> np.ndarray:
@@ -41,7 +41,7 @@ def conjugate(q: np.ndarray) -> np.ndarray:
 
 def from_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     """Quaternion of a frame rotation by ``angle`` about ``axis`` (as eq. 8.6 writes them)."""
-    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    axis = np.asarray(axis, dtype=float) / norm(axis)
     return np.concatenate([axis * math.sin(angle / 2), [math.cos(angle / 2)]])
 
 
@@ -49,9 +49,9 @@ def angle_between(q: np.ndarray, p: np.ndarray) -> float:
     """Rotation angle (rad) taking attitude ``p`` to attitude ``q`` (atan2 form: exact
     to rounding even for angles of 1e-9°, where ``2 acos(q·p)`` is not)."""
     d = multiply(q, conjugate(p))
-    return 2.0 * math.atan2(float(np.linalg.norm(d[:3])), abs(float(d[3])))
+    return 2.0 * math.atan2(float(norm(d[:3])), abs(float(d[3])))
 
 
 def vector_angle(a: np.ndarray, b: np.ndarray) -> float:
     """Angle (rad) between two vectors, accurate at small angles."""
-    return math.atan2(float(np.linalg.norm(cross3(a, b))), float(np.dot(a, b)))
+    return math.atan2(float(norm(cross3(a, b))), float(np.dot(a, b)))

@@ -110,6 +110,7 @@ def world_config(
         q0=tuple(q0 / np.linalg.norm(q0)),
         w0_rad_s=tuple(w0),
         field_interval_s=10.0,  # 3.4 nT worst against 1 s knots; one ADC count is 49 nT
+        albedo_grid=(24, 48),  # within 0.7 W/m² (0.2 %) of the 40 × 72 grid, 1.7× faster
         substep_s=1.0,  # RK4 at 1 s: 0.07° apart from 0.01 s steps after 1000 s at 10°/s/axis
         reaction_wheels=wheels,
         seed=seed,
@@ -305,8 +306,11 @@ class _Series:
         self.rate.append(math.degrees(float(np.linalg.norm(s.w_body))))
         self.mode.append(thread.modes.mode.value)
         self.sun_error.append(_angle_deg(a_t @ SUN_CORNER_BODY, s.sun_eci))
-        line_of_sight = site_eci_m(*AALBORG, s.t_unix) - s.r_eci_m
-        self.camera_error.append(_angle_deg(a_t @ CAMERA_AXIS_BODY, line_of_sight))
+        if self.mode[-1] == "CAM":  # the camera axis is judged only where it is flown
+            line_of_sight = site_eci_m(*AALBORG, s.t_unix) - s.r_eci_m
+            self.camera_error.append(_angle_deg(a_t @ CAMERA_AXIS_BODY, line_of_sight))
+        else:
+            self.camera_error.append(math.nan)
         est = record.ads.estimate if record.ads else None
         self.knowledge.append(
             math.degrees(angle_between(est.q, s.q))
@@ -347,10 +351,13 @@ class _Series:
             settled = first + (fast[-1] + 1 if len(fast) else 0)
             if settled <= last:
                 detumble_time = float(t[settled] - t[first])
-        ps_entered = next((tr[0] for tr in transitions if tr[1] == "PS"), None)
+        ps_entries = np.array([tr[0] for tr in transitions if tr[1] == "PS"])
         pointing = {"sunlit": None, "eclipse": None, "photo": None}
-        if ps_entered is not None:
-            judged = (mode == "PS") & (t >= ps_entered + spec.settle_s)
+        if len(ps_entries):
+            # Settled: at least settle_s after the latest entry into PS (the first one, and
+            # the return from CAM).
+            latest = ps_entries[np.maximum(np.searchsorted(ps_entries, t, side="right") - 1, 0)]
+            judged = (mode == "PS") & (t >= latest + spec.settle_s)
             pointing["sunlit"] = error_stats(sun_err[judged & sunlit])
             pointing["eclipse"] = error_stats(sun_err[judged & ~sunlit])
         if photo_window is not None:

@@ -27,7 +27,7 @@ from functools import lru_cache
 import numpy as np
 
 from flightsw import constants as k
-from flightsw.vec import cross3
+from flightsw.vec import cross3, norm
 
 EARTH_RADIUS_M = 6_378_137.0
 SOLAR_FLUX_W_M2 = 1361.0
@@ -56,7 +56,7 @@ def visible_cap(
     )
     helper = np.array([1.0, 0.0, 0.0]) if abs(zenith[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = cross3(zenith, helper)
-    e1 /= np.linalg.norm(e1)
+    e1 /= norm(e1)
     e2 = cross3(zenith, e1)
     sg, cg = np.sin(gamma)[:, None, None], np.cos(gamma)[:, None, None]
     around = np.cos(beta)[:, None] * e1 + np.sin(beta)[:, None] * e2  # (sectors, 3)
@@ -78,7 +78,7 @@ def face_irradiance(
     ``reflectivity`` is a number or a function of the cells' unit vectors.
     """
     r_sat = np.asarray(r_sat_m, dtype=float)
-    dist = float(np.linalg.norm(r_sat))
+    dist = float(norm(r_sat))
     zenith = r_sat / dist
     sin_cap = math.sqrt(max(0.0, 1.0 - (EARTH_RADIUS_M / dist) ** 2))
     if float(zenith @ sun_dir) < -sin_cap:
@@ -103,9 +103,9 @@ def report_correction(
     sun_eci: np.ndarray, r_eci_m: np.ndarray, fraction: float = 0.30
 ) -> np.ndarray:
     """§8.2.2: the modelled sun vector plus ``fraction`` of the nadir vector, normalised."""
-    nadir = -np.asarray(r_eci_m) / np.linalg.norm(r_eci_m)
+    nadir = -np.asarray(r_eci_m) / norm(r_eci_m)
     v = np.asarray(sun_eci) + fraction * nadir
-    return v / np.linalg.norm(v)
+    return v / norm(v)
 
 
 def predicted_albedo_currents_a(
