@@ -53,6 +53,7 @@ class WorldConfig:
     substep_s: float = 0.1
     environment_interval_s: float = 1.0
     field_interval_s: float | None = None  # field knots (None: the environment interval)
+    sun_interval_s: float | None = None  # Sun knots, interpolated (None: at every refresh)
     igrf_degree: int = 13
     field_error_nt: float = 0.0  # RMS of the crustal/external stand-in (0: pure IGRF)
     albedo_reflectivity: float = 0.30
@@ -140,6 +141,7 @@ class World:
         self.t = c.start_unix
         self._env_t: float | None = None
         self._b_knots: tuple[float, np.ndarray, float, np.ndarray] | None = None
+        self._sun_knots: tuple | None = None
         self._refresh_environment(force=True)
         self._state = self._snapshot(np.zeros(3), {})
 
@@ -172,13 +174,32 @@ class World:
         f = (t - t0) / (t1 - t0)
         return (1 - f) * b0 + f * b1
 
+    def _sun(self, t: float, v: np.ndarray) -> tuple[np.ndarray, float]:
+        """The apparent Sun, at ``t`` or linearly between knots ``sun_interval_s`` apart
+        (the direction turns 0.04″/s, the satellite's aberration a few 0.01″ per 10 s)."""
+        step = self.config.sun_interval_s
+        if step is None:
+            return sun_position_teme(t, v)
+        k0 = math.floor((t - self.config.start_unix) / step + 1e-9)
+        t0 = self.config.start_unix + k0 * step
+        if self._sun_knots is None or self._sun_knots[0] != t0:
+            knots = []
+            for tk in (t0, t0 + step):
+                _, vk = self.orbit.position_velocity(tk)
+                knots.append(sun_position_teme(tk, vk))
+            self._sun_knots = (t0, knots[0], knots[1])
+        t0, (s0, d0), (s1, d1) = self._sun_knots
+        f = (t - t0) / step
+        direction = (1 - f) * s0 + f * s1
+        return direction / norm(direction), (1 - f) * d0 + f * d1
+
     def _refresh_environment(self, force: bool = False) -> None:
         step = self.config.environment_interval_s
         if not force and self._env_t is not None and self.t < self._env_t + step - 1e-9:
             return
         self._env_t = self.t
         r, v = self.orbit.position_velocity(self.t)
-        self._sun_eci, self._sun_distance = sun_position_teme(self.t, v)
+        self._sun_eci, self._sun_distance = self._sun(self.t, v)
         self._flux = solar_flux(self._sun_distance)
         self._albedo = np.zeros(6)
         if self.config.albedo_enabled:
