@@ -24,6 +24,27 @@ from hal.pic.board import Strap
 VOLTS_PER_COUNT = k.ADC_FULL_SCALE_V / k.ADC_COUNTS
 
 
+class NormalPool:
+    """Gaussian noise drawn in blocks from a seeded generator (one call per few hundred
+    samples instead of one per conversion burst); ``normal`` as ``Generator.normal``."""
+
+    def __init__(self, rng: np.random.Generator, block: int = 4096) -> None:
+        self.rng, self.block = rng, block
+        self._buffer = rng.standard_normal(block)
+        self._next = 0
+
+    def normal(self, loc: float, scale: float, size: int) -> np.ndarray:
+        if self._next + size > self.block:
+            self._buffer = self.rng.standard_normal(max(self.block, size))
+            self._next = 0
+        out = self._buffer[self._next : self._next + size] * scale + loc
+        self._next += size
+        return out
+
+
+NormalSource = NormalPool | np.random.Generator  # what the sensor models draw noise from
+
+
 def _rails(v: np.ndarray) -> np.ndarray:
     """An amplifier output between its 0 V and 5 V rails (in place)."""
     return np.minimum(np.maximum(v, 0.0, out=v), k.ADC_FULL_SCALE_V, out=v)
@@ -90,7 +111,7 @@ class SunSensor:
             * (1 + self.temperature_coefficient * temp)
         )
 
-    def volts(self, env: Environment, face: int, n: int, rng: np.random.Generator) -> np.ndarray:
+    def volts(self, env: Environment, face: int, n: int, rng: NormalSource) -> np.ndarray:
         if self.shorted:
             return np.full(n, 4.9)
         if self.dead:
@@ -127,7 +148,7 @@ class Thermistor:
     bias_c: float = 1.0
     noise_counts: float = 1.0
 
-    def volts(self, temperature_c: float, n: int, rng: np.random.Generator) -> np.ndarray:
+    def volts(self, temperature_c: float, n: int, rng: NormalSource) -> np.ndarray:
         r = float(thermistor_resistance(temperature_c + self.bias_c))
         divider = k.THERMISTOR_DIVIDER_V * k.THERMISTOR_FIXED_OHM / (k.THERMISTOR_FIXED_OHM + r)
         v = k.THERMISTOR_AMP_GAIN * divider + rng.normal(
@@ -162,7 +183,7 @@ class MagnetoresistiveBridge:
         trimmed = round(self.bridge_offset_v / self.trim_step_v) * self.trim_step_v
         return self.bridge_offset_v - trimmed
 
-    def volts(self, b_axis_t: float, strap: Strap, n: int, rng: np.random.Generator) -> np.ndarray:
+    def volts(self, b_axis_t: float, strap: Strap, n: int, rng: NormalSource) -> np.ndarray:
         if self.stuck_v is not None:
             return np.full(n, self.stuck_v)
         fs = k.MAG_FULL_SCALE_T
@@ -182,7 +203,7 @@ class CurrentSense:
 
     noise_counts: float = 1.0
 
-    def volts(self, amps: float, n: int, rng: np.random.Generator) -> np.ndarray:
+    def volts(self, amps: float, n: int, rng: NormalSource) -> np.ndarray:
         v = k.CURRENT_SENSE_ZERO_V + k.CURRENT_SENSE_V_PER_A * amps
         v = v + rng.normal(0.0, self.noise_counts * VOLTS_PER_COUNT, n)
         return _rails(v)
@@ -197,7 +218,7 @@ class VoltageReference:
     noise_v: float = 0.3e-3
     failed_v: float | None = None  # fault: the reference reads this instead
 
-    def volts(self, t: float, n: int, rng: np.random.Generator) -> np.ndarray:
+    def volts(self, t: float, n: int, rng: NormalSource) -> np.ndarray:
         if self.failed_v is not None:
             return np.full(n, self.failed_v)
         v = self.nominal_v * (1 + self.drift_ppm_per_day * 1e-6 * t / 86400.0)
@@ -225,7 +246,7 @@ class SensorFrontEnds:
     references: dict[str, VoltageReference] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.rng = np.random.default_rng(self.seed)
+        self.rng = NormalPool(np.random.default_rng(self.seed))
         unit = np.random.default_rng([self.seed, 1])  # per-unit build variation
         if not self.sun:
             self.sun = [

@@ -32,7 +32,7 @@ from flightsw.ads.dynamics import (
     rk4_step,
 )
 from flightsw.ads.quaternion import attitude_matrix
-from flightsw.vec import norm
+from flightsw.vec import cross3, norm
 
 __all__ = [
     "A_SCB_TO_SCP",
@@ -99,35 +99,31 @@ class SurfaceModel:
         half = np.array([sx, sy, sz]) / 2
         self.areas = np.array([sy * sz, sy * sz, sx * sz, sx * sz, sx * sy, sx * sy])
         self.arms = FACE_NORMALS * half - np.asarray(self.centre_of_mass_m)
+        self._arm_x_normal = cross(self.arms, FACE_NORMALS)
 
     def solar_radiation_torque(self, sun_body: np.ndarray, pressure_n_m2: float) -> np.ndarray:
-        cos = FACE_NORMALS @ sun_body
-        lit = cos > 0
-        if pressure_n_m2 <= 0 or not np.any(lit):
+        """Each lit face ``i`` takes ``F_i = −P A_i c_i [(1−s) ŝ + 2 s c_i n_i]``
+        (``c_i = n_i·ŝ > 0``); the torque ``Σ r_i × F_i`` is summed in two matrix products."""
+        if pressure_n_m2 <= 0:
             return np.zeros(3)
-        c = cos[lit][:, None]
-        n = FACE_NORMALS[lit]
-        a = self.areas[lit][:, None]
+        c = np.maximum(FACE_NORMALS @ sun_body, 0.0)
+        w = self.areas * c
         spec = self.specular
-        force = -pressure_n_m2 * a * c * ((1 - spec) * sun_body + 2 * spec * c * n)
-        return cross(self.arms[lit], force).sum(axis=0)
+        return -pressure_n_m2 * (
+            (1 - spec) * cross3(w @ self.arms, sun_body) + 2 * spec * ((w * c) @ self._arm_x_normal)
+        )
 
     def aerodynamic_torque(self, v_rel_body_m_s: np.ndarray, density_kg_m3: float) -> np.ndarray:
+        """Each facing face takes ``−½ ρ C_D v² A_i cos_i v̂``: all along ``v̂``, so the torque
+        is ``(Σ A_i cos_i r_i) × (−½ ρ C_D v² v̂)``."""
         speed = float(norm(v_rel_body_m_s))
         if speed == 0 or density_kg_m3 <= 0:
             return np.zeros(3)
         v_hat = v_rel_body_m_s / speed
-        cos = FACE_NORMALS @ v_hat
-        facing = cos > 0
-        force = (
-            -0.5
-            * density_kg_m3
-            * self.drag_coefficient
-            * speed**2
-            * (self.areas[facing] * cos[facing])[:, None]
-            * v_hat
+        w = self.areas * np.maximum(FACE_NORMALS @ v_hat, 0.0)
+        return cross3(
+            w @ self.arms, -0.5 * density_kg_m3 * self.drag_coefficient * speed**2 * v_hat
         )
-        return cross(self.arms[facing], force).sum(axis=0)
 
 
 def exponential_density(altitude_m: float) -> float:
