@@ -191,3 +191,20 @@ def test_a_diverged_filter_is_dropped_not_flown():
     assert f.diverged()
     f.w = np.array([np.nan, 0.0, 0.0])
     assert f.diverged()
+
+
+def test_report_errors_worked_out_for_the_whole_run_match_the_per_sample_formulas():
+    from flightsw.ads.quaternion import angle_between, attitude_matrix
+    from tools.sim.closed_loop import _body_to_eci, _Series
+
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    v = np.array([-1.0, 1.0, 1.0]) / math.sqrt(3)
+    expected = np.array([attitude_matrix(x).T @ v for x in q])
+    assert np.allclose(_body_to_eci(q, v), expected, atol=1e-14)
+    series = _Series()
+    series.q = list(q)
+    series.q_est = list(np.roll(q, 1, axis=0))
+    want = [math.degrees(angle_between(a, b)) for a, b in zip(series.q_est, q, strict=True)]
+    assert np.allclose(series.knowledge, want, atol=1e-9)

@@ -72,11 +72,23 @@ class Adc:
             return np.full(volts.shape, float(self.stuck_at))
         return k.volts_to_counts(volts)
 
+    def oversample_many(self, bursts: list[np.ndarray]) -> list[int]:
+        """:meth:`oversample` of several equal-length bursts in one conversion pass."""
+        block = np.stack(bursts)
+        self.conversions += block.size
+        if self.stuck_at is not None:
+            return [int(self.stuck_at)] * len(bursts)
+        counts = np.minimum(np.floor(np.maximum(block, 0.0) * _COUNTS_PER_VOLT), k.ADC_MAX)
+        means = counts.sum(axis=1) / block.shape[1]
+        return [math.floor(m + 0.5) for m in means.tolist()]
+
     def oversample(self, volts: np.ndarray) -> int:
         """Mean of the conversions, rounded to a 12-bit count (16× oversampling, §5.6.1)."""
         self.conversions += volts.size
         if self.stuck_at is not None:
             return int(self.stuck_at)
+        if volts.size == 1:  # one conversion (the set/reset samples): no array work
+            return int(min(math.floor(max(float(volts[0]), 0.0) * _COUNTS_PER_VOLT), k.ADC_MAX))
         # volts_to_counts, summed: floor per conversion, the rails clipped
         counts = np.minimum(np.floor(np.maximum(volts, 0.0) * _COUNTS_PER_VOLT), k.ADC_MAX)
         return math.floor(float(counts.sum()) / volts.size + 0.5)

@@ -271,7 +271,7 @@ class Firmware:
         self.analog.update(t0)
         self.coils.window = True
         self._window_closes = t0 + c.magnetometer_window_s
-        self.current_window_counts = [self._read_current_sense(a) for a in range(3)]
+        self.current_window_counts = self._read_current_senses()
         error = E.NONE
 
         t_us, sun, temp, refs, grounds = self._sample_multiplexers(t_us)
@@ -341,23 +341,24 @@ class Firmware:
     def _sample_multiplexers(self, t_us: float):
         """§5.6.1: one select code for both muxes; 16 conversions per channel."""
         n = k.OVERSAMPLING
-        sun, temp = [], []
+        bursts = []  # sun 0-5, temp 0-5, then both references, then both grounds
         for x in range(k.MUX_SENSOR_CHANNELS):
             self.sun_mux.select(x)
             self.temp_mux.select(x)
-            sun.append(self.adc.oversample(self.sun_mux.read(self.analog, n)))
-            temp.append(self.adc.oversample(self.temp_mux.read(self.analog, n)))
+            bursts.append(self.sun_mux.read(self.analog, n))
+            bursts.append(self.temp_mux.read(self.analog, n))
             t_us += 2 * n * ADC_CONVERSION_US
-        refs, grounds = {}, []
-        self.sun_mux.select(k.MUX_REFERENCE_CHANNEL)
-        self.temp_mux.select(k.MUX_REFERENCE_CHANNEL)
-        refs["1v22"] = self.adc.oversample(self.sun_mux.read(self.analog, n))
-        refs["2v5"] = self.adc.oversample(self.temp_mux.read(self.analog, n))
-        self.sun_mux.select(k.MUX_GROUND_CHANNEL)
-        self.temp_mux.select(k.MUX_GROUND_CHANNEL)
-        grounds.append(self.adc.oversample(self.sun_mux.read(self.analog, n)))
-        grounds.append(self.adc.oversample(self.temp_mux.read(self.analog, n)))
+        for channel in (k.MUX_REFERENCE_CHANNEL, k.MUX_GROUND_CHANNEL):
+            self.sun_mux.select(channel)
+            self.temp_mux.select(channel)
+            bursts.append(self.sun_mux.read(self.analog, n))
+            bursts.append(self.temp_mux.read(self.analog, n))
         t_us += 4 * n * ADC_CONVERSION_US
+        counts = self.adc.oversample_many(bursts)
+        m = k.MUX_SENSOR_CHANNELS
+        sun, temp = counts[0 : 2 * m : 2], counts[1 : 2 * m : 2]
+        refs = {"1v22": counts[2 * m], "2v5": counts[2 * m + 1]}
+        grounds = [counts[2 * m + 2], counts[2 * m + 3]]
         self.references = refs
         self._log(t_us, "multiplexers sampled")
         return t_us, sun, temp, refs, grounds
@@ -453,6 +454,13 @@ class Firmware:
         amps = float(self.coils.currents()[axis])
         return self.adc.oversample(self.analog.current_sense_volts(axis, amps, k.OVERSAMPLING))
 
+    def _read_current_senses(self) -> list[int]:
+        """All three current-sense channels, X then Y then Z."""
+        amps = self.coils.currents()
+        return self.adc.oversample_many(
+            [self.analog.current_sense_volts(a, float(amps[a]), k.OVERSAMPLING) for a in range(3)]
+        )
+
     def _measured_amps(self, counts: int) -> float:
         volts = float(k.counts_to_volts(counts))
         return (volts - k.CURRENT_SENSE_ZERO_V) / k.CURRENT_SENSE_V_PER_A
@@ -468,8 +476,7 @@ class Firmware:
 
     def _sample_coil_currents(self, t: float) -> None:
         error = self.hw_error
-        for axis, name in enumerate("xyz"):
-            counts = self._read_current_sense(axis)
+        for axis, (name, counts) in enumerate(zip("xyz", self._read_current_senses(), strict=True)):
             self.samples[f"current_{name}"] = counts
             verdict = self._coil_verdict(axis, counts)
             if verdict is True:

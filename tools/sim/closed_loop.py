@@ -286,49 +286,80 @@ def run(
     return result
 
 
+def _body_to_eci(q: np.ndarray, v_body: np.ndarray) -> np.ndarray:
+    """``A(q)ᵀ v`` for rows of scalar-last quaternions ``q`` (N, 4):
+    ``(q₄² − |e|²) v + 2 e (e·v) + 2 q₄ (e × v)``."""
+    e, q4 = q[:, :3], q[:, 3:4]
+    return (
+        (q4**2 - np.sum(e * e, axis=1, keepdims=True)) * v_body
+        + 2 * e * (e @ v_body)[:, None]
+        + 2 * q4 * np.cross(e, v_body)
+    )
+
+
+def _unit_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angles between rows of unit vectors."""
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1.0, 1.0)))
+
+
+_NO_ESTIMATE = np.full(4, np.nan)
+
+
 class _Series:
-    """The truth after each tick."""
+    """The truth after each tick; the errors are worked out for the whole run at once."""
 
     def __init__(self) -> None:
         self.t: list[float] = []
-        self.rate: list[float] = []
         self.mode: list[str] = []
-        self.sun_error: list[float] = []
+        self.q: list[np.ndarray] = []
+        self.w: list[np.ndarray] = []
+        self.sun: list[np.ndarray] = []
+        self.q_est: list[np.ndarray] = []
         self.camera_error: list[float] = []
-        self.knowledge: list[float] = []
         self.sunlit: list[bool] = []
         self.duty: list[float] = []
+        self._done: dict | None = None
 
     def sample(self, s: Truth, thread: AdcsThread, record) -> None:
-        from flightsw.ads.quaternion import angle_between, attitude_matrix
-
-        a_t = attitude_matrix(s.q).T  # body -> ECI
         self.t.append(s.elapsed_s)
-        self.rate.append(math.degrees(float(np.linalg.norm(s.w_body))))
         self.mode.append(thread.modes.mode.value)
-        self.sun_error.append(_angle_deg(a_t @ SUN_CORNER_BODY, s.sun_eci))
+        self.q.append(s.q)
+        self.w.append(s.w_body)
+        self.sun.append(s.sun_eci)
         if self.mode[-1] == "CAM":  # the camera axis is judged only where it is flown
+            a_t = _body_to_eci(s.q[None, :], CAMERA_AXIS_BODY)[0]
             line_of_sight = site_eci_m(*AALBORG, s.t_unix) - s.r_eci_m
-            self.camera_error.append(_angle_deg(a_t @ CAMERA_AXIS_BODY, line_of_sight))
+            self.camera_error.append(_angle_deg(a_t, line_of_sight))
         else:
             self.camera_error.append(math.nan)
         est = record.ads.estimate if record.ads else None
-        self.knowledge.append(
-            math.degrees(angle_between(est.q, s.q))
-            if est is not None and est.q is not None
-            else math.nan
-        )
+        self.q_est.append(est.q if est is not None and est.q is not None else _NO_ESTIMATE)
         self.sunlit.append(s.eclipse_fraction >= 1.0)
-        self.duty.append(float(np.mean(np.abs(s.coil_duty))))
+        self.duty.append(float(np.abs(s.coil_duty).mean()))
+
+    @property
+    def rate(self) -> np.ndarray:
+        return np.degrees(np.linalg.norm(np.array(self.w), axis=1))
+
+    @property
+    def sun_error(self) -> np.ndarray:
+        corner = _body_to_eci(np.array(self.q), SUN_CORNER_BODY)
+        return _unit_angle_deg(corner, np.array(self.sun))
+
+    @property
+    def knowledge(self) -> np.ndarray:
+        """``2 atan2(|vec(q̂ ⊗ q⁻¹)|, |q̂·q|)`` per tick (NaN without an estimate)."""
+        dot = np.abs(np.sum(np.array(self.q_est) * np.array(self.q), axis=1))
+        return np.degrees(2 * np.arctan2(np.sqrt(np.maximum(0.0, 1 - dot * dot)), dot))
 
     def as_dict(self) -> dict:
         return {
             "t": self.t,
-            "rate_deg_s": self.rate,
+            "rate_deg_s": self.rate.tolist(),
             "mode": self.mode,
-            "sun_pointing_error_deg": self.sun_error,
+            "sun_pointing_error_deg": self.sun_error.tolist(),
             "camera_error_deg": self.camera_error,
-            "knowledge_error_deg": self.knowledge,
+            "knowledge_error_deg": self.knowledge.tolist(),
             "sunlit": self.sunlit,
         }
 
