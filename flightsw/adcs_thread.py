@@ -41,7 +41,7 @@ from flightsw.reference import (
     reference_rate,
 )
 from flightsw.scheduler import Tick
-from flightsw.vec import norm
+from flightsw.vec import cross3, norm
 
 
 def _listed(v) -> list[float] | None:
@@ -240,7 +240,7 @@ class AdcsThread:
         ):
             return reference
         a = attitude_matrix(ads_out.estimate.q)
-        disturbance = np.cross(ekf.m, b) + gravity_gradient_torque(
+        disturbance = cross3(ekf.m, b) + gravity_gradient_torque(
             a @ ads_out.references.r_eci_m, INERTIA_SCB
         )
         kp, _ = c.magnetorquer_gains(float(np.mean(PRINCIPAL_INERTIA)))
@@ -259,7 +259,7 @@ class AdcsThread:
         asked = self._wheel_torque[0]
         torque = np.zeros(3) if asked is None else asked
         last = self.last.ads.estimate.w if self.last and self.last.ads else None
-        gyroscopic = np.zeros(3) if last is None else -np.cross(last, self.wheel_momentum_nms)
+        gyroscopic = np.zeros(3) if last is None else -cross3(last, self.wheel_momentum_nms)
         self.wheel_momentum_nms = self.wheel_momentum_nms - torque  # ḣ = −N_c over 1 s
         return torque + gyroscopic
 
@@ -301,7 +301,7 @@ class AdcsThread:
             w=[float(x) for x in est.w] if est is not None and est.w is not None else None,
             validity=validity,
             lateness=tick.lateness,
-            bus=dataclasses.asdict(self.pic.counters),
+            bus=self.pic.counters.as_dict(),
         )
 
     def _print(self, tick: Tick, r: TickRecord) -> None:
@@ -348,7 +348,7 @@ class AdcsThread:
                 [t.t, t.source.value, t.target.value, t.label, t.cause]
                 for t in self.modes.transitions[-20:]
             ],
-            "bus": dataclasses.asdict(self.pic.counters),
+            "bus": self.pic.counters.as_dict(),
             "resyncs": self.modes.resyncs,
         }
 

@@ -33,6 +33,10 @@ class BusCounters:
     retries: int = 0
     failures: int = 0  # operations that exhausted their attempts
 
+    def as_dict(self) -> dict[str, int]:
+        """The counters by name (``dataclasses.asdict`` without its deep copy)."""
+        return dict(vars(self))
+
 
 class PicClient:
     """Appendix G master: housekeeping, mode, reference and algONOFF."""

@@ -18,5 +18,7 @@ def cross3(a, b) -> np.ndarray:
 def norm(v) -> float:
     """Euclidean norm (Frobenius for a matrix), as ``np.linalg.norm(v)`` without its
     argument handling."""
+    if isinstance(v, np.ndarray) and v.ndim == 1:
+        return math.sqrt(float(v @ v))
     flat = np.asarray(v, dtype=float).ravel()
     return math.sqrt(float(flat @ flat))

@@ -275,10 +275,10 @@ class World:
         return sum(t.values()), t
 
     def _thermal_step(self, h: float, r: np.ndarray, a: np.ndarray, fraction: float) -> None:
-        direct = self._flux * fraction * np.clip(FACE_NORMALS @ (a @ self._sun_eci), 0, None)
+        direct = self._flux * fraction * np.maximum(FACE_NORMALS @ (a @ self._sun_eci), 0.0)
         distance = float(norm(r))
         nadir_body = -(a @ r) / distance
-        view = (EARTH_RADIUS_M / distance) ** 2 * np.clip(FACE_NORMALS @ nadir_body, 0, None)
+        view = (EARTH_RADIUS_M / distance) ** 2 * np.maximum(FACE_NORMALS @ nadir_body, 0.0)
         self.thermal.step(h, direct + self._albedo, view)
 
     def _snapshot(self, coil: np.ndarray, torques: dict[str, np.ndarray]) -> WorldState:

@@ -71,8 +71,10 @@ def saturate_vector(v: np.ndarray, limit: float) -> np.ndarray:
 
 def cross_product_dipole(torque: np.ndarray, b_body_t: np.ndarray, limit: float) -> np.ndarray:
     """``m = B × τ / |B|²``, saturated along its direction."""
-    b = np.asarray(b_body_t, dtype=float)
-    return saturate_vector(np.cross(b, torque) / float(b @ b), limit)
+    b0, b1, b2 = (float(x) for x in b_body_t)
+    t0, t1, t2 = (float(x) for x in torque)
+    b_cross_t = np.array([b1 * t2 - b2 * t1, b2 * t0 - b0 * t2, b0 * t1 - b1 * t0])
+    return saturate_vector(b_cross_t / (b0 * b0 + b1 * b1 + b2 * b2), limit)
 
 
 def _reference_arrays(inputs: ControlInputs) -> tuple[np.ndarray, np.ndarray] | None:

@@ -111,7 +111,7 @@ def world_config(
         w0_rad_s=tuple(w0),
         field_interval_s=10.0,  # 3.4 nT worst against 1 s knots; one ADC count is 49 nT
         sun_interval_s=10.0,  # 0.004″ worst against the Sun at every second
-        albedo_grid=(24, 48),  # within 0.7 W/m² (0.2 %) of the 40 × 72 grid, 1.7× faster
+        albedo_grid=(20, 36),  # within 1.1 W/m² (0.3 %) of the 40 × 72 grid, 2× faster
         substep_s=1.0,  # RK4 at 1 s: 0.07° apart from 0.01 s steps after 1000 s at 10°/s/axis
         reaction_wheels=wheels,
         seed=seed,

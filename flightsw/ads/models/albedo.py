@@ -92,10 +92,10 @@ def face_irradiance(
     to_sat = r_sat - EARTH_RADIUS_M * points
     d = np.sqrt(np.einsum("ij,ij->i", to_sat, to_sat))
     d_hat = to_sat / d[:, None]
-    cos_emit = np.clip(np.einsum("ij,ij->i", points, d_hat), 0.0, None)
+    cos_emit = np.maximum(np.einsum("ij,ij->i", points, d_hat), 0.0)
     rho = reflectivity(points) if callable(reflectivity) else reflectivity
     per_cell = rho * solar_flux_w_m2 / math.pi * cos_sun * cos_emit * areas / (d * d)
-    cos_face = np.clip(-(face_normals @ d_hat.T), 0.0, None)
+    cos_face = np.maximum(-(face_normals @ d_hat.T), 0.0)
     return cos_face @ per_cell
 
 
