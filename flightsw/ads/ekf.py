@@ -217,13 +217,9 @@ class Mekf:
 
     def diverged(self) -> bool:
         """The state or covariance is non-finite, or the rate is beyond physics."""
-        return not (
-            np.all(np.isfinite(self.q))
-            and np.all(np.isfinite(self.w))
-            and np.all(np.isfinite(self.p))
-            and np.all(np.isfinite(self.m))
-            and float(norm(self.w)) < self.MAX_RATE_RAD_S
-        )
+        # One sum: any NaN or infinity in the parts makes it non-finite.
+        total = float(self.q.sum() + self.w.sum() + self.p.sum() + self.m.sum())
+        return not (math.isfinite(total) and norm(self.w) < self.MAX_RATE_RAD_S)
 
     @property
     def attitude_sigma_deg(self) -> float:
@@ -246,7 +242,15 @@ class Mekf:
         c = self.config
         return (
             self.initialised
-            and 3 * self.attitude_sigma_deg < c.converged_deg
             and len(self._innovations) >= min(10, c.innovation_window_s)
             and self.innovation_rms_deg < c.max_innovation_deg
+            and self._attitude_sigma_below(c.converged_deg / 3)
         )
+
+    def _attitude_sigma_below(self, sigma_deg: float) -> bool:
+        """``attitude_sigma_deg < sigma_deg``; the Gershgorin bound on the largest
+        eigenvalue (row sums of |P|) answers most ticks without an eigen-decomposition."""
+        limit = (math.radians(sigma_deg) / 2.0) ** 2
+        if float(np.abs(self.p[:3, :3]).sum(axis=1).max()) < limit:
+            return True
+        return self.attitude_sigma_deg < sigma_deg

@@ -6,6 +6,7 @@ Polar motion (< 0.5″, ~15 m on the ground) is neglected; so is UT1 − UTC.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -30,9 +31,13 @@ def rotation_z(angle: float) -> np.ndarray:
     return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+@lru_cache(maxsize=8)
 def teme_to_ecef(unix_time: float) -> np.ndarray:
-    """3×3 matrix taking TEME vectors into ECEF: ``r_ecef = M @ r_teme``."""
-    return rotation_z(gmst_iau82(unix_time))
+    """3×3 matrix taking TEME vectors into ECEF: ``r_ecef = M @ r_teme`` (read-only: the
+    few instants of a tick ask for it several times and share one)."""
+    m = rotation_z(gmst_iau82(unix_time))
+    m.flags.writeable = False
+    return m
 
 
 def ecef_to_teme(unix_time: float) -> np.ndarray:
