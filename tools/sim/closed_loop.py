@@ -141,9 +141,8 @@ def find_photo_pass(
         r, _ = orbit.position_velocity(u)
         site = site_eci_m(*AALBORG, u)
         el = elevation_deg(site, r)
-        sun, _ = sun_position_teme(u)
-        daylit = float(site @ sun) > 0
-        if el >= PHOTO_ELEVATION_DEG and daylit:
+        daylit = el >= PHOTO_ELEVATION_DEG and float(site @ sun_position_teme(u)[0]) > 0
+        if daylit:
             inside = t if inside is None else inside
             best = max(best, el)
         elif inside is not None:

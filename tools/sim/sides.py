@@ -21,7 +21,7 @@ from hal.pic.control import ControlLaw
 from tools.sim.harness import Loop
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Truth:
     """What the report samples of the world after each tick."""
 
