@@ -37,9 +37,9 @@ class NormalPool:
         if self._next + size > self.block:
             self._buffer = self.rng.standard_normal(max(self.block, size))
             self._next = 0
-        out = self._buffer[self._next : self._next + size] * scale + loc
+        out = self._buffer[self._next : self._next + size] * scale
         self._next += size
-        return out
+        return out + loc if loc else out
 
 
 NormalSource = NormalPool | np.random.Generator  # what the sensor models draw noise from
