@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fakes.simworld import tumbling_config
 from fakes.world import WorldConfig
 from fakes.world.orbit import make_tle
 from flightsw.adcs_thread import AdcsThread
@@ -100,22 +101,11 @@ SCENARIOS = {
 def world_config(
     seed: int, wheels: bool, rate_deg_s: float, start: float = START, tle_epoch: float = START
 ) -> WorldConfig:
-    rng = np.random.default_rng([seed, 8])
-    q0 = rng.normal(size=4)
-    w0 = np.radians(rng.uniform(-rate_deg_s, rate_deg_s, 3))
-    return WorldConfig(
-        start_unix=start,
-        # 10:30 descending node on the TLE's epoch
-        tle=make_tle(tle_epoch, raan_rad=sun_plane_raan(tle_epoch, -22.5)),
-        q0=tuple(q0 / np.linalg.norm(q0)),
-        w0_rad_s=tuple(w0),
-        field_interval_s=10.0,  # 3.4 nT worst against 1 s knots; one ADC count is 49 nT
-        sun_interval_s=10.0,  # 0.004″ worst against the Sun at every second
-        albedo_grid=(20, 36),  # within 1.1 W/m² (0.3 %) of the 40 × 72 grid, 2× faster
-        substep_s=1.0,  # RK4 at 1 s: 0.07° apart from 0.01 s steps after 1000 s at 10°/s/axis
-        reaction_wheels=wheels,
-        seed=seed,
-    )
+    """The ``sim://`` world (:func:`fakes.simworld.tumbling_config`) on a 10:30
+    sun-synchronous orbit whose TLE has its epoch at ``tle_epoch``."""
+    tle = make_tle(tle_epoch, raan_rad=sun_plane_raan(tle_epoch, -22.5))  # descending node
+    config = tumbling_config(tle, start, rate_deg_s, seed)
+    return dataclasses.replace(config, reaction_wheels=wheels)
 
 
 def elevation_deg(site_eci: np.ndarray, r_eci: np.ndarray) -> float:
