@@ -70,7 +70,7 @@ class SimBus(I2CBus):
 def world_bus(
     tle: tuple[str, str],
     start_unix: float,
-    clock: Callable[[], float],
+    clock: Callable[[], float] | None = None,
     seed: int = 0,
     rate_deg_s: float = 3.0,
 ) -> SimBus:

@@ -53,10 +53,10 @@ def world_board(
     world has them)."""
     world = World(config)
     front_ends = SensorFrontEnds(environment=lambda t: world.state().environment(), seed=seed)
-    emulator = PicEmulator(front_ends, pointing_law=pointing_law)
+    wheels = None
     if config.reaction_wheels:
-        emulator.firmware.wheels = WheelDrivers(tachometer=lambda: world.wheel_momentum)
-    return world, front_ends, emulator
+        wheels = WheelDrivers(tachometer=lambda: world.wheel_momentum)
+    return world, front_ends, PicEmulator(front_ends, pointing_law=pointing_law, wheels=wheels)
 
 
 def tumbling_config(
@@ -79,6 +79,3 @@ def tumbling_config(
         albedo_grid=(20, 36),  # within 1.1 W/m² (0.3 %) of the 40 × 72 grid, 2× faster
         seed=seed,
     )
-
-
-__all__ = ["elapsed", "step_once", "step_world", "tumbling_config", "world_board"]

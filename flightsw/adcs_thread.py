@@ -25,7 +25,7 @@ import numpy as np
 from flightsw import config as cfgmod
 from flightsw import protocol as p
 from flightsw.ads.config import ConfigError
-from flightsw.ads.dynamics import INERTIA_SCB, PRINCIPAL_INERTIA, gravity_gradient_torque
+from flightsw.ads.dynamics import INERTIA_SCB, gravity_gradient_torque
 from flightsw.ads.ekf import STATE_SIZE
 from flightsw.ads.models.orbit import Orbit, PropagationError, TleError
 from flightsw.ads.pipeline import AdsOutput, AttitudeDetermination
@@ -110,9 +110,9 @@ class AdcsThread:
         self.overruns = 0
         self._last_index: int | None = None
         self.reference_writes = 0
-        # Wheel torque asked for by the references of the last two ticks: the PIC flies a
-        # reference in its next second, so the torque of the interval ending at this tick
-        # comes from the reference written two ticks ago.
+        # Wheel torque asked for by the references of the last two ticks (None: no reference
+        # written): the PIC flies a reference in its next second, so the torque of the
+        # interval ending at this tick comes from the reference written two ticks ago.
         self._wheel_torque: deque[np.ndarray | None] = deque([None, None], maxlen=2)
         # The wheels' momentum as the OBC books it: ḣ = −N_c (eq. 5.13) for the torque it
         # asked for; its gyroscopic torque −ω × h (eq. 5.12) is a known input too.
@@ -157,9 +157,10 @@ class AdcsThread:
             hk, raw = self.pic.read_housekeeping_raw()
         except PicUnavailable as exc:
             failure = str(exc)
+        wheel_torque = self._wheel_torque_known()  # flown whether or not this read worked
         if hk is not None:
             try:
-                ads_out = self.ads.tick(utc, hk, self.panels, self._wheel_torque_known())
+                ads_out = self.ads.tick(utc, hk, self.panels, wheel_torque)
             except (PropagationError, ValueError) as exc:
                 self.ads_failures += 1
                 failure = f"ADS: {exc}"
@@ -173,8 +174,7 @@ class AdcsThread:
             except PicUnavailable as exc:
                 failure = f"mode write: {exc}"
         failure = self._write_reference(utc, ads_out) or failure
-        if self._wheel_torque_now is None:
-            self._wheel_torque.append(None)
+        self._wheel_torque.append(self._wheel_torque_now)
         record = TickRecord(tick.index, utc, hk, raw, failure, ads_out)
         if self.server is not None:
             for request in self.server.pending():
@@ -220,7 +220,6 @@ class AdcsThread:
         self.reference_writes += 1
         if self.config.control.actuator == "wheels":
             self._wheel_torque_now = self._expected_wheel_torque(reference)
-            self._wheel_torque.append(self._wheel_torque_now)
         return None
 
     def _feed_forward(self, reference: p.Reference, ads_out: AdsOutput) -> p.Reference:
@@ -243,7 +242,7 @@ class AdcsThread:
         disturbance = cross3(ekf.m, b) + gravity_gradient_torque(
             a @ ads_out.references.r_eci_m, INERTIA_SCB
         )
-        kp, _ = c.magnetorquer_gains(float(np.mean(PRINCIPAL_INERTIA)))
+        kp, _ = c.magnetorquer_gains()
         v = np.asarray(reference.q[:3]) + disturbance / kp
         n = float(norm(v))
         if n > 0.99:  # keep a unit quaternion: the direction, at most 0.99
@@ -266,7 +265,7 @@ class AdcsThread:
     def _expected_wheel_torque(self, reference: p.Reference) -> np.ndarray:
         """The body torque the PIC's wheel law makes of ``reference`` (ControlConfig)."""
         c = self.config.control
-        kp, kd = c.wheel_gains(float(np.mean(PRINCIPAL_INERTIA)))
+        kp, kd = c.wheel_gains()
         body = -kp * np.asarray(reference.q[:3]) - kd * np.asarray(reference.w)
         return np.clip(body, -c.max_wheel_torque_nm, c.max_wheel_torque_nm)
 

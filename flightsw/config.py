@@ -26,6 +26,7 @@ from typing import Any
 
 import tomli_w
 
+from flightsw import constants as k
 from flightsw.ads.config import (
     AlbedoCorrection,
     Blacklist,
@@ -57,12 +58,12 @@ class ControlConfig:
     # The PIC's magnetorquer PD (hal.pic.control.CrossProductPD) and the known disturbance
     # torque fed forward through module 2: the residual dipole the EKF estimates beyond the
     # calibrated one, and gravity gradient, as the equivalent attitude error δq += τ/k_p.
-    magnetorquer_natural_frequency_rad_s: float = 0.002
-    magnetorquer_damping: float = 1.0
+    magnetorquer_natural_frequency_rad_s: float = k.MAGNETORQUER_NATURAL_FREQUENCY_RAD_S
+    magnetorquer_damping: float = k.MAGNETORQUER_DAMPING
     disturbance_feed_forward: bool = True
-    wheel_natural_frequency_rad_s: float = 0.1
-    wheel_damping: float = 0.9
-    max_wheel_torque_nm: float = 1.0e-4
+    wheel_natural_frequency_rad_s: float = k.WHEEL_NATURAL_FREQUENCY_RAD_S
+    wheel_damping: float = k.WHEEL_DAMPING
+    max_wheel_torque_nm: float = k.WHEEL_MAX_TORQUE_NM
 
     def __post_init__(self) -> None:
         if self.actuator not in ("magnetorquers", "wheels"):
@@ -82,19 +83,13 @@ class ControlConfig:
             if isinstance(v, bool) or not isinstance(v, int | float) or not low <= v <= high:
                 raise ConfigError(f"control.{name} = {v!r}: expected a number in [{low}, {high}]")
 
-    def wheel_gains(self, inertia_kg_m2: float) -> tuple[float, float]:
-        """``(k_p, k_d)`` of the wheel law: ``ω_n² = k_p/2J``, ``2ζω_n = k_d/J``."""
-        return _pd(self.wheel_natural_frequency_rad_s, self.wheel_damping, inertia_kg_m2)
+    def wheel_gains(self) -> tuple[float, float]:
+        """``(k_p, k_d)`` of the wheel law (:func:`flightsw.constants.pd_gains`)."""
+        return k.pd_gains(self.wheel_natural_frequency_rad_s, self.wheel_damping)
 
-    def magnetorquer_gains(self, inertia_kg_m2: float) -> tuple[float, float]:
+    def magnetorquer_gains(self) -> tuple[float, float]:
         """``(k_p, k_d)`` of the magnetorquer PD law, the same rule."""
-        return _pd(
-            self.magnetorquer_natural_frequency_rad_s, self.magnetorquer_damping, inertia_kg_m2
-        )
-
-
-def _pd(wn: float, damping: float, inertia: float) -> tuple[float, float]:
-    return 2.0 * inertia * wn * wn, 2.0 * damping * inertia * wn
+        return k.pd_gains(self.magnetorquer_natural_frequency_rad_s, self.magnetorquer_damping)
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,8 @@ SI units unless the name says otherwise.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 # --- ADC of the PIC16C774 (§5.5) --------------------------------------------------------
@@ -80,14 +82,40 @@ COIL_MAX_DIPOLE_AM2 = COIL_TURNS * COIL_AREA_M2 * COIL_MAX_CURRENT_A
 PRINCIPAL_INERTIA_KG_M2 = (1983221.309e-9, 2100895.792e-9, 1882314.372e-9)
 MU_EARTH_M3_S2 = 3.986004418e14
 ORBIT_RATE_RAD_S = (MU_EARTH_M3_S2 / (6_378_137.0 + 700e3) ** 3) ** 0.5
+MEAN_INERTIA_KG_M2 = sum(PRINCIPAL_INERTIA_KG_M2) / 3
+
+# PS/CAM pointing laws: the PIC flies them, the OBC models them (wheel torque for the EKF,
+# disturbance feed-forward); both take these defaults (configurable in [control]).
+MAGNETORQUER_NATURAL_FREQUENCY_RAD_S = 0.002
+MAGNETORQUER_DAMPING = 1.0
+WHEEL_NATURAL_FREQUENCY_RAD_S = 0.1
+WHEEL_DAMPING = 0.9
+WHEEL_MAX_TORQUE_NM = 1.0e-4
+
+
+def pd_gains(
+    natural_frequency_rad_s: float, damping: float, inertia_kg_m2: float = MEAN_INERTIA_KG_M2
+) -> tuple[float, float]:
+    """``(k_p, k_d)`` for ``τ = −k_p δq₁₋₃ − k_d δω``: with ``δq₁₋₃ ≈ θ/2`` the loop
+    ``J θ̈ + k_d θ̇ + k_p θ/2 = 0`` has ``ω_n² = k_p / 2J`` and ``2 ζ ω_n = k_d / J``."""
+    wn = natural_frequency_rad_s
+    return 2.0 * inertia_kg_m2 * wn * wn, 2.0 * damping * inertia_kg_m2 * wn
+
+
 CURRENT_SENSE_V_PER_A = 10.0  # 2.5 V = 0 A, ±0.25 A over the ADC range
 CURRENT_SENSE_ZERO_V = 2.5
 
 
-def volts_to_counts(volts: float | np.ndarray) -> np.ndarray:
-    """12-bit ADC transfer: 0-5 V onto 0-4095, clipped at the rails."""
-    counts = np.floor(np.asarray(volts, dtype=float) / ADC_FULL_SCALE_V * ADC_COUNTS)
-    return np.clip(counts, 0, ADC_MAX)
+ADC_COUNTS_PER_VOLT = ADC_COUNTS / ADC_FULL_SCALE_V
+
+
+def volts_to_counts(volts: float | np.ndarray) -> float | np.ndarray:
+    """12-bit ADC transfer: 0-5 V onto 0-4095, clipped at the rails (a float for a float:
+    the single conversions of the magnetometer sequence need no array)."""
+    if isinstance(volts, float):
+        return float(min(max(math.floor(volts * ADC_COUNTS_PER_VOLT), 0), ADC_MAX))
+    counts = np.floor(np.asarray(volts, dtype=float) * ADC_COUNTS_PER_VOLT)
+    return np.minimum(np.maximum(counts, 0.0), ADC_MAX)
 
 
 def counts_to_volts(counts: float | np.ndarray) -> np.ndarray:

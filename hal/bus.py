@@ -127,7 +127,7 @@ def open_bus(
                 "(or use sim://?scene=constant for a fixed sunlit scene)"
             ) from None
         rate = _query_float(query, "rate", 3.0)
-        return world_bus(orbit[0], orbit[1], clock or (lambda: 0.0), seed, rate)
+        return world_bus(orbit[0], orbit[1], clock, seed, rate)
     if parts.scheme == "i2c":
         from hal.smbus_backend import SMBusI2C
 

@@ -369,7 +369,7 @@ def test_the_known_disturbance_is_fed_forward_as_an_equivalent_attitude_error():
     """δq₁₋₃ += τ_d/k_p, τ_d = m̂ × B + gravity gradient: the PIC's PD then cancels τ_d."""
     import numpy as np
 
-    from flightsw.ads.dynamics import INERTIA_SCB, PRINCIPAL_INERTIA, gravity_gradient_torque
+    from flightsw.ads.dynamics import INERTIA_SCB, gravity_gradient_torque
     from flightsw.ads.quaternion import attitude_matrix
     from flightsw.reference import error_reference, power_save_reference
 
@@ -389,7 +389,7 @@ def test_the_known_disturbance_is_fed_forward_as_an_equivalent_attitude_error():
     tau = np.cross(thread.ads.selector.ekf.m, b) + gravity_gradient_torque(
         attitude_matrix(est.q) @ refs.r_eci_m, INERTIA_SCB
     )
-    kp, _ = thread.config.control.magnetorquer_gains(float(np.mean(PRINCIPAL_INERTIA)))
+    kp, _ = thread.config.control.magnetorquer_gains()
     assert np.allclose(np.array(sent[-1].q[:3]), np.array(plain.q[:3]) + tau / kp, atol=1e-12)
     assert sent[-1].w == plain.w
     assert abs(np.linalg.norm(sent[-1].q) - 1) < 1e-12

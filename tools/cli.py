@@ -420,22 +420,15 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--raan-deg", type=float, help="right ascension of the node (default: the scenario's)"
     )
-    sim.add_argument(
-        "--onboard-igrf-degree",
-        type=int,
-        default=4,
-        choices=range(1, 14),
-        metavar="N",
-        help="on-board IGRF degree (default: %(default)s, table 11.1)",
-    )
-    sim.add_argument(
-        "--truth-igrf-degree",
-        type=int,
-        default=10,
-        choices=range(1, 14),
-        metavar="N",
-        help="truth IGRF degree (default: %(default)s, table 11.1)",
-    )
+    for model, default in (("onboard", 4), ("truth", 10)):  # table 11.1's degrees
+        sim.add_argument(
+            f"--{model}-igrf-degree",
+            type=int,
+            default=default,
+            choices=range(1, 14),
+            metavar="N",
+            help=f"{model} IGRF degree of the ts5 scenarios (default: %(default)s, table 11.1)",
+        )
     sim.add_argument("--plot", metavar="PATH.png", help="draw the errors against time")
     sim.add_argument(
         "--law",

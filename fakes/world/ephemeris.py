@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from functools import lru_cache
 
 import erfa
 import numpy as np
@@ -39,18 +40,14 @@ def _tt(unix_time: float) -> tuple[float, float]:
 
 
 _FRAME_CACHE_S = 3600.0  # precession-nutation moves < 0.01″ in an hour of the cache
-_frame_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
 
-def _frames(unix_time: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(NPB, R_z(ee))`` of the hour: the GCRS -> true-of-date and TOD -> TEME rotations."""
-    key = int(unix_time // _FRAME_CACHE_S)
-    if key not in _frame_cache:
-        tt1, tt2 = _tt(key * _FRAME_CACHE_S)
-        if len(_frame_cache) > 64:
-            _frame_cache.clear()
-        _frame_cache[key] = (erfa.pnm06a(tt1, tt2), rotation_z(float(erfa.ee06a(tt1, tt2))))
-    return _frame_cache[key]
+@lru_cache(maxsize=64)
+def _frames_of_hour(hour: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(NPB, R_z(ee))`` at the start of the hour: the GCRS -> true-of-date and TOD -> TEME
+    rotations."""
+    tt1, tt2 = _tt(hour * _FRAME_CACHE_S)
+    return erfa.pnm06a(tt1, tt2), rotation_z(float(erfa.ee06a(tt1, tt2)))
 
 
 def sun_position_teme(
@@ -65,7 +62,9 @@ def sun_position_teme(
     sun_gcrs_au = -np.asarray(pvh["p"], dtype=float)
     distance_au = float(norm(sun_gcrs_au))
     v_obs = np.asarray(pvb["v"], dtype=float) * AU_M / DAY_S  # m/s, GCRS axes
-    npb, teme_from_tod = _frames(unix_time)  # GCRS -> true of date -> TEME
+    npb, teme_from_tod = _frames_of_hour(
+        int(unix_time // _FRAME_CACHE_S)
+    )  # GCRS -> true of date -> TEME
     if observer_velocity_teme_m_s is not None:
         v_obs = v_obs + npb.T @ teme_from_tod.T @ np.asarray(observer_velocity_teme_m_s)
     beta = v_obs / SPEED_OF_LIGHT_M_S

@@ -124,6 +124,27 @@ class FieldError:
         return self.external + np.sin(self.k @ u + self.phase) @ self.amp
 
 
+class LinearKnots:
+    """``evaluate(t)`` on a grid ``step`` apart from ``start``, linearly in between; each
+    knot evaluated once (the end of one interval starts the next)."""
+
+    def __init__(self, evaluate, start: float, step: float) -> None:
+        self.evaluate, self.start, self.step = evaluate, start, step
+        self._knots: tuple[float, np.ndarray, np.ndarray] | None = None
+
+    def at(self, t: float) -> np.ndarray:
+        t0 = self.start + math.floor((t - self.start) / self.step + 1e-9) * self.step
+        if self._knots is None or self._knots[0] != t0:
+            if self._knots is not None and self._knots[0] + self.step == t0:
+                v0 = self._knots[2]
+            else:
+                v0 = self.evaluate(t0)
+            self._knots = (t0, v0, self.evaluate(t0 + self.step))
+        t0, v0, v1 = self._knots
+        f = (t - t0) / self.step
+        return (1 - f) * v0 + f * v1
+
+
 class World:
     """The simulated satellite and its surroundings."""
 
@@ -140,8 +161,13 @@ class World:
         self.wheel_momentum = np.zeros(3)  # N·m·s, SCB (stays 0 without wheels)
         self.t = c.start_unix
         self._env_t: float | None = None
-        self._b_knots: tuple[float, np.ndarray, float, np.ndarray] | None = None
-        self._sun_knots: tuple | None = None
+        field_step = c.field_interval_s or c.environment_interval_s
+        self._field_knots = LinearKnots(self._field_knot, c.start_unix, field_step)
+        self._sun_knots = (
+            None
+            if c.sun_interval_s is None
+            else LinearKnots(self._sun_knot, c.start_unix, c.sun_interval_s)
+        )
         self._refresh_environment(force=True)
         self._state = self._snapshot(np.zeros(3), {})
 
@@ -160,38 +186,20 @@ class World:
         return self.field_eci_t(t, r)
 
     def _interpolated_field(self, t: float) -> np.ndarray:
-        c = self.config
-        step = c.field_interval_s if c.field_interval_s is not None else c.environment_interval_s
-        k0 = math.floor((t - self.config.start_unix) / step + 1e-9)
-        t0 = self.config.start_unix + k0 * step
-        if self._b_knots is None or self._b_knots[0] != t0:
-            if self._b_knots is not None and self._b_knots[2] == t0:
-                b0 = self._b_knots[3]
-            else:
-                b0 = self._field_knot(t0)
-            self._b_knots = (t0, b0, t0 + step, self._field_knot(t0 + step))
-        t0, b0, t1, b1 = self._b_knots
-        f = (t - t0) / (t1 - t0)
-        return (1 - f) * b0 + f * b1
+        return self._field_knots.at(t)
+
+    def _sun_knot(self, t: float) -> np.ndarray:
+        _, v = self.orbit.position_velocity(t)
+        direction, distance = sun_position_teme(t, v)
+        return np.array([*direction, distance])
 
     def _sun(self, t: float, v: np.ndarray) -> tuple[np.ndarray, float]:
         """The apparent Sun, at ``t`` or linearly between knots ``sun_interval_s`` apart
         (the direction turns 0.04″/s, the satellite's aberration a few 0.01″ per 10 s)."""
-        step = self.config.sun_interval_s
-        if step is None:
+        if self._sun_knots is None:
             return sun_position_teme(t, v)
-        k0 = math.floor((t - self.config.start_unix) / step + 1e-9)
-        t0 = self.config.start_unix + k0 * step
-        if self._sun_knots is None or self._sun_knots[0] != t0:
-            knots = []
-            for tk in (t0, t0 + step):
-                _, vk = self.orbit.position_velocity(tk)
-                knots.append(sun_position_teme(tk, vk))
-            self._sun_knots = (t0, knots[0], knots[1])
-        t0, (s0, d0), (s1, d1) = self._sun_knots
-        f = (t - t0) / step
-        direction = (1 - f) * s0 + f * s1
-        return direction / norm(direction), (1 - f) * d0 + f * d1
+        sun = self._sun_knots.at(t)
+        return sun[:3] / norm(sun[:3]), float(sun[3])
 
     def _refresh_environment(self, force: bool = False) -> None:
         step = self.config.environment_interval_s

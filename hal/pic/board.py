@@ -56,9 +56,6 @@ class AnalogInputs(Protocol):
         ...
 
 
-_COUNTS_PER_VOLT = k.ADC_COUNTS / k.ADC_FULL_SCALE_V
-
-
 class Adc:
     """12-bit successive-approximation ADC, 0-5 V. Fault: stuck at one code."""
 
@@ -78,8 +75,7 @@ class Adc:
         self.conversions += block.size
         if self.stuck_at is not None:
             return [int(self.stuck_at)] * len(bursts)
-        counts = np.minimum(np.floor(np.maximum(block, 0.0) * _COUNTS_PER_VOLT), k.ADC_MAX)
-        means = counts.sum(axis=1) / block.shape[1]
+        means = k.volts_to_counts(block).sum(axis=1) / block.shape[1]
         return [math.floor(m + 0.5) for m in means.tolist()]
 
     def oversample(self, volts: np.ndarray) -> int:
@@ -87,11 +83,9 @@ class Adc:
         self.conversions += volts.size
         if self.stuck_at is not None:
             return int(self.stuck_at)
-        if volts.size == 1:  # one conversion (the set/reset samples): no array work
-            return int(min(math.floor(max(float(volts[0]), 0.0) * _COUNTS_PER_VOLT), k.ADC_MAX))
-        # volts_to_counts, summed: floor per conversion, the rails clipped
-        counts = np.minimum(np.floor(np.maximum(volts, 0.0) * _COUNTS_PER_VOLT), k.ADC_MAX)
-        return math.floor(float(counts.sum()) / volts.size + 0.5)
+        if volts.size == 1:  # one conversion (the set/reset samples)
+            return int(k.volts_to_counts(float(volts[0])))
+        return math.floor(float(k.volts_to_counts(volts).sum()) / volts.size + 0.5)
 
 
 class AnalogMux:
@@ -220,20 +214,24 @@ class CoilDrivers:
     def command(self, duty: np.ndarray) -> None:
         self.duty = np.clip(np.asarray(duty, dtype=float), -1.0, 1.0)
 
-    def currents(self) -> np.ndarray:
-        """Mean current in each coil now, A."""
-        if self.window:
-            return np.zeros(3)
+    def driven_currents(self) -> np.ndarray:
+        """Mean current in each coil while driven (outside the magnetometer window), A."""
         live = self.enabled & ~self.open_coil
         return np.where(live, self.duty * self.supply_v / self.resistance_ohm, 0.0)
+
+    def currents(self) -> np.ndarray:
+        """Mean current in each coil now, A."""
+        return np.zeros(3) if self.window else self.driven_currents()
 
     def expected_currents(self) -> np.ndarray:
         """What the firmware expects the coils to carry for its command."""
         return np.where(self.enabled, self.duty * self.supply_v / self.resistance_ohm, 0.0)
 
-    def dipole(self) -> np.ndarray:
-        """Magnetic dipole of the three coils in SCB, A·m² (coils along SCB X, Y, Z)."""
-        return k.COIL_TURNS * k.COIL_AREA_M2 * self.currents()
+    def dipole(self, driven: bool = False) -> np.ndarray:
+        """Magnetic dipole of the three coils in SCB, A·m² (coils along SCB X, Y, Z): now,
+        or (``driven``) while driven outside the magnetometer window."""
+        amps = self.driven_currents() if driven else self.currents()
+        return k.COIL_TURNS * k.COIL_AREA_M2 * amps
 
 
 @dataclass

@@ -141,13 +141,6 @@ class ConstantDipole(MagnetorquerLaw):
         return np.asarray(self.m, dtype=float)
 
 
-def pd_gains(natural_frequency_rad_s: float, damping: float, inertia_kg_m2: float):
-    """``(k_p, k_d)`` for ``τ = −k_p δq₁₋₃ − k_d δω``: with ``δq₁₋₃ ≈ θ/2`` the loop
-    ``J θ̈ + k_d θ̇ + k_p θ/2 = 0`` has ``ω_n² = k_p / 2J`` and ``2 ζ ω_n = k_d / J``."""
-    wn = natural_frequency_rad_s
-    return 2.0 * inertia_kg_m2 * wn * wn, 2.0 * damping * inertia_kg_m2 * wn
-
-
 @dataclass
 class CrossProductPD(MagnetorquerLaw):
     """PS/CAM with magnetorquers only: PD torque ``τ = −k_p δq₁₋₃ − k_d δω`` through the
@@ -165,14 +158,14 @@ class CrossProductPD(MagnetorquerLaw):
     tens of degrees off).
     """
 
-    natural_frequency_rad_s: float = 0.002  # = flightsw ControlConfig (its feed-forward)
-    damping: float = 1.0
-    inertia_kg_m2: float = float(np.mean(k.PRINCIPAL_INERTIA_KG_M2))
+    natural_frequency_rad_s: float = k.MAGNETORQUER_NATURAL_FREQUENCY_RAD_S
+    damping: float = k.MAGNETORQUER_DAMPING
+    inertia_kg_m2: float = k.MEAN_INERTIA_KG_M2
     max_dipole: float = k.COIL_MAX_DIPOLE_AM2
     residual_dipole_am2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def torque(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray:
-        kp, kd = pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
+        kp, kd = k.pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
         return -kp * dq - kd * dw
 
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
@@ -197,7 +190,7 @@ class SlidingMode(MagnetorquerLaw):
     slope_rad_s: float = 0.03  # λ
     switching_torque_nm: float = 1.5e-6  # K, about half what the coils can give
     boundary_rad_s: float = 0.004  # φ
-    inertia_kg_m2: float = float(np.mean(k.PRINCIPAL_INERTIA_KG_M2))
+    inertia_kg_m2: float = k.MEAN_INERTIA_KG_M2
     max_dipole: float = k.COIL_MAX_DIPOLE_AM2
 
     def torque(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray:
@@ -224,10 +217,10 @@ class WheelPD:
     along the field: the wheels then absorb that torque and slow down.
     """
 
-    natural_frequency_rad_s: float = 0.1  # = flightsw ControlConfig: the OBC models it
-    damping: float = 0.9
-    inertia_kg_m2: float = float(np.mean(k.PRINCIPAL_INERTIA_KG_M2))
-    max_wheel_torque_nm: float = 1.0e-4
+    natural_frequency_rad_s: float = k.WHEEL_NATURAL_FREQUENCY_RAD_S
+    damping: float = k.WHEEL_DAMPING
+    inertia_kg_m2: float = k.MEAN_INERTIA_KG_M2
+    max_wheel_torque_nm: float = k.WHEEL_MAX_TORQUE_NM
     dump_gain_per_s: float = 1.0e-3
     max_dipole: float = k.COIL_MAX_DIPOLE_AM2
 
@@ -239,7 +232,7 @@ class WheelPD:
         ref = _reference_arrays(inputs)
         if ref is None:
             return Actuation(m, np.zeros(3))
-        kp, kd = pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
+        kp, kd = k.pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
         body_torque = -kp * ref[0] - kd * ref[1]
         motor = np.clip(-body_torque, -self.max_wheel_torque_nm, self.max_wheel_torque_nm)
         return Actuation(m, motor)

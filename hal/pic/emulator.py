@@ -16,7 +16,7 @@ and the frame dropped.
 from __future__ import annotations
 
 from flightsw import protocol as p
-from hal.pic.board import AnalogInputs
+from hal.pic.board import AnalogInputs, WheelDrivers
 from hal.pic.control import ControlLaw
 from hal.pic.firmware import Firmware, FirmwareConfig
 
@@ -36,8 +36,9 @@ class PicEmulator:
         analog: AnalogInputs,
         config: FirmwareConfig | None = None,
         pointing_law: ControlLaw | None = None,
+        wheels: WheelDrivers | None = None,
     ) -> None:
-        self.firmware = Firmware(analog, config, pointing_law)
+        self.firmware = Firmware(analog, config, pointing_law, wheels)
         self.data = bytearray(p.DATA_ARRAY_SIZE)
         self.data[p.ALG_ONOFF_POSITION] = int(self.firmware.alg_onoff)
         self.frames_rejected = 0

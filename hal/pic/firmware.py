@@ -242,11 +242,7 @@ class Firmware:
             return self.coils.dipole()
         on_from = t0 if self._window_closes is None else max(t0, self._window_closes)
         fraction = max(0.0, t1 - on_from) / (t1 - t0)
-        saved, self.coils.window = self.coils.window, False
-        try:
-            return fraction * self.coils.dipole()
-        finally:
-            self.coils.window = saved
+        return fraction * self.coils.dipole(driven=True)
 
     @property
     def next_second(self) -> float:
