@@ -23,6 +23,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from flightsw import config as cfgmod
+from flightsw import constants as k
 from flightsw import protocol as p
 from flightsw.ads.config import ConfigError
 from flightsw.ads.dynamics import INERTIA_SCB, gravity_gradient_torque
@@ -265,8 +266,7 @@ class AdcsThread:
     def _expected_wheel_torque(self, reference: p.Reference) -> np.ndarray:
         """The body torque the PIC's wheel law makes of ``reference`` (ControlConfig)."""
         c = self.config.control
-        kp, kd = c.wheel_gains()
-        body = -kp * np.asarray(reference.q[:3]) - kd * np.asarray(reference.w)
+        body = k.pd_torque(reference.q[:3], reference.w, c.wheel_gains())
         return np.clip(body, -c.max_wheel_torque_nm, c.max_wheel_torque_nm)
 
     def _hk_record(self, r: TickRecord, tick: Tick) -> HkRecord:

@@ -102,6 +102,13 @@ def pd_gains(
     return 2.0 * inertia_kg_m2 * wn * wn, 2.0 * damping * inertia_kg_m2 * wn
 
 
+def pd_torque(dq_vector, dw, gains: tuple[float, float]) -> np.ndarray:
+    """The PD torque ``−k_p δq₁₋₃ − k_d δω`` of the pointing laws (the PIC's, and the OBC's
+    model of it)."""
+    kp, kd = gains
+    return -kp * np.asarray(dq_vector, dtype=float) - kd * np.asarray(dw, dtype=float)
+
+
 CURRENT_SENSE_V_PER_A = 10.0  # 2.5 V = 0 A, ±0.25 A over the ADC range
 CURRENT_SENSE_ZERO_V = 2.5
 

@@ -165,8 +165,8 @@ class CrossProductPD(MagnetorquerLaw):
     residual_dipole_am2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def torque(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray:
-        kp, kd = k.pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
-        return -kp * dq - kd * dw
+        gains = k.pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
+        return k.pd_torque(dq, dw, gains)
 
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
         ref = _reference_arrays(inputs)
@@ -232,8 +232,8 @@ class WheelPD:
         ref = _reference_arrays(inputs)
         if ref is None:
             return Actuation(m, np.zeros(3))
-        kp, kd = k.pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
-        body_torque = -kp * ref[0] - kd * ref[1]
+        gains = k.pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
+        body_torque = k.pd_torque(ref[0], ref[1], gains)
         motor = np.clip(-body_torque, -self.max_wheel_torque_nm, self.max_wheel_torque_nm)
         return Actuation(m, motor)
 
