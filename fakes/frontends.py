@@ -69,7 +69,9 @@ def constant_environment() -> Environment:
         solar_irradiance_w_m2=1367.0,
         albedo_w_m2=np.array([0.0, 0.0, 0.0, 0.0, 0.0, 180.0]),
         face_temperature_c=np.array([35.0, 5.0, 20.0, 10.0, 30.0, 0.0]),
-        b_body_t=np.array([2.1e-5, -1.2e-5, 3.3e-5]),
+        b_body_t=np.array(
+            [1.18e-5, -0.67e-5, 1.85e-5]
+        ),  # 23 µT: a strength the model gives on the default orbit
     )
 
 
@@ -94,6 +96,7 @@ class SunSensor:
     noise_counts: float = 100.0 / 6.0
     shorted: bool = False  # fault: output at the positive rail
     dead: bool = False  # fault: no output
+    gain: float = 1.0  # 1 when calibrated; a drift out of calibration moves it
 
     def current_a(self, env: Environment, face: int) -> float:
         cos_theta = float(np.dot(self.normal, env.sun_body))
@@ -105,7 +108,8 @@ class SunSensor:
         flux = direct + float(env.albedo_w_m2[face])
         temp = float(env.face_temperature_c[face]) - k.SUN_REFERENCE_TEMPERATURE_C
         return (
-            self.short_circuit_a
+            self.gain
+            * self.short_circuit_a
             * flux
             / k.SOLAR_FLUX_MAX_W_M2
             * (1 + self.temperature_coefficient * temp)
@@ -177,6 +181,7 @@ class MagnetoresistiveBridge:
     linearity: float = 0.0
     noise_v: float = 29e-9 * 4  # 29 nV bridge noise, some amplifier noise
     stuck_v: float | None = None  # fault: output frozen at this voltage
+    gain: float = 1.0  # sensitivity relative to the calibrated one (a drift moves it)
 
     @property
     def residual_offset_v(self) -> float:
@@ -189,7 +194,7 @@ class MagnetoresistiveBridge:
         fs = k.MAG_FULL_SCALE_T
         b = b_axis_t + self.linearity * fs * math.sin(math.pi * b_axis_t / fs)
         sign = -1.0 if strap is Strap.RESET else 1.0
-        bridge = sign * k.MAG_SENSITIVITY_V_PER_T * b + self.residual_offset_v
+        bridge = sign * self.gain * k.MAG_SENSITIVITY_V_PER_T * b + self.residual_offset_v
         bridge = bridge + rng.normal(0.0, self.noise_v, n)
         return _rails(k.MAG_ZERO_V + k.MAG_AMP_GAIN * bridge)
 

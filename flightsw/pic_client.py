@@ -1,9 +1,13 @@
 """The OBC's side of Appendix G: talks to the attitude PIC over any :class:`hal.I2CBus`.
 
 Every read is checked (checksum, length, contents) by :mod:`flightsw.protocol`; data from a
-frame that fails is never returned. Each operation is tried a bounded number of times,
-every failure is counted (the counters go into housekeeping), and when the bus stays bad
-:class:`PicUnavailable` says what the last failure was.
+frame that fails is never returned. The 8-bit checksum misses errors that compensate (two
+flips of one bit position in different bytes, opposite ways), so a read is also repeated
+until two checked frames agree, bit for bit (repetition, ADS report appendix A.1.2): a
+corrupted frame that passes the checksum would have to be corrupted identically twice.
+Each operation is tried a bounded number of times, every failure is counted (the counters
+go into housekeeping), and when the bus stays bad :class:`PicUnavailable` says what the
+last failure was.
 """
 
 from __future__ import annotations
@@ -32,26 +36,45 @@ class BusCounters:
     bus_errors: int = 0
     retries: int = 0
     failures: int = 0  # operations that exhausted their attempts
+    disagreements: int = 0  # checked frames outvoted by two that agreed
+    pic_rejections: int = 0  # answers in which the PIC reports a frame it rejected (bit 13)
 
     def as_dict(self) -> dict[str, int]:
         """The counters by name (``dataclasses.asdict`` without its deep copy)."""
         return dict(vars(self))
 
 
+def _without_i2c_bit(raw: bytes) -> bytes:
+    """A housekeeping frame as two reads of one PIC second must agree on it: the PIC clears
+    error bit 13 (ERROR 2, bit 5) once it has answered, so only the first read may carry it;
+    the checksum, already verified, is left out with it."""
+    return raw[:2] + bytes([raw[2] & ~(int(p.ErrorFlags.I2C) >> 8) & 0xFF]) + raw[3:-1]
+
+
 class PicClient:
     """Appendix G master: housekeeping, mode, reference and algONOFF."""
 
-    def __init__(self, bus: I2CBus, address: int = p.PIC_ADDRESS_7BIT, attempts: int = 3) -> None:
+    def __init__(
+        self,
+        bus: I2CBus,
+        address: int = p.PIC_ADDRESS_7BIT,
+        attempts: int = 3,
+        agreeing_reads: int = 2,
+    ) -> None:
         if attempts < 1:
             raise ValueError(f"attempts must be at least 1, got {attempts}")
+        if agreeing_reads not in (1, 2):
+            raise ValueError(f"agreeing_reads must be 1 or 2, got {agreeing_reads}")
         self.bus = bus
         self.address = address
         self.attempts = attempts
+        self.agreeing_reads = agreeing_reads
         self.counters = BusCounters()
 
-    def _with_retries(self, what: str, operation: Callable[[], T]) -> T:
+    def _with_retries(self, what: str, operation: Callable[[], T], attempts: int = 0) -> T:
         last: Exception | None = None
-        for attempt in range(self.attempts):
+        attempts = attempts or self.attempts
+        for attempt in range(attempts):
             if attempt:
                 self.counters.retries += 1
             self.counters.transactions += 1
@@ -67,7 +90,47 @@ class PicClient:
                 self.counters.bus_errors += 1
                 last = exc
         self.counters.failures += 1
-        raise PicUnavailable(f"{what} failed {self.attempts} times; last error: {last}") from last
+        raise PicUnavailable(f"{what} failed {attempts} times; last error: {last}") from last
+
+    def _agreed_read(
+        self,
+        what: str,
+        decode: Callable[[bytes], T],
+        module: p.Module,
+        key: Callable[[bytes], bytes] = bytes,
+    ) -> tuple[T, bytes]:
+        """Read ``module`` until ``agreeing_reads`` checked frames agree (their ``key``
+        is equal); a frame outvoted that way counts as a disagreement. Returns the first
+        of the agreeing frames. ``attempts`` failed reads end it."""
+        if self.agreeing_reads == 1:
+            return self._with_retries(what, lambda: self._decoded(decode, module))
+        seen: dict[bytes, tuple[T, bytes]] = {}
+        failed = 0
+        last: Exception | None = None
+        reads = 0
+        while failed < self.attempts and len(seen) <= self.attempts:
+            if reads >= 2:  # beyond the pair every read makes
+                self.counters.retries += 1
+            reads += 1
+            try:
+                value, raw = self._with_retries(what, lambda: self._decoded(decode, module), 1)
+            except PicUnavailable as exc:
+                self.counters.failures -= 1  # one failed attempt, not yet the operation
+                failed += 1
+                last = exc
+                continue
+            if key(raw) in seen:
+                self.counters.disagreements += len(seen) - 1
+                return seen[key(raw)]
+            seen[key(raw)] = (value, raw)
+        self.counters.disagreements += max(0, len(seen) - 1)
+        self.counters.failures += 1
+        reason = f"last error: {last}" if last else f"{len(seen)} checked frames disagreed"
+        raise PicUnavailable(f"{what}: no two reads agreed; {reason}") from last
+
+    def _decoded(self, decode: Callable[[bytes], T], module: p.Module) -> tuple[T, bytes]:
+        raw = self._read(module)
+        return decode(raw), raw
 
     def _read(self, module: p.Module) -> bytes:
         return self.bus.write_read(
@@ -80,19 +143,19 @@ class PicClient:
 
     def read_housekeeping_raw(self) -> tuple[p.Housekeeping, bytes]:
         """Module 0, also returning the 31 bytes as received (for the housekeeping store)."""
-
-        def once() -> tuple[p.Housekeeping, bytes]:
-            raw = self._read(p.Module.HOUSEKEEPING)
-            return p.decode_housekeeping(raw), raw
-
-        return self._with_retries("housekeeping read", once)
+        hk, raw = self._agreed_read(
+            "housekeeping read", p.decode_housekeeping, p.Module.HOUSEKEEPING, _without_i2c_bit
+        )
+        if p.ErrorFlags.I2C in hk.error:
+            self.counters.pic_rejections += 1
+        return hk, raw
 
     def read_alg_onoff(self) -> p.AlgOnOff:
         """Module 4: the algONOFF vector in force on the PIC."""
-        return self._with_retries(
-            "algONOFF read",
-            lambda: p.decode_alg_onoff_response(self._read(p.Module.READ_ALGONOFF)),
+        value, _ = self._agreed_read(
+            "algONOFF read", p.decode_alg_onoff_response, p.Module.READ_ALGONOFF
         )
+        return value
 
     def set_mode(self, mode: p.Mode) -> None:
         """Module 3. The next housekeeping frame shows whether the PIC took it."""

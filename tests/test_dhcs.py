@@ -4,61 +4,15 @@ and the power cut: SIGKILL at random moments during uploads and housekeeping wri
 from __future__ import annotations
 
 import json
-import os
-import random
 import signal
 import socket
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
 from flightsw import config as cfgmod
-from flightsw.hkstore import HousekeepingStore, integrity_ok
-
-
-def start_run(tmp: Path, speed: float = 4.0) -> subprocess.Popen:
-    sock = tmp / "adcs.sock"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "tools.cli",
-            "run",
-            "--bus",
-            "sim://?scene=constant",  # the fixed scene the panel readings are taken from
-            "--speed",
-            str(speed),
-            "--socket",
-            str(sock),
-            "--db",
-            str(tmp / "hk.db"),
-            "--config",
-            str(tmp / "adcs.toml"),
-            "--quiet",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.monotonic() + 30
-    while not sock.exists():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            raise RuntimeError(f"adcs run did not start: {proc.stderr.read()}")
-        time.sleep(0.05)
-    return proc
-
-
-def cmd(tmp: Path, *args: str) -> tuple[int, dict]:
-    result = subprocess.run(
-        [sys.executable, "-m", "tools.cli", "cmd", "--socket", str(tmp / "adcs.sock"), *args],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    return result.returncode, json.loads(result.stdout.strip().splitlines()[-1])
+from tools.power_cut import cmd, power_cuts, start_run
 
 
 def stop(proc: subprocess.Popen) -> None:
@@ -198,65 +152,6 @@ def test_malformed_requests_get_errors_and_the_server_keeps_serving(running):
 
 
 # --- power cut --------------------------------------------------------------------------------
-
-
-def power_cuts(tmp_path: Path, cuts: int, seed: int = 11) -> dict:
-    rng = random.Random(seed)
-    acknowledged_rows: list[float] = []
-    last_ack_degree = None
-    for i in range(cuts):
-        proc = start_run(tmp_path, speed=20.0)
-        try:
-            for _ in range(rng.randrange(1, 4)):
-                degree = rng.randrange(2, 14)
-                rc, _ = cmd(tmp_path, "config", "set", "ads.igrf_degree", str(degree))
-                if rc == 0:
-                    last_ack_degree = degree
-                rc, reply = cmd(tmp_path, "hk", "latest")
-                if rc == 0 and reply.get("record"):
-                    acknowledged_rows.append(reply["record"]["t"])
-            # and a write in flight when the power goes
-            in_flight = rng.randrange(2, 14)
-            pending = subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    "tools.cli",
-                    "cmd",
-                    "--socket",
-                    str(tmp_path / "adcs.sock"),
-                    "config",
-                    "set",
-                    "ads.igrf_degree",
-                    str(in_flight),
-                ],
-                stdout=subprocess.PIPE,
-                stderr=subprocess.DEVNULL,
-                text=True,
-            )
-            time.sleep(rng.uniform(0.0, 0.3))
-        finally:
-            os.kill(proc.pid, signal.SIGKILL)
-            proc.wait()
-            out, _ = pending.communicate(timeout=30)
-        acked = False
-        if out.strip():
-            acked = bool(json.loads(out.strip().splitlines()[-1]).get("ok"))
-        assert integrity_ok(tmp_path / "hk.db"), f"cut {i}: database damaged"
-        stored = cfgmod.ConfigFile(tmp_path / "adcs.toml").load()  # parses: old or new, whole
-        degree = stored.ads.igrf_degree
-        if acked:
-            assert degree == in_flight, f"cut {i}: acknowledged upload lost"
-        else:  # the old one, or the new one if it reached the disk before the cut
-            allowed = {in_flight} | ({last_ack_degree} if last_ack_degree else {13})
-            assert degree in allowed, f"cut {i}: configuration {degree} not in {allowed}"
-        last_ack_degree = degree
-        store = HousekeepingStore(tmp_path / "hk.db")
-        have = {r.t for r in store.query()}
-        store.db.close()
-        missing = [t for t in acknowledged_rows if t not in have]
-        assert not missing, f"cut {i}: acknowledged rows lost: {missing[:3]}"
-    return {"cuts": cuts, "acknowledged_rows": len(acknowledged_rows)}
 
 
 def test_power_cut_20_sigkills_lose_nothing_acknowledged(tmp_path):

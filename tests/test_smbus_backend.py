@@ -52,10 +52,12 @@ def test_housekeeping_read_is_one_rdwr_with_write_then_read_message(smbus):
     answer_reads_with(smbus, frame)
     hk = PicClient(open_bus("i2c:///dev/i2c-1")).read_housekeeping()
     assert hk.mode is p.Mode.PS and hk.sun == (4, 5, 6, 7, 8, 9)
-    (call,) = smbus.return_value.i2c_rdwr.call_args_list
-    write, read = call.args  # both in one call: REPEATED START between them
-    assert write.addr == 0x40 and not write.flags & I2C_M_RD and bytes(write) == b"\x00"
-    assert read.addr == 0x40 and read.flags & I2C_M_RD and read.len == 31
+    calls = smbus.return_value.i2c_rdwr.call_args_list
+    assert len(calls) == 2  # two reads that must agree
+    for call in calls:
+        write, read = call.args  # both in one call: REPEATED START between them
+        assert write.addr == 0x40 and not write.flags & I2C_M_RD and bytes(write) == b"\x00"
+        assert read.addr == 0x40 and read.flags & I2C_M_RD and read.len == 31
 
 
 def test_alg_onoff_read_is_module_4_then_two_bytes(smbus):
@@ -107,7 +109,7 @@ def test_corrupted_read_is_retried_and_never_returned(smbus):
     good = housekeeping_bytes()
     bad = bytearray(good)
     bad[5] ^= 0x04
-    answers = [bytes(bad), good]
+    answers = [bytes(bad), good, good]
 
     def i2c_rdwr(*msgs):
         payload = answers.pop(0)

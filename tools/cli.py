@@ -26,6 +26,16 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _fault_spec(text: str) -> str:
+    from fakes.faults import FaultSpec, FaultSpecError
+
+    try:
+        FaultSpec.parse(text)
+    except FaultSpecError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def _sd_notify(message: str) -> None:
     """systemd's notification protocol (READY=1, WATCHDOG=1), no dependency needed."""
     import os
@@ -441,6 +451,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--wheels",
         action="store_true",
         help="closed loop with three reaction wheels and magnetorquer momentum dumping",
+    )
+    sim.add_argument(
+        "--faults",
+        metavar="SPEC",
+        type=_fault_spec,
+        help="closed loop: inject faults between the OBC and the board, e.g. "
+        "'bus=0.05,seed=3' or 'sun-dead=1@600,pic-reset@900' (kinds: fakes/faults.py)",
+    )
+    sim.add_argument(
+        "--soak",
+        action="store_true",
+        help="closed loop: keep no time series; report the process's memory each hour",
     )
     sim.set_defaults(handler=cmd_sim)
 

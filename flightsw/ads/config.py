@@ -104,6 +104,16 @@ class ProcessingConfig:
     unmodelled_torque_nm: float = 3e-8
     # The EKF estimates what calibration left of the residual dipole (three more states).
     estimate_residual_dipole: bool = True
+    # Plausibility checks (flightsw.ads.plausibility): a measurement that fails is kept out
+    # of attitude determination for the tick and named in housekeeping.
+    plausibility: bool = True
+    field_strength_tolerance: float = 0.25  # |B| within this fraction of the model's
+    max_body_rate_deg_s: float = 15.0  # the fastest the directions may turn in the body
+    sun_magnitude_range: tuple[float, ...] = (0.5, 1.7)  # sun signal / full-sun current
+    # Automatic exclusion: a sensor the checks point at in this many consecutive ticks is
+    # blacklisted (persisted, reported). Off: the report's low autonomy leaves it to ground.
+    auto_exclude: bool = False
+    auto_exclude_after_ticks: int = 10
 
     def field_sigma(self) -> float:
         """1σ direction error of the field pair, degrees."""
@@ -125,6 +135,13 @@ class ProcessingConfig:
         put(self, "mag_offset_t", _floats("mag_offset_t", self.mag_offset_t, 3, -1e-4, 1e-4))
         put(
             self,
+            "sun_magnitude_range",
+            _floats("sun_magnitude_range", self.sun_magnitude_range, 2, 0.0, 10.0),
+        )
+        if self.sun_magnitude_range[0] >= self.sun_magnitude_range[1]:
+            raise ConfigError(f"sun_magnitude_range = {self.sun_magnitude_range}: low >= high")
+        put(
+            self,
             "residual_dipole_am2",
             _floats("residual_dipole_am2", self.residual_dipole_am2, 3, -0.1, 0.1),
         )
@@ -143,6 +160,8 @@ class ProcessingConfig:
             ("lit_threshold_a", 0.0, 1.7e-3),
             ("thermistor_offset_c", -10.0, 10.0),
             ("unmodelled_torque_nm", 0.0, 1e-5),
+            ("field_strength_tolerance", 0.01, 10.0),
+            ("max_body_rate_deg_s", 0.1, 360.0),
         ):
             value = getattr(self, name)
             if (
@@ -155,7 +174,19 @@ class ProcessingConfig:
             raise ConfigError(f"field_sigma_deg = {self.field_sigma_deg!r}: expected 0.01-30")
         if not isinstance(self.sun_sigma_deg, int | float) or not 0.01 <= self.sun_sigma_deg <= 30:
             raise ConfigError(f"sun_sigma_deg = {self.sun_sigma_deg!r}: expected 0.01-30")
-        for name in ("set_reset", "albedo_auto_off", "estimate_residual_dipole"):
+        if isinstance(
+            self.auto_exclude_after_ticks, bool
+        ) or self.auto_exclude_after_ticks not in range(1, 3601):
+            raise ConfigError(
+                f"auto_exclude_after_ticks = {self.auto_exclude_after_ticks!r}: expected 1-3600"
+            )
+        for name in (
+            "set_reset",
+            "albedo_auto_off",
+            "estimate_residual_dipole",
+            "plausibility",
+            "auto_exclude",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: expected true or false")
         if isinstance(self.igrf_degree, bool) or self.igrf_degree not in range(1, 14):

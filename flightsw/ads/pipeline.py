@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flightsw import constants as k
-from flightsw.ads import processing
+from flightsw.ads import plausibility, processing
 from flightsw.ads.config import AlbedoCorrection, ProcessingConfig
 from flightsw.ads.deterministic import DeterministicEstimator
 from flightsw.ads.dynamics import INERTIA_SCB, PRINCIPAL_INERTIA, gravity_gradient_torque
@@ -46,6 +46,8 @@ class AdsOutput:
     measurements: processing.Measurements
     references: ReferenceVectors
     sun_reference: np.ndarray | None  # after the report correction, when it is on
+    implausible: tuple[str, ...] = ()  # what the plausibility checks kept out, and why
+    suspects: tuple[tuple[str, int], ...] = ()  # sensors they point at
 
 
 def reference_vectors(orbit: Orbit, unix_time: float, igrf_degree: int) -> ReferenceVectors:
@@ -112,6 +114,8 @@ class AttitudeDetermination:
         self.selector = selector or build_selector(config)
         self._last_field_body: np.ndarray | None = None
         self._last_t: float | None = None
+        self._last_measurements: processing.Measurements | None = None
+        self.implausible_ticks = 0
 
     def _believed_attitude(self) -> np.ndarray | None:
         if self.selector.ekf.initialised:
@@ -170,6 +174,15 @@ class AttitudeDetermination:
                 m = self._process(hk, refs, panel_readings, attitude_matrix(first))
             except ValueError:
                 pass
+        dt = 1.0 if self._last_t is None else unix_time - self._last_t
+        model_field = float(norm(refs.field_eci_t))
+        predicted_sun = None if a_believed is None else a_believed @ refs.sun_eci
+        verdict = plausibility.screen(
+            hk, m, c, model_field, self._last_measurements, dt, predicted_sun
+        )
+        m = verdict.measurements
+        self.implausible_ticks += bool(verdict.flags)
+        self._last_measurements = m
         if m.field_body_t is not None:
             self._last_field_body = m.field_body_t
         sun_ref = refs.sun_eci
@@ -178,9 +191,11 @@ class AttitudeDetermination:
         ):
             sun_ref = albedo.report_correction(refs.sun_eci, refs.r_eci_m, c.albedo_fraction)
         field_ref = refs.field_eci_t / norm(refs.field_eci_t)
-        dt = 1.0 if self._last_t is None else unix_time - self._last_t
         self._last_t = unix_time
-        torque = coil_torque_body(hk, m.field_body_t, c.residual_dipole_am2)  # eq. 11.18
+        field_for_torque = m.field_body_t
+        if field_for_torque is None and a_believed is not None:  # kept out: the model's
+            field_for_torque = a_believed @ refs.field_eci_t
+        torque = coil_torque_body(hk, field_for_torque, c.residual_dipole_am2)  # eq. 11.18
         if actuator_torque_body is not None:
             torque = torque + actuator_torque_body
         if a_believed is not None:  # gravity gradient is known too: the orbit gives r
@@ -196,4 +211,4 @@ class AttitudeDetermination:
             torque,
             m.field_body_t,
         )
-        return AdsOutput(estimate, m, refs, sun_ref)
+        return AdsOutput(estimate, m, refs, sun_ref, verdict.flags, verdict.suspects)

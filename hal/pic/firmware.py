@@ -194,6 +194,10 @@ class Firmware:
         guarded = self._mode if variable == "mode" else self._alg
         guarded.value ^= 1 << bit
 
+    def reset(self, why: str) -> None:
+        """A reset from outside the firmware (power glitch, brown-out): as the watchdog's."""
+        self._watchdog_reset(why)
+
     def _watchdog_reset(self, why: str) -> None:
         self.watchdog_resets += 1
         self._log(self._time * 1e6, f"watchdog reset: {why}")

@@ -43,6 +43,8 @@ def _closed(name: str) -> Callable[[argparse.Namespace], dict]:
             law=args.law,
             wheels=args.wheels,
             keep_series=bool(args.plot),
+            faults=args.faults,
+            soak=args.soak,
         )
 
     return run

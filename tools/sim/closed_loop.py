@@ -155,8 +155,16 @@ def run(
     keep_series: bool = False,
     db_dir: str | None = None,
     calibration_error: float = 0.1,
+    faults: str | None = None,
+    soak: bool = False,
 ) -> dict:
-    """Run one closed-loop scenario; returns the report (``--json``)."""
+    """Run one closed-loop scenario; returns the report (``--json``).
+
+    ``faults``: a :mod:`fakes.faults` SPEC injected between the OBC and the board; the
+    report then counts what was injected against what the OBC counted, and checks every
+    housekeeping frame the ADS was given against the frames the PIC really sent.
+    ``soak``: keep no time series (the report's statistics need them), only the memory
+    the process holds, sampled once a simulated hour."""
     spec = SCENARIOS[scenario]
     if wheels:
         law = "wheels"
@@ -213,6 +221,14 @@ def run(
     else:
         pointing_law = POINTING_LAWS[law]()
     side = InProcessSide(cfg, seed, pointing_law)
+    faulty = None
+    if faults:
+        from fakes.faults import FaultSpec, faulty_sim_bus
+
+        faulty = faulty_sim_bus(side.bus, FaultSpec.parse(faults))
+        side.bus = faulty
+    memory = _Memory() if soak else None
+    wrong_accepted = 0
     if db_dir is None and os.path.isdir("/dev/shm"):
         db_dir = "/dev/shm"  # RAM: the store's fsync per tick costs the disk, not the sim
     with tempfile.TemporaryDirectory(dir=db_dir) as tmp:
@@ -233,13 +249,19 @@ def run(
         progress = Progress(scenario, total)
 
         def tick(t) -> None:
+            nonlocal wrong_accepted
             while requests and requests[0][0] <= t.index:
                 _, body = requests.pop(0)
                 reply = thread.serve(Request(dict(body)))
                 if not reply.get("ok"):
                     raise RuntimeError(f"ground request {body} refused: {reply}")
             record = thread.tick(t)
-            series.sample(side.truth(), thread, record)
+            if faulty is not None and record.raw is not None:
+                wrong_accepted += record.raw not in faulty.true_answers
+            if memory is not None:
+                memory.sample(t.index)
+            else:
+                series.sample(side.truth(), thread, record)
             progress.update(t.index)
 
         scheduler = PeriodicScheduler(side, period=1.0)
@@ -253,7 +275,16 @@ def run(
         store.close()
         integrity = integrity_ok(Path(tmp) / "hk.sqlite")
     wall_s = time.perf_counter() - wall
-    result = series.report(scenario, total, wall_s, thread, photo_window, spec, cfg.start_unix)
+    if memory is None:
+        result = series.report(scenario, total, wall_s, thread, photo_window, spec, cfg.start_unix)
+    else:
+        result = {
+            "scenario": scenario,
+            "duration_s": total,
+            "wall_s": wall_s,
+            "speed_x": total / wall_s,
+            "memory": memory.report(),
+        }
     result["conditions"] = {
         "seed": seed,
         "law": law,
@@ -270,9 +301,74 @@ def run(
         "bus_failures": thread.pic.counters.failures,
         "ads_failures": thread.ads_failures,
     }
-    if keep_series:
+    if faulty is not None:
+        result["injected"] = _injected(faulty, thread, side, wrong_accepted)
+    if keep_series and memory is None:
         result["series"] = series.as_dict()
     return result
+
+
+def _injected(faulty, thread: AdcsThread, side: InProcessSide, wrong_accepted: int) -> dict:
+    """What was injected against what the OBC counted (its housekeeping counters)."""
+    from collections import Counter
+
+    by_direction: Counter[str] = Counter()
+    for i in faulty.log:
+        if i.effective:
+            by_direction[i.direction] += 1
+    c = thread.pic.counters
+    return {
+        "spec": faulty.spec.rates
+        | {"timed": [f"{f.kind}={f.value}@{f.at_s}" for f in faulty.spec.timed]},
+        "transactions": faulty.transactions,
+        "effective_faults": sum(faulty.counts.values()),
+        "by_kind": dict(faulty.counts),
+        "by_direction": dict(by_direction),
+        "obc_counted": {
+            "checksum_errors": c.checksum_errors,
+            "frame_errors": c.frame_errors,
+            "bus_errors": c.bus_errors,
+            "disagreements": c.disagreements,
+            "pic_rejections": c.pic_rejections,
+            "failures": c.failures,
+        },
+        "pic_frames_rejected": side.loop.emulator.frames_rejected,
+        "wrong_frames_accepted": wrong_accepted,
+        "board_faults_applied": [
+            {"t": t, "fault": f"{f.kind}={f.value}"}
+            for t, f in (faulty.board.applied if faulty.board else [])
+        ],
+    }
+
+
+class _Memory:
+    """Resident memory of this process, once a simulated hour (Linux ``/proc``)."""
+
+    def __init__(self) -> None:
+        self.samples: list[tuple[int, float]] = []
+
+    def sample(self, tick: int) -> None:
+        if tick % 3600 == 0:
+            self.samples.append((tick, _rss_mb()))
+
+    def report(self) -> dict:
+        if not self.samples:
+            return {}
+        after_first_hour = [mb for t, mb in self.samples if t >= 3600] or [self.samples[0][1]]
+        return {
+            "rss_mb_first": self.samples[0][1],
+            "rss_mb_after_1h": after_first_hour[0],
+            "rss_mb_last": self.samples[-1][1],
+            "rss_mb_max": max(mb for _, mb in self.samples),
+            "growth_mb_after_1h": self.samples[-1][1] - after_first_hour[0],
+            "samples": len(self.samples),
+        }
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        pages = int(f.read().split()[1])
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
 def _body_to_eci(q: np.ndarray, v_body: np.ndarray) -> np.ndarray:

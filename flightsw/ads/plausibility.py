@@ -1,0 +1,118 @@
+"""Plausibility of one tick's measurements, beyond the checksum (ADS report §3.6).
+
+The checksum and the repeated read (:mod:`flightsw.pic_client`) guard the bytes; these
+checks guard the physics: what the PIC itself reports broken (its error vector), field
+strength against the on-board model, how far the field and Sun directions may turn in a
+tick, and the size of the sun signal against the irradiance. A measurement that fails is
+kept out of attitude determination for the tick and named in housekeeping; the sensors
+the checks point at are *suspects*, which the ADCS thread may exclude automatically
+(``ads.auto_exclude``) or leave to ground (the report's low-autonomy design).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from flightsw.ads.config import ProcessingConfig
+from flightsw.ads.processing import Measurements, VectorMeasurement, full_sun_current_a
+from flightsw.protocol import ErrorFlags, Housekeeping, Mode
+from flightsw.vec import norm
+
+E = ErrorFlags
+MAG_AXIS_BITS = (E.MAG_X, E.MAG_Y, E.MAG_Z)  # magnetometer axes A, B, C (table G.3)
+DIRECTION_NOISE_DEG = 3.0  # what noise and albedo may add to a direction's turn per tick
+
+
+@dataclass(frozen=True)
+class Verdict:
+    measurements: Measurements  # with what failed taken out
+    flags: tuple[str, ...] = ()  # one line per failed check, for housekeeping
+    suspects: tuple[tuple[str, int], ...] = ()  # ("sun", 0-5) or ("mag", 0-2)
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return math.degrees(math.acos(max(-1.0, min(1.0, float(a @ b)))))
+
+
+def _without(m: Measurements, what: str, reason: str) -> Measurements:
+    if what == "sun":
+        return dataclasses.replace(m, sun=VectorMeasurement(None, reason))
+    return dataclasses.replace(m, field=VectorMeasurement(None, reason), field_body_t=None)
+
+
+def screen(
+    hk: Housekeeping,
+    m: Measurements,
+    config: ProcessingConfig,
+    model_field_t: float,
+    previous: Measurements | None = None,
+    dt: float = 1.0,
+    predicted_sun_body: np.ndarray | None = None,
+) -> Verdict:
+    """Check ``m`` (processed from ``hk``); ``previous``: the last tick's screened
+    measurements, ``dt`` seconds ago; ``predicted_sun_body``: the Sun where the believed
+    attitude puts it (to name the sensor behind a sun signal of the wrong size)."""
+    if not config.plausibility:
+        return Verdict(m)
+    flags: list[str] = []
+    suspects: list[tuple[str, int]] = []
+
+    def drop(what: str, reason: str) -> None:
+        nonlocal m
+        if (m.sun if what == "sun" else m.field).valid:
+            m = _without(m, what, reason)
+        flags.append(f"{what}: {reason}")
+
+    # The PIC's own diagnosis (table G.3), and a PIC that has just restarted.
+    error = hk.error
+    if hk.mode is Mode.INIT:
+        drop("sun", "PIC in INIT: its samples are reset values or self-test")
+        drop("field", "PIC in INIT: its samples are reset values or self-test")
+    if E.ADC in error:
+        drop("sun", "PIC reports its ADC failed")
+        drop("field", "PIC reports its ADC failed")
+    for bit, what in ((E.MUX_1, "multiplexer 1"), (E.REF_1V22, "1.22 V reference")):
+        if bit in error:
+            drop("sun", f"PIC reports {what} failed")
+    if E.SUN_SENSOR in error:
+        drop("sun", "PIC reports an impossible sun-sensor reading")
+    for axis, bit in enumerate(MAG_AXIS_BITS):
+        if bit in error:
+            drop("field", f"PIC reports magnetometer axis {'ABC'[axis]} failed")
+            suspects.append(("mag", axis))
+    if E.MAG_SET_RESET in error:
+        drop("field", "PIC reports the set/reset circuit failed")
+
+    # Field strength against the model, and the field's turn since the last tick.
+    if m.field.valid and m.field_body_t is not None and model_field_t > 0:
+        ratio = float(norm(m.field_body_t)) / model_field_t
+        if abs(ratio - 1.0) > config.field_strength_tolerance:
+            drop("field", f"|B| is {ratio:.2f} of the model's {model_field_t * 1e9:.0f} nT")
+    limit = config.max_body_rate_deg_s * dt + DIRECTION_NOISE_DEG
+    if previous is not None and dt <= 5.0:
+        for what in ("field", "sun"):
+            now, before = getattr(m, what), getattr(previous, what)
+            if now.valid and before.valid:
+                turn = _angle_deg(now.vector, before.vector)
+                if turn > limit:
+                    drop(what, f"turned {turn:.1f}° in {dt:.0f} s (at most {limit:.1f}°)")
+
+    # The sun signal's size against the irradiance (with the Earth's albedo on top).
+    if m.sun.valid and not m.sun.degraded:
+        full = full_sun_current_a()
+        c = np.nan_to_num(m.sun_currents_a)
+        size = float(norm(c[0::2] - c[1::2])) / full
+        low, high = config.sun_magnitude_range
+        if not low <= size <= high:
+            drop("sun", f"signal {size:.2f} of full sun (expected {low}-{high})")
+            if predicted_sun_body is not None:
+                from flightsw.constants import SUN_SENSOR_NORMALS_SCB
+
+                expected = full * np.clip(SUN_SENSOR_NORMALS_SCB @ predicted_sun_body, 0, None)
+                worst = int(np.argmax(np.abs(c - expected)))
+                suspects.append(("sun", worst))
+    return Verdict(m, tuple(flags), tuple(suspects))

@@ -1,0 +1,172 @@
+"""Power cuts: ``adcs run`` killed (SIGKILL) at random moments while ground uploads
+configuration and reads housekeeping; after every cut the database must pass its
+integrity check, the configuration file must be the old or the new one whole, and no
+acknowledged upload or served housekeeping row may be lost.
+
+    python -m tools.power_cut --cuts 1000 --workers 2 [--seed 11]
+
+Each worker runs its own ``adcs run`` in its own directory (the figure is the sum).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from flightsw import config as cfgmod
+from flightsw.hkstore import HousekeepingStore, integrity_ok
+
+
+class PowerCutFailure(AssertionError):
+    """A cut left the database, the configuration or an acknowledged write damaged."""
+
+
+def start_run(tmp: Path, speed: float = 4.0) -> subprocess.Popen:
+    sock = tmp / "adcs.sock"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "tools.cli",
+            "run",
+            "--bus",
+            "sim://?scene=constant",  # the fixed scene the panel readings are taken from
+            "--speed",
+            str(speed),
+            "--socket",
+            str(sock),
+            "--db",
+            str(tmp / "hk.db"),
+            "--config",
+            str(tmp / "adcs.toml"),
+            "--quiet",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 30
+    while not sock.exists():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            raise RuntimeError(f"adcs run did not start: {proc.stderr.read()}")
+        time.sleep(0.05)
+    return proc
+
+
+def cmd(tmp: Path, *args: str) -> tuple[int, dict]:
+    result = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "cmd", "--socket", str(tmp / "adcs.sock"), *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    return result.returncode, json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def power_cuts(tmp_path: Path, cuts: int, seed: int = 11) -> dict:
+    rng = random.Random(seed)
+    acknowledged_rows: list[float] = []
+    last_ack_degree = None
+    for i in range(cuts):
+        proc = start_run(tmp_path, speed=20.0)
+        try:
+            for _ in range(rng.randrange(1, 4)):
+                degree = rng.randrange(2, 14)
+                rc, _ = cmd(tmp_path, "config", "set", "ads.igrf_degree", str(degree))
+                if rc == 0:
+                    last_ack_degree = degree
+                rc, reply = cmd(tmp_path, "hk", "latest")
+                if rc == 0 and reply.get("record"):
+                    acknowledged_rows.append(reply["record"]["t"])
+            # and a write in flight when the power goes
+            in_flight = rng.randrange(2, 14)
+            pending = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "tools.cli",
+                    "cmd",
+                    "--socket",
+                    str(tmp_path / "adcs.sock"),
+                    "config",
+                    "set",
+                    "ads.igrf_degree",
+                    str(in_flight),
+                ],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
+                text=True,
+            )
+            time.sleep(rng.uniform(0.0, 0.3))
+        finally:
+            os.kill(proc.pid, signal.SIGKILL)
+            proc.wait()
+            out, _ = pending.communicate(timeout=30)
+        acked = False
+        if out.strip():
+            acked = bool(json.loads(out.strip().splitlines()[-1]).get("ok"))
+        _check(integrity_ok(tmp_path / "hk.db"), f"cut {i}: database damaged")
+        stored = cfgmod.ConfigFile(tmp_path / "adcs.toml").load()  # parses: old or new, whole
+        degree = stored.ads.igrf_degree
+        if acked:
+            _check(degree == in_flight, f"cut {i}: acknowledged upload lost")
+        else:  # the old one, or the new one if it reached the disk before the cut
+            allowed = {in_flight} | ({last_ack_degree} if last_ack_degree else {13})
+            _check(degree in allowed, f"cut {i}: configuration {degree} not in {allowed}")
+        last_ack_degree = degree
+        store = HousekeepingStore(tmp_path / "hk.db")
+        have = {r.t for r in store.query()}
+        store.db.close()
+        missing = [t for t in acknowledged_rows if t not in have]
+        _check(not missing, f"cut {i}: acknowledged rows lost: {missing[:3]}")
+    return {"cuts": cuts, "acknowledged_rows": len(acknowledged_rows)}
+
+
+def _check(ok: bool, message: str) -> None:
+    if not ok:
+        raise PowerCutFailure(message)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cuts", type=int, default=1000)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=11)
+    parser.add_argument("--json", metavar="PATH")
+    args = parser.parse_args(argv)
+    shares = [
+        args.cuts // args.workers + (i < args.cuts % args.workers) for i in range(args.workers)
+    ]
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(args.workers) as pool:
+        dirs = [Path(tmp) / f"w{i}" for i in range(args.workers)]
+        for d in dirs:
+            d.mkdir()
+        results = list(
+            pool.map(lambda i: power_cuts(dirs[i], shares[i], args.seed + i), range(args.workers))
+        )
+    out = {
+        "cuts": sum(r["cuts"] for r in results),
+        "acknowledged_rows_checked": sum(r["acknowledged_rows"] for r in results),
+        "integrity_failures": 0,
+        "lost_acknowledged": 0,
+        "wall_s": time.perf_counter() - started,
+    }
+    text = json.dumps(out, indent=2)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
