@@ -33,7 +33,7 @@ from flightsw.ads.pipeline import AdsOutput, AttitudeDetermination
 from flightsw.ads.quaternion import attitude_matrix
 from flightsw.dhcs import CommandServer, Request
 from flightsw.hkstore import HkRecord, HousekeepingStore
-from flightsw.modes import ModeMachine, ObcMode, PlanEntry, TickInput
+from flightsw.modes import PIC_MODE, ModeMachine, ObcMode, PlanEntry, TickInput
 from flightsw.pic_client import PicClient, PicUnavailable
 from flightsw.reference import (
     camera_reference,
@@ -119,6 +119,9 @@ class AdcsThread:
         # asked for; its gyroscopic torque −ω × h (eq. 5.12) is a known input too.
         self.wheel_momentum_nms = np.zeros(3)
         self._wheel_torque_now: np.ndarray | None = None
+        # Consecutive ticks each sensor has been pointed at by the plausibility checks.
+        self._suspect_ticks: dict[tuple[str, int], int] = {}
+        self.auto_excluded: list[tuple[float, str, int]] = []
 
     # --- configuration ---------------------------------------------------------------------
 
@@ -174,7 +177,9 @@ class AdcsThread:
                 self.pic.set_mode(command)
             except PicUnavailable as exc:
                 failure = f"mode write: {exc}"
-        failure = self._write_reference(utc, ads_out) or failure
+        if ads_out is not None:
+            self._auto_exclude(utc, ads_out.suspects)
+        failure = self._write_reference(utc, ads_out, hk) or failure
         self._wheel_torque.append(self._wheel_torque_now)
         record = TickRecord(tick.index, utc, hk, raw, failure, ads_out)
         if self.server is not None:
@@ -186,11 +191,30 @@ class AdcsThread:
         self.last = record
         return record
 
-    def _write_reference(self, utc: float, ads_out: AdsOutput | None) -> str | None:
-        """Module 2 in PS and CAM, when the ADS has an attitude."""
+    def _auto_exclude(self, utc: float, suspects: tuple[tuple[str, int], ...]) -> None:
+        """``ads.auto_exclude``: blacklist a sensor the checks have pointed at in
+        ``auto_exclude_after_ticks`` consecutive ticks (persisted like a ground upload)."""
+        c = self.config.ads
+        self._suspect_ticks = {s: self._suspect_ticks.get(s, 0) + 1 for s in suspects}
+        if not c.auto_exclude:
+            return
+        for (kind, index), ticks in self._suspect_ticks.items():
+            listed = getattr(c.blacklist, kind)
+            if ticks >= c.auto_exclude_after_ticks and index not in listed:
+                value = str(sorted(listed | {index}))
+                self._upload(cfgmod.with_value(self.config, f"ads.blacklist.{kind}", value))
+                self.auto_excluded.append((utc, kind, index))
+
+    def _write_reference(
+        self, utc: float, ads_out: AdsOutput | None, hk: p.Housekeeping | None
+    ) -> str | None:
+        """Module 2 in PS and CAM, when the ADS has an attitude and the PIC is in the mode
+        the reference is for (not restarting, not yet commanded back)."""
         self._wheel_torque_now = None
         mode = self.modes.mode
         if mode not in (ObcMode.PS, ObcMode.CAM) or ads_out is None:
+            return None
+        if hk is None or hk.mode is not PIC_MODE[mode]:
             return None
         est, refs = ads_out.estimate, ads_out.references
         if est.q is None:
@@ -288,6 +312,11 @@ class AdcsThread:
                 operation=est.operation.value,
                 ekf_converged=est.ekf_converged,
             )
+            if r.ads.implausible:
+                validity["implausible"] = list(r.ads.implausible)
+                validity["suspects"] = [f"{kind}{i + 1}" for kind, i in r.ads.suspects]
+        if self.auto_excluded:
+            validity["auto_excluded"] = [f"{kind}{i + 1}" for _, kind, i in self.auto_excluded]
         return HkRecord(
             t=r.utc,
             tick=r.tick,

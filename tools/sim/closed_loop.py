@@ -157,6 +157,7 @@ def run(
     calibration_error: float = 0.1,
     faults: str | None = None,
     soak: bool = False,
+    observer=None,
 ) -> dict:
     """Run one closed-loop scenario; returns the report (``--json``).
 
@@ -164,7 +165,8 @@ def run(
     report then counts what was injected against what the OBC counted, and checks every
     housekeeping frame the ADS was given against the frames the PIC really sent.
     ``soak``: keep no time series (the report's statistics need them), only the memory
-    the process holds, sampled once a simulated hour."""
+    the process holds, sampled once a simulated hour. ``observer(thread, record, truth)``
+    is called after every tick (reliability campaigns watch the run through it)."""
     spec = SCENARIOS[scenario]
     if wheels:
         law = "wheels"
@@ -258,6 +260,8 @@ def run(
             record = thread.tick(t)
             if faulty is not None and record.raw is not None:
                 wrong_accepted += record.raw not in faulty.true_answers
+            if observer is not None:
+                observer(thread, record, side.truth())
             if memory is not None:
                 memory.sample(t.index)
             else:
@@ -316,6 +320,7 @@ def _injected(faulty, thread: AdcsThread, side: InProcessSide, wrong_accepted: i
     for i in faulty.log:
         if i.effective:
             by_direction[i.direction] += 1
+    silent = Counter(i.silent for i in faulty.log if i.silent)
     c = thread.pic.counters
     return {
         "spec": faulty.spec.rates
@@ -324,6 +329,11 @@ def _injected(faulty, thread: AdcsThread, side: InProcessSide, wrong_accepted: i
         "effective_faults": sum(faulty.counts.values()),
         "by_kind": dict(faulty.counts),
         "by_direction": dict(by_direction),
+        # Faults the master sees (all but corrupted writes the slave acknowledged), and
+        # what became of those it cannot see: the PIC rejected them (and reports it in
+        # error bit 13) or took them (they passed its checks).
+        "master_can_see": sum(1 for i in faulty.log if i.effective and not i.silent),
+        "silent_writes": {"rejected": silent["rejected"], "taken": silent["taken"]},
         "obc_counted": {
             "checksum_errors": c.checksum_errors,
             "frame_errors": c.frame_errors,
