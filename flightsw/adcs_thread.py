@@ -353,7 +353,7 @@ class AdcsThread:
             return {"ok": False, "error": f"unknown command {body['cmd']!r}"}
         try:
             return handler(body)
-        except (ConfigError, TleError, ValueError, KeyError, TypeError) as exc:
+        except (ConfigError, TleError, ValueError, KeyError, TypeError, OverflowError) as exc:
             return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
 
     def _cmd_status(self, body) -> dict[str, Any]:
@@ -385,7 +385,10 @@ class AdcsThread:
         return {"ok": True}
 
     def _cmd_config_get(self, body) -> dict[str, Any]:
-        return {"ok": True, "value": cfgmod.get_value(self.config, body.get("key"))}
+        key = body.get("key")
+        if key is not None and not isinstance(key, str):
+            raise TypeError(f"config_get: key must be a string, got {key!r}")
+        return {"ok": True, "value": cfgmod.get_value(self.config, key)}
 
     def _cmd_config_set(self, body) -> dict[str, Any]:
         return self._upload(cfgmod.with_value(self.config, str(body["key"]), str(body["value"])))

@@ -75,6 +75,24 @@ def coil_torque_body(
     return cross3(dipole, field_body_t)
 
 
+def sensor_family_lost(config: ProcessingConfig) -> str | None:
+    """The sensor family the blacklist leaves unable to give its vector, if any: two or
+    more magnetometer axes (one is rebuilt from the model strength), or both faces of one
+    axis with neither sensor nor solar panel (one missing face is rebuilt from the full-sun
+    magnitude, a pair is not)."""
+    bl = config.blacklist
+    if len(bl.mag) >= 2:
+        return "magnetometer"
+
+    def face_lost(face: int) -> bool:
+        panel = processing.PANEL_FACES.index(face) if face in processing.PANEL_FACES else None
+        return face in bl.sun and (panel is None or panel in bl.panel)
+
+    if any(face_lost(2 * axis) and face_lost(2 * axis + 1) for axis in range(3)):
+        return "sun sensors"
+    return None
+
+
 def build_selector(
     config: ProcessingConfig,
     selector_config: SelectorConfig | None = None,
@@ -192,6 +210,9 @@ class AttitudeDetermination:
             sun_ref = albedo.report_correction(refs.sun_eci, refs.r_eci_m, c.albedo_fraction)
         field_ref = refs.field_eci_t / norm(refs.field_eci_t)
         self._last_t = unix_time
+        lost = sensor_family_lost(c)
+        if lost:
+            self.selector.fall_back(unix_time, lost)
         field_for_torque = m.field_body_t
         if field_for_torque is None and a_believed is not None:  # kept out: the model's
             field_for_torque = a_believed @ refs.field_eci_t

@@ -20,7 +20,7 @@ Every switch is recorded with its time and cause.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -109,6 +109,19 @@ class Selector:
             self._bank_until = t + self.config.acquisition_s
             self._bank_score = [0.0] * (len(self._bank) + 1)
         self._switch(t, event, cause)
+
+    def fall_back(self, t: float, lost: str) -> None:
+        """A sensor family is lost (blacklisted or excluded): no deterministic solution can
+        come any more, so the operation becomes tertiary (§3.5.3) at once. A running EKF
+        goes on with the vector that is left; otherwise it starts from the default."""
+        if self.config.operation is Operation.TERTIARY:
+            return
+        self.config = replace(self.config, operation=Operation.TERTIARY)
+        self._switch(t, "tertiary operation", f"{lost} lost: no deterministic solution")
+        if not self.ekf.initialised:
+            self._init_ekf(
+                t, self.config.default_attitude, None, None, "ekf from default attitude", lost
+            )
 
     def _copy_filter(self, q) -> Mekf:
         f = Mekf(self.ekf.config, self.ekf.inertia)

@@ -42,7 +42,7 @@ _LINE1 = (
     _Field("classification", 8, 8, r"[UCS ]"),
     _Field("international designator", 10, 17, r"[ 0-9A-Z]{8}"),
     _Field("epoch year", 19, 20, r"[0-9]{2}"),
-    _Field("epoch day", 21, 32, r"[ 0-9]{3}\.[0-9]{8}"),
+    _Field("epoch day", 21, 32, r" {0,2}[0-9]{1,3}\.[0-9]{8}"),
     _Field("first derivative of mean motion", 34, 43, r"[ +-]\.[0-9]{8}"),
     _Field("second derivative of mean motion", 45, 52, _EXP),
     _Field("BSTAR drag term", 54, 61, _EXP),
@@ -52,12 +52,12 @@ _LINE1 = (
 _LINE2 = (
     _Field("line number", 1, 1, r"2"),
     _Field("satellite number", 3, 7, r"[ 0-9A-Z][0-9 ]{3}[0-9]"),
-    _Field("inclination", 9, 16, r"[ 0-9]{3}\.[0-9]{4}"),
-    _Field("right ascension of the ascending node", 18, 25, r"[ 0-9]{3}\.[0-9]{4}"),
+    _Field("inclination", 9, 16, r" {0,2}[0-9]{1,3}\.[0-9]{4}"),
+    _Field("right ascension of the ascending node", 18, 25, r" {0,2}[0-9]{1,3}\.[0-9]{4}"),
     _Field("eccentricity", 27, 33, r"[0-9]{7}"),
-    _Field("argument of perigee", 35, 42, r"[ 0-9]{3}\.[0-9]{4}"),
-    _Field("mean anomaly", 44, 51, r"[ 0-9]{3}\.[0-9]{4}"),
-    _Field("mean motion", 53, 63, r"[ 0-9]{2}\.[0-9]{8}"),
+    _Field("argument of perigee", 35, 42, r" {0,2}[0-9]{1,3}\.[0-9]{4}"),
+    _Field("mean anomaly", 44, 51, r" {0,2}[0-9]{1,3}\.[0-9]{4}"),
+    _Field("mean motion", 53, 63, r" ?[0-9]{1,2}\.[0-9]{8}"),
     _Field("revolution number", 64, 68, r"[ 0-9]{4}[0-9]"),
 )
 _BLANKS = {1: (2, 9, 18, 33, 44, 53, 62, 64), 2: (2, 8, 17, 26, 34, 43, 52)}

@@ -1,0 +1,365 @@
+"""Fuzzing of every input boundary: I²C frames into the emulated PIC, serial-bridge frames,
+DHCS command lines, configuration files and TLE uploads.
+
+Inputs are valid examples mutated at random (bit flips, byte and line edits, splices,
+values of the wrong type or size) and plain random bytes. Each boundary has an *oracle*
+that says what a correct reaction is — an answer, or a rejection in the boundary's own
+structured form — and anything else (an exception escaping, a reply of the wrong shape,
+a flight thread that no longer ticks) is a finding. The hypothesis tests in
+``tests/test_fuzz.py`` drive the same oracles.
+
+    python -m tools.reliability fuzz --inputs 1000000
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import time
+from collections import Counter
+from collections.abc import Callable
+
+import serial
+
+from fakes.simbus import SimBus, emulated_board
+from flightsw import config as cfgmod
+from flightsw import protocol as p
+from flightsw.adcs_thread import AdcsThread
+from flightsw.ads.config import ConfigError
+from flightsw.ads.models.orbit import Orbit, PropagationError, TleError, validate_tle
+from flightsw.dhcs import Request, parse_request
+from flightsw.pic_client import PicClient
+from flightsw.scheduler import SimulatedClock, Tick
+from hal.bridge import BridgeServer, FrameDecoder, LinkCounters, SlaveDevice, encode_frame
+from hal.pic.emulator import PicEmulator
+
+
+class Finding(AssertionError):
+    """A boundary reacted to an input with something other than an answer or a
+    structured rejection."""
+
+
+# --- mutation --------------------------------------------------------------------------------
+
+
+def mutate(data: bytes, rng: random.Random) -> bytes:
+    """One to four random edits of ``data``: bit flips, byte changes, inserts, deletes,
+    duplication of a slice, truncation."""
+    b = bytearray(data)
+    for _ in range(rng.randint(1, 4)):
+        op = rng.randrange(6)
+        if op == 0 and b:
+            i = rng.randrange(len(b) * 8)
+            b[i // 8] ^= 1 << (i % 8)
+        elif op == 1 and b:
+            b[rng.randrange(len(b))] = rng.randrange(256)
+        elif op == 2:
+            b.insert(rng.randrange(len(b) + 1), rng.randrange(256))
+        elif op == 3 and b:
+            del b[rng.randrange(len(b))]
+        elif op == 4 and b:
+            i = rng.randrange(len(b))
+            j = rng.randrange(i, min(len(b), i + 16) + 1)
+            b[i:i] = b[i:j]
+        elif op == 5 and b:
+            del b[rng.randrange(len(b)) :]
+    return bytes(b)
+
+
+def random_bytes(rng: random.Random, most: int = 48) -> bytes:
+    return bytes(rng.randrange(256) for _ in range(rng.randrange(most + 1)))
+
+
+# --- I²C frames into the emulated PIC ---------------------------------------------------------
+
+
+def i2c_examples() -> list[bytes]:
+    ref = p.Reference((0.1, -0.2, 0.05, (1 - 0.01 - 0.04 - 0.0025) ** 0.5), (1e-3, 0.0, -2e-3))
+    return [
+        p.mode_frame(p.Mode.PS),
+        p.alg_onoff_frame(p.AlgOnOff(0x17)),
+        p.reference_frame(ref),
+        p.read_request(p.Module.HOUSEKEEPING),
+        p.read_request(p.Module.READ_ALGONOFF),
+    ]
+
+
+def check_i2c(emulator: PicEmulator, data: bytes, read: int | None) -> str:
+    """One master cycle into the emulator: a write (``read`` None) or a read of ``read``
+    bytes. The slave must ACK or NAK, and answer exactly ``read`` bytes when it ACKs; a
+    rejected frame must set error bit 13 and change nothing else."""
+    before = (emulator.mode, emulator.firmware.alg_onoff, emulator.frames_rejected)
+    if read is None:
+        ok = emulator.i2c_write(data)
+        if not isinstance(ok, bool):
+            raise Finding(f"write {data.hex()}: answered {ok!r}, not ACK/NAK")
+        valid = _parses(p.parse_write, data)
+    else:
+        answer = emulator.i2c_write_read(data, read)
+        if answer is not None and (not isinstance(answer, bytes) or len(answer) != read):
+            raise Finding(f"read {data.hex()} of {read}: answered {answer!r}")
+        ok = answer is not None
+        valid = _parses(p.parse_read_request, data)
+    rejected = emulator.frames_rejected > before[2]
+    if valid == rejected:
+        raise Finding(f"{data.hex()}: valid={valid} but rejected={rejected}")
+    if rejected:
+        if (emulator.mode, emulator.firmware.alg_onoff) != before[:2]:
+            raise Finding(f"{data.hex()}: a rejected frame changed the PIC's state")
+        if p.ErrorFlags.I2C not in emulator.error:
+            raise Finding(f"{data.hex()}: rejected without error bit 13")
+        return "rejected"
+    return "accepted" if ok else "nak"
+
+
+def _parses(parse: Callable[[bytes], object], data: bytes) -> bool:
+    try:
+        parse(data)
+    except p.ProtocolError:
+        return False
+    return True
+
+
+def fuzz_i2c(n: int, rng: random.Random) -> Counter[str]:
+    emulator = emulated_board(seed=rng.randrange(1000))
+    examples = i2c_examples()
+    out: Counter[str] = Counter()
+    t = 0.0
+    for k in range(n):
+        data = mutate(rng.choice(examples), rng) if rng.random() < 0.8 else random_bytes(rng)
+        read = None if rng.random() < 0.5 else rng.randrange(0, 40)
+        if k % 200 == 0:
+            t += 1.0
+            emulator.advance_to(t)
+        if emulator.mode is p.Mode.INIT:
+            emulator.advance_to(t + 1.0)  # leave INIT, so mode writes can show
+        out[check_i2c(emulator, data, read)] += 1
+    return out
+
+
+# --- serial-bridge frames -------------------------------------------------------------------
+
+
+class _Slave(SlaveDevice):
+    def __init__(self, emulator: PicEmulator) -> None:
+        self.emulator = emulator
+
+    def i2c_write(self, data: bytes) -> bool:
+        return self.emulator.i2c_write(data)
+
+    def i2c_write_read(self, data: bytes, n: int) -> bytes | None:
+        return self.emulator.i2c_write_read(data, n)
+
+
+def bridge_examples() -> list[bytes]:
+    hk = bytes([0x02, 7, 0x40, 31, 0x00])
+    write = bytes([0x01, 8, 0x40, 0]) + p.mode_frame(p.Mode.FS)
+    return [encode_frame(hk), encode_frame(write), encode_frame(bytes([0x03, 9, 0, 0]))]
+
+
+def check_bridge(server: BridgeServer, port, chunk: bytes) -> str:
+    """Bytes from the link into the bridge server: every frame it yields is handled and
+    answered with a decodable response, everything else is counted as rejected."""
+    counters = server.counters
+    before = counters.frames_ok + counters.rejected
+    answers = 0
+    for payload in server._decoder.feed(chunk):
+        response = server.handle(payload)
+        decoded = list(FrameDecoder(LinkCounters()).feed(response))
+        if len(decoded) != 1 or decoded[0][0] != payload[0] | 0x80:
+            raise Finding(f"{chunk.hex()}: response {response.hex()} does not decode")
+        answers += 1
+    port.reset_input_buffer()
+    seen = counters.frames_ok + counters.rejected - before
+    if seen < answers:
+        raise Finding(f"{chunk.hex()}: {answers} answers for {seen} frames")
+    return "answered" if answers else "rejected" if seen else "incomplete"
+
+
+def fuzz_bridge(n: int, rng: random.Random) -> Counter[str]:
+    port = serial.serial_for_url("loop://", timeout=0)
+    server = BridgeServer(port, {0x40: _Slave(emulated_board())})
+    examples = bridge_examples()
+    out: Counter[str] = Counter()
+    for _ in range(n):
+        if rng.random() < 0.8:
+            chunk = mutate(rng.choice(examples), rng) + (b"\x00" if rng.random() < 0.7 else b"")
+        else:
+            chunk = random_bytes(rng, 80)
+        out[check_bridge(server, port, chunk)] += 1
+    return out
+
+
+# --- DHCS command lines -----------------------------------------------------------------------
+
+_DHCS_EXAMPLES = [
+    {"cmd": "status"},
+    {"cmd": "mode", "mode": "PS"},
+    {"cmd": "config_get", "key": "ads.igrf_degree"},
+    {"cmd": "config_set", "key": "ads.igrf_degree", "value": "10"},
+    {"cmd": "config_set", "key": "ads.sun_calibration", "value": "[1, 1, 1, 1, 1, 1.02]"},
+    {"cmd": "blacklist", "kind": "sun", "index": 2},
+    {"cmd": "blacklist", "kind": "mag", "index": 1, "off": True},
+    {"cmd": "panels", "values": [1e-4, 2e-4, 0, 0, 3e-4]},
+    {"cmd": "plan_add", "start": 1.0e9, "end": 1.0e9 + 600, "lat": 57.0, "lon": 9.9},
+    {"cmd": "plan_list"},
+    {"cmd": "hk_latest"},
+    {"cmd": "hk_range", "t0": 0, "t1": 1e10, "limit": 5},
+    {"cmd": "tle_upload", "line1": cfgmod.DEFAULT_TLE[0], "line2": cfgmod.DEFAULT_TLE[1]},
+]
+_ODD_VALUES = [
+    None,
+    True,
+    -1,
+    0,
+    2**70,
+    1e308,
+    -1e308,
+    float("nan"),
+    "",
+    "x" * 300,
+    [],
+    {},
+    [1] * 7,
+]
+
+
+def dhcs_line(rng: random.Random) -> bytes:
+    """A command line: a valid one, one with a field of the wrong type or size, or bytes."""
+    body = dict(rng.choice(_DHCS_EXAMPLES))
+    r = rng.random()
+    if r < 0.5:
+        key = rng.choice([*body, "cmd", "extra"])
+        body[key] = rng.choice(_ODD_VALUES)
+        text = json.dumps(body, allow_nan=True).encode()
+    elif r < 0.85:
+        text = mutate(json.dumps(body).encode(), rng)
+    else:
+        text = random_bytes(rng, 60)
+    return text.replace(b"\n", b" ")
+
+
+def check_dhcs(thread: AdcsThread, line: bytes) -> str:
+    """One line on the command socket: a parse error (answered at once) or a request the
+    thread answers with ``{"ok": bool, "error": str when not ok}``."""
+    try:
+        body = parse_request(line)
+    except ValueError:
+        return "rejected"
+    reply = thread.serve(Request(body))
+    if not isinstance(reply, dict) or not isinstance(reply.get("ok"), bool):
+        raise Finding(f"{line!r}: reply {reply!r} has no ok")
+    if not reply["ok"] and not isinstance(reply.get("error"), str):
+        raise Finding(f"{line!r}: refusal {reply!r} without an error message")
+    json.dumps(reply)  # it must go back over the socket
+    return "accepted" if reply["ok"] else "refused"
+
+
+def fuzz_dhcs(n: int, rng: random.Random) -> Counter[str]:
+    clock = SimulatedClock()
+    bus = SimBus(emulated_board(), clock=clock.now)
+    thread = AdcsThread(PicClient(bus), utc_now=lambda: 1.0e9 + clock.now())
+    out: Counter[str] = Counter()
+    for k in range(n):
+        out[check_dhcs(thread, dhcs_line(rng))] += 1
+        if k % 500 == 0:  # whatever was accepted, the flight thread still ticks
+            clock.sleep_until(clock.now() + 1.0)
+            thread.tick(Tick(k // 500, clock.now(), clock.now()))
+            thread.modes.plan.clear()  # keep the plan (a flight list) from growing
+    return out
+
+
+# --- configuration files and TLE uploads ------------------------------------------------------
+
+
+def config_text(rng: random.Random, base: str) -> str:
+    lines = base.splitlines()
+    for _ in range(rng.randint(1, 3)):
+        i = rng.randrange(len(lines))
+        r = rng.random()
+        if r < 0.4 and "=" in lines[i]:
+            key = lines[i].split("=", 1)[0]
+            value = rng.choice(
+                ["-1", "1e400", "nan", "inf", '"x"', "[]", "[1, 2]", "true", "{a = 1}", "99999"]
+            )
+            lines[i] = f"{key}= {value}"
+        elif r < 0.6:
+            del lines[i]
+        elif r < 0.7:
+            lines.insert(i, lines[i])  # a key twice
+        else:
+            lines[i] = mutate(lines[i].encode(), rng).decode("utf-8", "replace")
+    return "\n".join(lines)
+
+
+def check_config(text: str) -> str:
+    try:
+        cfgmod.loads(text)
+    except ConfigError:
+        return "rejected"
+    return "accepted"
+
+
+def fuzz_config(n: int, rng: random.Random) -> Counter[str]:
+    base = cfgmod.default_file_text()
+    return Counter(check_config(config_text(rng, base)) for _ in range(n))
+
+
+def tle_lines(rng: random.Random) -> tuple[str, str]:
+    lines = list(cfgmod.DEFAULT_TLE)
+    for _ in range(rng.randint(1, 3)):
+        i = rng.randrange(2)
+        line = lines[i]
+        if rng.random() < 0.7 and line:
+            j = rng.randrange(len(line))
+            line = line[:j] + rng.choice("0123456789 .-+eE") + line[j + 1 :]
+        else:
+            line = mutate(line.encode(), rng).decode("ascii", "replace")
+        lines[i] = line
+    return lines[0], lines[1]
+
+
+def check_tle(line1: str, line2: str) -> str:
+    """A TLE upload is validated, then (as the next tick does) propagated from its epoch."""
+    try:
+        validate_tle(line1, line2)
+    except TleError:
+        return "rejected"
+    try:
+        orbit = Orbit.from_tle(line1, line2)
+        orbit.position_velocity(orbit.epoch_unix + 60.0)
+    except (TleError, PropagationError):
+        return "accepted, then refused by SGP4"
+    return "accepted"
+
+
+def fuzz_tle(n: int, rng: random.Random) -> Counter[str]:
+    return Counter(check_tle(*tle_lines(rng)) for _ in range(n))
+
+
+# --- all of them ------------------------------------------------------------------------------
+
+BOUNDARIES: dict[str, tuple[Callable[[int, random.Random], Counter[str]], float]] = {
+    # boundary: (fuzzer, share of the inputs)
+    "i2c_frames": (fuzz_i2c, 0.3),
+    "bridge_frames": (fuzz_bridge, 0.3),
+    "dhcs_commands": (fuzz_dhcs, 0.1),
+    "config_files": (fuzz_config, 0.15),
+    "tle_uploads": (fuzz_tle, 0.15),
+}
+
+
+def fuzz_all(inputs: int = 1_000_000, seed: int = 6) -> dict:
+    rng = random.Random(seed)
+    out: dict = {"inputs": 0, "findings": 0, "boundaries": {}}
+    for name, (fuzzer, share) in BOUNDARIES.items():
+        n = int(inputs * share)
+        started = time.perf_counter()
+        outcomes = fuzzer(n, rng)
+        out["boundaries"][name] = {
+            "inputs": n,
+            "outcomes": dict(outcomes),
+            "wall_s": time.perf_counter() - started,
+        }
+        out["inputs"] += n
+    return out
