@@ -14,7 +14,9 @@ URL                                        back end
 Serial-bridge URLs also take ``timeout`` (seconds per attempt) and ``retries``;
 ``sim://`` puts the emulated board in the truth world (the ``world`` extra) on the OBC's
 orbit, tumbling after deployment; ``?seed=N`` seeds it, ``?rate=DEG`` bounds the initial
-tumble per axis (°/s, default 3), ``?scene=constant`` gives a fixed sunlit scene instead.
+tumble per axis (°/s, default 3), ``?scene=constant`` gives a fixed sunlit scene instead
+(on no orbit: its Sun and field do not match the on-board models, so the plausibility
+checks keep them out unless ``ads.plausibility = false``).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ from fakes.simbus import SimBus, emulated_board
 from flightsw import config as cfgmod
 from flightsw import protocol as p
 from flightsw.adcs_thread import AdcsThread
-from flightsw.ads.config import ConfigError
+from flightsw.ads.config import ConfigError, ProcessingConfig
 from flightsw.config import AdcsConfig, ConfigFile, ModeConfig
 from flightsw.hkstore import HkRecord, HousekeepingStore, integrity_ok
 from flightsw.modes import ModeMachine, ObcMode, PlanEntry, TickInput
@@ -158,7 +158,14 @@ def test_a_pic_reporting_init_in_ps_is_commanded_back():
 # --- the thread on the emulated board ---------------------------------------------------------
 
 
+CONSTANT_SCENE = AdcsConfig(ads=ProcessingConfig(plausibility=False))  # the scene is on no orbit
+
+
 def make_thread(store=None, config_file=None, config=None):
+    """A thread on the constant scene (whose vectors the plausibility checks would refuse:
+    it is on no orbit), with the checks off unless ``config`` or the file says otherwise."""
+    if config is None and config_file is None:
+        config = CONSTANT_SCENE
     clock = SimulatedClock()
     bus = SimBus(emulated_board(), clock=clock.now)
     thread = AdcsThread(

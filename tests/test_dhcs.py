@@ -69,14 +69,18 @@ def test_ts1_4_with_all_sun_sensors_blacklisted_the_attitude_comes_from_the_pane
     import numpy as np
 
     from fakes.frontends import constant_environment
+    from flightsw.ads.models.orbit import tle_epoch_unix
+    from flightsw.ads.models.sun import sun_distance_au
     from flightsw.ads.processing import PANEL_FACES, full_sun_current_a
     from flightsw.constants import SUN_SENSOR_NORMALS_SCB
 
     wait_for(lambda: cmd(running, "status")[1]["q"] is not None)
-    # What clean solar panels read in the sim's scene (the +X camera face has none).
+    # What clean solar panels read in the sim's scene (the +X camera face has none), at
+    # the Sun's distance on the date the sim starts (the orbit's epoch).
     env = constant_environment()
     cos = np.clip(SUN_SENSOR_NORMALS_SCB @ env.sun_body, 0, None)
-    panels = [f"{full_sun_current_a() * cos[face]:.6e}" for face in PANEL_FACES]
+    full = full_sun_current_a(sun_distance_au(tle_epoch_unix(cfgmod.DEFAULT_TLE[0])))
+    panels = [f"{full * cos[face]:.6e}" for face in PANEL_FACES]
     assert cmd(running, "panels", *panels)[0] == 0
     for index in range(6):
         assert cmd(running, "blacklist", "sun", str(index))[0] == 0

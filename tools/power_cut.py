@@ -30,8 +30,17 @@ class PowerCutFailure(AssertionError):
     """A cut left the database, the configuration or an acknowledged write damaged."""
 
 
+# The constant scene is on no orbit: its Sun and field do not match the on-board models,
+# and the plausibility checks would (rightly) keep its vectors out.
+CONSTANT_SCENE_CONFIG = "[ads]\nplausibility = false\n"
+
+
 def start_run(tmp: Path, speed: float = 4.0) -> subprocess.Popen:
+    """``adcs run`` on the constant scene, its files in ``tmp``; returns once it serves."""
     sock = tmp / "adcs.sock"
+    config = tmp / "adcs.toml"
+    if not config.exists():
+        config.write_text(CONSTANT_SCENE_CONFIG)
     proc = subprocess.Popen(
         [
             sys.executable,

@@ -4,6 +4,7 @@
     python -m tools.reliability checksum [--errors 1000000]
     python -m tools.reliability reset [--events 40]
     python -m tools.reliability sensors
+    python -m tools.reliability blacklisted [--seed 0]
     python -m tools.reliability fuzz [--inputs 1000000]
     python -m tools.reliability soak [--days 7]
 
@@ -219,10 +220,10 @@ def reset_campaign(events: int = 40, seed: int = 3) -> dict:
 # --- sensor faults ---------------------------------------------------------------------------
 
 
-SENSOR_FAULTS = ("sun-dead={n}", "sun-drift={n}:-20", "mag-stuck={a}", "mag-drift={a}:2")
+SENSOR_FAULTS = ("sun-dead={n}", "sun-drift={n}:-2", "mag-stuck={a}", "mag-drift={a}:2")
 
 
-def sensor_campaign(seed: int = 4, at_s: float = 600.0) -> dict:
+def sensor_campaign(seed: int = 4, at_s: float = 600.0, watch_s: float = 3600.0) -> dict:
     """Each sensor fault of :mod:`fakes.faults` during sun pointing: ticks from the fault
     (from when a drift passes the checks' tolerance, for the drifts) until housekeeping
     shows it: the PIC's error vector or the OBC's plausibility flags."""
@@ -237,13 +238,78 @@ def sensor_campaign(seed: int = 4, at_s: float = 600.0) -> dict:
             flags = record.ads.implausible if record.ads else ()
             rows.append((truth.elapsed_s, int(hk.error) if hk else 0, flags))
 
-        _run_with_faults("sun-pointing", at_s + 3600, spec, seed, watch)
+        _run_with_faults("sun-pointing", at_s + watch_s, spec, seed, watch)
         shown = next(
-            (t for t, err, flags in rows if t >= at_s and (flags or err & ~int(p.ErrorFlags.I2C))),
+            (
+                (t, flags, err)
+                for t, err, flags in rows
+                if t >= at_s and (flags or err & ~int(p.ErrorFlags.I2C))
+            ),
             None,
         )
-        out[spec] = {"visible_after_ticks": None if shown is None else round(shown - at_s)}
+        figures: dict = {"visible_after_ticks": None}
+        if shown is not None:
+            t, flags, err = shown
+            figures = {
+                "visible_after_ticks": round(t - at_s),
+                "shown_as": list(flags) or [_error_names(err)],
+            }
+            if "drift" in spec:  # the calibration error it took
+                rate = float(spec.split(":")[1].split("@")[0])
+                figures["gain_when_visible"] = round(1 + rate * (t - at_s) / 3600, 3)
+        out[spec] = figures
     return out
+
+
+def blacklisted_accuracy(seed: int = 0, duration: float | None = None) -> dict:
+    """TS5.3c with one sensor failed from the start and black-listed by ground, against
+    TS5.3c healthy: each sun sensor dead in turn, and the magnetometer lost (all three
+    axes stuck and black-listed), where the selector must turn to tertiary operation."""
+    from flightsw.ads.config import Blacklist
+    from tools.sim import ts5
+
+    def figures(run: dict) -> dict:
+        e = run["attitude_error_deg"]
+        return {
+            "sunlit_rms_deg": e["sunlit"]["rms"] if e.get("sunlit") else None,
+            "eclipse_rms_deg": e["eclipse"]["rms"] if e.get("eclipse") else None,
+            "convergence_time_s": run["convergence_time_s"],
+            "switches": [s[1] for s in run["operation_switches"]],
+        }
+
+    healthy = figures(ts5.ts5_3c(seed=seed, duration=duration))
+    out = {"healthy": healthy, "sun_sensor_dead_and_blacklisted": {}}
+    for n in range(1, 7):
+        run = ts5.ts5_3c(
+            seed=seed,
+            duration=duration,
+            faults=f"sun-dead={n}@0",
+            blacklist=Blacklist(sun=frozenset({n - 1})),
+        )
+        f = figures(run)
+        f["convergence_time_s"] = run["convergence_time_s"]
+        if f["sunlit_rms_deg"] is not None:
+            f["sunlit_rms_increase_deg"] = f["sunlit_rms_deg"] - healthy["sunlit_rms_deg"]
+        out["sun_sensor_dead_and_blacklisted"][str(n)] = f
+    run = ts5.ts5_3c(
+        seed=seed,
+        duration=duration,
+        faults="mag-stuck=a@0,mag-stuck=b@0,mag-stuck=c@0",
+        blacklist=Blacklist(mag=frozenset({0, 1, 2})),
+    )
+    out["magnetometer_lost_and_blacklisted"] = figures(run)
+    increases = [
+        v.get("sunlit_rms_increase_deg") for v in out["sun_sensor_dead_and_blacklisted"].values()
+    ]
+    worst = None if None in increases else max(increases)
+    out["worst_sunlit_rms_increase_deg"] = worst
+    return out
+
+
+def _error_names(error: int) -> str:
+    from flightsw.adcs_thread import error_names
+
+    return "PIC error vector: " + error_names(p.ErrorFlags(error))
 
 
 def _lit_sensor(seed: int, at_s: float) -> int:
@@ -281,22 +347,25 @@ def soak(days: float = 7.0, seed: int = 5) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--json", metavar="PATH", help="also write the result to PATH")
     sub = parser.add_subparsers(dest="campaign", required=True)
-    b = sub.add_parser("bus")
+    b = sub.add_parser("bus", parents=[common])
     b.add_argument("--transactions", type=int, default=100_000)
     b.add_argument("--rate", type=float, default=0.05)
     b.add_argument("--seed", type=int, default=1)
-    c = sub.add_parser("checksum")
+    c = sub.add_parser("checksum", parents=[common])
     c.add_argument("--errors", type=int, default=1_000_000)
-    r = sub.add_parser("reset")
+    r = sub.add_parser("reset", parents=[common])
     r.add_argument("--events", type=int, default=40)
-    sub.add_parser("sensors")
-    f = sub.add_parser("fuzz")
+    sub.add_parser("sensors", parents=[common])
+    bl = sub.add_parser("blacklisted", parents=[common])
+    bl.add_argument("--seed", type=int, default=0)
+    f = sub.add_parser("fuzz", parents=[common])
     f.add_argument("--inputs", type=int, default=1_000_000)
     f.add_argument("--seed", type=int, default=6)
-    s = sub.add_parser("soak")
+    s = sub.add_parser("soak", parents=[common])
     s.add_argument("--days", type=float, default=7.0)
-    parser.add_argument("--json", metavar="PATH", help="also write the result to PATH")
     args = parser.parse_args(argv)
     started = time.perf_counter()
     if args.campaign == "bus":
@@ -307,6 +376,8 @@ def main(argv: list[str] | None = None) -> int:
         out = reset_campaign(args.events)
     elif args.campaign == "sensors":
         out = sensor_campaign()
+    elif args.campaign == "blacklisted":
+        out = blacklisted_accuracy(args.seed)
     elif args.campaign == "fuzz":
         from tools.fuzz import fuzz_all
 

@@ -107,9 +107,12 @@ class ProcessingConfig:
     # Plausibility checks (flightsw.ads.plausibility): a measurement that fails is kept out
     # of attitude determination for the tick and named in housekeeping.
     plausibility: bool = True
-    field_strength_tolerance: float = 0.25  # |B| within this fraction of the model's
+    field_strength_tolerance: float = 0.10  # |B| within this fraction of the model's
     max_body_rate_deg_s: float = 15.0  # the fastest the directions may turn in the body
     sun_magnitude_range: tuple[float, ...] = (0.5, 1.7)  # sun signal / full-sun current
+    # The measured Sun-field angle against the models': sun-sensor errors and albedo; the
+    # check adds three times the field pair's error (which grows as the IGRF degree falls).
+    pair_angle_tolerance_deg: float = 6.0
     # Automatic exclusion: a sensor the checks point at in this many consecutive ticks is
     # blacklisted (persisted, reported). Off: the report's low autonomy leaves it to ground.
     auto_exclude: bool = False
@@ -162,6 +165,7 @@ class ProcessingConfig:
             ("unmodelled_torque_nm", 0.0, 1e-5),
             ("field_strength_tolerance", 0.01, 10.0),
             ("max_body_rate_deg_s", 0.1, 360.0),
+            ("pair_angle_tolerance_deg", 0.1, 180.0),
         ):
             value = getattr(self, name)
             if (

@@ -154,14 +154,17 @@ class Mekf:
         field_ref: np.ndarray | None,
         sun_body: np.ndarray | None = None,
         sun_ref: np.ndarray | None = None,
+        sun_extra_sigma: float = 0.0,
     ) -> None:
-        """Correct with unit vectors (body measurement, ECI reference); None drops a pair."""
+        """Correct with unit vectors (body measurement, ECI reference); None drops a pair.
+        ``sun_extra_sigma`` (rad) widens the sun's error for a vector built with less than
+        all its sensors."""
         c = self.config
         a = attitude_matrix(self.q)
         rows, residuals, variances = [], [], []
         for meas, ref, sigma in (
             (field_body, field_ref, c.sigma_field),
-            (sun_body, sun_ref, c.sigma_sun),
+            (sun_body, sun_ref, math.hypot(c.sigma_sun, sun_extra_sigma)),
         ):
             if meas is None or ref is None:
                 continue

@@ -9,6 +9,7 @@ tick: the one attitude the flight software has.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -38,6 +39,7 @@ class ReferenceVectors:
     field_eci_t: np.ndarray
     sun_eci: np.ndarray
     eclipse: bool
+    sun_distance_au: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -59,7 +61,7 @@ def reference_vectors(orbit: Orbit, unix_time: float, igrf_degree: int) -> Refer
     s = sun.sun_direction(unix_time)
     along = float(r @ s)
     eclipse = along < 0 and float(norm(r - along * s)) < EARTH_RADIUS_M
-    return ReferenceVectors(r, v_km * 1e3, m.T @ b_ecef, s, eclipse)
+    return ReferenceVectors(r, v_km * 1e3, m.T @ b_ecef, s, eclipse, sun.sun_distance_au(unix_time))
 
 
 def coil_torque_body(
@@ -73,6 +75,14 @@ def coil_torque_body(
     amps = (volts - k.CURRENT_SENSE_ZERO_V) / k.CURRENT_SENSE_V_PER_A
     dipole = k.COIL_TURNS * k.COIL_AREA_M2 * amps + np.asarray(residual_dipole_am2)
     return cross3(dipole, field_body_t)
+
+
+def _with_excluded(config: ProcessingConfig, sensors) -> ProcessingConfig:
+    """``config`` with ``sensors`` (("sun", i) / ("mag", i)) added to its blacklist."""
+    bl = config.blacklist
+    sun = bl.sun | {i for kind, i in sensors if kind == "sun"}
+    mag = bl.mag | {i for kind, i in sensors if kind == "mag"}
+    return dataclasses.replace(config, blacklist=dataclasses.replace(bl, sun=sun, mag=mag))
 
 
 def sensor_family_lost(config: ProcessingConfig) -> str | None:
@@ -133,6 +143,7 @@ class AttitudeDetermination:
         self._last_field_body: np.ndarray | None = None
         self._last_t: float | None = None
         self._last_measurements: processing.Measurements | None = None
+        self._predicted_albedo: np.ndarray | None = None
         self.implausible_ticks = 0
 
     def _believed_attitude(self) -> np.ndarray | None:
@@ -140,10 +151,10 @@ class AttitudeDetermination:
             return self.selector.ekf.q
         return self.selector.deterministic.last
 
-    def _process(self, hk, refs, panel_readings, body_from_eci):
+    def _process(self, hk, refs, panel_readings, body_from_eci, config=None):
         """Processing, with the albedo predicted at ``body_from_eci`` (A of the believed
-        attitude) when the model correction is on."""
-        c = self.config
+        attitude) when the model correction is on (kept in ``_predicted_albedo``)."""
+        c = config or self.config
         predicted_albedo = None
         if (
             c.albedo_correction is AlbedoCorrection.MODEL
@@ -153,15 +164,30 @@ class AttitudeDetermination:
             predicted_albedo = albedo.predicted_albedo_currents_a(
                 refs.r_eci_m, refs.sun_eci, body_from_eci, c.albedo_reflectivity
             )
+        self._predicted_albedo = predicted_albedo
         return processing.process(
             hk,
             c,
             panel_readings,
             predicted_albedo,
+            sun_distance_au=refs.sun_distance_au,
             model_field_t=float(norm(refs.field_eci_t)),
             previous_field_body_t=self._last_field_body,
             model_eclipse=refs.eclipse,
         )
+
+    def _isolate(self, m, refs: ReferenceVectors, a_believed: np.ndarray):
+        """The one sensor (if any) that disagrees with the converged filter's prediction:
+        sun currents from the predicted Sun direction and albedo, field components from
+        the model field at the believed attitude."""
+        expected_sun = None
+        if not refs.eclipse:
+            cos = np.clip(k.SUN_SENSOR_NORMALS_SCB @ (a_believed @ refs.sun_eci), 0.0, None)
+            expected_sun = processing.full_sun_current_a(refs.sun_distance_au) * cos
+            if self._predicted_albedo is not None:
+                expected_sun = expected_sun + self._predicted_albedo
+        expected_field = k.MAG_TO_SCB.T @ (a_believed @ refs.field_eci_t)
+        return plausibility.isolate_single_fault(m, expected_sun, expected_field)
 
     def tick(
         self,
@@ -195,8 +221,15 @@ class AttitudeDetermination:
         dt = 1.0 if self._last_t is None else unix_time - self._last_t
         model_field = float(norm(refs.field_eci_t))
         predicted_sun = None if a_believed is None else a_believed @ refs.sun_eci
+        isolated: tuple[tuple[str, int], ...] = ()
+        if c.plausibility and a_believed is not None and self.selector.ekf.converged():
+            isolated = self._isolate(m, refs, a_believed)
+            if isolated:  # leave the named sensors out of this tick, as a blacklist would
+                m = self._process(hk, refs, panel_readings, a_believed, _with_excluded(c, isolated))
+        field_dir = refs.field_eci_t / model_field
+        model_angle = math.degrees(math.acos(max(-1.0, min(1.0, float(field_dir @ refs.sun_eci)))))
         verdict = plausibility.screen(
-            hk, m, c, model_field, self._last_measurements, dt, predicted_sun
+            hk, m, c, model_field, self._last_measurements, dt, predicted_sun, isolated, model_angle
         )
         m = verdict.measurements
         self.implausible_ticks += bool(verdict.flags)
@@ -231,5 +264,6 @@ class AttitudeDetermination:
             m.eclipse,
             torque,
             m.field_body_t,
+            m.sun.extra_sigma_rad if m.sun.valid else 0.0,
         )
         return AdsOutput(estimate, m, refs, sun_ref, verdict.flags, verdict.suspects)

@@ -44,6 +44,44 @@ def _without(m: Measurements, what: str, reason: str) -> Measurements:
     return dataclasses.replace(m, field=VectorMeasurement(None, reason), field_body_t=None)
 
 
+def isolate_single_fault(
+    m: Measurements,
+    expected_sun_a: np.ndarray | None,
+    expected_field_mag_t: np.ndarray | None,
+    sun_tolerance: float = 0.3,
+    field_tolerance: float = 0.2,
+) -> tuple[tuple[str, int], ...]:
+    """Name the one sensor that disagrees with where a converged filter puts the Sun and
+    the field: a sun sensor whose current is off its expected value by more than
+    ``sun_tolerance`` of a full-sun reading, or a magnetometer axis off by more than
+    ``field_tolerance`` of the field strength, *while every other one of its family agrees
+    within half that*. More than one disagreeing means the prediction, not a sensor, is
+    wrong: nobody is named. ``expected_field_mag_t`` is in the magnetometer frame."""
+    out: list[tuple[str, int]] = []
+    if expected_sun_a is not None:
+        residual = np.abs(np.nan_to_num(m.sun_currents_a, nan=0.0) - expected_sun_a)
+        residual = np.where(np.isnan(m.sun_currents_a), 0.0, residual) / full_sun_current_a()
+        out += _the_one("sun", residual, sun_tolerance)
+    if expected_field_mag_t is not None and m.field_body_t is not None:
+        from flightsw.constants import MAG_TO_SCB
+
+        measured = MAG_TO_SCB.T @ m.field_body_t
+        strength = float(norm(expected_field_mag_t))
+        if strength > 0:
+            out += _the_one(
+                "mag", np.abs(measured - expected_field_mag_t) / strength, field_tolerance
+            )
+    return tuple(out)
+
+
+def _the_one(family: str, residual: np.ndarray, tolerance: float) -> list[tuple[str, int]]:
+    worst = int(np.argmax(residual))
+    others = np.delete(residual, worst)
+    if residual[worst] > tolerance and np.all(others < tolerance / 2):
+        return [(family, worst)]
+    return []
+
+
 def screen(
     hk: Housekeeping,
     m: Measurements,
@@ -52,14 +90,23 @@ def screen(
     previous: Measurements | None = None,
     dt: float = 1.0,
     predicted_sun_body: np.ndarray | None = None,
+    isolated: tuple[tuple[str, int], ...] = (),
+    model_angle_deg: float | None = None,
 ) -> Verdict:
     """Check ``m`` (processed from ``hk``); ``previous``: the last tick's screened
     measurements, ``dt`` seconds ago; ``predicted_sun_body``: the Sun where the believed
-    attitude puts it (to name the sensor behind a sun signal of the wrong size)."""
+    attitude puts it;
+    ``isolated``: sensors :func:`isolate_single_fault` named, already left out of ``m``;
+    ``model_angle_deg``: the angle between the modelled Sun and field directions, which the
+    measured pair must reproduce whatever the attitude."""
     if not config.plausibility:
         return Verdict(m)
-    flags: list[str] = []
-    suspects: list[tuple[str, int]] = []
+    flags: list[str] = [
+        f"{'sun sensor' if kind == 'sun' else 'magnetometer axis'} "
+        f"{i + 1 if kind == 'sun' else 'ABC'[i]} disagrees with the converged estimate: left out"
+        for kind, i in isolated
+    ]
+    suspects: list[tuple[str, int]] = list(isolated)
 
     def drop(what: str, reason: str) -> None:
         nonlocal m
@@ -101,6 +148,18 @@ def screen(
                 if turn > limit:
                     drop(what, f"turned {turn:.1f}° in {dt:.0f} s (at most {limit:.1f}°)")
 
+    # The angle between the Sun and the field does not depend on the attitude: the body
+    # pair must show the angle the models give (a drifted sensor bends its vector).
+    if model_angle_deg is not None and m.sun.valid and m.field.valid:
+        measured = _angle_deg(m.sun.vector, m.field.vector)
+        off = abs(measured - model_angle_deg)
+        if off > config.pair_angle_tolerance_deg + 3 * config.field_sigma():
+            what = "field" if "field" in " ".join(flags) else "sun"
+            drop(
+                what,
+                f"Sun-field angle {measured:.1f}° against the models' {model_angle_deg:.1f}°",
+            )
+
     # The sun signal's size against the irradiance (with the Earth's albedo on top).
     if m.sun.valid and not m.sun.degraded:
         full = full_sun_current_a()
@@ -109,10 +168,4 @@ def screen(
         low, high = config.sun_magnitude_range
         if not low <= size <= high:
             drop("sun", f"signal {size:.2f} of full sun (expected {low}-{high})")
-            if predicted_sun_body is not None:
-                from flightsw.constants import SUN_SENSOR_NORMALS_SCB
-
-                expected = full * np.clip(SUN_SENSOR_NORMALS_SCB @ predicted_sun_body, 0, None)
-                worst = int(np.argmax(np.abs(c - expected)))
-                suspects.append(("sun", worst))
     return Verdict(m, tuple(flags), tuple(suspects))

@@ -31,6 +31,7 @@ class VectorMeasurement:
     vector: np.ndarray | None
     reason: str = ""
     degraded: str = ""  # built with a substitute (e.g. a solar panel for a sun sensor)
+    extra_sigma_rad: float = 0.0  # the error a rebuilt component adds (1σ)
 
     @property
     def valid(self) -> bool:
@@ -110,6 +111,14 @@ def full_sun_current_a(sun_distance_au: float = 1.0) -> float:
 # --- S3.6 sun vector ---------------------------------------------------------------------------
 
 
+REBUILT_AXIS_MIN = 0.5  # of full sun: the smallest component rebuilt for a missing face
+# What the other faces' reading may be off by, as a fraction of full sun (albedo model,
+# cosine error, calibration): a rebuilt component is off by ``r·dr/s`` of it.
+REBUILT_CURRENT_ERROR = 0.05
+# A face read alone must leave the vector within this fraction of the full-sun magnitude.
+SINGLE_FACE_MAGNITUDE_TOLERANCE = 0.2
+
+
 def sun_vector_body(
     face_currents_a: np.ndarray, available: np.ndarray, full_sun_a: float
 ) -> VectorMeasurement:
@@ -118,9 +127,13 @@ def sun_vector_body(
     With one sensor of an opposite pair unavailable, the axis comes from the other one
     when it is lit; when it is dark, the light must fall on the missing face, and that
     component is rebuilt from the full-sun magnitude: ``s_i² = I_full² − Σ_{j≠i} s_j²``.
+    A present face lit only a little may be seeing the Earth's albedo while the Sun is on
+    the missing one: when taking it leaves the vector far short of the full-sun magnitude
+    and the rebuilt component would be large, the light is put on the missing face.
     """
     components = np.zeros(3)
     unknown = []
+    single: tuple[int, float] | None = None  # (axis, sign of the missing face) of a face read alone
     for axis in range(3):
         plus, minus = 2 * axis, 2 * axis + 1
         have_p, have_m = bool(available[plus]), bool(available[minus])
@@ -131,6 +144,7 @@ def sun_vector_body(
             present, sign = (ip, 1.0) if have_p else (im, -1.0)
             if present > 0.05 * full_sun_a:
                 components[axis] = sign * present
+                single = (axis, -sign)
             else:
                 unknown.append((axis, -sign))
         else:
@@ -138,15 +152,37 @@ def sun_vector_body(
     if len(unknown) > 1 or (unknown and unknown[0][1] == 0.0):
         return VectorMeasurement(None, f"sun sensors missing on axes {[u[0] for u in unknown]}")
     degraded = ""
+    extra = 0.0
+    if not unknown and single is not None:
+        axis, missing_sign = single
+        others = float(components @ components) - components[axis] ** 2
+        taken = math.sqrt(float(components @ components))
+        alternative = math.sqrt(max(0.0, full_sun_a**2 - others))
+        if (
+            abs(taken - full_sun_a) > SINGLE_FACE_MAGNITUDE_TOLERANCE * full_sun_a
+            and alternative >= REBUILT_AXIS_MIN * full_sun_a
+            and abs(components[axis]) < alternative
+        ):
+            components[axis] = 0.0
+            unknown.append((axis, missing_sign))
     if unknown:
         axis, sign = unknown[0]
         rest = float(components @ components)
-        components[axis] = sign * math.sqrt(max(0.0, full_sun_a**2 - rest))
+        rebuilt = math.sqrt(max(0.0, full_sun_a**2 - rest))
+        # ds = −r·dr/s: an error dr in what the other faces read (albedo, cosine error)
+        # grows as the rebuilt component s shrinks. Below half of full sun (the Sun more
+        # than 60° off the missing face) it would be a guess of tens of degrees.
+        if rebuilt < REBUILT_AXIS_MIN * full_sun_a:
+            return VectorMeasurement(
+                None, f"axis {axis} cannot be rebuilt: the Sun is too far off its missing face"
+            )
+        components[axis] = sign * rebuilt
         degraded = f"axis {axis} rebuilt from the full-sun magnitude"
+        extra = REBUILT_CURRENT_ERROR * math.sqrt(rest) / rebuilt
     magnitude = norm(components)
     if magnitude < 0.05 * full_sun_a:
         return VectorMeasurement(None, "too little light for a direction")
-    return VectorMeasurement(components / magnitude, degraded=degraded)
+    return VectorMeasurement(components / magnitude, degraded=degraded, extra_sigma_rad=extra)
 
 
 # --- S3.5 magnetometer ---------------------------------------------------------------------

@@ -117,6 +117,7 @@ class Selector:
         if self.config.operation is Operation.TERTIARY:
             return
         self.config = replace(self.config, operation=Operation.TERTIARY)
+        self._start = t if self._start is None else self._start
         self._switch(t, "tertiary operation", f"{lost} lost: no deterministic solution")
         if not self.ekf.initialised:
             self._init_ekf(
@@ -129,14 +130,23 @@ class Selector:
         return f
 
     def _run_bank(
-        self, t: float, dt: float, torque, field_body, field_ref, sun_body, sun_ref, field_t=None
+        self,
+        t: float,
+        dt: float,
+        torque,
+        field_body,
+        field_ref,
+        sun_body,
+        sun_ref,
+        field_t=None,
+        sun_extra_sigma: float = 0.0,
     ) -> None:
         """Advance every hypothesis; at the end of acquisition keep the most consistent."""
         filters = [self.ekf, *self._bank]
         for i, f in enumerate(filters):
             if i:
                 f.predict(dt, torque, field_t)
-                f.update(field_body, field_ref, sun_body, sun_ref)
+                f.update(field_body, field_ref, sun_body, sun_ref, sun_extra_sigma)
             if f.last_innovation_deg is not None:
                 self._bank_score[i] += f.last_innovation_deg**2
         if t >= self._bank_until:
@@ -161,6 +171,7 @@ class Selector:
         eclipse: bool,
         torque_body: np.ndarray | None = None,
         field_body_t: np.ndarray | None = None,
+        sun_extra_sigma: float = 0.0,
     ) -> Estimate:
         """One tick with unit vectors (None where unavailable); ``field_body_t`` is the
         measured field in tesla (the residual dipole's torque, when the EKF estimates it)."""
@@ -191,7 +202,7 @@ class Selector:
             return Estimate(det.q, w_det, source, c.operation, False, det.held, det.reason)
 
         self.ekf.predict(dt, torque_body, field_body_t)
-        self.ekf.update(field_body, field_ref, sun_body, sun_ref)
+        self.ekf.update(field_body, field_ref, sun_body, sun_ref, sun_extra_sigma)
         if self.ekf.diverged():
             # Never fly a filter that has left physics: drop it and start again the way
             # the operation starts it (primary: at the next deterministic solution).
@@ -202,7 +213,15 @@ class Selector:
             return Estimate(det.q, w_det, source, c.operation, False, det.held, det.reason)
         if self._bank:
             self._run_bank(
-                t, dt, torque_body, field_body, field_ref, sun_body, sun_ref, field_body_t
+                t,
+                dt,
+                torque_body,
+                field_body,
+                field_ref,
+                sun_body,
+                sun_ref,
+                field_body_t,
+                sun_extra_sigma,
             )
         converged = self.ekf.converged() and not self._bank
         if converged:

@@ -158,6 +158,7 @@ def run(
     faults: str | None = None,
     soak: bool = False,
     observer=None,
+    ads_options: dict | None = None,
 ) -> dict:
     """Run one closed-loop scenario; returns the report (``--json``).
 
@@ -166,7 +167,8 @@ def run(
     housekeeping frame the ADS was given against the frames the PIC really sent.
     ``soak``: keep no time series (the report's statistics need them), only the memory
     the process holds, sampled once a simulated hour. ``observer(thread, record, truth)``
-    is called after every tick (reliability campaigns watch the run through it)."""
+    is called after every tick (reliability campaigns watch the run through it).
+    ``ads_options``: settings of the OBC's ``[ads]`` configuration to change."""
     spec = SCENARIOS[scenario]
     if wheels:
         law = "wheels"
@@ -207,6 +209,7 @@ def run(
         ProcessingConfig(),
         residual_dipole_am2=tuple(calibrated),
         unmodelled_torque_nm=left_nm,  # what calibration left, in a field up to 50 µT
+        **(ads_options or {}),
     )
     config = AdcsConfig(
         ads=ads, tle=cfg.tle, control=ControlConfig("wheels" if wheels else "magnetorquers")
@@ -304,6 +307,7 @@ def run(
         **faults,
         "bus_failures": thread.pic.counters.failures,
         "ads_failures": thread.ads_failures,
+        "implausible_ticks": thread.ads.implausible_ticks,
     }
     if faulty is not None:
         result["injected"] = _injected(faulty, thread, side, wrong_accepted)

@@ -31,6 +31,7 @@ from flightsw.ads.models.orbit import Orbit
 from flightsw.ads.pipeline import AttitudeDetermination, build_selector
 from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_angle, multiply
 from flightsw.ads.selector import SelectorConfig
+from flightsw.pic_client import PicClient
 from tools.sim.harness import Loop, Progress, error_stats, sun_plane_raan
 
 START = 1056199500.0  # 2003-06-21 12:45:00 UTC
@@ -143,13 +144,22 @@ def run_pipeline(
     raan_deg: float | None = None,
     clouds: float = 0.0,
     keep_series: bool = False,
+    faults: str | None = None,
+    blacklist: Blacklist | None = None,
 ) -> dict:
+    """``faults``: a :mod:`fakes.faults` SPEC between the board and the OBC;
+    ``blacklist``: sensors ground has blacklisted (S2.2)."""
     wall = time.perf_counter()
     duration = DURATION if duration is None else duration
     cfg = world_config(seed, albedo, truth_degree, raan_deg, clouds)
     loop = Loop.build(cfg, seed=seed)
+    if faults:
+        from fakes.faults import FaultSpec, faulty_sim_bus
+
+        loop.pic = PicClient(faulty_sim_bus(loop.bus, FaultSpec.parse(faults)))
     # Without sun sensors (TS5.3b) all six are blacklisted, as ground would do (S2.2).
-    blacklist = Blacklist() if use_sun else Blacklist(sun=frozenset(range(6)))
+    if blacklist is None:
+        blacklist = Blacklist() if use_sun else Blacklist(sun=frozenset(range(6)))
     processing = ProcessingConfig(
         albedo_correction=correction,
         igrf_degree=onboard_degree,

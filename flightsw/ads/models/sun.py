@@ -25,3 +25,11 @@ def sun_direction(unix_time: float) -> np.ndarray:
     return np.array(
         [math.cos(v), math.cos(eps) * math.sin(v), math.sin(eps) * math.sin(v)]
     )  # eq. 8.4
+
+
+def sun_distance_au(unix_time: float) -> float:
+    """Earth-Sun distance in AU, from the same mean anomaly (the Astronomical Almanac's
+    low-precision formula, good to about 0.0003 AU)."""
+    n = float(jd2000_days(unix_time))
+    m = math.radians((357.528 + 0.9856003 * n) % 360.0)  # eq. 8.1
+    return 1.00014 - 0.01671 * math.cos(m) - 0.00014 * math.cos(2 * m)

@@ -1,0 +1,117 @@
+"""Fuzzing every input boundary with hypothesis, against the oracles of :mod:`tools.fuzz`
+(the million-input run is ``python -m tools.reliability fuzz``): an answer or a structured
+rejection, never an exception, a reply of the wrong shape or a changed state."""
+
+from __future__ import annotations
+
+import random
+
+import serial
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fakes.simbus import SimBus, emulated_board
+from flightsw import config as cfgmod
+from flightsw.adcs_thread import AdcsThread
+from flightsw.pic_client import PicClient
+from flightsw.scheduler import SimulatedClock
+from hal.bridge import BridgeServer
+from tools import fuzz
+
+FAST = settings(
+    max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+
+frames = st.one_of(
+    st.binary(max_size=48),
+    st.builds(
+        fuzz.mutate, st.sampled_from(fuzz.i2c_examples()), st.builds(random.Random, st.integers())
+    ),
+)
+
+
+@FAST
+@given(data=frames, read=st.one_of(st.none(), st.integers(0, 40)), t=st.floats(2.0, 30.0))
+def test_i2c_frames_into_the_pic_are_answered_or_rejected_with_bit_13(data, read, t):
+    emulator = emulated_board()
+    emulator.advance_to(t)
+    assert fuzz.check_i2c(emulator, data, read) in ("accepted", "rejected", "nak")
+
+
+@FAST
+@given(
+    chunk=st.one_of(
+        st.binary(max_size=80),
+        st.builds(
+            lambda frame, rng, end: fuzz.mutate(frame, rng) + end,
+            st.sampled_from(fuzz.bridge_examples()),
+            st.builds(random.Random, st.integers()),
+            st.sampled_from([b"", b"\x00"]),
+        ),
+    )
+)
+def test_serial_bridge_frames_are_answered_or_counted_as_rejected(chunk):
+    port = serial.serial_for_url("loop://", timeout=0)
+    server = BridgeServer(port, {0x40: fuzz._Slave(emulated_board())})
+    assert fuzz.check_bridge(server, port, chunk) in ("answered", "rejected", "incomplete")
+
+
+def _thread() -> AdcsThread:
+    clock = SimulatedClock()
+    return AdcsThread(
+        PicClient(SimBus(emulated_board(), clock=clock.now)), utc_now=lambda: 1.0e9 + clock.now()
+    )
+
+
+THREAD = _thread()
+
+
+@FAST
+@given(seed=st.integers())
+def test_dhcs_command_lines_get_a_reply_with_ok_and_an_error_when_refused(seed):
+    line = fuzz.dhcs_line(random.Random(seed))
+    assert fuzz.check_dhcs(THREAD, line) in ("accepted", "refused", "rejected")
+
+
+@FAST
+@given(line=st.binary(max_size=200))
+def test_arbitrary_bytes_on_the_command_socket_are_refused_in_words(line):
+    assert fuzz.check_dhcs(THREAD, line.replace(b"\n", b" ")) in ("accepted", "refused", "rejected")
+
+
+BASE_CONFIG = cfgmod.default_file_text()
+
+
+@FAST
+@given(seed=st.integers())
+def test_configuration_files_load_or_raise_config_error(seed):
+    assert fuzz.check_config(fuzz.config_text(random.Random(seed), BASE_CONFIG)) in (
+        "accepted",
+        "rejected",
+    )
+
+
+@FAST
+@given(text=st.text(max_size=300))
+def test_any_text_as_a_configuration_file_loads_or_raises_config_error(text):
+    assert fuzz.check_config(text) in ("accepted", "rejected")
+
+
+@FAST
+@given(seed=st.integers())
+def test_tle_uploads_are_validated_or_refused_with_tle_error(seed):
+    assert fuzz.check_tle(*fuzz.tle_lines(random.Random(seed))) in (
+        "accepted",
+        "rejected",
+        "accepted, then refused by SGP4",
+    )
+
+
+@FAST
+@given(line1=st.text(min_size=69, max_size=69), line2=st.text(min_size=69, max_size=69))
+def test_any_69_characters_as_a_tle_are_validated_or_refused(line1, line2):
+    assert fuzz.check_tle("1" + line1[1:], "2" + line2[1:]) in (
+        "accepted",
+        "rejected",
+        "accepted, then refused by SGP4",
+    )
