@@ -140,8 +140,12 @@ class AdcsConfig:
     control: ControlConfig = field(default_factory=ControlConfig)
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.tle, tuple | list) and len(self.tle) == 2):
-            raise ConfigError("orbit.tle: expected two lines")
+        if not (
+            isinstance(self.tle, tuple | list)
+            and len(self.tle) == 2
+            and all(isinstance(line, str) for line in self.tle)
+        ):
+            raise ConfigError(f"orbit.tle: expected two lines of text, got {self.tle!r}")
         try:
             validate_tle(*self.tle)
         except TleError as exc:
@@ -213,7 +217,10 @@ def from_dict(data: dict[str, Any]) -> AdcsConfig:
     if orbit:
         if not isinstance(orbit, dict) or set(orbit) - {"tle"}:
             raise ConfigError("orbit: expected only the key tle")
-        kwargs["tle"] = tuple(orbit.get("tle", DEFAULT_TLE))
+        tle = orbit.get("tle", DEFAULT_TLE)
+        if not isinstance(tle, list | tuple):
+            raise ConfigError(f"orbit.tle: expected a list of two lines, got {tle!r}")
+        kwargs["tle"] = tuple(tle)
     return AdcsConfig(**kwargs)
 
 

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from fakes.simbus import SimBus, emulated_board
 from flightsw import config as cfgmod
 from flightsw.adcs_thread import AdcsThread
+from flightsw.dhcs import Request
 from flightsw.pic_client import PicClient
 from flightsw.scheduler import SimulatedClock
 from hal.bridge import BridgeServer
@@ -115,3 +116,34 @@ def test_any_69_characters_as_a_tle_are_validated_or_refused(line1, line2):
         "rejected",
         "accepted, then refused by SGP4",
     )
+
+
+def test_found_by_fuzzing_a_tle_of_numbers_in_the_configuration_is_a_config_error():
+    from flightsw.ads.config import ConfigError
+
+    for text in ("[orbit]\ntle = [1, 2]\n", "[orbit]\ntle = 5\n"):
+        try:
+            cfgmod.loads(text)
+        except ConfigError as exc:
+            assert "orbit.tle" in str(exc)
+        else:
+            raise AssertionError(f"{text!r} was accepted")
+
+
+def test_found_by_fuzzing_blanks_inside_a_tle_angle_are_refused():
+    from flightsw.ads.models.orbit import TleError, tle_checksum, validate_tle
+
+    line1, line2 = cfgmod.DEFAULT_TLE
+    broken = line2[:8] + "0 0.0000" + line2[16:68]
+    broken += str(tle_checksum(broken))
+    try:
+        validate_tle(line1, broken)
+    except TleError as exc:
+        assert "inclination" in str(exc)
+    else:
+        raise AssertionError("blanks between the digits were accepted")
+
+
+def test_found_by_fuzzing_a_config_get_key_of_another_type_is_refused():
+    reply = THREAD.serve(Request({"cmd": "config_get", "key": 1.5}))
+    assert reply["ok"] is False and "key must be a string" in reply["error"]

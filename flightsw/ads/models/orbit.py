@@ -109,6 +109,9 @@ def validate_tle(
     With ``now_unix`` (the OBC's clock), an epoch more than ``max_future_days`` ahead of
     it is refused: such an element set was not made for this satellite's present.
     """
+    for number, line in ((1, line1), (2, line2)):
+        if not isinstance(line, str):
+            raise TleError(f"TLE line {number}: expected text, got {type(line).__name__}")
     line1, line2 = line1.rstrip("\r\n"), line2.rstrip("\r\n")
     _check_line(line1, 1, _LINE1)
     _check_line(line2, 2, _LINE2)
