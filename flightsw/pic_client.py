@@ -37,6 +37,7 @@ class BusCounters:
     retries: int = 0
     failures: int = 0  # operations that exhausted their attempts
     disagreements: int = 0  # checked frames outvoted by two that agreed
+    unconfirmed: int = 0  # checked frames left unused: no second read agreed in time
     pic_rejections: int = 0  # answers in which the PIC reports a frame it rejected (bit 13)
 
     def as_dict(self) -> dict[str, int]:
@@ -123,7 +124,7 @@ class PicClient:
                 self.counters.disagreements += len(seen) - 1
                 return seen[key(raw)]
             seen[key(raw)] = (value, raw)
-        self.counters.disagreements += max(0, len(seen) - 1)
+        self.counters.unconfirmed += len(seen)
         self.counters.failures += 1
         reason = f"last error: {last}" if last else f"{len(seen)} checked frames disagreed"
         raise PicUnavailable(f"{what}: no two reads agreed; {reason}") from last

@@ -89,3 +89,31 @@ def test_sim_mission_plot_is_drawn(tmp_path):
     result = adcs("sim", "detumble", "--duration", "60", "--plot", str(png))
     assert result.returncode == 0, result.stderr
     assert png.stat().st_size > 10_000
+
+
+def test_sim_with_faults_counts_what_was_injected_against_what_the_obc_counted(tmp_path):
+    path = tmp_path / "faults.json"
+    result = adcs(
+        "sim",
+        "sun-pointing",
+        "--duration",
+        "300",
+        "--faults",
+        "bus=0.1,seed=2,pic-reset@100",
+        "--json",
+        str(path),
+    )
+    assert result.returncode == 0, result.stderr
+    injected = json.loads(path.read_text())["injected"]
+    assert injected["effective_faults"] > 50 and injected["wrong_frames_accepted"] == 0
+    assert [f["fault"] for f in injected["board_faults_applied"]] == ["pic-reset="]
+    counted = injected["obc_counted"]
+    seen = sum(
+        counted[k] for k in ("checksum_errors", "frame_errors", "bus_errors", "disagreements")
+    )
+    assert seen <= injected["master_can_see"] <= seen + counted["unconfirmed"]
+
+
+def test_sim_refuses_a_bad_fault_spec_in_words():
+    result = adcs("sim", "sun-pointing", "--faults", "gremlins=1")
+    assert result.returncode == 2 and "unknown fault 'gremlins'" in result.stderr

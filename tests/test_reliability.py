@@ -109,7 +109,7 @@ def test_frames_that_never_agree_are_not_used():
     client = PicClient(ScriptedBus([others[0], good, others[1], others[2]]))
     with pytest.raises(PicUnavailable, match="no two reads agreed"):
         client.read_housekeeping_raw()
-    assert client.counters.failures == 1
+    assert client.counters.failures == 1 and client.counters.unconfirmed == 4
 
 
 def test_the_i2c_bit_of_the_first_read_does_not_make_the_pair_disagree():

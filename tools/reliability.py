@@ -60,6 +60,9 @@ def bus_campaign(transactions: int = 100_000, rate: float = 0.05, seed: int = 1)
     master_counted = sum(
         counted[k] for k in ("checksum_errors", "frame_errors", "bus_errors", "disagreements")
     )
+    # A frame that passed the checksum but found no partner before the read gave up is
+    # counted "unconfirmed": corrupted or not, the OBC cannot tell, so it bounds the count.
+    unconfirmed = counted["unconfirmed"]
     return {
         "spec": spec,
         "ticks": result["scheduler"]["ticks"],
@@ -70,7 +73,10 @@ def bus_campaign(transactions: int = 100_000, rate: float = 0.05, seed: int = 1)
         "by_kind": inj["by_kind"],
         "faults_the_master_can_see": inj["master_can_see"],
         "counted_by_the_obc": master_counted,
-        "every_fault_counted": master_counted == inj["master_can_see"],
+        "unconfirmed_frames": unconfirmed,
+        "every_fault_counted": master_counted
+        <= inj["master_can_see"]
+        <= master_counted + unconfirmed,
         "silent_write_faults": {
             "rejected_by_pic_reported_by_bit_13": inj["silent_writes"]["rejected"],
             "taken_by_pic": inj["silent_writes"]["taken"],

@@ -343,6 +343,7 @@ def _injected(faulty, thread: AdcsThread, side: InProcessSide, wrong_accepted: i
             "frame_errors": c.frame_errors,
             "bus_errors": c.bus_errors,
             "disagreements": c.disagreements,
+            "unconfirmed": c.unconfirmed,
             "pic_rejections": c.pic_rejections,
             "failures": c.failures,
         },
