@@ -236,3 +236,19 @@ def test_a_short_soak_keeps_every_tick_and_reports_memory():
     assert run["housekeeping"]["integrity"]
     memory = run["memory"]
     assert memory["samples"] == 3 and np.isfinite(memory["growth_mb_after_1h"])
+
+
+def test_ts5_3c_with_a_dead_sun_sensor_black_listed_loses_less_than_1_deg_rms():
+    """Sun sensor 3 (+Y), the worst of the six in ``tools.reliability blacklisted``."""
+    import math
+
+    from tools.sim import ts5
+
+    def sunlit_rms(**kw) -> float:
+        s = ts5.ts5_3c(seed=0, keep_series=True, **kw)["series"]
+        t, e, lit = (np.asarray(s[k]) for k in ("t", "attitude_error_deg", "sunlit"))
+        return math.sqrt(float(np.mean(e[(t >= 1000) & lit] ** 2)))
+
+    healthy = sunlit_rms()
+    degraded = sunlit_rms(faults="sun-dead=3@0", blacklist=Blacklist(sun=frozenset({2})))
+    assert degraded - healthy < 1.0, (healthy, degraded)

@@ -267,49 +267,50 @@ def sensor_campaign(seed: int = 4, at_s: float = 600.0, watch_s: float = 3600.0)
     return out
 
 
-def blacklisted_accuracy(seed: int = 0, duration: float | None = None) -> dict:
+def blacklisted_accuracy(
+    seed: int = 0, duration: float | None = None, after_s: float = 1000.0
+) -> dict:
     """TS5.3c with one sensor failed from the start and black-listed by ground, against
     TS5.3c healthy: each sun sensor dead in turn, and the magnetometer lost (all three
-    axes stuck and black-listed), where the selector must turn to tertiary operation."""
+    axes stuck and black-listed), where the selector must turn to tertiary operation.
+    Errors are compared over the same ticks, from ``after_s`` on (the healthy run has
+    converged by then), rather than each run's own "after convergence"."""
     from flightsw.ads.config import Blacklist
     from tools.sim import ts5
 
     def figures(run: dict) -> dict:
-        e = run["attitude_error_deg"]
+        s = run.pop("series")
+        t, e, lit = (np.asarray(s[k]) for k in ("t", "attitude_error_deg", "sunlit"))
+        window = t >= after_s
         return {
-            "sunlit_rms_deg": e["sunlit"]["rms"] if e.get("sunlit") else None,
-            "eclipse_rms_deg": e["eclipse"]["rms"] if e.get("eclipse") else None,
-            "convergence_time_s": run["convergence_time_s"],
-            "switches": [s[1] for s in run["operation_switches"]],
+            "sunlit_rms_deg": _rms(e[window & lit]),
+            "eclipse_rms_deg": _rms(e[window & ~lit]),
+            "max_deg": float(e[window].max()) if window.any() else None,
+            "switches": [sw[1] for sw in run["operation_switches"]],
         }
 
-    healthy = figures(ts5.ts5_3c(seed=seed, duration=duration))
-    out = {"healthy": healthy, "sun_sensor_dead_and_blacklisted": {}}
+    def ts5_3c(**kw) -> dict:
+        return ts5.ts5_3c(seed=seed, duration=duration, keep_series=True, **kw)
+
+    healthy = figures(ts5_3c())
+    out = {"from_s": after_s, "healthy": healthy, "sun_sensor_dead_and_blacklisted": {}}
     for n in range(1, 7):
-        run = ts5.ts5_3c(
-            seed=seed,
-            duration=duration,
-            faults=f"sun-dead={n}@0",
-            blacklist=Blacklist(sun=frozenset({n - 1})),
-        )
-        f = figures(run)
-        f["convergence_time_s"] = run["convergence_time_s"]
-        if f["sunlit_rms_deg"] is not None:
-            f["sunlit_rms_increase_deg"] = f["sunlit_rms_deg"] - healthy["sunlit_rms_deg"]
+        f = figures(ts5_3c(faults=f"sun-dead={n}@0", blacklist=Blacklist(sun=frozenset({n - 1}))))
+        f["sunlit_rms_increase_deg"] = f["sunlit_rms_deg"] - healthy["sunlit_rms_deg"]
         out["sun_sensor_dead_and_blacklisted"][str(n)] = f
-    run = ts5.ts5_3c(
-        seed=seed,
-        duration=duration,
+    lost = ts5_3c(
         faults="mag-stuck=a@0,mag-stuck=b@0,mag-stuck=c@0",
         blacklist=Blacklist(mag=frozenset({0, 1, 2})),
     )
-    out["magnetometer_lost_and_blacklisted"] = figures(run)
-    increases = [
-        v.get("sunlit_rms_increase_deg") for v in out["sun_sensor_dead_and_blacklisted"].values()
-    ]
-    worst = None if None in increases else max(increases)
-    out["worst_sunlit_rms_increase_deg"] = worst
+    out["magnetometer_lost_and_blacklisted"] = figures(lost)
+    out["worst_sunlit_rms_increase_deg"] = max(
+        v["sunlit_rms_increase_deg"] for v in out["sun_sensor_dead_and_blacklisted"].values()
+    )
     return out
+
+
+def _rms(values: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(values**2))) if values.size else None
 
 
 def _error_names(error: int) -> str:

@@ -155,13 +155,31 @@ class Mekf:
         sun_body: np.ndarray | None = None,
         sun_ref: np.ndarray | None = None,
         sun_extra_sigma: float = 0.0,
+        sun_partial: np.ndarray | None = None,
     ) -> None:
         """Correct with unit vectors (body measurement, ECI reference); None drops a pair.
         ``sun_extra_sigma`` (rad) widens the sun's error for a vector built with less than
-        all its sensors."""
+        all its sensors. ``sun_partial``: in place of ``sun_body``, the body sun components
+        the sensors measure (nan where unknown): their direction in the plane they span."""
         c = self.config
         a = attitude_matrix(self.q)
         rows, residuals, variances = [], [], []
+        if sun_partial is not None and sun_ref is not None:
+            # The direction of the Sun's projection on the plane of the measured axes: a
+            # ratio of currents, free of the irradiance and gain errors their size carries.
+            predicted = a @ (sun_ref / norm(sun_ref))
+            known = ~np.isnan(sun_partial)
+            p_plane, z_plane = predicted[known], sun_partial[known]
+            size = float(norm(p_plane))
+            if size > 0.2 and float(norm(z_plane)) > 0.2:
+                u = p_plane / size
+                h = np.zeros((3, self.n))
+                h[:, :3] = 2.0 * skew(predicted)  # eq. 11.30
+                h_plane = (np.eye(len(u)) - np.outer(u, u)) @ h[known] / size
+                rows.append(h_plane)
+                residuals.append(z_plane / float(norm(z_plane)) - u)
+                variances += [(c.sigma_sun / size) ** 2] * len(u)
+            sun_body = None
         for meas, ref, sigma in (
             (field_body, field_ref, c.sigma_field),
             (sun_body, sun_ref, math.hypot(c.sigma_sun, sun_extra_sigma)),

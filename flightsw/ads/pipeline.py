@@ -260,10 +260,11 @@ class AttitudeDetermination:
             m.field.vector,
             m.sun.vector,
             field_ref,
-            sun_ref if m.sun.valid else None,
+            sun_ref if m.sun.valid or m.sun_partial is not None else None,
             m.eclipse,
             torque,
             m.field_body_t,
             m.sun.extra_sigma_rad if m.sun.valid else 0.0,
+            m.sun_partial,
         )
         return AdsOutput(estimate, m, refs, sun_ref, verdict.flags, verdict.suspects)

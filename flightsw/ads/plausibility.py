@@ -40,7 +40,7 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
 
 def _without(m: Measurements, what: str, reason: str) -> Measurements:
     if what == "sun":
-        return dataclasses.replace(m, sun=VectorMeasurement(None, reason))
+        return dataclasses.replace(m, sun=VectorMeasurement(None, reason), sun_partial=None)
     return dataclasses.replace(m, field=VectorMeasurement(None, reason), field_body_t=None)
 
 

@@ -48,6 +48,9 @@ class Measurements:
     eclipse: bool
     albedo_visible: bool
     notes: tuple[str, ...] = field(default_factory=tuple)
+    # With a sun sensor missing: the sun components the sensors do measure (units of full
+    # sun, nan where unknown), for a filter to use instead of a rebuilt vector.
+    sun_partial: np.ndarray | None = None
 
 
 # --- S3.1 temperatures ----------------------------------------------------------------------
@@ -185,6 +188,25 @@ def sun_vector_body(
     return VectorMeasurement(components / magnitude, degraded=degraded, extra_sigma_rad=extra)
 
 
+def sun_components_partial(
+    face_currents_a: np.ndarray, available: np.ndarray, full_sun_a: float
+) -> np.ndarray | None:
+    """The body sun components that the available faces measure, in units of full sun:
+    ``I₊ − I₋`` where both faces are read; where one is missing, the other only when it is
+    brightly lit (half of full sun: more than albedo can give), else unknown (nan). None
+    unless at least two components are known."""
+    z = np.full(3, np.nan)
+    for axis in range(3):
+        plus, minus = 2 * axis, 2 * axis + 1
+        if available[plus] and available[minus]:
+            z[axis] = (face_currents_a[plus] - face_currents_a[minus]) / full_sun_a
+        elif available[plus] and face_currents_a[plus] > 0.5 * full_sun_a:
+            z[axis] = face_currents_a[plus] / full_sun_a
+        elif available[minus] and face_currents_a[minus] > 0.5 * full_sun_a:
+            z[axis] = -face_currents_a[minus] / full_sun_a
+    return z if np.count_nonzero(~np.isnan(z)) >= 2 else None
+
+
 # --- S3.5 magnetometer ---------------------------------------------------------------------
 
 
@@ -261,6 +283,9 @@ def process(
         )
     else:
         sun = sun_vector_body(face, available, full_sun_current_a(sun_distance_au))
+    partial = None
+    if not available.all() and not eclipse and not (dark and model_eclipse is None):
+        partial = sun_components_partial(face, available, full_sun_current_a(sun_distance_au))
 
     b_mag = magnetometer_field_mag_t(np.array(hk.mag), config.mag_scale, config.mag_offset_t)
     b_body: np.ndarray | None
@@ -275,7 +300,7 @@ def process(
             else VectorMeasurement(None, f"field of {magnitude * 1e9:.0f} nT is implausibly weak")
         )
     return Measurements(
-        temps, currents, sun, b_body, field_meas, eclipse, seen_albedo, tuple(notes)
+        temps, currents, sun, b_body, field_meas, eclipse, seen_albedo, tuple(notes), partial
     )
 
 
