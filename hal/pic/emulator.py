@@ -43,6 +43,7 @@ class PicEmulator:
         self.data[p.ALG_ONOFF_POSITION] = int(self.firmware.alg_onoff)
         self.frames_rejected = 0
         self._resets_seen = 0
+        self._published: tuple | None = None  # what positions 0-29 were last encoded from
 
     @property
     def mode(self) -> p.Mode:
@@ -62,9 +63,14 @@ class PicEmulator:
             self._resets_seen = self.firmware.watchdog_resets
             self.data[:] = bytes(p.DATA_ARRAY_SIZE)
             self.data[p.ALG_ONOFF_POSITION] = int(self.firmware.alg_onoff)
+            self._published = None
 
     def _publish_housekeeping(self) -> None:
-        self.data[0:30] = p.encode_housekeeping_data(self.firmware.housekeeping())
+        fw = self.firmware
+        key = (int(fw.mode), int(fw.error), *fw.samples.values())
+        if key != self._published:  # the OBC reads each second's frame twice, or more
+            self.data[0:30] = p.encode_housekeeping_data(fw.housekeeping())
+            self._published = key
 
     def _reject(self) -> None:
         self.frames_rejected += 1
