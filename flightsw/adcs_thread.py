@@ -4,9 +4,12 @@ Each tick (1 Hz, :mod:`flightsw.scheduler`):
 
 1. apply a configuration upload acknowledged since the last tick;
 2. read housekeeping from the PIC (S1.2);
-3. run the ADS (:class:`flightsw.ads.pipeline.AttitudeDetermination`);
+3. run the ADS (:class:`flightsw.ads.pipeline.AttitudeDetermination`), whose plausibility
+   checks keep implausible measurements out; with ``ads.auto_exclude``, black-list a
+   sensor they keep naming;
 4. step the mode state machine and command the PIC's mode when it differs (module 3);
-5. in PS and CAM, write the attitude error against the mode's reference (module 2);
+5. in PS and CAM, write the attitude error against the mode's reference (module 2), when
+   the PIC reports that mode (not while it restarts or has not yet been commanded back);
 6. serve pending DHCS requests (S1.3–S1.5);
 7. store the housekeeping record, with the tick's lateness and the deadlines missed so far.
 """
@@ -378,6 +381,8 @@ class AdcsThread:
             ],
             "bus": self.pic.counters.as_dict(),
             "resyncs": self.modes.resyncs,
+            "implausible": list(r.ads.implausible) if r and r.ads else [],
+            "auto_excluded": [f"{kind}{i + 1}" for _, kind, i in self.auto_excluded],
         }
 
     def _cmd_mode(self, body) -> dict[str, Any]:

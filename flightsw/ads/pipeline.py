@@ -220,7 +220,6 @@ class AttitudeDetermination:
                 pass
         dt = 1.0 if self._last_t is None else unix_time - self._last_t
         model_field = float(norm(refs.field_eci_t))
-        predicted_sun = None if a_believed is None else a_believed @ refs.sun_eci
         isolated: tuple[tuple[str, int], ...] = ()
         if c.plausibility and a_believed is not None and self.selector.ekf.converged():
             isolated = self._isolate(m, refs, a_believed)
@@ -229,7 +228,7 @@ class AttitudeDetermination:
         field_dir = refs.field_eci_t / model_field
         model_angle = math.degrees(math.acos(max(-1.0, min(1.0, float(field_dir @ refs.sun_eci)))))
         verdict = plausibility.screen(
-            hk, m, c, model_field, self._last_measurements, dt, predicted_sun, isolated, model_angle
+            hk, m, c, model_field, self._last_measurements, dt, isolated, model_angle
         )
         m = verdict.measurements
         self.implausible_ticks += bool(verdict.flags)

@@ -3,7 +3,9 @@
 The checksum and the repeated read (:mod:`flightsw.pic_client`) guard the bytes; these
 checks guard the physics: what the PIC itself reports broken (its error vector), field
 strength against the on-board model, how far the field and Sun directions may turn in a
-tick, and the size of the sun signal against the irradiance. A measurement that fails is
+tick, the Sun-field angle against the models' (it does not depend on the attitude), the
+size of the sun signal against the irradiance, and, with a converged filter, the one sun
+sensor or magnetometer axis that alone disagrees with it. A measurement that fails is
 kept out of attitude determination for the tick and named in housekeeping; the sensors
 the checks point at are *suspects*, which the ADCS thread may exclude automatically
 (``ads.auto_exclude``) or leave to ground (the report's low-autonomy design).
@@ -17,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flightsw import constants as k
 from flightsw.ads.config import ProcessingConfig
 from flightsw.ads.processing import Measurements, VectorMeasurement, full_sun_current_a
 from flightsw.protocol import ErrorFlags, Housekeeping, Mode
@@ -63,9 +66,7 @@ def isolate_single_fault(
         residual = np.where(np.isnan(m.sun_currents_a), 0.0, residual) / full_sun_current_a()
         out += _the_one("sun", residual, sun_tolerance)
     if expected_field_mag_t is not None and m.field_body_t is not None:
-        from flightsw.constants import MAG_TO_SCB
-
-        measured = MAG_TO_SCB.T @ m.field_body_t
+        measured = k.MAG_TO_SCB.T @ m.field_body_t
         strength = float(norm(expected_field_mag_t))
         if strength > 0:
             out += _the_one(
@@ -89,16 +90,15 @@ def screen(
     model_field_t: float,
     previous: Measurements | None = None,
     dt: float = 1.0,
-    predicted_sun_body: np.ndarray | None = None,
     isolated: tuple[tuple[str, int], ...] = (),
     model_angle_deg: float | None = None,
 ) -> Verdict:
-    """Check ``m`` (processed from ``hk``); ``previous``: the last tick's screened
-    measurements, ``dt`` seconds ago; ``predicted_sun_body``: the Sun where the believed
-    attitude puts it;
-    ``isolated``: sensors :func:`isolate_single_fault` named, already left out of ``m``;
-    ``model_angle_deg``: the angle between the modelled Sun and field directions, which the
-    measured pair must reproduce whatever the attitude."""
+    """Check ``m`` (processed from ``hk``).
+
+    ``previous``: the last tick's screened measurements, ``dt`` seconds ago; ``isolated``:
+    sensors :func:`isolate_single_fault` named, already left out of ``m``;
+    ``model_angle_deg``: the angle between the modelled Sun and field directions, which
+    the measured pair must reproduce whatever the attitude."""
     if not config.plausibility:
         return Verdict(m)
     flags: list[str] = [
