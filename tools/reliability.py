@@ -226,17 +226,33 @@ def reset_campaign(events: int = 40, seed: int = 3) -> dict:
 # --- sensor faults ---------------------------------------------------------------------------
 
 
-SENSOR_FAULTS = ("sun-dead={n}", "sun-drift={n}:-2", "mag-stuck={a}", "mag-drift={a}:2")
+SENSOR_FAULTS = (
+    "sun-dead={n}",
+    "sun-drift={n}:-2",
+    "mag-stuck={a}",
+    "mag-drift={a}:2",
+    # and the board's own faults, which its error vector must show
+    "adc-stuck=2048",
+    "mux-dead=1",
+    "mux-dead=2",
+    "ref-failed=1v22",
+    "ref-failed=2v5",
+    "coil-open=x",  # seen only while driven (≥ 5 % duty): early in detumbling, from B-dot
+)
 
 
 def sensor_campaign(seed: int = 4, at_s: float = 600.0, watch_s: float = 3600.0) -> dict:
-    """Each sensor fault of :mod:`fakes.faults` during sun pointing: ticks from the fault
-    (from when a drift passes the checks' tolerance, for the drifts) until housekeeping
-    shows it: the PIC's error vector or the OBC's plausibility flags."""
+    """Each sensor and board fault of :mod:`fakes.faults` during sun pointing: ticks from
+    the fault until housekeeping shows it (the PIC's error vector or the OBC's plausibility
+    flags), and for a drift the calibration error it had reached by then."""
     out = {}
+    lit = _lit_sensor(seed, at_s)  # the sun sensor facing the Sun at ``at_s``
     for pattern in SENSOR_FAULTS:
         # The sun sensor facing the Sun when the fault strikes, so there is light to lose.
-        spec = pattern.format(n=_lit_sensor(seed, at_s), a="a") + f"@{at_s}"
+        scenario, when = (
+            ("detumble", 60.0) if pattern.startswith("coil") else ("sun-pointing", at_s)
+        )
+        spec = pattern.format(n=lit, a="a") + f"@{when}"
         rows: list[tuple[float, int, tuple]] = []
 
         def watch(thread, record, truth, rows=rows) -> None:
@@ -244,12 +260,12 @@ def sensor_campaign(seed: int = 4, at_s: float = 600.0, watch_s: float = 3600.0)
             flags = record.ads.implausible if record.ads else ()
             rows.append((truth.elapsed_s, int(hk.error) if hk else 0, flags))
 
-        _run_with_faults("sun-pointing", at_s + watch_s, spec, seed, watch)
+        _run_with_faults(scenario, when + watch_s, spec, seed, watch)
         shown = next(
             (
                 (t, flags, err)
                 for t, err, flags in rows
-                if t >= at_s and (flags or err & ~int(p.ErrorFlags.I2C))
+                if t >= when and (flags or err & ~int(p.ErrorFlags.I2C))
             ),
             None,
         )
@@ -257,13 +273,13 @@ def sensor_campaign(seed: int = 4, at_s: float = 600.0, watch_s: float = 3600.0)
         if shown is not None:
             t, flags, err = shown
             figures = {
-                "visible_after_ticks": round(t - at_s),
+                "visible_after_ticks": round(t - when),
                 "shown_as": list(flags) or [_error_names(err)],
             }
             if "drift" in spec:  # the calibration error it took
                 rate = float(spec.split(":")[1].split("@")[0])
-                figures["gain_when_visible"] = round(1 + rate * (t - at_s) / 3600, 3)
-        out[spec] = figures
+                figures["gain_when_visible"] = round(1 + rate * (t - when) / 3600, 3)
+        out[spec] = {"scenario": scenario, **figures}
     return out
 
 
