@@ -57,6 +57,10 @@ class EkfConfig:
     q_rate: float = 1e-13  # process noise on Δω per second, (rad/s)²
     sigma_field: float = 0.015  # field direction: model error of a low-degree IGRF
     sigma_sun: float = 0.035  # sun direction: cosine error, albedo residual
+    # With a sun sensor missing, the direction of the Sun's projection on the plane the other
+    # axes span: fewer faces, so the cosine errors and the albedo residual no longer partly
+    # cancel between opposite faces (2: measured over TS5.3c seeds and faces, 1.5-2 best).
+    sun_partial_sigma_factor: float = 2.0
     p0_attitude: float = 0.3  # initial δq variance (half-angle²): large, any attitude
     p0_rate: float = 1e-5  # initial rate variance, (rad/s)²
     converged_deg: float = 5.0  # 3σ attitude bound for "converged"
@@ -178,7 +182,7 @@ class Mekf:
                 h_plane = (np.eye(len(u)) - np.outer(u, u)) @ h[known] / size
                 rows.append(h_plane)
                 residuals.append(z_plane / float(norm(z_plane)) - u)
-                variances += [(c.sigma_sun / size) ** 2] * len(u)
+                variances += [(c.sun_partial_sigma_factor * c.sigma_sun / size) ** 2] * len(u)
             sun_body = None
         for meas, ref, sigma in (
             (field_body, field_ref, c.sigma_field),
