@@ -129,8 +129,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(
         f"adcs run: {stats.ticks} ticks, {stats.overruns} overruns, {stats.missed} missed; "
         f"bus: {c.transactions} transactions, {c.checksum_errors} checksum errors, "
-        f"{c.frame_errors} frame errors, {c.bus_errors} bus errors, {c.failures} failures; "
-        f"mode {thread.modes.mode.value}"
+        f"{c.frame_errors} frame errors, {c.bus_errors} bus errors, "
+        f"{c.disagreements} disagreeing reads, {c.pic_rejections} PIC rejections, "
+        f"{c.failures} failures; ticks with implausible measurements: "
+        f"{thread.ads.implausible_ticks}; mode {thread.modes.mode.value}"
     )
     return 0
 
