@@ -192,7 +192,7 @@ def fuzz_bridge(n: int, rng: random.Random) -> Counter[str]:
 
 # --- DHCS command lines -----------------------------------------------------------------------
 
-_DHCS_EXAMPLES = [
+DHCS_EXAMPLES = [
     {"cmd": "status"},
     {"cmd": "mode", "mode": "PS"},
     {"cmd": "config_get", "key": "ads.igrf_degree"},
@@ -226,7 +226,7 @@ _ODD_VALUES = [
 
 def dhcs_line(rng: random.Random) -> bytes:
     """A command line: a valid one, one with a field of the wrong type or size, or bytes."""
-    body = dict(rng.choice(_DHCS_EXAMPLES))
+    body = dict(rng.choice(DHCS_EXAMPLES))
     r = rng.random()
     if r < 0.5:
         key = rng.choice([*body, "cmd", "extra"])
