@@ -144,6 +144,7 @@ class AttitudeDetermination:
         self._last_t: float | None = None
         self._last_measurements: processing.Measurements | None = None
         self._predicted_albedo: np.ndarray | None = None
+        self._converged = False  # the EKF had converged at the last tick
         self.implausible_ticks = 0
 
     def _believed_attitude(self) -> np.ndarray | None:
@@ -221,7 +222,7 @@ class AttitudeDetermination:
         dt = 1.0 if self._last_t is None else unix_time - self._last_t
         model_field = float(norm(refs.field_eci_t))
         isolated: tuple[tuple[str, int], ...] = ()
-        if c.plausibility and a_believed is not None and self.selector.ekf.converged():
+        if c.plausibility and a_believed is not None and self._converged:
             isolated = self._isolate(m, refs, a_believed)
             if isolated:  # leave the named sensors out of this tick, as a blacklist would
                 m = self._process(hk, refs, panel_readings, a_believed, _with_excluded(c, isolated))
@@ -266,4 +267,5 @@ class AttitudeDetermination:
             m.sun.extra_sigma_rad if m.sun.valid else 0.0,
             m.sun_partial,
         )
+        self._converged = estimate.ekf_converged
         return AdsOutput(estimate, m, refs, sun_ref, verdict.flags, verdict.suspects)

@@ -62,8 +62,8 @@ def isolate_single_fault(
     wrong: nobody is named. ``expected_field_mag_t`` is in the magnetometer frame."""
     out: list[tuple[str, int]] = []
     if expected_sun_a is not None:
-        residual = np.abs(np.nan_to_num(m.sun_currents_a, nan=0.0) - expected_sun_a)
-        residual = np.where(np.isnan(m.sun_currents_a), 0.0, residual) / full_sun_current_a()
+        residual = np.abs(m.sun_currents_a - expected_sun_a) / full_sun_current_a()
+        residual[np.isnan(residual)] = 0.0  # a sensor left out has nothing to disagree with
         out += _the_one("sun", residual, sun_tolerance)
     if expected_field_mag_t is not None and m.field_body_t is not None:
         measured = k.MAG_TO_SCB.T @ m.field_body_t
@@ -77,10 +77,10 @@ def isolate_single_fault(
 
 def _the_one(family: str, residual: np.ndarray, tolerance: float) -> list[tuple[str, int]]:
     worst = int(np.argmax(residual))
+    if residual[worst] <= tolerance:  # everyone agrees: the usual case, decided at once
+        return []
     others = np.delete(residual, worst)
-    if residual[worst] > tolerance and np.all(others < tolerance / 2):
-        return [(family, worst)]
-    return []
+    return [(family, worst)] if float(others.max()) < tolerance / 2 else []
 
 
 def screen(

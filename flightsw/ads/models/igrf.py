@@ -175,6 +175,7 @@ def field_ecef(r_ecef_m: np.ndarray, decimal_year: float, degree: int = MAX_DEGR
     return np.array([horizontal * cp - b_p * sp, horizontal * sp + b_p * cp, b_r * ct - b_t * st])
 
 
+@lru_cache(maxsize=64)
 def truncation_error_deg(
     degree: int, altitude_m: float = 700e3, decimal_year: float = 2005.0, up_to: int = MAX_DEGREE
 ) -> float:
