@@ -106,6 +106,7 @@ class PicClient:
         if self.agreeing_reads == 1:
             return self._with_retries(what, lambda: self._decoded(decode, module))
         seen: dict[bytes, tuple[T, bytes]] = {}
+        checked: dict[bytes, T] = {}  # frames as received that passed every check
         failed = 0
         last: Exception | None = None
         reads = 0
@@ -114,7 +115,9 @@ class PicClient:
                 self.counters.retries += 1
             reads += 1
             try:
-                value, raw = self._with_retries(what, lambda: self._decoded(decode, module), 1)
+                value, raw = self._with_retries(
+                    what, lambda: self._decoded(decode, module, checked), 1
+                )
             except PicUnavailable as exc:
                 self.counters.failures -= 1  # one failed attempt, not yet the operation
                 failed += 1
@@ -124,13 +127,18 @@ class PicClient:
                 self.counters.disagreements += len(seen) - 1
                 return seen[key(raw)]
             seen[key(raw)] = (value, raw)
+            checked[raw] = value
         self.counters.unconfirmed += len(seen)
         self.counters.failures += 1
         reason = f"last error: {last}" if last else f"{len(seen)} checked frames disagreed"
         raise PicUnavailable(f"{what}: no two reads agreed; {reason}") from last
 
-    def _decoded(self, decode: Callable[[bytes], T], module: p.Module) -> tuple[T, bytes]:
+    def _decoded(
+        self, decode: Callable[[bytes], T], module: p.Module, checked: dict[bytes, T] | None = None
+    ) -> tuple[T, bytes]:
         raw = self._read(module)
+        if checked and raw in checked:  # the very bytes of a frame that passed: same value
+            return checked[raw], raw
         return decode(raw), raw
 
     def _read(self, module: p.Module) -> bytes:
