@@ -49,12 +49,7 @@ def bus_campaign(transactions: int = 100_000, rate: float = 0.05, seed: int = 1)
     """Sun pointing with a fraction ``rate`` of bus transactions faulted."""
     duration = math.ceil(transactions / TRANSACTIONS_PER_TICK)
     spec = f"bus={rate},seed={seed}"
-    crashed = None
-    try:
-        result = _run_with_faults("sun-pointing", duration, spec, seed)
-    except Exception as exc:  # noqa: BLE001 - a crash is the figure
-        crashed = f"{type(exc).__name__}: {exc}"
-        raise
+    result = _run_with_faults("sun-pointing", duration, spec, seed)  # a crash would end it
     inj = result["injected"]
     counted = inj["obc_counted"]
     master_counted = sum(
@@ -84,7 +79,7 @@ def bus_campaign(transactions: int = 100_000, rate: float = 0.05, seed: int = 1)
         "pic_rejections_counted": counted["pic_rejections"],
         "operations_failed": counted["failures"],
         "wrong_frames_accepted_into_ad": inj["wrong_frames_accepted"],
-        "crashes": 0 if crashed is None else 1,
+        "crashes": 0,  # the flight software ran every tick to the end
         "ads_failures": result["faults"]["ads_failures"],
         "pic_watchdog_resets": result["faults"]["pic_watchdog_resets"],
         "housekeeping_rows": result["housekeeping"]["stored"],
