@@ -149,11 +149,11 @@ def test_a_stuck_bus_times_out_and_every_stuck_transaction_is_logged():
 # --- bus faults in closed loop ---------------------------------------------------------------
 
 
-def test_5_percent_bus_faults_no_wrong_frame_reaches_the_ads_and_every_fault_is_counted():
+def test_5_percent_bus_faults_no_wrong_frame_reaches_the_ads_and_every_seen_fault_is_counted():
     out = reliability.bus_campaign(transactions=6000, rate=0.05, seed=2)
     assert out["fault_fraction"] >= 0.05
     assert out["wrong_frames_accepted_into_ad"] == 0
-    assert out["every_fault_counted"], out
+    assert out["every_fault_the_master_can_see_counted"], out
     assert out["faults_the_master_can_see"] > 250
     assert out["crashes"] == 0 and out["ads_failures"] == 0 and out["missed_ticks"] == 0
     assert out["housekeeping_rows"] == out["ticks"] and out["housekeeping_integrity"]

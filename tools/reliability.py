@@ -69,7 +69,7 @@ def bus_campaign(transactions: int = 100_000, rate: float = 0.05, seed: int = 1)
         "faults_the_master_can_see": inj["master_can_see"],
         "counted_by_the_obc": master_counted,
         "unconfirmed_frames": unconfirmed,
-        "every_fault_counted": master_counted
+        "every_fault_the_master_can_see_counted": master_counted
         <= inj["master_can_see"]
         <= master_counted + unconfirmed,
         "silent_write_faults": {
