@@ -72,26 +72,32 @@ class PicClient:
         self.agreeing_reads = agreeing_reads
         self.counters = BusCounters()
 
-    def _with_retries(self, what: str, operation: Callable[[], T], attempts: int = 0) -> T:
+    def _attempt(self, operation: Callable[[], T]) -> T:
+        """One transaction; a failure is counted by its kind and raised."""
+        self.counters.transactions += 1
+        try:
+            return operation()
+        except p.ChecksumError:
+            self.counters.checksum_errors += 1
+            raise
+        except p.ProtocolError:
+            self.counters.frame_errors += 1
+            raise
+        except BusError:
+            self.counters.bus_errors += 1
+            raise
+
+    def _with_retries(self, what: str, operation: Callable[[], T]) -> T:
         last: Exception | None = None
-        attempts = attempts or self.attempts
-        for attempt in range(attempts):
+        for attempt in range(self.attempts):
             if attempt:
                 self.counters.retries += 1
-            self.counters.transactions += 1
             try:
-                return operation()
-            except p.ChecksumError as exc:
-                self.counters.checksum_errors += 1
-                last = exc
-            except p.ProtocolError as exc:
-                self.counters.frame_errors += 1
-                last = exc
-            except BusError as exc:
-                self.counters.bus_errors += 1
+                return self._attempt(operation)
+            except (p.ProtocolError, BusError) as exc:
                 last = exc
         self.counters.failures += 1
-        raise PicUnavailable(f"{what} failed {attempts} times; last error: {last}") from last
+        raise PicUnavailable(f"{what} failed {self.attempts} times; last error: {last}") from last
 
     def _agreed_read(
         self,
@@ -115,11 +121,8 @@ class PicClient:
                 self.counters.retries += 1
             reads += 1
             try:
-                value, raw = self._with_retries(
-                    what, lambda: self._decoded(decode, module, checked), 1
-                )
-            except PicUnavailable as exc:
-                self.counters.failures -= 1  # one failed attempt, not yet the operation
+                value, raw = self._attempt(lambda: self._decoded(decode, module, checked))
+            except (p.ProtocolError, BusError) as exc:
                 failed += 1
                 last = exc
                 continue
