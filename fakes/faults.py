@@ -41,7 +41,8 @@ from dataclasses import dataclass, field
 from hal.bus import BusNak, BusTimeout, I2CBus
 from hal.pic.emulator import PicEmulator
 
-BUS_FAULTS = ("flip", "flip2", "drop", "extra", "nak", "stretch", "stuck")
+CORRUPTIONS = ("flip", "flip2", "drop", "extra")  # the bytes change on the wire
+BUS_FAULTS = (*CORRUPTIONS, "nak", "stretch", "stuck")
 BOARD_FAULTS = (
     "pic-reset",
     "seu",
@@ -317,40 +318,39 @@ class FaultyBus(I2CBus):
             self.board.apply_due(self.clock())
         if self._stuck_for:
             self._stuck_for -= 1
-            self._record("bus", "stuck")
-            raise BusTimeout("bus stuck: SDA held low")
+            self._refuse("bus", "stuck")
         kind = self._draw()
         if kind == "stuck":
             self._stuck_for = self.rng.randrange(0, 4)
         return kind
 
+    def _refuse(self, direction: str, kind: str) -> None:
+        """The transaction ends in a NAK or a hung bus, before the slave sees it."""
+        self._record(direction, kind)
+        if kind == "nak":
+            raise BusNak("address not acknowledged")
+        raise BusTimeout("bus stuck: SDA held low")
+
     def write(self, addr7: int, data: bytes) -> None:
         kind = self._begin()
         if kind in ("nak", "stuck"):
-            self._record("write", kind)
-            raise (
-                BusNak("address not acknowledged")
-                if kind == "nak"
-                else BusTimeout("bus stuck: SDA held low")
-            )
+            self._refuse("write", kind)
         if self.board is not None and self.board.reset_in_transaction():
             self._record("write", "pic-reset")
             raise BusNak("the slave stopped acknowledging in mid-frame (reset)")
-        if kind in ("flip", "flip2", "drop", "extra"):
-            wire = corrupt(data, kind, self.rng)
-            if wire == bytes(data):
-                self._record("write", kind, False)
-            else:
-                before = self._slave_rejections()
-                try:
-                    self.inner.write(addr7, wire)
-                except BusNak:
-                    self._record("write", kind)
-                    raise
-                taken = self._slave_rejections() == before
-                self._record("write", kind, silent="taken" if taken else "rejected")
+        wire = corrupt(data, kind, self.rng) if kind in CORRUPTIONS else bytes(data)
+        if wire == bytes(data):
+            self.inner.write(addr7, wire)
+        else:
+            before = self._slave_rejections()
+            try:
+                self.inner.write(addr7, wire)
+            except BusNak:
+                self._record("write", kind)
+                raise
+            taken = self._slave_rejections() == before
+            self._record("write", kind, silent="taken" if taken else "rejected")
             return
-        self.inner.write(addr7, data)
         if kind == "stretch":
             self._record("write", kind)
             raise BusTimeout("clock stretched past the timeout")
@@ -358,14 +358,9 @@ class FaultyBus(I2CBus):
     def write_read(self, addr7: int, data: bytes, n: int) -> bytes:
         kind = self._begin()
         if kind in ("nak", "stuck"):
-            self._record("request", kind)
-            raise (
-                BusNak("address not acknowledged")
-                if kind == "nak"
-                else BusTimeout("bus stuck: SDA held low")
-            )
+            self._refuse("request", kind)
         direction = "answer"
-        if kind in ("flip", "flip2", "drop", "extra") and self.rng.random() < 1 / 3:
+        if kind in CORRUPTIONS and self.rng.random() < 1 / 3:
             direction = "request"
             wire = corrupt(data, kind, self.rng)
             self._record(direction, kind, wire != bytes(data))
@@ -381,7 +376,7 @@ class FaultyBus(I2CBus):
         if kind == "stretch":
             self._record("answer", kind)
             raise BusTimeout("clock stretched past the timeout")
-        if kind in ("flip", "flip2", "drop", "extra"):
+        if kind in CORRUPTIONS:
             wire = corrupt(answer, kind, self.rng)
             wire = (wire + b"\xff" * n)[:n]  # the master clocks exactly n bytes
             self._record("answer", kind, wire != answer)
