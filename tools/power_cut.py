@@ -24,6 +24,7 @@ from pathlib import Path
 
 from flightsw import config as cfgmod
 from flightsw.hkstore import HousekeepingStore, integrity_ok
+from tools.cli import emit_json
 
 
 class PowerCutFailure(AssertionError):
@@ -170,11 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         "lost_acknowledged": 0,
         "wall_s": time.perf_counter() - started,
     }
-    text = json.dumps(out, indent=2)
-    print(text)
-    if args.json:
-        Path(args.json).write_text(text + "\n")
-    return 0
+    return emit_json(out, args.json)
 
 
 if __name__ == "__main__":

@@ -16,16 +16,15 @@ the truth world, with the faults of :mod:`fakes.faults` between them, and prints
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import random
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
 from flightsw import protocol as p
+from tools.cli import emit_json
 
 TRANSACTIONS_PER_TICK = 3.0  # two agreeing housekeeping reads, a reference write, retries
 
@@ -36,12 +35,6 @@ def _closed_loop():
     return closed_loop
 
 
-def _run_with_faults(scenario: str, duration: float, spec: str, seed: int = 0, observer=None):
-    return _closed_loop().run(
-        scenario, seed=seed, duration=duration, faults=spec, observer=observer
-    )
-
-
 # --- bus faults --------------------------------------------------------------------------------
 
 
@@ -49,7 +42,8 @@ def bus_campaign(transactions: int = 100_000, rate: float = 0.05, seed: int = 1)
     """Sun pointing with a fraction ``rate`` of bus transactions faulted."""
     duration = math.ceil(transactions / TRANSACTIONS_PER_TICK)
     spec = f"bus={rate},seed={seed}"
-    result = _run_with_faults("sun-pointing", duration, spec, seed)  # a crash would end it
+    # A crash would end the run: the report's crash count is its completing.
+    result = _closed_loop().run("sun-pointing", seed=seed, duration=duration, faults=spec)
     inj = result["injected"]
     counted = inj["obc_counted"]
     master_counted = sum(
@@ -79,7 +73,7 @@ def bus_campaign(transactions: int = 100_000, rate: float = 0.05, seed: int = 1)
         "pic_rejections_counted": counted["pic_rejections"],
         "operations_failed": counted["failures"],
         "wrong_frames_accepted_into_ad": inj["wrong_frames_accepted"],
-        "crashes": 0,  # the flight software ran every tick to the end
+        "crashes": 0,
         "ads_failures": result["faults"]["ads_failures"],
         "pic_watchdog_resets": result["faults"]["pic_watchdog_resets"],
         "housekeeping_rows": result["housekeeping"]["stored"],
@@ -117,7 +111,9 @@ def checksum_campaign(errors: int = 1_000_000, seed: int = 2) -> dict:
                 pass
         done += n
     # Flip2 only, on a third of all transactions: the repeated read must stop every one.
-    run = _run_with_faults("sun-pointing", 3000, f"flip2=0.3,seed={seed}", seed)
+    run = _closed_loop().run(
+        "sun-pointing", seed=seed, duration=3000, faults=f"flip2=0.3,seed={seed}"
+    )
     return {
         "two_bit_errors": errors,
         "undetected_by_checksum": missed,
@@ -174,7 +170,9 @@ def reset_campaign(events: int = 40, seed: int = 3) -> dict:
             }
         )
 
-    result = _run_with_faults("sun-pointing", times[-1] + 60, spec, seed, watch)
+    result = _closed_loop().run(
+        "sun-pointing", seed=seed, duration=times[-1] + 60, faults=spec, observer=watch
+    )
     per_event = []
     for applied in result["injected"]["board_faults_applied"]:
         when, fault = applied["t"], applied["fault"]
@@ -255,7 +253,9 @@ def sensor_campaign(seed: int = 4, at_s: float = 600.0, watch_s: float = 3600.0)
             flags = record.ads.implausible if record.ads else ()
             rows.append((truth.elapsed_s, int(hk.error) if hk else 0, flags))
 
-        _run_with_faults(scenario, when + watch_s, spec, seed, watch)
+        _closed_loop().run(
+            scenario, seed=seed, duration=when + watch_s, faults=spec, observer=watch
+        )
         shown = next(
             (
                 (t, flags, err)
@@ -403,11 +403,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         out = soak(args.days)
     out["campaign_wall_s"] = time.perf_counter() - started
-    text = json.dumps(out, indent=2)
-    print(text)
-    if args.json:
-        Path(args.json).write_text(text + "\n")
-    return 0
+    return emit_json(out, args.json)
 
 
 if __name__ == "__main__":
