@@ -158,13 +158,12 @@ class Mekf:
         field_ref: np.ndarray | None,
         sun_body: np.ndarray | None = None,
         sun_ref: np.ndarray | None = None,
-        sun_extra_sigma: float = 0.0,
         sun_partial: np.ndarray | None = None,
     ) -> None:
         """Correct with unit vectors (body measurement, ECI reference); None drops a pair.
-        ``sun_extra_sigma`` (rad) widens the sun's error for a vector built with less than
-        all its sensors. ``sun_partial``: in place of ``sun_body``, the body sun components
-        the sensors measure (nan where unknown): their direction in the plane they span."""
+        ``sun_partial``: in place of ``sun_body``, the body sun components the sensors
+        measure (nan where unknown), with a sensor missing: their direction in the plane
+        they span is used."""
         c = self.config
         a = attitude_matrix(self.q)
         rows, residuals, variances = [], [], []
@@ -186,7 +185,7 @@ class Mekf:
             sun_body = None
         for meas, ref, sigma in (
             (field_body, field_ref, c.sigma_field),
-            (sun_body, sun_ref, math.hypot(c.sigma_sun, sun_extra_sigma)),
+            (sun_body, sun_ref, c.sigma_sun),
         ):
             if meas is None or ref is None:
                 continue

@@ -143,29 +143,40 @@ class AttitudeDetermination:
         self._last_field_body: np.ndarray | None = None
         self._last_t: float | None = None
         self._last_measurements: processing.Measurements | None = None
-        self._predicted_albedo: np.ndarray | None = None
         self._converged = False  # the EKF had converged at the last tick
         self.implausible_ticks = 0
+
+    @property
+    def config(self) -> ProcessingConfig:
+        return self._config
+
+    @config.setter
+    def config(self, config: ProcessingConfig) -> None:
+        """A new configuration (an upload): what its blacklist leaves of the sensors is
+        judged here, once, not every tick."""
+        self._config = config
+        self._family_lost = sensor_family_lost(config)
 
     def _believed_attitude(self) -> np.ndarray | None:
         if self.selector.ekf.initialised:
             return self.selector.ekf.q
         return self.selector.deterministic.last
 
-    def _process(self, hk, refs, panel_readings, body_from_eci, config=None):
-        """Processing, with the albedo predicted at ``body_from_eci`` (A of the believed
-        attitude) when the model correction is on (kept in ``_predicted_albedo``)."""
+    def _predicted_albedo(self, refs: ReferenceVectors, body_from_eci) -> np.ndarray | None:
+        """The albedo current on each face at ``body_from_eci`` (A of an attitude), when the
+        model correction is on."""
+        c = self.config
+        if c.albedo_correction is not AlbedoCorrection.MODEL or body_from_eci is None:
+            return None
+        if refs.eclipse:
+            return None
+        return albedo.predicted_albedo_currents_a(
+            refs.r_eci_m, refs.sun_eci, body_from_eci, c.albedo_reflectivity
+        )
+
+    def _process(self, hk, refs, panel_readings, predicted_albedo, config=None):
+        """Processing with ``predicted_albedo`` removed (:meth:`_predicted_albedo`)."""
         c = config or self.config
-        predicted_albedo = None
-        if (
-            c.albedo_correction is AlbedoCorrection.MODEL
-            and body_from_eci is not None
-            and not refs.eclipse
-        ):
-            predicted_albedo = albedo.predicted_albedo_currents_a(
-                refs.r_eci_m, refs.sun_eci, body_from_eci, c.albedo_reflectivity
-            )
-        self._predicted_albedo = predicted_albedo
         return processing.process(
             hk,
             c,
@@ -177,7 +188,7 @@ class AttitudeDetermination:
             model_eclipse=refs.eclipse,
         )
 
-    def _isolate(self, m, refs: ReferenceVectors, a_believed: np.ndarray):
+    def _isolate(self, m, refs: ReferenceVectors, a_believed: np.ndarray, predicted_albedo):
         """The one sensor (if any) that disagrees with the converged filter's prediction:
         sun currents from the predicted Sun direction and albedo, field components from
         the model field at the believed attitude."""
@@ -185,8 +196,8 @@ class AttitudeDetermination:
         if not refs.eclipse:
             cos = np.clip(k.SUN_SENSOR_NORMALS_SCB @ (a_believed @ refs.sun_eci), 0.0, None)
             expected_sun = processing.full_sun_current_a(refs.sun_distance_au) * cos
-            if self._predicted_albedo is not None:
-                expected_sun = expected_sun + self._predicted_albedo
+            if predicted_albedo is not None:
+                expected_sun = expected_sun + predicted_albedo
         expected_field = k.MAG_TO_SCB.T @ (a_believed @ refs.field_eci_t)
         return plausibility.isolate_single_fault(m, expected_sun, expected_field)
 
@@ -203,7 +214,8 @@ class AttitudeDetermination:
         refs = reference_vectors(self.orbit, unix_time, c.igrf_degree)
         believed = self._believed_attitude()
         a_believed = None if believed is None else attitude_matrix(believed)
-        m = self._process(hk, refs, panel_readings, a_believed)
+        albedo_now = self._predicted_albedo(refs, a_believed)
+        m = self._process(hk, refs, panel_readings, albedo_now)
         if (
             believed is None
             and c.albedo_correction is AlbedoCorrection.MODEL
@@ -216,18 +228,19 @@ class AttitudeDetermination:
                 first = self.selector.deterministic.solve(
                     m.field.vector, m.sun.vector, refs.field_eci_t, refs.sun_eci
                 )
-                m = self._process(hk, refs, panel_readings, attitude_matrix(first))
+                albedo_first = self._predicted_albedo(refs, attitude_matrix(first))
+                m = self._process(hk, refs, panel_readings, albedo_first)
             except ValueError:
                 pass
         dt = 1.0 if self._last_t is None else unix_time - self._last_t
         model_field = float(norm(refs.field_eci_t))
+        field_ref = refs.field_eci_t / model_field
         isolated: tuple[tuple[str, int], ...] = ()
         if c.plausibility and a_believed is not None and self._converged:
-            isolated = self._isolate(m, refs, a_believed)
+            isolated = self._isolate(m, refs, a_believed, albedo_now)
             if isolated:  # leave the named sensors out of this tick, as a blacklist would
-                m = self._process(hk, refs, panel_readings, a_believed, _with_excluded(c, isolated))
-        field_dir = refs.field_eci_t / model_field
-        model_angle = math.degrees(math.acos(max(-1.0, min(1.0, float(field_dir @ refs.sun_eci)))))
+                m = self._process(hk, refs, panel_readings, albedo_now, _with_excluded(c, isolated))
+        model_angle = math.degrees(math.acos(max(-1.0, min(1.0, float(field_ref @ refs.sun_eci)))))
         verdict = plausibility.screen(
             hk, m, c, model_field, self._last_measurements, dt, isolated, model_angle
         )
@@ -241,11 +254,9 @@ class AttitudeDetermination:
             m.albedo_visible or not c.albedo_auto_off
         ):
             sun_ref = albedo.report_correction(refs.sun_eci, refs.r_eci_m, c.albedo_fraction)
-        field_ref = refs.field_eci_t / norm(refs.field_eci_t)
         self._last_t = unix_time
-        lost = sensor_family_lost(c)
-        if lost:
-            self.selector.fall_back(unix_time, lost)
+        if self._family_lost:
+            self.selector.fall_back(unix_time, self._family_lost)
         field_for_torque = m.field_body_t
         if field_for_torque is None and a_believed is not None:  # kept out: the model's
             field_for_torque = a_believed @ refs.field_eci_t
@@ -264,7 +275,6 @@ class AttitudeDetermination:
             m.eclipse,
             torque,
             m.field_body_t,
-            m.sun.extra_sigma_rad if m.sun.valid else 0.0,
             m.sun_partial,
         )
         self._converged = estimate.ekf_converged

@@ -31,7 +31,6 @@ class VectorMeasurement:
     vector: np.ndarray | None
     reason: str = ""
     degraded: str = ""  # built with a substitute (e.g. a solar panel for a sun sensor)
-    extra_sigma_rad: float = 0.0  # the error a rebuilt component adds (1σ)
 
     @property
     def valid(self) -> bool:
@@ -115,9 +114,6 @@ def full_sun_current_a(sun_distance_au: float = 1.0) -> float:
 
 
 REBUILT_AXIS_MIN = 0.5  # of full sun: the smallest component rebuilt for a missing face
-# What the other faces' reading may be off by, as a fraction of full sun (albedo model,
-# cosine error, calibration): a rebuilt component is off by ``r·dr/s`` of it.
-REBUILT_CURRENT_ERROR = 0.05
 # A face read alone must leave the vector within this fraction of the full-sun magnitude.
 SINGLE_FACE_MAGNITUDE_TOLERANCE = 0.2
 
@@ -155,7 +151,6 @@ def sun_vector_body(
     if len(unknown) > 1 or (unknown and unknown[0][1] == 0.0):
         return VectorMeasurement(None, f"sun sensors missing on axes {[u[0] for u in unknown]}")
     degraded = ""
-    extra = 0.0
     if not unknown and single is not None:
         axis, missing_sign = single
         others = float(components @ components) - components[axis] ** 2
@@ -181,11 +176,10 @@ def sun_vector_body(
             )
         components[axis] = sign * rebuilt
         degraded = f"axis {axis} rebuilt from the full-sun magnitude"
-        extra = REBUILT_CURRENT_ERROR * math.sqrt(rest) / rebuilt
     magnitude = norm(components)
     if magnitude < 0.05 * full_sun_a:
         return VectorMeasurement(None, "too little light for a direction")
-    return VectorMeasurement(components / magnitude, degraded=degraded, extra_sigma_rad=extra)
+    return VectorMeasurement(components / magnitude, degraded=degraded)
 
 
 def sun_components_partial(

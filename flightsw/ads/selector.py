@@ -139,7 +139,6 @@ class Selector:
         sun_body,
         sun_ref,
         field_t=None,
-        sun_extra_sigma: float = 0.0,
         sun_partial: np.ndarray | None = None,
     ) -> None:
         """Advance every hypothesis; at the end of acquisition keep the most consistent."""
@@ -147,7 +146,7 @@ class Selector:
         for i, f in enumerate(filters):
             if i:
                 f.predict(dt, torque, field_t)
-                f.update(field_body, field_ref, sun_body, sun_ref, sun_extra_sigma, sun_partial)
+                f.update(field_body, field_ref, sun_body, sun_ref, sun_partial)
             if f.last_innovation_deg is not None:
                 self._bank_score[i] += f.last_innovation_deg**2
         if t >= self._bank_until:
@@ -172,7 +171,6 @@ class Selector:
         eclipse: bool,
         torque_body: np.ndarray | None = None,
         field_body_t: np.ndarray | None = None,
-        sun_extra_sigma: float = 0.0,
         sun_partial: np.ndarray | None = None,
     ) -> Estimate:
         """One tick with unit vectors (None where unavailable); ``field_body_t`` is the
@@ -204,7 +202,7 @@ class Selector:
             return Estimate(det.q, w_det, source, c.operation, False, det.held, det.reason)
 
         self.ekf.predict(dt, torque_body, field_body_t)
-        self.ekf.update(field_body, field_ref, sun_body, sun_ref, sun_extra_sigma, sun_partial)
+        self.ekf.update(field_body, field_ref, sun_body, sun_ref, sun_partial)
         if self.ekf.diverged():
             # Never fly a filter that has left physics: drop it and start again the way
             # the operation starts it (primary: at the next deterministic solution).
@@ -223,7 +221,7 @@ class Selector:
                 sun_body,
                 sun_ref,
                 field_body_t,
-                sun_extra_sigma,
+                sun_partial,  # the hypotheses see the sun as the filter does
             )
         converged = self.ekf.converged() and not self._bank
         if converged:
