@@ -252,3 +252,27 @@ def test_ts5_3c_with_a_dead_sun_sensor_black_listed_loses_less_than_1_deg_rms():
     healthy = sunlit_rms()
     degraded = sunlit_rms(faults="sun-dead=3@0", blacklist=Blacklist(sun=frozenset({2})))
     assert degraded - healthy < 1.0, (healthy, degraded)
+
+
+def test_a_magnetometer_black_listed_in_flight_switches_the_running_selector_to_tertiary():
+    """The upload reaches the ADS through its configuration; the next tick switches."""
+    import dataclasses
+
+    from flightsw.ads.config import Operation
+    from flightsw.ads.models.orbit import Orbit
+    from flightsw.ads.pipeline import AttitudeDetermination
+    from flightsw.config import DEFAULT_TLE
+
+    board = emulated_board()
+    ads = AttitudeDetermination(ProcessingConfig(plausibility=False), Orbit.from_tle(*DEFAULT_TLE))
+    t0 = Orbit.from_tle(*DEFAULT_TLE).epoch_unix
+    for k in range(3):
+        board.advance_to(3.0 + k)
+        ads.tick(t0 + k, board.firmware.housekeeping())
+    assert ads.selector.config.operation is Operation.PRIMARY
+    ads.config = dataclasses.replace(ads.config, blacklist=Blacklist(mag=frozenset({0, 1})))
+    board.advance_to(6.0)
+    out = ads.tick(t0 + 3, board.firmware.housekeeping())
+    assert ads.selector.config.operation is Operation.TERTIARY
+    assert out.estimate.source == "ekf"
+    assert [s.event for s in ads.selector.switches][-1] == "tertiary operation"
