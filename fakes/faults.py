@@ -36,8 +36,9 @@ from __future__ import annotations
 import random
 from collections import Counter, deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
+from flightsw import protocol as p
 from hal.bus import BusNak, BusTimeout, I2CBus
 from hal.pic.emulator import PicEmulator
 
@@ -296,6 +297,11 @@ class FaultyBus(I2CBus):
         self.counts: Counter[str] = Counter()
         self.true_answers: deque[bytes] = deque(maxlen=16)
         self._stuck_for = 0
+        self._taken: int | None = None  # the log entry of a corrupted write just taken
+        self._answer_sent: bytes | None = None
+        self.rejection_reports: Counter[str] = Counter()
+        self._report_pending = False
+        self._rejections_seen = 0
 
     def _draw(self) -> str | None:
         x = self.rng.random()
@@ -339,23 +345,68 @@ class FaultyBus(I2CBus):
             self._record("write", "pic-reset")
             raise BusNak("the slave stopped acknowledging in mid-frame (reset)")
         wire = corrupt(data, kind, self.rng) if kind in CORRUPTIONS else bytes(data)
-        if wire == bytes(data):
+        before = self._slave_rejections()
+        try:
             self.inner.write(addr7, wire)
-        else:
-            before = self._slave_rejections()
-            try:
-                self.inner.write(addr7, wire)
-            except BusNak:
+        except BusNak:
+            if wire != bytes(data):
                 self._record("write", kind)
-                raise
+            raise
+        finally:
+            self._reclassify_taken(before)
+            self._follow_reports(False)
+        if wire != bytes(data):
             taken = self._slave_rejections() == before
             self._record("write", kind, silent="taken" if taken else "rejected")
+            if taken:
+                self._taken = len(self.log) - 1
             return
         if kind == "stretch":
             self._record("write", kind)
             raise BusTimeout("clock stretched past the timeout")
 
+    def _reclassify_taken(self, rejections_before: int) -> None:
+        """A corrupted write the slave took is caught after all when the write that
+        follows it is rejected (the PIC compares consecutive reference copies)."""
+        if self._taken is not None and self._slave_rejections() != rejections_before:
+            self.log[self._taken] = replace(self.log[self._taken], silent="rejected")
+        self._taken = None
+
+    def _follow_reports(self, carried: bool) -> None:
+        """The oracle of error bit 13: each time the slave has a rejection to report, did
+        a housekeeping answer carrying the bit reach the master intact ("reported") before
+        the slave cleared it ("lost")? Rejections before one report are one report."""
+        if self.board is None:
+            return
+        emulator = self.board.emulator
+        if carried and self._report_pending:
+            self.rejection_reports["reported"] += 1
+            self._report_pending = False
+        if emulator.frames_rejected != self._rejections_seen:
+            self._rejections_seen = emulator.frames_rejected
+            self._report_pending = True
+        if self._report_pending and not emulator.firmware.i2c_error:
+            self.rejection_reports["lost"] += 1
+            self._report_pending = False
+
     def write_read(self, addr7: int, data: bytes, n: int) -> bytes:
+        self._taken = None  # a read ends the run of writes the slave compares
+        self._answer_sent = None
+        delivered = None
+        try:
+            delivered = self._write_read(addr7, data, n)
+            return delivered
+        finally:
+            sent = self._answer_sent
+            carried = (
+                sent is not None
+                and delivered == sent
+                and data == p.read_request(p.Module.HOUSEKEEPING)
+                and bool(sent[2] & int(p.ErrorFlags.I2C) >> 8)
+            )
+            self._follow_reports(carried)
+
+    def _write_read(self, addr7: int, data: bytes, n: int) -> bytes:
         kind = self._begin()
         if kind in ("nak", "stuck"):
             self._refuse("request", kind)
@@ -369,6 +420,7 @@ class FaultyBus(I2CBus):
         if direction == "request":
             return answer
         self.true_answers.append(answer)
+        self._answer_sent = answer
         if self.board is not None and self.board.reset_in_transaction():
             self._record("answer", "pic-reset")
             cut = self.rng.randrange(1, n)

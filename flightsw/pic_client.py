@@ -5,6 +5,10 @@ frame that fails is never returned. The 8-bit checksum misses errors that compen
 flips of one bit position in different bytes, opposite ways), so a read is also repeated
 until two checked frames agree, bit for bit (repetition, ADS report appendix A.1.2): a
 corrupted frame that passes the checksum would have to be corrupted identically twice.
+A write carries no answer, so each reference is written twice in a row and the PIC keeps
+flying it only when the copies agree (:mod:`hal.pic.emulator`); a copy rejected or different is
+reported by error bit 13 in the next housekeeping frame. Mode and algONOFF writes are
+verified by reading back (the next housekeeping frame, module 4).
 Each operation is tried a bounded number of times, every failure is counted (the counters
 go into housekeeping), and when the bus stays bad :class:`PicUnavailable` says what the
 last failure was.
@@ -47,8 +51,8 @@ class BusCounters:
 
 def _without_i2c_bit(raw: bytes) -> bytes:
     """A housekeeping frame as two reads of one PIC second must agree on it: the PIC clears
-    error bit 13 (ERROR 2, bit 5) once it has answered, so only the first read may carry it;
-    the checksum, already verified, is left out with it."""
+    error bit 13 (ERROR 2, bit 5) once two answers have carried it, so a read after those
+    may lack it; the checksum, already verified, is left out with it."""
     return raw[:2] + bytes([raw[2] & ~(int(p.ErrorFlags.I2C) >> 8) & 0xFF]) + raw[3:-1]
 
 
@@ -61,16 +65,21 @@ class PicClient:
         address: int = p.PIC_ADDRESS_7BIT,
         attempts: int = 3,
         agreeing_reads: int = 2,
+        reference_copies: int = 2,
     ) -> None:
         if attempts < 1:
             raise ValueError(f"attempts must be at least 1, got {attempts}")
         if agreeing_reads not in (1, 2):
             raise ValueError(f"agreeing_reads must be 1 or 2, got {agreeing_reads}")
+        if reference_copies not in (1, 2):
+            raise ValueError(f"reference_copies must be 1 or 2, got {reference_copies}")
         self.bus = bus
         self.address = address
         self.attempts = attempts
         self.agreeing_reads = agreeing_reads
+        self.reference_copies = reference_copies
         self.counters = BusCounters()
+        self.checked_values: list = []  # the frames the last read checked, decoded
 
     def _attempt(self, operation: Callable[[], T]) -> T:
         """One transaction; a failure is counted by its kind and raised."""
@@ -109,8 +118,11 @@ class PicClient:
         """Read ``module`` until ``agreeing_reads`` checked frames agree (their ``key``
         is equal); a frame outvoted that way counts as a disagreement. Returns the first
         of the agreeing frames. ``attempts`` failed reads end it."""
+        self.checked_values = []
         if self.agreeing_reads == 1:
-            return self._with_retries(what, lambda: self._decoded(decode, module))
+            value, raw = self._with_retries(what, lambda: self._decoded(decode, module))
+            self.checked_values.append(value)
+            return value, raw
         seen: dict[bytes, tuple[T, bytes]] = {}
         checked: dict[bytes, T] = {}  # frames as received that passed every check
         failed = 0
@@ -126,6 +138,7 @@ class PicClient:
                 failed += 1
                 last = exc
                 continue
+            self.checked_values.append(value)
             if key(raw) in seen:
                 self.counters.disagreements += len(seen) - 1
                 return seen[key(raw)]
@@ -155,11 +168,15 @@ class PicClient:
 
     def read_housekeeping_raw(self) -> tuple[p.Housekeeping, bytes]:
         """Module 0, also returning the 31 bytes as received (for the housekeeping store)."""
-        hk, raw = self._agreed_read(
-            "housekeeping read", p.decode_housekeeping, p.Module.HOUSEKEEPING, _without_i2c_bit
-        )
-        if p.ErrorFlags.I2C in hk.error:
-            self.counters.pic_rejections += 1
+        try:
+            hk, raw = self._agreed_read(
+                "housekeeping read", p.decode_housekeeping, p.Module.HOUSEKEEPING, _without_i2c_bit
+            )
+        finally:
+            # A report of a rejected frame counts from any frame that passed the checks,
+            # the one used or not (the PIC may set the bit between two reads).
+            if any(p.ErrorFlags.I2C in checked.error for checked in self.checked_values):
+                self.counters.pic_rejections += 1
         return hk, raw
 
     def read_alg_onoff(self) -> p.AlgOnOff:
@@ -177,9 +194,11 @@ class PicClient:
         )
 
     def set_reference(self, reference: p.Reference) -> None:
-        """Module 2: error quaternion and rate for the PIC's control law."""
+        """Module 2: error quaternion and rate for the PIC's control law, written
+        ``reference_copies`` times in a row (the PIC compares the copies)."""
         frame = p.reference_frame(reference)
-        self._with_retries("reference write", lambda: self.bus.write(self.address, frame))
+        for _ in range(self.reference_copies):
+            self._with_retries("reference write", lambda: self.bus.write(self.address, frame))
 
     def set_alg_onoff(self, value: p.AlgOnOff, verify: bool = True) -> None:
         """Module 1, read back through module 4 when ``verify`` (writes carry no answer)."""

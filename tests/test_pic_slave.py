@@ -124,3 +124,125 @@ def test_sim_url_puts_the_board_in_the_truth_world_on_the_obc_orbit():
         open_bus("sim://")
     with pytest.raises(BusUrlError, match="scene"):
         open_bus("sim://?scene=moon", orbit=(DEFAULT_TLE, start))
+
+
+# --- the reference written twice (repetition, appendix A.1.2) --------------------------------
+
+REF_A = p.Reference((0.1, -0.2, 0.05, 0.973396), (1e-3, 0.0, -2e-3))
+REF_B = p.Reference((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
+
+
+def compensated(frame: bytes) -> bytes:
+    """``frame`` with one bit position raised in one payload byte and lowered in another:
+    the Appendix G checksum still matches."""
+    b = bytearray(frame)
+    for bit in range(8):
+        ups = [i for i in range(1, len(b) - 1) if not b[i] >> bit & 1]
+        downs = [i for i in range(1, len(b) - 1) if b[i] >> bit & 1]
+        if ups and downs:
+            b[ups[0]] ^= 1 << bit
+            b[downs[0]] ^= 1 << bit
+            assert p.checksum(bytes(b[:-1])) == b[-1]
+            return bytes(b)
+    raise AssertionError("no compensating pair")
+
+
+def flown(bus) -> p.Reference | None:
+    return bus.emulator.firmware.reference
+
+
+def test_both_copies_of_the_reference_agree_and_it_is_flown(board):
+    clock, bus, pic = board
+    clock.advance(1.0)
+    pic.set_reference(REF_A)
+    assert bus.emulator.data[30:44] == p.reference_frame(REF_A)[1:-1]
+    assert flown(bus) is not None and bus.emulator.frames_rejected == 0
+    assert p.ErrorFlags.I2C not in pic.read_housekeeping().error
+
+
+@pytest.fixture
+def flying_b(board):
+    """The PIC flying REF_B; the frame of REF_A, about to be sent."""
+    clock, bus, pic = board
+    clock.advance(1.0)
+    pic.set_reference(REF_B)
+    pic.read_housekeeping()
+    return bus, pic, flown(bus), p.reference_frame(REF_A)
+
+
+@pytest.mark.parametrize("corrupted_copy", [0, 1])
+def test_a_copy_corrupted_past_the_checksum_is_caught_and_neither_is_flown(
+    flying_b, corrupted_copy
+):
+    bus, pic, held, good = flying_b
+    copies = [good, good]
+    copies[corrupted_copy] = compensated(good)
+    for frame in copies:
+        bus.write(0x40, frame)  # the emulator ACKs both: the checksum matched
+    assert flown(bus) == held  # the reference before the pair is flown still
+    assert bus.emulator.data[30:44] == p.reference_frame(REF_B)[1:-1]
+    assert bus.emulator.reference_pairs_rejected == 1
+    assert p.ErrorFlags.I2C in pic.read_housekeeping().error
+    assert pic.counters.pic_rejections == 1
+    pic.set_reference(REF_A)  # the next second's pair, clean: flown
+    assert bus.emulator.data[30:44] == good[1:-1]
+
+
+def test_a_copy_next_to_a_rejected_write_is_flown_only_once_its_own_copy_agrees(flying_b):
+    bus, pic, held, good = flying_b
+    bad = bytearray(good)
+    bad[-1] ^= 0x01  # a checksum error: rejected
+    bus.write(0x40, bytes(bad))
+    bus.write(0x40, compensated(good))  # perhaps the second copy of what was rejected
+    assert flown(bus) == held
+    assert p.ErrorFlags.I2C in pic.read_housekeeping().error  # a good write did not clear it
+    bus.write(0x40, bytes(bad))
+    pic.set_reference(REF_A)  # two agreeing copies after the rejected one
+    assert bus.emulator.data[30:44] == good[1:-1]
+
+
+def test_a_rejected_write_after_a_good_mode_write_is_still_reported(board):
+    clock, bus, pic = board
+    clock.advance(1.0)
+    bad = bytearray(p.reference_frame(REF_A))
+    bad[3] ^= 0x10
+    bus.write(0x40, bytes(bad))
+    pic.set_mode(p.Mode.PS)  # a good write: bit 13 stays until a read has reported it
+    hk = pic.read_housekeeping()
+    assert hk.mode is p.Mode.PS and p.ErrorFlags.I2C in hk.error
+
+
+def test_an_obc_writing_each_reference_once_is_served_as_before(board):
+    clock, bus, _ = board
+    single = PicClient(bus, reference_copies=1)
+    for second, ref in enumerate([REF_A, REF_B, REF_A], start=1):
+        clock.advance(1.0)
+        single.read_housekeeping()
+        single.set_reference(ref)
+        assert bus.emulator.data[30:44] == p.reference_frame(ref)[1:-1], second
+    assert bus.emulator.frames_rejected == 0
+
+
+def test_reference_copies_must_be_one_or_two(board):
+    _, bus, _ = board
+    with pytest.raises(ValueError, match="reference_copies"):
+        PicClient(bus, reference_copies=3)
+
+
+def test_bit_13_outlives_one_housekeeping_answer_lost_on_the_bus(board):
+    clock, bus, pic = board
+    clock.advance(1.0)
+    bus.write(0x40, bytes([3, 9, 12]))  # rejected
+    lost = bus.write_read(0x40, p.read_request(p.Module.HOUSEKEEPING), 31)
+    assert lost[2] & int(p.ErrorFlags.I2C) >> 8  # carried it; say it never arrived
+    assert p.ErrorFlags.I2C in pic.read_housekeeping().error
+    assert pic.counters.pic_rejections == 1
+    assert p.ErrorFlags.I2C not in pic.read_housekeeping().error  # two answers carried it
+
+
+def test_an_alg_onoff_read_does_not_clear_bit_13(board):
+    clock, bus, pic = board
+    clock.advance(1.0)
+    bus.write(0x40, bytes([3, 9, 12]))
+    assert pic.read_alg_onoff() == p.ALG_ONOFF_DEFAULT  # module 4 carries no error vector
+    assert p.ErrorFlags.I2C in pic.read_housekeeping().error

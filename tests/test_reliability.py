@@ -157,9 +157,12 @@ def test_5_percent_bus_faults_no_wrong_frame_reaches_the_ads_and_every_seen_faul
     assert out["faults_the_master_can_see"] > 250
     assert out["crashes"] == 0 and out["ads_failures"] == 0 and out["missed_ticks"] == 0
     assert out["housekeeping_rows"] == out["ticks"] and out["housekeeping_integrity"]
-    # The writes the OBC cannot see are reported by the PIC: bit 13 reached housekeeping.
-    if out["silent_write_faults"]["rejected_by_pic_reported_by_bit_13"]:
-        assert out["pic_rejections_counted"] > 0
+    # The writes the OBC cannot see: none taken by the PIC (the reference goes twice and
+    # the PIC compares the copies), each rejection reported by bit 13 to the OBC intact.
+    assert out["silent_write_faults"]["taken_by_pic"] == 0
+    assert out["silent_write_faults"]["rejected_by_pic_reported_by_bit_13"] > 0
+    assert out["pic_rejections_reaching_the_obc"] > 0
+    assert out["pic_rejections_lost_on_the_bus"] == 0
 
 
 def test_two_bit_errors_on_a_third_of_all_answers_none_reaches_the_ads():

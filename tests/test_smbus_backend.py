@@ -69,21 +69,24 @@ def test_alg_onoff_read_is_module_4_then_two_bytes(smbus):
 
 
 @pytest.mark.parametrize(
-    "operation,expected",
+    "operation,expected,copies",
     [
-        (lambda c: c.set_mode(p.Mode.DT), bytes([3, 3, 6])),
-        (lambda c: c.set_alg_onoff(p.AlgOnOff(0x07), verify=False), bytes([1, 7, 8])),
+        (lambda c: c.set_mode(p.Mode.DT), bytes([3, 3, 6]), 1),
+        (lambda c: c.set_alg_onoff(p.AlgOnOff(0x07), verify=False), bytes([1, 7, 8]), 1),
         (
             lambda c: c.set_reference(p.Reference((0, 0, 0, 1), (1e-5, 0, -1e-5))),
             p.write_frame(2, bytes([0, 0, 0, 0, 0, 0, 0xFF, 0x7F, 1, 0, 0, 0, 0xFF, 0xFF])),
+            2,  # the reference goes twice, for the PIC to compare
         ),
     ],
 )
-def test_write_cycles_are_single_write_messages(smbus, operation, expected):
+def test_write_cycles_are_single_write_messages(smbus, operation, expected, copies):
     operation(PicClient(open_bus("i2c:///dev/i2c-1")))
-    (call,) = smbus.return_value.i2c_rdwr.call_args_list
-    (msg,) = call.args
-    assert describe(msg) == (0x40, 0, expected)
+    calls = smbus.return_value.i2c_rdwr.call_args_list
+    assert len(calls) == copies
+    for call in calls:
+        (msg,) = call.args
+        assert describe(msg) == (0x40, 0, expected)
 
 
 def test_nak_is_retried_then_reported(smbus):

@@ -26,7 +26,7 @@ import numpy as np
 from flightsw import protocol as p
 from tools.cli import emit_json
 
-TRANSACTIONS_PER_TICK = 3.0  # two agreeing housekeeping reads, a reference write, retries
+TRANSACTIONS_PER_TICK = 4.0  # two agreeing housekeeping reads, two reference copies, retries
 
 
 def _closed_loop():
@@ -70,6 +70,8 @@ def bus_campaign(transactions: int = 100_000, rate: float = 0.05, seed: int = 1)
             "rejected_by_pic_reported_by_bit_13": inj["silent_writes"]["rejected"],
             "taken_by_pic": inj["silent_writes"]["taken"],
         },
+        "pic_rejections_reaching_the_obc": inj["bit_13_reports"]["reported"],
+        "pic_rejections_lost_on_the_bus": inj["bit_13_reports"]["lost"],
         "pic_rejections_counted": counted["pic_rejections"],
         "operations_failed": counted["failures"],
         "wrong_frames_accepted_into_ad": inj["wrong_frames_accepted"],

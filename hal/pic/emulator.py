@@ -6,11 +6,22 @@ algONOFF at 44. Frames are checked with :mod:`flightsw.protocol`, the codec the 
 
 Bad input (DESIGN §3): a frame with a wrong checksum, an unknown module, a wrong length,
 an invalid mode or reserved bits set is rejected whole, changes nothing, and sets error
-bit 13. The bit stays set until the next good frame *has been answered*: a good
-housekeeping read still reports it, so the OBC learns of the rejected frame, and the bit
-clears after that read. An unknown module number is NAKed at once (the PIC knows it from
-the first data byte); any other defect shows only at the checksum, so the bytes are ACKed
-and the frame dropped.
+bit 13. An unknown module number is NAKed at once (the PIC knows it from the first data
+byte); any other defect shows only at the checksum, so the bytes are ACKed and the frame
+dropped. The bit stays set until it has gone out in two housekeeping answers, the only
+frames that carry it: a good write or an algONOFF read leaves it set, and the OBC, which
+reads every housekeeping frame twice to confirm it, still learns of the rejection when
+one of the two answers is lost on the bus.
+
+Repetition of the reference (appendix A.1.2). The checksum misses compensating 2-bit
+errors, and a write carries no answer, so the OBC sends each reference twice in a row
+(:meth:`flightsw.pic_client.PicClient.set_reference`) and the PIC compares: a module-2
+frame is flown when it opens a run of writes (after a read, or after a mode or algONOFF
+write), or when it equals the module-2 frame just before it. A module-2 frame next to a
+different one, or next to a rejected write, is not flown, nor is the one before it: the
+reference held before the run is restored and bit 13 set, so the OBC learns of it in the
+next housekeeping frame and sends the next reference a second later. An OBC that writes
+each reference once never makes a run of two, so it is served as before.
 """
 
 from __future__ import annotations
@@ -19,6 +30,8 @@ from flightsw import protocol as p
 from hal.pic.board import AnalogInputs, WheelDrivers
 from hal.pic.control import ControlLaw
 from hal.pic.firmware import Firmware, FirmwareConfig
+
+I2C_ERROR_REPORTS = 2  # housekeeping answers that carry error bit 13 before it clears
 
 
 class PicEmulator:
@@ -44,6 +57,12 @@ class PicEmulator:
         self.frames_rejected = 0
         self._resets_seen = 0
         self._published: tuple | None = None  # what positions 0-29 were last encoded from
+        self.reference_pairs_rejected = 0
+        self._i2c_reports_left = 0
+        # The run of writes under way: the last module-2 frame accepted in it, "rejected"
+        # after a rejected write, None at its start; and what was flown before the run.
+        self._run_last: bytes | str | None = None
+        self._held_before_run: tuple | None = None
 
     @property
     def mode(self) -> p.Mode:
@@ -64,6 +83,7 @@ class PicEmulator:
             self.data[:] = bytes(p.DATA_ARRAY_SIZE)
             self.data[p.ALG_ONOFF_POSITION] = int(self.firmware.alg_onoff)
             self._published = None
+            self._run_last = None
 
     def _publish_housekeeping(self) -> None:
         fw = self.firmware
@@ -75,27 +95,63 @@ class PicEmulator:
     def _reject(self) -> None:
         self.frames_rejected += 1
         self.firmware.i2c_error = True
+        self._i2c_reports_left = I2C_ERROR_REPORTS
+
+    def _rejected_write(self) -> None:
+        self._reject()
+        if self._run_last is None:
+            self._hold()
+        elif isinstance(self._run_last, bytes):  # the reference just flown may be the bad one
+            self._restore_held_reference()
+        self._run_last = "rejected"
+
+    def _hold(self) -> None:
+        self._held_before_run = (*self.firmware.held_reference(), bytes(self.data[30:44]))
+
+    def _restore_held_reference(self) -> None:
+        self.reference_pairs_rejected += 1
+        self.firmware.restore_reference(*self._held_before_run[:2])
+        self.data[30:44] = self._held_before_run[2]
+
+    def _reference_write(self, command: p.SetReference) -> None:
+        last = self._run_last
+        if last == "rejected":  # perhaps the copy of a rejected one: wait for its own copy
+            self._run_last = ("candidate", command.raw)
+            return
+        if isinstance(last, bytes) and last == command.raw:
+            return  # the repetition agrees with what is flown
+        if isinstance(last, bytes) or (isinstance(last, tuple) and last[1] != command.raw):
+            if isinstance(last, bytes):  # two different references: neither is flown
+                self._restore_held_reference()
+            self._reject()
+            self._run_last = "rejected"
+            return
+        if last is None:  # the run opens: fly it, remember what it replaces
+            self._hold()
+        self.firmware.reference = command.reference
+        self.data[30:44] = command.raw
+        self._run_last = command.raw
 
     def i2c_write(self, data: bytes) -> bool:
         """Master write cycle. Returns False for a NAK."""
         try:
             command = p.parse_write(data)
         except p.UnknownModuleError:
-            self._reject()
+            self._rejected_write()
             return False
         except p.ProtocolError:
-            self._reject()
+            self._rejected_write()
+            return True
+        if isinstance(command, p.SetReference):
+            self._reference_write(command)
             return True
         if isinstance(command, p.SetMode):
             self.firmware.set_mode(command.mode)
             self._clear_after_reset()  # a soft reset clears the data array
-        elif isinstance(command, p.SetAlgOnOff):
+        else:
             self.firmware.alg_onoff = command.value
             self.data[p.ALG_ONOFF_POSITION] = int(command.value)
-        else:
-            self.firmware.reference = command.reference
-            self.data[30:44] = command.raw
-        self.firmware.i2c_error = False
+        self._run_last = None
         return True
 
     def i2c_write_read(self, data: bytes, n: int) -> bytes | None:
@@ -111,7 +167,11 @@ class PicEmulator:
             self._publish_housekeeping()
             body = bytes(self.data[0:30])
             answer = body + bytes([p.checksum(bytes([module]) + body)])
+            if self.firmware.i2c_error:  # reported in this answer
+                self._i2c_reports_left -= 1
+                if self._i2c_reports_left <= 0:
+                    self.firmware.i2c_error = False
         else:
             answer = p.encode_alg_onoff_response(self.data[p.ALG_ONOFF_POSITION])
-        self.firmware.i2c_error = False  # reported in this answer, cleared after it
+        self._run_last = None
         return (answer + b"\xff" * n)[:n]

@@ -175,6 +175,14 @@ class Firmware:
         self._reference = value
         self._reference_time = self._time
 
+    def held_reference(self) -> tuple[p.Reference | None, float]:
+        """The reference flown and when it came, for :meth:`restore_reference`."""
+        return self._reference, self._reference_time
+
+    def restore_reference(self, reference: p.Reference | None, time: float) -> None:
+        """Fly again a reference held before (its age counts from when it first came)."""
+        self._reference, self._reference_time = reference, time
+
     @property
     def error(self) -> p.ErrorFlags:
         return self.hw_error | (E.I2C if self.i2c_error else E.NONE)

@@ -338,6 +338,8 @@ def _injected(faulty, thread: AdcsThread, side: InProcessSide, wrong_accepted: i
         # error bit 13) or took them (they passed its checks).
         "master_can_see": sum(1 for i in faulty.log if i.effective and not i.silent),
         "silent_writes": {"rejected": silent["rejected"], "taken": silent["taken"]},
+        # Each time the PIC had a rejection to report: did bit 13 reach the OBC intact?
+        "bit_13_reports": {k: faulty.rejection_reports[k] for k in ("reported", "lost")},
         "obc_counted": {
             "checksum_errors": c.checksum_errors,
             "frame_errors": c.frame_errors,
