@@ -43,6 +43,7 @@ class BusCounters:
     disagreements: int = 0  # checked frames outvoted by two that agreed
     unconfirmed: int = 0  # checked frames left unused: no second read agreed in time
     pic_rejections: int = 0  # answers in which the PIC reports a frame it rejected (bit 13)
+    alg_onoff_restored: int = 0  # algONOFF found changed after a mode write, and rewritten
 
     def as_dict(self) -> dict[str, int]:
         """The counters by name (``dataclasses.asdict`` without its deep copy)."""
@@ -80,6 +81,7 @@ class PicClient:
         self.reference_copies = reference_copies
         self.counters = BusCounters()
         self.checked_values: list = []  # the frames the last read checked, decoded
+        self.alg_onoff = p.ALG_ONOFF_DEFAULT  # what the PIC should hold (last set here)
 
     def _attempt(self, operation: Callable[[], T]) -> T:
         """One transaction; a failure is counted by its kind and raised."""
@@ -187,11 +189,17 @@ class PicClient:
         return value
 
     def set_mode(self, mode: p.Mode) -> None:
-        """Module 3. The next housekeeping frame shows whether the PIC took it."""
+        """Module 3. The next housekeeping frame shows whether the PIC took it. Two bit
+        flips that pass the checksum can turn a mode frame into a module-1 frame (3 → 1 in
+        the module byte), so algONOFF is read back after every mode write and restored when
+        it is not what this client last set (the default after a reset)."""
         frame = p.mode_frame(mode)
         self._with_retries(
             f"mode write {p.Mode(mode).name}", lambda: self.bus.write(self.address, frame)
         )
+        if self.read_alg_onoff() != self.alg_onoff:
+            self.counters.alg_onoff_restored += 1
+            self.set_alg_onoff(self.alg_onoff)
 
     def set_reference(self, reference: p.Reference) -> None:
         """Module 2: error quaternion and rate for the PIC's control law, written
@@ -214,3 +222,4 @@ class PicClient:
                     )
 
         self._with_retries("algONOFF write", once)
+        self.alg_onoff = p.AlgOnOff(value)

@@ -9,7 +9,7 @@ from fakes.simbus import SimBus, emulated_board
 from flightsw import protocol as p
 from flightsw.pic_client import PicClient, PicUnavailable
 from flightsw.scheduler import SimulatedClock
-from hal.bus import BusNak, BusUrlError, open_bus
+from hal.bus import BusNak, BusUrlError, I2CBus, open_bus
 
 
 @pytest.fixture
@@ -246,3 +246,36 @@ def test_an_alg_onoff_read_does_not_clear_bit_13(board):
     bus.write(0x40, bytes([3, 9, 12]))
     assert pic.read_alg_onoff() == p.ALG_ONOFF_DEFAULT  # module 4 carries no error vector
     assert p.ErrorFlags.I2C in pic.read_housekeeping().error
+
+
+class _TurnsModeIntoAlgOnOff(I2CBus):
+    """Two bit flips the checksum misses: module 3 → 1 and checksum bit 1 down, so the
+    PS frame (3, 4, 7) arrives as the algONOFF frame (1, 4, 5)."""
+
+    def __init__(self, inner: I2CBus) -> None:
+        self.inner, self.armed = inner, True
+
+    def write(self, addr7: int, data: bytes) -> None:
+        if self.armed and data == p.mode_frame(p.Mode.PS):
+            self.armed = False
+            data = bytes([data[0] ^ 0x02, data[1], data[2] ^ 0x02])
+        self.inner.write(addr7, data)
+
+    def write_read(self, addr7: int, data: bytes, n: int) -> bytes:
+        return self.inner.write_read(addr7, data, n)
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def test_a_mode_frame_that_lands_as_an_alg_onoff_write_is_found_and_undone(board):
+    clock, bus, _ = board
+    clock.advance(1.0)
+    pic = PicClient(_TurnsModeIntoAlgOnOff(bus))
+    pic.set_mode(p.Mode.PS)
+    assert bus.emulator.frames_rejected == 0  # it passed every check of the PIC
+    assert pic.counters.alg_onoff_restored == 1
+    assert bus.emulator.firmware.alg_onoff == p.ALG_ONOFF_DEFAULT
+    assert pic.read_housekeeping().mode is p.Mode.FS  # not taken: the thread sends it again
+    pic.set_mode(p.Mode.PS)
+    assert pic.read_housekeeping().mode is p.Mode.PS and pic.counters.alg_onoff_restored == 1

@@ -81,11 +81,11 @@ def test_alg_onoff_read_is_module_4_then_two_bytes(smbus):
     ],
 )
 def test_write_cycles_are_single_write_messages(smbus, operation, expected, copies):
+    answer_reads_with(smbus, p.encode_alg_onoff_response(0x17))  # a mode write reads it back
     operation(PicClient(open_bus("i2c:///dev/i2c-1")))
-    calls = smbus.return_value.i2c_rdwr.call_args_list
-    assert len(calls) == copies
-    for call in calls:
-        (msg,) = call.args
+    writes = [c.args for c in smbus.return_value.i2c_rdwr.call_args_list if len(c.args) == 1]
+    assert len(writes) == copies
+    for (msg,) in writes:
         assert describe(msg) == (0x40, 0, expected)
 
 

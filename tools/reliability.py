@@ -69,6 +69,8 @@ def bus_campaign(transactions: int = 100_000, rate: float = 0.05, seed: int = 1)
         "silent_write_faults": {
             "rejected_by_pic_reported_by_bit_13": inj["silent_writes"]["rejected"],
             "taken_by_pic": inj["silent_writes"]["taken"],
+            # a mode frame landing as an algONOFF write: found by the read-back after it
+            "taken_then_undone_by_the_obc": counted["alg_onoff_restored"],
         },
         "pic_rejections_reaching_the_obc": inj["bit_13_reports"]["reported"],
         "pic_rejections_lost_on_the_bus": inj["bit_13_reports"]["lost"],

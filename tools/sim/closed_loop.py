@@ -347,6 +347,7 @@ def _injected(faulty, thread: AdcsThread, side: InProcessSide, wrong_accepted: i
             "disagreements": c.disagreements,
             "unconfirmed": c.unconfirmed,
             "pic_rejections": c.pic_rejections,
+            "alg_onoff_restored": c.alg_onoff_restored,
             "failures": c.failures,
         },
         "pic_frames_rejected": side.loop.emulator.frames_rejected,
