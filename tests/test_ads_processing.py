@@ -103,6 +103,39 @@ def test_ts3_6_sun_direction_within_the_cosine_error():
     assert worst < 3.5  # the cosine characteristic's maximum error (TH2.1)
 
 
+def test_the_calibrated_angular_response_is_inverted_before_the_sun_vector():
+    """The board's sensors read the incidence θ as θ + a·sin 2θ (a ≈ 2.6°, ±10 % a unit);
+    inverting the calibrated response takes most of that error out of the direction."""
+    rng = np.random.default_rng(5)
+    errors = {2.6: [], 0.0: []}
+    for _ in range(40):
+        s = rng.normal(size=3)
+        s /= np.linalg.norm(s)
+        for a in errors:
+            _, m, _ = measure(env_with(sun_body=s), ProcessingConfig(sun_cosine_error_deg=a))
+            errors[a].append(math.degrees(vector_angle(m.sun.vector, s)))
+    rms = {a: math.sqrt(np.mean(np.square(e))) for a, e in errors.items()}
+    print(
+        f"\nsun direction RMS, 40 directions: inverted {rms[2.6]:.2f}°, "
+        f"ideal cosine {rms[0.0]:.2f}°"
+    )
+    assert rms[2.6] < 0.5 < 1.0 < rms[0.0]
+    assert max(errors[2.6]) < 0.5 * max(errors[0.0])
+
+
+def test_angular_response_inversion_at_its_edges():
+    full = 1.0e-3
+    c = np.array([0.0, 0.05, 0.1, 0.6, 1.0, 1.2, np.nan]) * full
+    out = processing.invert_angular_response(c, full, 2.6)
+    assert out[0] == 0.0 and np.isnan(out[-1])
+    assert out[1] == pytest.approx(0.5 * out[2])  # scaled below the inversion's floor
+    assert out[4] == pytest.approx(full) and out[5] == pytest.approx(1.2 * full)
+    # a reading of 0.6 is cos(θ + a sin 2θ) for the θ whose cosine is returned
+    theta = math.acos(out[3] / full)
+    assert math.cos(theta + math.radians(2.6) * math.sin(2 * theta)) == pytest.approx(0.6, abs=1e-4)
+    assert np.array_equal(processing.invert_angular_response(c[:-1], full, 0.0), c[:-1])
+
+
 def test_eclipse_is_declared_below_the_sunlight_threshold():
     _, m, _ = measure(env_with(solar_irradiance_w_m2=0.0))
     assert m.eclipse and not m.sun.valid and "eclipse" in m.sun.reason

@@ -85,6 +85,10 @@ class ProcessingConfig:
     albedo_auto_off: bool = True
     albedo_fraction: float = 0.30  # the report correction's nadir weight (§8.2.2)
     albedo_reflectivity: float = 0.30  # the model correction's Earth reflectivity
+    # The sun sensors' angular response as measured on ground: the angle of incidence
+    # reads as θ + a·sin 2θ (the report's cosine error, RMS 1.84° = a/√2 over 0-90°); it
+    # is inverted before the sun vector is formed. 0: an ideal cosine.
+    sun_cosine_error_deg: float = 2.6
     sunlight_threshold_a: float = 0.15e-3  # S2.8: summed sun-sensor current below: eclipse
     lit_threshold_a: float = 0.05e-3  # a face "reads light" above this
     thermistor_offset_c: float = -1.0  # §5.3.4 calibration
@@ -159,6 +163,7 @@ class ProcessingConfig:
         for name, low, high in (
             ("albedo_fraction", 0.0, 1.0),
             ("albedo_reflectivity", 0.0, 1.0),
+            ("sun_cosine_error_deg", -10.0, 10.0),
             ("sunlight_threshold_a", 0.0, 10e-3),
             ("lit_threshold_a", 0.0, 1.7e-3),
             ("thermistor_offset_c", -10.0, 10.0),

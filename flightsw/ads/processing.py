@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -111,6 +112,37 @@ def full_sun_current_a(sun_distance_au: float = 1.0) -> float:
 
 
 # --- S3.6 sun vector ---------------------------------------------------------------------------
+
+# Below this fraction of full sun the response is not inverted but scaled: a face reading
+# nothing may be dark or just past the angle where the sensor stops responding.
+RESPONSE_INVERSION_MIN = 0.1
+
+
+@lru_cache(maxsize=4)
+def _response_table(cosine_error_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """(reading, cos θ) of a sensor whose incidence θ reads as θ + a·sin 2θ, readings
+    increasing (the response is monotonic while |a| < 28°)."""
+    theta = np.linspace(0.0, math.pi / 2, 1801)
+    seen = np.minimum(theta + math.radians(cosine_error_deg) * np.sin(2 * theta), math.pi / 2)
+    return np.cos(seen)[::-1].copy(), np.cos(theta)[::-1].copy()
+
+
+def invert_angular_response(
+    face_currents_a: np.ndarray, full_sun_a: float, cosine_error_deg: float
+) -> np.ndarray:
+    """The currents an ideal cosine sensor would give, from what sensors with the measured
+    angular response read (``δ(θ) = a·sin 2θ``, ground calibration): ``cos θ`` is found
+    from the reading ``cos(θ + δ(θ))`` by the calibration table. Faces below
+    :data:`RESPONSE_INVERSION_MIN` of full sun are scaled by the factor at that level."""
+    if cosine_error_deg == 0.0:
+        return face_currents_a
+    reading, cos_theta = _response_table(cosine_error_deg)
+    c = np.asarray(face_currents_a, dtype=float) / full_sun_a
+    low = RESPONSE_INVERSION_MIN
+    at_low = float(np.interp(low, reading, cos_theta)) / low
+    ideal = np.where(c < low, c * at_low, np.interp(c, reading, cos_theta))
+    ideal = np.where(c > 1.0, c, ideal)  # square on (δ(0) = 0), or brighter than full sun
+    return np.where(np.isfinite(c), ideal, c) * full_sun_a
 
 
 REBUILT_AXIS_MIN = 0.5  # of full sun: the smallest component rebuilt for a missing face
@@ -247,6 +279,7 @@ def process(
     currents = calibrate(sun_sensor_currents_a(np.array(hk.sun)), config.sun_calibration)
     currents = temperature_compensate(currents, temps)
     available = np.array([i not in bl.sun for i in range(6)])
+    read_by_sensor = available.copy()
     if panel_readings is not None:
         panels = calibrate(np.asarray(panel_readings, dtype=float), config.panel_calibration)
         for p_index, face in enumerate(PANEL_FACES):
@@ -269,6 +302,14 @@ def process(
     face = _finite_or_zero(currents)
     if albedo_currents_a is not None and (seen_albedo or not config.albedo_auto_off):
         face = np.clip(face - albedo_currents_a, 0.0, None)
+    # The calibrated response is the sun sensors'; a solar panel standing in keeps its own.
+    face = np.where(
+        read_by_sensor,
+        invert_angular_response(
+            face, full_sun_current_a(sun_distance_au), config.sun_cosine_error_deg
+        ),
+        face,
+    )
     if eclipse:
         sun = VectorMeasurement(None, "eclipse: summed sun signal below the sunlight threshold")
     elif dark and not covered and model_eclipse is None:
