@@ -87,7 +87,9 @@ class ProcessingConfig:
     albedo_reflectivity: float = 0.30  # the model correction's Earth reflectivity
     # The model's albedo scaled by what the faces turned from the Sun read, low-passed
     # over this time (flightsw.ads.models.albedo.AlbedoScale); 0: the model as it is.
-    albedo_scale_time_s: float = 600.0
+    # Off by default, as measured (docs/sun_sensor_response.md): 600 s improves TS5.3c's
+    # sunlit error a little but worsens it with a blacklisted sun sensor (+1.0° at worst).
+    albedo_scale_time_s: float = 0.0
     # The sun sensors' angular response as measured on ground: the angle of incidence
     # reads as θ + a·sin 2θ (the report's cosine error, RMS 1.84° = a/√2 over 0-90°),
     # inverted before the sun vector is formed; 0: taken as an ideal cosine. Off by
