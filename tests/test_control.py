@@ -208,3 +208,17 @@ def test_report_errors_worked_out_for_the_whole_run_match_the_per_sample_formula
     series.q_est = list(np.roll(q, 1, axis=0))
     want = [math.degrees(angle_between(a, b)) for a, b in zip(series.q_est, q, strict=True)]
     assert np.allclose(series.knowledge, want, atol=1e-9)
+
+
+def test_ads_options_override_what_the_closed_loop_sets_itself():
+    from tools.sim import closed_loop
+
+    seen = []
+    closed_loop.run(
+        "sun-pointing",
+        seed=0,
+        duration=3,
+        ads_options={"unmodelled_torque_nm": 2e-8},
+        observer=lambda thread, record, truth: seen.append(thread.config.ads.unmodelled_torque_nm),
+    )
+    assert seen and set(seen) == {2e-8}

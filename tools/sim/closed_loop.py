@@ -205,12 +205,11 @@ def run(
         direction / np.linalg.norm(direction)
     )
     left_nm = max(1e-9, calibration_error * float(np.linalg.norm(truth_residual)) * 5e-5)
-    ads = dataclasses.replace(
-        ProcessingConfig(),
-        residual_dipole_am2=tuple(calibrated),
-        unmodelled_torque_nm=left_nm,  # what calibration left, in a field up to 50 µT
-        **(ads_options or {}),
-    )
+    settings = {
+        "residual_dipole_am2": tuple(calibrated),
+        "unmodelled_torque_nm": left_nm,  # what calibration left, in a field up to 50 µT
+    }
+    ads = dataclasses.replace(ProcessingConfig(), **(settings | (ads_options or {})))
     config = AdcsConfig(
         ads=ads, tle=cfg.tle, control=ControlConfig("wheels" if wheels else "magnetorquers")
     )
