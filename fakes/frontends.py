@@ -30,16 +30,13 @@ class NormalPool:
 
     def __init__(self, rng: np.random.Generator, block: int = 4096) -> None:
         self.rng, self.block = rng, block
-        self._refill(block)
-
-    def _refill(self, size: int) -> None:
-        self._buffer = self.rng.standard_normal(size)
+        self._buffer = rng.standard_normal(block)
         self._next = 0
-        self.bound = float(np.abs(self._buffer).max())  # no draw of this block exceeds it
 
     def normal(self, loc: float, scale: float, size: int) -> np.ndarray:
         if self._next + size > self.block:
-            self._refill(max(self.block, size))
+            self._buffer = self.rng.standard_normal(max(self.block, size))
+            self._next = 0
         out = self._buffer[self._next : self._next + size] * scale
         self._next += size
         return out + loc if loc else out
@@ -51,16 +48,6 @@ NormalSource = NormalPool | np.random.Generator  # what the sensor models draw n
 def _rails(v: np.ndarray) -> np.ndarray:
     """An amplifier output between its 0 V and 5 V rails (in place)."""
     return np.minimum(np.maximum(v, 0.0, out=v), k.ADC_FULL_SCALE_V, out=v)
-
-
-def _noisy(v0: float, sigma: float, n: int, rng: NormalSource) -> np.ndarray:
-    """``n`` conversions of ``v0`` with white noise ``sigma``, between the rails (the clip
-    is skipped when no draw of the pool's block can reach a rail)."""
-    v = v0 + rng.normal(0.0, sigma, n)
-    bound = getattr(rng, "bound", None)
-    if bound is not None and sigma * bound < min(v0, k.ADC_FULL_SCALE_V - v0):
-        return v
-    return _rails(v)
 
 
 @dataclass
@@ -134,7 +121,8 @@ class SunSensor:
         if self.dead:
             return np.zeros(n)
         v = self.current_a(env, face) / k.SUN_FULL_SCALE_A * k.ADC_FULL_SCALE_V
-        return _noisy(v, self.noise_counts * VOLTS_PER_COUNT, n, rng)
+        v = v + rng.normal(0.0, self.noise_counts * VOLTS_PER_COUNT, n)
+        return _rails(v)
 
 
 # --- thermistors (§5.3) ---------------------------------------------------------------------
@@ -167,7 +155,10 @@ class Thermistor:
     def volts(self, temperature_c: float, n: int, rng: NormalSource) -> np.ndarray:
         r = float(thermistor_resistance(temperature_c + self.bias_c))
         divider = k.THERMISTOR_DIVIDER_V * k.THERMISTOR_FIXED_OHM / (k.THERMISTOR_FIXED_OHM + r)
-        return _noisy(k.THERMISTOR_AMP_GAIN * divider, self.noise_counts * VOLTS_PER_COUNT, n, rng)
+        v = k.THERMISTOR_AMP_GAIN * divider + rng.normal(
+            0.0, self.noise_counts * VOLTS_PER_COUNT, n
+        )
+        return _rails(v)
 
 
 # --- magnetometer (§5.4) --------------------------------------------------------------------
@@ -218,8 +209,9 @@ class CurrentSense:
     noise_counts: float = 1.0
 
     def volts(self, amps: float, n: int, rng: NormalSource) -> np.ndarray:
-        v = k.CURRENT_SENSE_ZERO_V + k.CURRENT_SENSE_V_PER_A * float(amps)
-        return _noisy(v, self.noise_counts * VOLTS_PER_COUNT, n, rng)
+        v = k.CURRENT_SENSE_ZERO_V + k.CURRENT_SENSE_V_PER_A * amps
+        v = v + rng.normal(0.0, self.noise_counts * VOLTS_PER_COUNT, n)
+        return _rails(v)
 
 
 @dataclass

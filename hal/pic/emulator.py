@@ -134,10 +134,6 @@ class PicEmulator:
 
     def i2c_write(self, data: bytes) -> bool:
         """Master write cycle. Returns False for a NAK."""
-        last = self._run_last
-        if isinstance(last, bytes) and data[1:-1] == last and data[0] == p.Module.UPDATE_REFERENCE:
-            if p.checksum(data[:-1]) == data[-1]:
-                return True  # the agreeing copy of the reference just flown
         try:
             command = p.parse_write(data)
         except p.UnknownModuleError:
