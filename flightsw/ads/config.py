@@ -85,18 +85,13 @@ class ProcessingConfig:
     albedo_auto_off: bool = True
     albedo_fraction: float = 0.30  # the report correction's nadir weight (§8.2.2)
     albedo_reflectivity: float = 0.30  # the model correction's Earth reflectivity
-    # The model's albedo scaled by what the faces turned from the Sun read, low-passed
-    # over this time (flightsw.ads.models.albedo.AlbedoScale); 0: the model as it is.
-    # Off by default, as measured (docs/sun_sensor_response.md): 600 s improves TS5.3c's
-    # sunlit error a little but worsens it with a blacklisted sun sensor (+1.0° at worst).
-    albedo_scale_time_s: float = 0.0
     # The sun sensors' angular response as measured on ground: the angle of incidence
     # reads as θ + a·sin 2θ (the report's cosine error, RMS 1.84° = a/√2 over 0-90°),
     # inverted before the sun vector is formed; 0: taken as an ideal cosine. Off by
     # default, as measured: a = 2.6° takes the sun direction error from 1.14° to 0.32° RMS
-    # without albedo and the camera pass's knowledge error from 1.85° to 0.40°, but where
-    # the albedo model is 15 % off (TS5.3c) it raises the error by 0.3° (healthy) and
-    # with a blacklisted sun sensor by 0.4° more (docs/sun_sensor_response.md).
+    # without albedo and the camera pass's knowledge error from 1.85° to 0.47°, but where
+    # the albedo model is 15 % off (TS5.3c) it raises the sunlit error from 1.55° to 1.85°,
+    # and with a sun sensor blacklisted from 2.34° to 2.80° (docs/sun_sensor_response.md).
     sun_cosine_error_deg: float = 0.0
     sunlight_threshold_a: float = 0.15e-3  # S2.8: summed sun-sensor current below: eclipse
     lit_threshold_a: float = 0.05e-3  # a face "reads light" above this
@@ -173,7 +168,6 @@ class ProcessingConfig:
             ("albedo_fraction", 0.0, 1.0),
             ("albedo_reflectivity", 0.0, 1.0),
             ("sun_cosine_error_deg", -10.0, 10.0),
-            ("albedo_scale_time_s", 0.0, 86400.0),
             ("sunlight_threshold_a", 0.0, 10e-3),
             ("lit_threshold_a", 0.0, 1.7e-3),
             ("thermistor_offset_c", -10.0, 10.0),

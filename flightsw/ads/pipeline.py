@@ -137,7 +137,6 @@ class AttitudeDetermination:
     def __init__(
         self, config: ProcessingConfig, orbit: Orbit, selector: Selector | None = None
     ) -> None:
-        self.albedo_scale = albedo.AlbedoScale(config.albedo_scale_time_s)
         self.config = config
         self.orbit = orbit
         self.selector = selector or build_selector(config)
@@ -156,7 +155,6 @@ class AttitudeDetermination:
         """A new configuration (an upload): what its blacklist leaves of the sensors is
         judged here, once, not every tick."""
         self._config = config
-        self.albedo_scale.time_constant_s = config.albedo_scale_time_s
         self._family_lost = sensor_family_lost(config)
 
     def _believed_attitude(self) -> np.ndarray | None:
@@ -172,7 +170,7 @@ class AttitudeDetermination:
             return None
         if refs.eclipse:
             return None
-        return self.albedo_scale.scale * albedo.predicted_albedo_currents_a(
+        return albedo.predicted_albedo_currents_a(
             refs.r_eci_m, refs.sun_eci, body_from_eci, c.albedo_reflectivity
         )
 
@@ -247,14 +245,6 @@ class AttitudeDetermination:
             hk, m, c, model_field, self._last_measurements, dt, isolated, model_angle
         )
         m = verdict.measurements
-        if albedo_now is not None and m.sun.valid:  # the albedo the shaded faces read
-            self.albedo_scale.update(
-                m.sun_currents_a,
-                albedo_now / self.albedo_scale.scale,
-                a_believed @ refs.sun_eci,
-                processing.full_sun_current_a(refs.sun_distance_au),
-                dt,
-            )
         self.implausible_ticks += bool(verdict.flags)
         self._last_measurements = m
         if m.field_body_t is not None:

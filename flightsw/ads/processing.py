@@ -302,14 +302,11 @@ def process(
     face = _finite_or_zero(currents)
     if albedo_currents_a is not None and (seen_albedo or not config.albedo_auto_off):
         face = np.clip(face - albedo_currents_a, 0.0, None)
-    # The calibrated response is the sun sensors'; a solar panel standing in keeps its own.
-    face = np.where(
-        read_by_sensor,
-        invert_angular_response(
-            face, full_sun_current_a(sun_distance_au), config.sun_cosine_error_deg
-        ),
-        face,
-    )
+    full_sun = full_sun_current_a(sun_distance_au)
+    if config.sun_cosine_error_deg:
+        # The calibrated response is the sun sensors'; a solar panel standing in keeps its own.
+        inverted = invert_angular_response(face, full_sun, config.sun_cosine_error_deg)
+        face = np.where(read_by_sensor, inverted, face)
     if eclipse:
         sun = VectorMeasurement(None, "eclipse: summed sun signal below the sunlight threshold")
     elif dark and not covered and model_eclipse is None:
@@ -317,10 +314,10 @@ def process(
             None, "the sun may be on a face whose sensor is missing; no eclipse model given"
         )
     else:
-        sun = sun_vector_body(face, available, full_sun_current_a(sun_distance_au))
+        sun = sun_vector_body(face, available, full_sun)
     partial = None
     if not available.all() and not eclipse and not (dark and model_eclipse is None):
-        partial = sun_components_partial(face, available, full_sun_current_a(sun_distance_au))
+        partial = sun_components_partial(face, available, full_sun)
 
     b_mag = magnetometer_field_mag_t(np.array(hk.mag), config.mag_scale, config.mag_offset_t)
     b_body: np.ndarray | None
