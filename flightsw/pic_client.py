@@ -80,7 +80,6 @@ class PicClient:
         self.agreeing_reads = agreeing_reads
         self.reference_copies = reference_copies
         self.counters = BusCounters()
-        self.checked_values: list = []  # the frames the last read checked, decoded
         self.alg_onoff = p.ALG_ONOFF_DEFAULT  # what the PIC should hold (last set here)
 
     def _attempt(self, operation: Callable[[], T]) -> T:
@@ -116,14 +115,15 @@ class PicClient:
         decode: Callable[[bytes], T],
         module: p.Module,
         key: Callable[[bytes], bytes] = bytes,
+        on_checked: Callable[[T], None] = lambda value: None,
     ) -> tuple[T, bytes]:
         """Read ``module`` until ``agreeing_reads`` checked frames agree (their ``key``
         is equal); a frame outvoted that way counts as a disagreement. Returns the first
-        of the agreeing frames. ``attempts`` failed reads end it."""
-        self.checked_values = []
+        of the agreeing frames. ``attempts`` failed reads end it. ``on_checked`` sees every
+        frame that passed the checks, used or not."""
         if self.agreeing_reads == 1:
             value, raw = self._with_retries(what, lambda: self._decoded(decode, module))
-            self.checked_values.append(value)
+            on_checked(value)
             return value, raw
         seen: dict[bytes, tuple[T, bytes]] = {}
         checked: dict[bytes, T] = {}  # frames as received that passed every check
@@ -140,7 +140,7 @@ class PicClient:
                 failed += 1
                 last = exc
                 continue
-            self.checked_values.append(value)
+            on_checked(value)
             if key(raw) in seen:
                 self.counters.disagreements += len(seen) - 1
                 return seen[key(raw)]
@@ -170,16 +170,24 @@ class PicClient:
 
     def read_housekeeping_raw(self) -> tuple[p.Housekeeping, bytes]:
         """Module 0, also returning the 31 bytes as received (for the housekeeping store)."""
+        # A report of a rejected frame counts from any frame that passed the checks, the one
+        # used or not (the PIC may set the bit between two reads), once per read.
+        reported: list[bool] = []
+
+        def note(hk: p.Housekeeping) -> None:
+            reported.append(p.ErrorFlags.I2C in hk.error)
+
         try:
-            hk, raw = self._agreed_read(
-                "housekeeping read", p.decode_housekeeping, p.Module.HOUSEKEEPING, _without_i2c_bit
+            return self._agreed_read(
+                "housekeeping read",
+                p.decode_housekeeping,
+                p.Module.HOUSEKEEPING,
+                _without_i2c_bit,
+                note,
             )
         finally:
-            # A report of a rejected frame counts from any frame that passed the checks,
-            # the one used or not (the PIC may set the bit between two reads).
-            if any(p.ErrorFlags.I2C in checked.error for checked in self.checked_values):
+            if any(reported):
                 self.counters.pic_rejections += 1
-        return hk, raw
 
     def read_alg_onoff(self) -> p.AlgOnOff:
         """Module 4: the algONOFF vector in force on the PIC."""

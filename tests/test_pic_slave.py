@@ -132,19 +132,27 @@ REF_A = p.Reference((0.1, -0.2, 0.05, 0.973396), (1e-3, 0.0, -2e-3))
 REF_B = p.Reference((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
 
 
-def compensated(frame: bytes) -> bytes:
-    """``frame`` with one bit position raised in one payload byte and lowered in another:
-    the Appendix G checksum still matches."""
+def compensating_error(frame: bytes, nth: int = 0, span: range | None = None) -> bytes:
+    """Flip one bit position up in one byte and down in another of ``span`` (the ``nth``
+    such pair; default: all but the first and last byte): the sum is unchanged."""
     b = bytearray(frame)
+    span = range(1, len(b) - 1) if span is None else span
     for bit in range(8):
-        ups = [i for i in range(1, len(b) - 1) if not b[i] >> bit & 1]
-        downs = [i for i in range(1, len(b) - 1) if b[i] >> bit & 1]
-        if ups and downs:
-            b[ups[0]] ^= 1 << bit
-            b[downs[0]] ^= 1 << bit
-            assert p.checksum(bytes(b[:-1])) == b[-1]
+        ups = [i for i in span if not b[i] >> bit & 1]
+        downs = [i for i in span if b[i] >> bit & 1]
+        if len(ups) > nth and len(downs) > nth:
+            b[ups[nth]] ^= 1 << bit
+            b[downs[nth]] ^= 1 << bit
             return bytes(b)
-    raise AssertionError("no compensating pair")
+    raise AssertionError("no compensating pair in this frame")
+
+
+def compensated(frame: bytes) -> bytes:
+    """A write frame with a compensating 2-bit error in its payload: the Appendix G
+    checksum still matches."""
+    b = compensating_error(frame)
+    assert p.checksum(b[:-1]) == b[-1]
+    return b
 
 
 def flown(bus) -> p.Reference | None:

@@ -15,6 +15,7 @@ from flightsw.ads.config import Blacklist, ProcessingConfig
 from flightsw.ads.pipeline import sensor_family_lost
 from flightsw.pic_client import PicClient, PicUnavailable
 from hal.bus import BusTimeout, I2CBus
+from tests import test_pic_slave as pic_slave
 from tools import reliability
 from tools.sim import closed_loop
 
@@ -55,18 +56,11 @@ def test_a_bad_fault_spec_is_refused_with_a_message(bad):
 # --- the checksum's blind spot and the repeated read ------------------------------------------
 
 
+HOUSEKEEPING_SAMPLES = range(3, 29)  # the sample bytes of an answer, not its mode or errors
+
+
 def compensating_error(frame: bytes, nth: int = 0) -> bytes:
-    """Flip one bit position up in one byte and down in another (the ``nth`` such pair):
-    the sum is unchanged."""
-    b = bytearray(frame)
-    for bit in range(7):
-        ups = [i for i in range(3, 29) if not b[i] >> bit & 1]
-        downs = [i for i in range(3, 29) if b[i] >> bit & 1]
-        if len(ups) > nth and len(downs) > nth:
-            b[ups[nth]] ^= 1 << bit
-            b[downs[nth]] ^= 1 << bit
-            return bytes(b)
-    raise AssertionError("no compensating pair in this frame")
+    return pic_slave.compensating_error(frame, nth, HOUSEKEEPING_SAMPLES)
 
 
 def test_the_appendix_g_checksum_misses_a_compensating_two_bit_error():
@@ -279,3 +273,31 @@ def test_a_magnetometer_black_listed_in_flight_switches_the_running_selector_to_
     assert ads.selector.config.operation is Operation.TERTIARY
     assert out.estimate.source == "ekf"
     assert [s.event for s in ads.selector.switches][-1] == "tertiary operation"
+
+
+def test_the_sun_signal_is_judged_against_full_sun_at_the_day_s_distance():
+    """Half of full sun is the floor; at aphelion full sun is 3.3 % weaker than at 1 AU,
+    so a signal just under half of the 1-AU figure is still half of that day's."""
+    from flightsw.ads import plausibility, processing
+    from flightsw.ads.processing import Measurements, VectorMeasurement
+
+    at_1au = processing.full_sun_current_a(1.0)
+    at_aphelion = processing.full_sun_current_a(1.0167)
+    currents = np.array([0.495 * at_1au, 0.0, 0.0, 0.0, 0.0, 0.0])
+    m = Measurements(
+        np.full(6, 20.0),
+        currents,
+        VectorMeasurement(np.array([1.0, 0.0, 0.0])),
+        None,
+        VectorMeasurement(None, "not judged here"),
+        False,
+        False,
+    )
+    hk = p.Housekeeping.from_samples(
+        p.Mode.PS, p.ErrorFlags(0), {name: 2048 for name in p.SAMPLE_NAMES}
+    )
+    cfg = ProcessingConfig()
+    low = plausibility.screen(hk, m, cfg, 3e-5, full_sun_a=at_1au)
+    assert not low.measurements.sun.valid and "of full sun" in low.flags[0]
+    fine = plausibility.screen(hk, m, cfg, 3e-5, full_sun_a=at_aphelion)
+    assert fine.measurements.sun.valid and not fine.flags

@@ -188,18 +188,22 @@ class AttitudeDetermination:
             model_eclipse=refs.eclipse,
         )
 
-    def _isolate(self, m, refs: ReferenceVectors, a_believed: np.ndarray, predicted_albedo):
+    def _isolate(
+        self, m, refs: ReferenceVectors, a_believed: np.ndarray, predicted_albedo, full_sun_a
+    ):
         """The one sensor (if any) that disagrees with the converged filter's prediction:
         sun currents from the predicted Sun direction and albedo, field components from
         the model field at the believed attitude."""
         expected_sun = None
         if not refs.eclipse:
             cos = np.clip(k.SUN_SENSOR_NORMALS_SCB @ (a_believed @ refs.sun_eci), 0.0, None)
-            expected_sun = processing.full_sun_current_a(refs.sun_distance_au) * cos
+            expected_sun = full_sun_a * cos
             if predicted_albedo is not None:
                 expected_sun = expected_sun + predicted_albedo
         expected_field = k.MAG_TO_SCB.T @ (a_believed @ refs.field_eci_t)
-        return plausibility.isolate_single_fault(m, expected_sun, expected_field)
+        return plausibility.isolate_single_fault(
+            m, expected_sun, expected_field, full_sun_a=full_sun_a
+        )
 
     def tick(
         self,
@@ -235,14 +239,15 @@ class AttitudeDetermination:
         dt = 1.0 if self._last_t is None else unix_time - self._last_t
         model_field = float(norm(refs.field_eci_t))
         field_ref = refs.field_eci_t / model_field
+        full_sun = processing.full_sun_current_a(refs.sun_distance_au)
         isolated: tuple[tuple[str, int], ...] = ()
         if c.plausibility and a_believed is not None and self._converged:
-            isolated = self._isolate(m, refs, a_believed, albedo_now)
+            isolated = self._isolate(m, refs, a_believed, albedo_now, full_sun)
             if isolated:  # leave the named sensors out of this tick, as a blacklist would
                 m = self._process(hk, refs, panel_readings, albedo_now, _with_excluded(c, isolated))
         model_angle = math.degrees(math.acos(max(-1.0, min(1.0, float(field_ref @ refs.sun_eci)))))
         verdict = plausibility.screen(
-            hk, m, c, model_field, self._last_measurements, dt, isolated, model_angle
+            hk, m, c, model_field, self._last_measurements, dt, isolated, model_angle, full_sun
         )
         m = verdict.measurements
         self.implausible_ticks += bool(verdict.flags)

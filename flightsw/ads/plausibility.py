@@ -53,6 +53,7 @@ def isolate_single_fault(
     expected_field_mag_t: np.ndarray | None,
     sun_tolerance: float = 0.3,
     field_tolerance: float = 0.2,
+    full_sun_a: float = full_sun_current_a(),
 ) -> tuple[tuple[str, int], ...]:
     """Name the one sensor that disagrees with where a converged filter puts the Sun and
     the field: a sun sensor whose current is off its expected value by more than
@@ -62,7 +63,7 @@ def isolate_single_fault(
     wrong: nobody is named. ``expected_field_mag_t`` is in the magnetometer frame."""
     out: list[tuple[str, int]] = []
     if expected_sun_a is not None:
-        residual = np.abs(m.sun_currents_a - expected_sun_a) / full_sun_current_a()
+        residual = np.abs(m.sun_currents_a - expected_sun_a) / full_sun_a
         residual[np.isnan(residual)] = 0.0  # a sensor left out has nothing to disagree with
         out += _the_one("sun", residual, sun_tolerance)
     if expected_field_mag_t is not None and m.field_body_t is not None:
@@ -92,13 +93,15 @@ def screen(
     dt: float = 1.0,
     isolated: tuple[tuple[str, int], ...] = (),
     model_angle_deg: float | None = None,
+    full_sun_a: float = full_sun_current_a(),
 ) -> Verdict:
     """Check ``m`` (processed from ``hk``).
 
     ``previous``: the last tick's screened measurements, ``dt`` seconds ago; ``isolated``:
     sensors :func:`isolate_single_fault` named, already left out of ``m``;
     ``model_angle_deg``: the angle between the modelled Sun and field directions, which
-    the measured pair must reproduce whatever the attitude."""
+    the measured pair must reproduce whatever the attitude; ``full_sun_a``: the current
+    of a sensor facing the Sun at today's distance."""
     if not config.plausibility:
         return Verdict(m)
     flags: list[str] = [
@@ -162,9 +165,8 @@ def screen(
 
     # The sun signal's size against the irradiance (with the Earth's albedo on top).
     if m.sun.valid and not m.sun.degraded:
-        full = full_sun_current_a()
         c = np.nan_to_num(m.sun_currents_a)
-        size = float(norm(c[0::2] - c[1::2])) / full
+        size = float(norm(c[0::2] - c[1::2])) / full_sun_a
         low, high = config.sun_magnitude_range
         if not low <= size <= high:
             drop("sun", f"signal {size:.2f} of full sun (expected {low}-{high})")
