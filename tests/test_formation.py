@@ -111,3 +111,50 @@ def test_two_satellites_settle_at_60_degrees_as_the_linear_design_predicts():
     )
     assert settling is not None and abs(settling / predicted - 1) < 0.2
     assert result["final_error_deg"]["max"] < 0.5
+    # the report's step asks for K₁·60° = u_max at once, more than the u_max − u_min the
+    # pair has: its own design saturates at the start (the report says it does not)
+    assert result["saturated_fraction"] > 0
+
+
+REPORT_SETTLING_DAYS = 2e7 / 86400  # §4.7: "2×10^7 [s], equivalent to 230 days"
+
+
+def test_two_satellites_on_a_planned_path_settle_as_the_report_says_without_saturation():
+    result = run(
+        sats=2, spacing_deg=60, days=300, step_s=120, period_s=1200, plan_share=0.5, progress=False
+    )
+    settling = result["settling_time_days"][0]
+    print(
+        f"\n2 satellites to 60° on a path asking half the differential drag: settled in "
+        f"{settling:.0f} days (report {REPORT_SETTLING_DAYS:.0f}), path "
+        f"{result['plan_days'][0]:.0f} days, overshoot {result['overshoot_deg']:.2f}°"
+    )
+    assert settling is not None and abs(settling / REPORT_SETTLING_DAYS - 1) < 0.2
+    assert result["saturated_fraction"] == 0.0
+    assert result["overshoot_deg"] < 0.02 * 60
+    assert result["final_error_deg"]["max"] < 0.5
+
+
+def test_a_planned_path_starts_and_ends_at_rest_and_asks_for_no_more_than_planned():
+    plan = fc.plan_angle(0.0, math.pi / 3, 100.0, max_accel=1e-14)
+    assert plan.at(0.0) == (0.0, 0.0, 0.0)  # before it starts: at the start, at rest
+    assert plan.at(100.0 + plan.duration_s) == (math.pi / 3, 0.0, 0.0)
+    ts = np.linspace(100.0, 100.0 + plan.duration_s, 2001)
+    angle, rate, accel = np.array([plan.at(t) for t in ts]).T
+    assert np.max(np.abs(accel)) == pytest.approx(1e-14, rel=1e-5)
+    assert np.all(np.diff(angle) >= 0)  # monotonic, no overshoot in the path itself
+    # the three are consistent: the rate integrates to the angle, the acceleration to the rate
+    h = ts[1] - ts[0]
+    assert np.allclose(np.cumsum(rate[:-1] + rate[1:]) * h / 2, angle[1:], atol=1e-5)
+    assert np.allclose(np.cumsum(accel[:-1] + accel[1:]) * h / 2, rate[1:], atol=1e-12)
+    with pytest.raises(ValueError):
+        fc.plan_angle(0.0, 1.0, 0.0, max_accel=0.0)
+
+
+def test_the_planned_acceleration_is_shared_among_the_neighbour_pairs():
+    cfg = fc.FormationConfig(plan_share=0.5)
+    whole = cfg.c * (cfg.u_max - cfg.u_min)
+    assert cfg.plan_acceleration(2) == pytest.approx(0.5 * whole)
+    assert cfg.plan_acceleration(8) == pytest.approx(0.5 * whole / 7)
+    with pytest.raises(ValueError):
+        fc.FormationConfig().plan_acceleration(2)

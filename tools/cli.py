@@ -26,6 +26,13 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _fraction(text: str) -> float:
+    value = _positive_float(text)
+    if value > 1:
+        raise argparse.ArgumentTypeError(f"expected a fraction in (0, 1], got {text}")
+    return value
+
+
 def _fault_spec(text: str) -> str:
     from fakes.faults import FaultSpec, FaultSpecError
 
@@ -345,6 +352,7 @@ def cmd_formation(args: argparse.Namespace) -> int:
         args.period,
         args.derivative_factor,
         args.exponential_atmosphere,
+        args.plan_share,
         keep_series=bool(args.plot),
     )
     series = result.pop("series", None)
@@ -529,6 +537,15 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=1.0,
         help="scale of the derivative gain (the report's 1.25 for distributed)",
+    )
+    fm.add_argument(
+        "--plan-share",
+        type=_fraction,
+        default=None,
+        metavar="F",
+        help="fly each angle along a planned path asking for this share (0..1] of the "
+        "differential drag, by feedforward, instead of the report's step to the reference "
+        "(e.g. 0.5: no saturation)",
     )
     fm.add_argument("--step", type=_positive_float, default=60.0, help="RK4 step, s")
     fm.add_argument("--period", type=_positive_float, default=600.0, help="control period, s")

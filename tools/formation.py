@@ -65,13 +65,17 @@ def run(
     period_s: float = 600.0,
     derivative_factor: float = 1.0,
     exponential_atmosphere: bool = False,
+    plan_share: float | None = None,
     keep_series: bool = False,
     progress: bool = True,
 ) -> dict:
     wall = time.perf_counter()
     rng = np.random.default_rng(seed)
     cfg = fc.FormationConfig(
-        spacing_deg=spacing_deg, derivative_factor=derivative_factor, period_s=period_s
+        spacing_deg=spacing_deg,
+        derivative_factor=derivative_factor,
+        period_s=period_s,
+        plan_share=plan_share,
     )
     gain = cfg.gain()
     radius = cfg.radius_m
@@ -99,6 +103,7 @@ def run(
     saturated = 0
     controls = 0
     previous = None
+    plans = None  # one planned path per neighbour pair, from the first measured angles
     bar = Progress(f"formation {sats} sats {algorithm}", duration) if progress else None
     while orbit.t < duration:
         theta = neighbour_angles(orbit.states)  # i ahead of i+1
@@ -116,9 +121,18 @@ def run(
             measured_rate.append(f_theta.rate)
         filtered = np.array(filtered)
         rate = np.array([fr.update(mr) for (_, fr), mr in zip(filters, measured_rate, strict=True)])
+        if cfg.plan_share is None:
+            path, path_rate, path_accel = np.full(sats - 1, ref), 0.0, 0.0
+        else:
+            if plans is None:
+                a = cfg.plan_acceleration(sats)
+                plans = [fc.plan_angle(float(x), ref, orbit.t, a) for x in filtered]
+            path, path_rate, path_accel = np.array([p.at(orbit.t) for p in plans]).T
         # u_{i+1} − u_i: satellite i+1 behind i; more drag on i+1 makes it gain on i,
-        # closing θ_i — the sign of eq. 4.21 (θ̈ = C(u₂ − u₁)) for θ measured as i ahead.
-        differences = -fc.neighbour_law(gain, filtered - ref, rate)
+        # closing θ_i — the sign of eq. 4.21 (θ̈ = C(u₂ − u₁)) for θ measured as i ahead;
+        # the path's acceleration is flown by feedforward, θ̈ = −C (u_{i+1} − u_i)
+        differences = -fc.neighbour_law(gain, filtered - path, rate - path_rate)
+        differences -= path_accel / cfg.c
         # "wanted": the same allocation without the drag limits, to count saturation
         if algorithm == "global":
             wanted = fc.global_allocation(differences, cfg.u_min, math.inf)
@@ -161,6 +175,8 @@ def run(
         "density_error": density_error,
         "step_s": step_s,
         "derivative_factor": derivative_factor,
+        "plan_share": plan_share,
+        "plan_days": [p.duration_s / DAY for p in plans] if plans else None,
         "settling_time_days": settling,
         "final_error_deg": {
             "max": float(np.max(np.abs(final))),

@@ -14,6 +14,13 @@ For a ring of n satellites:
   satellite i−1 to ``u_{i−1}`` (optionally with the derivative gain times 1.25).
 
 Every u is saturated to ``[u_min, u_max]``.
+
+The report's step to the reference asks, at the start, for ``K₁·60° = u_max`` of
+differential drag when only ``u_max − u_min`` exists: the report's own gain saturates, and
+the angle overshoots by 5 % and is inside ±2 % only after about 330 days (its "2·10⁷ s" is
+where the curve of its fig. 4.10 peaks). Optionally (:func:`plan_angle`) each angle follows a
+planned path instead: a smooth move that asks for a share of the differential drag there is,
+flown by feedforward, with the same LQR acting on the departure from the path.
 """
 
 from __future__ import annotations
@@ -93,6 +100,9 @@ class FormationConfig:
     r_weight: float | None = None  # None: eq. 4.28, u_max⁻²
     cutoff_hz: float = 2e-5  # low-pass on θ and θ̇: well below the orbit frequency
     period_s: float = 600.0  # control sample period
+    # planned path instead of a step: the share of the differential drag (u_max − u_min)
+    # the path may ask for; the rest is left to the feedback (density error, J2)
+    plan_share: float | None = None
 
     @property
     def c(self) -> float:
@@ -106,6 +116,47 @@ class FormationConfig:
         r = self.r_weight if self.r_weight is not None else self.u_max**-2
         k = lqr_gain(self.c, self.q_angle, r)
         return np.array([k[0], k[1] * self.derivative_factor])
+
+    def plan_acceleration(self, sats: int) -> float:
+        """Peak angular acceleration a planned path may ask of one neighbour pair: its share
+        of ``C (u_max − u_min)``, divided among the n−1 pairs, whose differences add up
+        along the ring (global) or the chain (distributed)."""
+        if self.plan_share is None:
+            raise ValueError("no plan_share configured: the reference is a step")
+        return self.plan_share * self.c * (self.u_max - self.u_min) / (sats - 1)
+
+
+@dataclass(frozen=True)
+class AnglePlan:
+    """A cycloidal move of one neighbour angle from ``start`` to ``target`` beginning at
+    ``t0``: the acceleration is one period of a sine, so the drag command the path asks for
+    starts and ends at zero, never jumps, and peaks at the planned acceleration."""
+
+    start: float
+    target: float
+    t0: float
+    duration_s: float
+
+    def at(self, t: float) -> tuple[float, float, float]:
+        """Angle, rate and acceleration of the path at time t."""
+        span = self.target - self.start
+        if self.duration_s <= 0.0 or t >= self.t0 + self.duration_s:
+            return self.target, 0.0, 0.0
+        s = max(0.0, (t - self.t0) / self.duration_s)
+        w = 2.0 * math.pi
+        angle = self.start + span * (s - math.sin(w * s) / w)
+        rate = span / self.duration_s * (1.0 - math.cos(w * s))
+        accel = span * w / self.duration_s**2 * math.sin(w * s)
+        return angle, rate, accel
+
+
+def plan_angle(start: float, target: float, t0: float, max_accel: float) -> AnglePlan:
+    """The quickest cycloidal move whose peak acceleration ``2π |Δθ| / T²`` is
+    ``max_accel``: ``T = √(2π |Δθ| / a)``."""
+    if max_accel <= 0.0:
+        raise ValueError(f"the planned acceleration must be positive, got {max_accel}")
+    duration = math.sqrt(2.0 * math.pi * abs(target - start) / max_accel)
+    return AnglePlan(start, target, t0, duration)
 
 
 def neighbour_law(gain: np.ndarray, angle_error: np.ndarray, angle_rate: np.ndarray) -> np.ndarray:
