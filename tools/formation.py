@@ -203,7 +203,10 @@ def plot(series: dict, result: dict, path: str) -> None:
     a1.plot(days, series["angles"], lw=0.8)
     a1.axhline(result["spacing_deg"], color="k", ls="--", lw=0.5)
     a1.set_ylabel("angle to the next satellite [°]")
-    a1.set_title(f"{result['sats']} satellites, {result['algorithm']} algorithm")
+    path = "step to the reference"
+    if result.get("plan_share"):
+        path = f"planned path asking {result['plan_share']:g} of the differential drag"
+    a1.set_title(f"{result['sats']} satellites, {result['algorithm']} algorithm, {path}")
     a2.plot(days, series["u"], lw=0.8)
     a2.set_ylabel("drag command u [kg/m]")
     a2.set_xlabel("time [days]")
