@@ -194,3 +194,27 @@ def test_albedo_is_visible_when_more_faces_are_lit_than_the_sun_can_light():
     assert not albedo.albedo_visible(np.array([1e-3, 0, 0.5e-3, 0, 0.3e-3, 0]), on, thr)
     assert albedo.albedo_visible(np.array([1e-3, 0.2e-3, 0.5e-3, 0, 0.3e-3, 0]), on, thr)
     assert albedo.albedo_visible(np.array([1e-3, 0.1e-3, 0.5e-3, 0.1e-3, 0.3e-3, 0]), on, thr)
+
+
+def test_albedo_scale_is_what_the_faces_turned_from_the_sun_read_against_the_model():
+    from flightsw.ads.models.albedo import AlbedoScale
+
+    scale = AlbedoScale(time_constant_s=100.0)
+    assert scale.scale == 1.0
+    full = 1.2e-3
+    sun_body = np.array([1.0, 0.0, 0.0])  # -X (face 2) is in the Sun's shade
+    predicted = np.array([0.0, 0.2, 0.0, 0.0, 0.0, 0.0]) * full
+    measured = np.array([0.9, 0.24, 0.0, 0.0, 0.0, 0.0]) * full  # the Earth 20 % brighter
+    scale.update(measured, predicted, sun_body, full, 1.0)
+    assert scale.scale == pytest.approx(1.2)
+    for _ in range(300):  # then 40 % brighter: followed with the time constant
+        scale.update(measured * 7 / 6, predicted, sun_body, full, 1.0)
+    assert 1.39 < scale.scale <= 1.4
+    scale.update(measured * 7 / 6, predicted, np.array([-1.0, 0.0, 0.0]), full, 1.0)
+    assert 1.39 < scale.scale <= 1.4  # -X lit by the Sun: says nothing of the albedo
+    dark = AlbedoScale(time_constant_s=100.0)
+    dark.update(np.zeros(6), predicted, sun_body, full, 1.0)
+    assert dark.scale == 0.25  # within its bounds
+    off = AlbedoScale(time_constant_s=0.0)
+    off.update(measured, predicted, sun_body, full, 1.0)
+    assert off.scale == 1.0  # 0: the model as it is

@@ -338,3 +338,29 @@ def test_a_default_start_runs_a_bank_of_24_hypotheses_and_keeps_the_right_one():
         )  # magnetometer only
     assert [s.event for s in sel.switches] == ["ekf from default attitude", "acquisition decided"]
     assert deg(est.q, q) < 5.0
+
+
+def test_the_albedo_scale_learns_only_at_a_converged_attitude_and_finds_the_brighter_earth(
+    monkeypatch,
+):
+    """TS5.3a's start, 180° off: while the filter is wrong the shaded faces are not
+    compared with the model (the scale stays 1); once it has converged the scale finds the
+    truth's reflectivity 0.35 against the model's 0.30."""
+    from tools.sim import ts5
+
+    result_scale = []
+
+    class Recording(ts5.AttitudeDetermination):
+        def tick(self, *args, **kwargs):
+            out = super().tick(*args, **kwargs)
+            result_scale.append((self.albedo_scale.scale, self._attitude_settled))
+            return out
+
+    monkeypatch.setattr(ts5, "AttitudeDetermination", Recording)
+    ts5.ts5_3a(seed=0, duration=400)
+    scales = np.array([s for s, _ in result_scale])
+    settled = np.array([ok for _, ok in result_scale])
+    first = int(np.argmax(settled))
+    assert settled.any() and first > 100  # converging from 180° takes a while
+    assert np.all(scales[: first + 1] == 1.0)
+    assert 1.05 < scales[-1] < 1.25  # 0.35 / 0.30 = 1.17, seen through the cosine error

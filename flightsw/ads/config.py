@@ -93,6 +93,13 @@ class ProcessingConfig:
     # the albedo model is 15 % off (TS5.3c) it raises the sunlit error from 1.55° to 1.85°,
     # and with a sun sensor blacklisted from 2.34° to 2.80° (docs/sun_sensor_response.md).
     sun_cosine_error_deg: float = 0.0
+    # The model's albedo scaled by what the faces turned from the Sun read against it,
+    # low-passed over this time (flightsw.ads.models.albedo.AlbedoScale), learnt only while
+    # the filter has converged; 0: the model's reflectivity as it is. In TS5.3 (truth 0.35,
+    # model 0.30) it keeps the sunlit error below 5° where the Sun and the field come within
+    # 20° of antiparallel, which takes the EKF's convergence from ~1000 s to ~200 s
+    # (docs/sun_sensor_response.md).
+    albedo_scale_time_s: float = 600.0
     sunlight_threshold_a: float = 0.15e-3  # S2.8: summed sun-sensor current below: eclipse
     lit_threshold_a: float = 0.05e-3  # a face "reads light" above this
     thermistor_offset_c: float = -1.0  # §5.3.4 calibration
@@ -168,6 +175,7 @@ class ProcessingConfig:
             ("albedo_fraction", 0.0, 1.0),
             ("albedo_reflectivity", 0.0, 1.0),
             ("sun_cosine_error_deg", -10.0, 10.0),
+            ("albedo_scale_time_s", 0.0, 86400.0),
             ("sunlight_threshold_a", 0.0, 10e-3),
             ("lit_threshold_a", 0.0, 1.7e-3),
             ("thermistor_offset_c", -10.0, 10.0),

@@ -137,6 +137,7 @@ class AttitudeDetermination:
     def __init__(
         self, config: ProcessingConfig, orbit: Orbit, selector: Selector | None = None
     ) -> None:
+        self.albedo_scale = albedo.AlbedoScale(config.albedo_scale_time_s)
         self.config = config
         self.orbit = orbit
         self.selector = selector or build_selector(config)
@@ -144,6 +145,9 @@ class AttitudeDetermination:
         self._last_t: float | None = None
         self._last_measurements: processing.Measurements | None = None
         self._converged = False  # the EKF had converged at the last tick
+        # The flown filter's own convergence, also while the acquisition bank still runs:
+        # the albedo scale learns only at an attitude that is right.
+        self._attitude_settled = False
         self.implausible_ticks = 0
 
     @property
@@ -155,6 +159,7 @@ class AttitudeDetermination:
         """A new configuration (an upload): what its blacklist leaves of the sensors is
         judged here, once, not every tick."""
         self._config = config
+        self.albedo_scale.time_constant_s = config.albedo_scale_time_s
         self._family_lost = sensor_family_lost(config)
 
     def _believed_attitude(self) -> np.ndarray | None:
@@ -170,7 +175,7 @@ class AttitudeDetermination:
             return None
         if refs.eclipse:
             return None
-        return albedo.predicted_albedo_currents_a(
+        return self.albedo_scale.scale * albedo.predicted_albedo_currents_a(
             refs.r_eci_m, refs.sun_eci, body_from_eci, c.albedo_reflectivity
         )
 
@@ -250,6 +255,14 @@ class AttitudeDetermination:
             hk, m, c, model_field, self._last_measurements, dt, isolated, model_angle, full_sun
         )
         m = verdict.measurements
+        if albedo_now is not None and m.sun.valid and self._attitude_settled:
+            self.albedo_scale.update(
+                m.sun_currents_a,
+                albedo_now / self.albedo_scale.scale,
+                a_believed @ refs.sun_eci,
+                full_sun,
+                dt,
+            )
         self.implausible_ticks += bool(verdict.flags)
         self._last_measurements = m
         if m.field_body_t is not None:
@@ -283,4 +296,6 @@ class AttitudeDetermination:
             m.sun_partial,
         )
         self._converged = estimate.ekf_converged
+        ekf = self.selector.ekf
+        self._attitude_settled = estimate.ekf_converged or (ekf.initialised and ekf.converged())
         return AdsOutput(estimate, m, refs, sun_ref, verdict.flags, verdict.suspects)

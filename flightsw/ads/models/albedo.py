@@ -133,3 +133,54 @@ def albedo_visible(
     if int(lit.sum()) > 3:
         return True
     return any(lit[2 * i] and lit[2 * i + 1] for i in range(3))
+
+
+# A face's predicted albedo must reach this fraction of the full-sun current to count.
+SCALE_MIN_FRACTION = 0.02
+# A face counts as turned away from the Sun when its normal is this far past 90° (cosine).
+SCALE_DARK_COSINE = -0.2
+
+
+class AlbedoScale:
+    """How much brighter the Earth is than the model's reflectivity, as the sensors see it.
+
+    A face turned away from the Sun reads the albedo alone, so its current against the
+    model's prediction for it measures the ratio: ``k = Σ mᵢpᵢ / Σ pᵢ²`` over such faces,
+    both sums low-passed with ``time_constant_s``. The model's prediction is multiplied by
+    ``k`` (within ``bounds``); 1 until a face has seen the Earth in the Sun's shade.
+    """
+
+    def __init__(self, time_constant_s: float, bounds: tuple[float, float] = (0.25, 4.0)) -> None:
+        self.time_constant_s = time_constant_s
+        self.bounds = bounds
+        self._num = self._den = 0.0
+
+    @property
+    def scale(self) -> float:
+        if self._den <= 0.0:
+            return 1.0
+        return min(max(self._num / self._den, self.bounds[0]), self.bounds[1])
+
+    def update(
+        self,
+        measured_a: np.ndarray,
+        predicted_a: np.ndarray,
+        sun_body: np.ndarray,
+        full_sun_a: float,
+        dt: float,
+    ) -> None:
+        """``measured_a``: the six currents (nan where not read); ``predicted_a``: the
+        model's albedo currents at reflectivity scale 1; ``sun_body``: at the attitude the
+        prediction was made for."""
+        m = np.asarray(measured_a, dtype=float)
+        p = np.asarray(predicted_a, dtype=float)
+        use = (
+            (k.SUN_SENSOR_NORMALS_SCB @ sun_body < SCALE_DARK_COSINE)
+            & np.isfinite(m)
+            & (p > SCALE_MIN_FRACTION * full_sun_a)
+        )
+        if not use.any() or self.time_constant_s <= 0:
+            return
+        a = min(1.0, dt / self.time_constant_s) if self._den > 0 else 1.0
+        self._num += a * (float(m[use] @ p[use]) - self._num)
+        self._den += a * (float(p[use] @ p[use]) - self._den)
