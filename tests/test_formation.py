@@ -158,3 +158,22 @@ def test_the_planned_acceleration_is_shared_among_the_neighbour_pairs():
     assert cfg.plan_acceleration(8) == pytest.approx(0.5 * whole / 7)
     with pytest.raises(ValueError):
         fc.FormationConfig().plan_acceleration(2)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1800)
+def test_eight_satellites_from_one_place_converge_global_at_u_min_distributed_slower():
+    """Fig. 4.13-4.15: eight satellites at 45° from the same place. Global: every pair
+    settles and every u ends at u_min. Distributed: the 1.25× derivative gain lowers the
+    overshoot, convergence is slower than global, and u ends near u_medium."""
+    common = dict(sats=8, spacing_deg=45, start="same", progress=False)
+    glob = run(algorithm="global", days=700, **common)
+    assert all(s is not None for s in glob["settling_time_days"])
+    assert glob["final_error_deg"]["max"] < 0.5
+    assert np.allclose(glob["u_final"], fc.U_MIN, rtol=0.02)
+    plain = run(algorithm="distributed", days=1200, **common)
+    damped = run(algorithm="distributed", days=1200, derivative_factor=1.25, **common)
+    assert damped["overshoot_deg"] < plain["overshoot_deg"]
+    assert all(s is not None for s in damped["settling_time_days"])
+    assert max(damped["settling_time_days"]) > max(glob["settling_time_days"])
+    assert np.allclose(damped["u_final"], CFG.u_medium, rtol=0.05)

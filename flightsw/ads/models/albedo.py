@@ -34,34 +34,22 @@ SOLAR_FLUX_W_M2 = 1361.0
 
 
 @lru_cache(maxsize=8)
-def _cap_template(rings: int, sectors: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Ring mid-angles as fractions of the cap, sector angles, ring edge fractions."""
+def _cap_template(
+    rings: int, sectors: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Ring mid-angles and edges as fractions of the cap; cos and sin of the sector angles."""
     edges = np.linspace(0.0, 1.0, rings + 1)
     mids = 0.5 * (edges[:-1] + edges[1:])
     beta = (np.arange(sectors) + 0.5) * (2 * math.pi / sectors)
-    return mids, beta, edges
+    return mids, edges, np.cos(beta), np.sin(beta)
 
 
-def visible_cap(
-    zenith: np.ndarray, distance_m: float, rings: int, sectors: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Unit vectors and areas (m²) of the cells of the Earth cap seen from ``distance_m``
-    above the geocentre along ``zenith``; rings about the sub-satellite point."""
-    gamma_max = math.acos(EARTH_RADIUS_M / distance_m)
-    mids, beta, edges = _cap_template(rings, sectors)
-    gamma = mids * gamma_max
-    edge_angles = edges * gamma_max
-    ring_area = (
-        2 * math.pi * EARTH_RADIUS_M**2 * (np.cos(edge_angles[:-1]) - np.cos(edge_angles[1:]))
-    )
+def _cap_frame(zenith: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors completing ``zenith`` to a right-handed frame."""
     helper = np.array([1.0, 0.0, 0.0]) if abs(zenith[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = cross3(zenith, helper)
     e1 /= norm(e1)
-    e2 = cross3(zenith, e1)
-    sg, cg = np.sin(gamma)[:, None, None], np.cos(gamma)[:, None, None]
-    around = np.cos(beta)[:, None] * e1 + np.sin(beta)[:, None] * e2  # (sectors, 3)
-    points = cg * zenith + sg * around[None, :, :]
-    return points.reshape(-1, 3), np.repeat(ring_area / sectors, sectors)
+    return e1, cross3(zenith, e1)
 
 
 def face_irradiance(
@@ -76,6 +64,14 @@ def face_irradiance(
     """Albedo irradiance (W/m²) on each face (normals as rows, same frame as the inputs).
 
     ``reflectivity`` is a number or a function of the cells' unit vectors.
+
+    The cap of the Earth the satellite sees is cut into ``rings`` of equal angular width
+    about the sub-satellite point and ``sectors`` of equal angle; each cell sits at its
+    ring's mid-angle. The sum is taken in the cap's own frame (e1, e2, zenith): a cell at
+    ring angle γ and sector angle β is at ``R·(sγ cβ, sγ sβ, cγ)`` and the satellite at
+    ``(0, 0, D)``, so the cell's distance ``d² = R² + D² − 2RD cγ`` and its
+    emission cosine ``(D cγ − R)/d`` depend on the ring alone, and the face cosine
+    ``−f·d̂ = (R sγ (f₁ cβ + f₂ sβ) − f_z (D − R cγ)) / d`` is separable.
     """
     r_sat = np.asarray(r_sat_m, dtype=float)
     dist = float(norm(r_sat))
@@ -83,20 +79,37 @@ def face_irradiance(
     sin_cap = math.sqrt(max(0.0, 1.0 - (EARTH_RADIUS_M / dist) ** 2))
     if float(zenith @ sun_dir) < -sin_cap:
         return np.zeros(len(face_normals))  # the whole visible cap is at night
-    points, areas = visible_cap(zenith, dist, rings, sectors)
-    cos_sun = points @ sun_dir
-    lit = cos_sun > 0
-    if not np.any(lit):
+    gamma_max = math.acos(EARTH_RADIUS_M / dist)
+    mids, edges, cos_b, sin_b = _cap_template(rings, sectors)
+    gamma = mids * gamma_max
+    sg, cg = np.sin(gamma), np.cos(gamma)
+    cos_edges = np.cos(edges * gamma_max)
+    area = (2 * math.pi * EARTH_RADIUS_M**2 / sectors) * (cos_edges[:-1] - cos_edges[1:])
+    e1, e2 = _cap_frame(zenith)
+    basis = np.array([e1, e2, zenith])
+    s1, s2, s3 = basis @ sun_dir
+    cos_sun = sg[:, None] * (s1 * cos_b + s2 * sin_b) + (cg * s3)[:, None]  # (rings, sectors)
+    np.maximum(cos_sun, 0.0, out=cos_sun)
+    if not cos_sun.any():
         return np.zeros(len(face_normals))
-    points, areas, cos_sun = points[lit], areas[lit], cos_sun[lit]
-    to_sat = r_sat - EARTH_RADIUS_M * points
-    d = np.sqrt(np.einsum("ij,ij->i", to_sat, to_sat))
-    d_hat = to_sat / d[:, None]
-    cos_emit = np.maximum(np.einsum("ij,ij->i", points, d_hat), 0.0)
-    rho = reflectivity(points) if callable(reflectivity) else reflectivity
-    per_cell = rho * solar_flux_w_m2 / math.pi * cos_sun * cos_emit * areas / (d * d)
-    cos_face = np.maximum(-(face_normals @ d_hat.T), 0.0)
-    return cos_face @ per_cell
+    d = np.sqrt(EARTH_RADIUS_M**2 + dist * dist - 2.0 * EARTH_RADIUS_M * dist * cg)
+    cos_emit = np.maximum((dist * cg - EARTH_RADIUS_M) / d, 0.0)
+    if callable(reflectivity):
+        points = (
+            cg[:, None, None] * zenith
+            + sg[:, None, None] * (cos_b[:, None] * e1 + sin_b[:, None] * e2)[None, :, :]
+        )
+        rho = reflectivity(points.reshape(-1, 3)).reshape(rings, sectors)
+    else:
+        rho = reflectivity
+    per_cell = (solar_flux_w_m2 / math.pi) * rho * cos_sun * (cos_emit * area / (d * d))[:, None]
+    f = np.asarray(face_normals, dtype=float) @ basis.T  # (faces, 3) in the cap's frame
+    around = f[:, 0, None] * cos_b + f[:, 1, None] * sin_b  # (faces, sectors)
+    cos_face = (EARTH_RADIUS_M * sg / d)[None, :, None] * around[:, None, :] - (
+        f[:, 2, None] * ((dist - EARTH_RADIUS_M * cg) / d)[None, :]
+    )[:, :, None]
+    np.maximum(cos_face, 0.0, out=cos_face)
+    return cos_face.reshape(len(f), -1) @ per_cell.ravel()
 
 
 def report_correction(

@@ -86,28 +86,59 @@ def gauss_coefficients(decimal_year: float) -> tuple[np.ndarray, np.ndarray]:
     return (1 - f) * c.g[i] + f * c.g[i + 1], (1 - f) * c.h[i] + f * c.h[i + 1]
 
 
-def _recursion_constants(degree: int) -> list[tuple[int, int, float, float, float]]:
-    """Per (n, m): the factors of the Schmidt recursions (see :func:`field_spherical`)."""
+def _flat(n: int, m: int) -> int:
+    """Index of (n, m) in the flat, degree-major list of the Legendre terms."""
+    return n * (n + 1) // 2 + m
+
+
+_FLAT_SIZE = _flat(MAX_DEGREE, MAX_DEGREE) + 1
+_ZERO = _FLAT_SIZE  # a slot that stays 0: P_{n−2}^m where m > n − 2
+
+
+def _recursion_constants(degree: int) -> list[tuple]:
+    """Per (n, m), degree-major: its flat index, the flat indices the Schmidt recursions
+    (see :func:`field_spherical`) take it from, their factors, and (n + 1) and m."""
     out = []
     for n in range(1, degree + 1):
         for m in range(n + 1):
             if m == n:
                 f = 1.0 if n == 1 else math.sqrt((2 * n - 1) / (2 * n))
-                out.append((n, m, f, 0.0, 0.0))
+                out.append((n, _flat(n, m), True, f, 0.0, _flat(n - 1, n - 1), _ZERO, n + 1, m))
             else:
                 d = math.sqrt(n * n - m * m)
                 k = math.sqrt((n - 1) ** 2 - m * m) if n > 1 else 0.0
-                out.append((n, m, 0.0, (2 * n - 1) / d, k / d))
+                below = _flat(n - 2, m) if n - 2 >= m else _ZERO
+                out.append(
+                    (
+                        n,
+                        _flat(n, m),
+                        False,
+                        (2 * n - 1) / d,
+                        k / d,
+                        _flat(n - 1, m),
+                        below,
+                        n + 1,
+                        m,
+                    )
+                )
     return out
 
 
 _CONSTANTS = _recursion_constants(MAX_DEGREE)
 
 
+def _flat_coefficients(g, h) -> tuple[list[float], list[float]]:
+    """g and h indexed ``[n][m]`` as flat lists in the order of :data:`_CONSTANTS`."""
+    gf, hf = [0.0] * _FLAT_SIZE, [0.0] * _FLAT_SIZE
+    for n in range(MAX_DEGREE + 1):
+        for m in range(n + 1):
+            gf[_flat(n, m)], hf[_flat(n, m)] = float(g[n][m]), float(h[n][m])
+    return gf, hf
+
+
 @lru_cache(maxsize=4)
-def _coefficient_lists(year_key: float) -> tuple[list[list[float]], list[list[float]]]:
-    g, h = gauss_coefficients(year_key)
-    return g.tolist(), h.tolist()
+def _coefficients_flat(year_key: float) -> tuple[list[float], list[float]]:
+    return _flat_coefficients(*gauss_coefficients(year_key))
 
 
 def field_spherical(
@@ -120,32 +151,44 @@ def field_spherical(
     ``P_n^m = [(2n−1) cosθ P_{n−1}^m − √((n−1)²−m²) P_{n−2}^m] / √(n²−m²)``.
     ``g`` and ``h`` are indexed ``[n][m]`` (arrays or nested lists).
     """
+    gf, hf = _flat_coefficients(g, h)
+    return _field_flat(r_m, colatitude, longitude, gf, hf, degree)
+
+
+def _field_flat(
+    r_m: float, colatitude: float, longitude: float, gf, hf, degree: int
+) -> tuple[float, float, float]:
+    """:func:`field_spherical` on flat coefficient lists (:func:`_flat_coefficients`)."""
     ct, st = math.cos(colatitude), math.sin(colatitude)
     size = degree + 1
-    p = [[0.0] * (size + 1) for _ in range(size + 1)]
-    dp = [[0.0] * (size + 1) for _ in range(size + 1)]
-    p[0][0] = 1.0
+    p = [0.0] * (_FLAT_SIZE + 1)
+    dp = [0.0] * (_FLAT_SIZE + 1)
+    p[0] = 1.0
     cos_m = [math.cos(m * longitude) for m in range(size)]
     sin_m = [math.sin(m * longitude) for m in range(size)]
     ratio = REFERENCE_RADIUS_M / r_m
     powers = [ratio ** (n + 2) for n in range(size)]
     b_r = b_t = b_p = 0.0
-    for n, m, f_diag, k1, k2 in _CONSTANTS:
+    for n, i, diagonal, k1, k2, up, below, n1, m in _CONSTANTS:
         if n > degree:
             break
-        if m == n:
-            pn = f_diag * st * p[n - 1][n - 1] if n > 1 else st
-            dpn = f_diag * (ct * p[n - 1][n - 1] + st * dp[n - 1][n - 1]) if n > 1 else ct
+        if diagonal:
+            if n > 1:
+                pn = k1 * st * p[up]
+                dpn = k1 * (ct * p[up] + st * dp[up])
+            else:
+                pn, dpn = st, ct
         else:
-            pm1, dpm1 = p[n - 1][m], dp[n - 1][m]
-            pn = k1 * ct * pm1 - k2 * p[n - 2][m]
-            dpn = k1 * (ct * dpm1 - st * pm1) - k2 * dp[n - 2][m]
-        p[n][m], dp[n][m] = pn, dpn
-        gnm, hnm = g[n][m], h[n][m]
+            pm1 = p[up]
+            pn = k1 * ct * pm1 - k2 * p[below]
+            dpn = k1 * (ct * dp[up] - st * pm1) - k2 * dp[below]
+        p[i] = pn
+        dp[i] = dpn
+        gnm, hnm = gf[i], hf[i]
         cm, sm = cos_m[m], sin_m[m]
         power = powers[n]
         term = gnm * cm + hnm * sm
-        b_r += (n + 1) * power * term * pn
+        b_r += n1 * power * term * pn
         b_t -= power * term * dpn
         if m:
             b_p += power * m * (gnm * sm - hnm * cm) * pn
@@ -167,8 +210,8 @@ def field_ecef(r_ecef_m: np.ndarray, decimal_year: float, degree: int = MAX_DEGR
     if not VALID_FROM <= decimal_year <= VALID_TO:
         gauss_coefficients(decimal_year)  # raises with the message
     # Coefficients change by < 0.001 nT in 1e-5 yr (5 min): interpolate once per key.
-    g, h = _coefficient_lists(round(decimal_year, 5))
-    b_r, b_t, b_p = field_spherical(r, colat, lon, g, h, degree)
+    gf, hf = _coefficients_flat(round(decimal_year, 5))
+    b_r, b_t, b_p = _field_flat(r, colat, lon, gf, hf, degree)
     st, ct = math.sin(colat), math.cos(colat)
     sp, cp = math.sin(lon), math.cos(lon)
     horizontal = b_r * st + b_t * ct
