@@ -177,3 +177,24 @@ def test_eight_satellites_from_one_place_converge_global_at_u_min_distributed_sl
     assert all(s is not None for s in damped["settling_time_days"])
     assert max(damped["settling_time_days"]) > max(glob["settling_time_days"])
     assert np.allclose(damped["u_final"], CFG.u_medium, rtol=0.05)
+
+
+def test_radiation_pressure_pushes_from_the_sun_and_stops_in_the_shadow():
+    from fakes.world.orbit import solar_radiation_acceleration
+
+    sun = np.array([1.0, 0.0, 0.0])
+    a = solar_radiation_acceleration(sun, np.array([0.01, 0.02]), 1.0, lit=np.array([1, 0]))
+    assert a[0, 0] < 0 and np.allclose(a[0, 1:], 0)
+    assert np.allclose(a[1], 0.0)
+    assert math.isclose(-a[0, 0], 4.56e-6 * 0.01)
+
+
+def test_radiation_pressure_is_felt_by_the_formation_and_stays_a_perturbation():
+    """The pressure on the areas the drag commands show (comparable to drag at 600 km,
+    but along the Sun line, so it mostly cancels over an orbit)."""
+    common = dict(sats=2, spacing_deg=60, days=60, step_s=120, period_s=1200, progress=False)
+    with_srp, without = run(srp=True, **common), run(**common)
+    assert with_srp["srp"] is True and without["srp"] is False
+    moved = abs(with_srp["final_error_deg"]["max"] - without["final_error_deg"]["max"])
+    print(f"\n60 days with radiation pressure: the angle moved by {moved:.4f}°")
+    assert 1e-4 < moved < 1.0

@@ -353,6 +353,7 @@ def cmd_formation(args: argparse.Namespace) -> int:
         args.derivative_factor,
         args.exponential_atmosphere,
         args.plan_share,
+        args.srp,
         keep_series=bool(args.plot),
     )
     series = result.pop("series", None)
@@ -525,6 +526,12 @@ def build_parser() -> argparse.ArgumentParser:
     fm.add_argument("--days", type=_positive_float, default=230.0)
     fm.add_argument("--start", choices=["same", "random"], default="same")
     fm.add_argument("--j2", action="store_true", help="add the J2 perturbation")
+    fm.add_argument(
+        "--srp",
+        action="store_true",
+        help="add solar radiation pressure (eq. 4.6) on each satellite's drag area, "
+        "with the Earth's shadow",
+    )
     fm.add_argument(
         "--density-error",
         type=float,

@@ -1,9 +1,10 @@
 """``adcs formation``: a ring of satellites kept equally spaced by differential drag.
 
-Nonlinear orbits (two-body and drag ``F = −u|v|v``, optionally J2, an exponential
-atmosphere and a density error) for N satellites, integrated together by RK4; the
-controller of :mod:`flightsw.formation.controller` runs every ``--period`` seconds on
-filtered angles between neighbours (the difference of their arguments of latitude).
+Nonlinear orbits (two-body and drag ``F = −u|v|v``, optionally J2, solar radiation
+pressure, an exponential atmosphere and a density error) for N satellites, integrated
+together by RK4; the controller of :mod:`flightsw.formation.controller` runs every
+``--period`` seconds on filtered angles between neighbours (the difference of their
+arguments of latitude).
 """
 
 from __future__ import annotations
@@ -13,11 +14,15 @@ import time
 
 import numpy as np
 
-from fakes.world.orbit import NumericalOrbit
+from fakes.world.orbit import NumericalOrbit, solar_radiation_acceleration
+from flightsw.ads.models.sun import sun_direction
+from flightsw.formation import attitude as fa
 from flightsw.formation import controller as fc
 from tools.sim.harness import Progress
 
 DAY = 86400.0
+START_UNIX = 1_750_507_200.0  # 2025-06-21 12:00 UTC: where the Sun is when --srp is on
+EARTH_RADIUS_M = 6_378_137.0
 
 
 def initial_states(n: int, radius_m: float, start: str, rng) -> np.ndarray:
@@ -66,6 +71,7 @@ def run(
     derivative_factor: float = 1.0,
     exponential_atmosphere: bool = False,
     plan_share: float | None = None,
+    srp: bool = False,
     keep_series: bool = False,
     progress: bool = True,
 ) -> dict:
@@ -90,7 +96,20 @@ def run(
         alt = np.linalg.norm(s[:, :3], axis=1) - 6_378_137.0
         return u * density_scale * np.exp(-(alt - rho0_alt) / 71.835e3)
 
-    orbit = NumericalOrbit(states, mass_kg=cfg.mass_kg, j2=j2, drag_u=drag_u)
+    sun = sun_direction(START_UNIX)  # moved once per control period (1°/day)
+
+    def radiation(t, s):
+        """Eq. 4.6 on the area each satellite shows for its drag command (the box shows
+        the Sun an area of the same size), none in the Earth's cylindrical shadow."""
+        r = s[:, :3]
+        along = r @ sun
+        shadow = (along < 0) & (np.linalg.norm(r - along[:, None] * sun, axis=1) < EARTH_RADIUS_M)
+        area = np.array([fa.area_for_drag(x) for x in u])
+        return solar_radiation_acceleration(sun, area, cfg.mass_kg, lit=~shadow)
+
+    orbit = NumericalOrbit(
+        states, mass_kg=cfg.mass_kg, j2=j2, drag_u=drag_u, srp=radiation if srp else None
+    )
     filters = [
         (fc.LowPass2(cfg.cutoff_hz, period_s), fc.LowPass2(cfg.cutoff_hz, period_s))
         for _ in range(sats - 1)
@@ -106,6 +125,7 @@ def run(
     plans = None  # one planned path per neighbour pair, from the first measured angles
     bar = Progress(f"formation {sats} sats {algorithm}", duration) if progress else None
     while orbit.t < duration:
+        sun = sun_direction(START_UNIX + orbit.t)
         theta = neighbour_angles(orbit.states)  # i ahead of i+1
         if start == "same" and previous is None:
             theta = np.zeros(sats - 1)
@@ -172,6 +192,7 @@ def run(
         "days": days,
         "start": start,
         "j2": j2,
+        "srp": srp,
         "density_error": density_error,
         "step_s": step_s,
         "derivative_factor": derivative_factor,
