@@ -123,6 +123,23 @@ def test_the_calibrated_angular_response_is_inverted_before_the_sun_vector():
     assert max(errors[2.6]) < 0.5 * max(errors[0.0])
 
 
+def test_the_response_is_inverted_on_a_full_set_of_faces_only():
+    """With a face black-listed its component is rebuilt from the full-sun magnitude; the
+    inversion is left out there (measured to do harm), and used again on a full set."""
+    from flightsw.ads.config import Blacklist
+
+    hk, _, _ = measure(env_with(sun_body=np.array([0.6, -0.48, 0.64])))
+    full_set = [processing.process(hk, ProcessingConfig(sun_cosine_error_deg=a)) for a in (2.6, 0)]
+    assert vector_angle(full_set[0].sun.vector, full_set[1].sun.vector) > math.radians(0.2)
+    missing = Blacklist(sun=frozenset({3}))  # -Y, lit here: its component is rebuilt
+    short = [
+        processing.process(hk, ProcessingConfig(sun_cosine_error_deg=a, blacklist=missing))
+        for a in (2.6, 0)
+    ]
+    assert np.array_equal(short[0].sun.vector, short[1].sun.vector)
+    assert ProcessingConfig().sun_cosine_error_deg == 2.6  # the report's 1.84° RMS, a = √2·1.84
+
+
 def test_angular_response_inversion_at_its_edges():
     full = 1.0e-3
     c = np.array([0.0, 0.05, 0.1, 0.6, 1.0, 1.2, np.nan]) * full

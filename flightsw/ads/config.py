@@ -87,12 +87,12 @@ class ProcessingConfig:
     albedo_reflectivity: float = 0.30  # the model correction's Earth reflectivity
     # The sun sensors' angular response as measured on ground: the angle of incidence
     # reads as θ + a·sin 2θ (the report's cosine error, RMS 1.84° = a/√2 over 0-90°),
-    # inverted before the sun vector is formed; 0: taken as an ideal cosine. Off by
-    # default, as measured: a = 2.6° takes the sun direction error from 1.14° to 0.32° RMS
-    # without albedo and the camera pass's knowledge error from 1.85° to 0.47°, but where
-    # the albedo model is 15 % off (TS5.3c) it raises the sunlit error from 1.55° to 1.85°,
-    # and with a sun sensor blacklisted from 2.34° to 2.80° (docs/sun_sensor_response.md).
-    sun_cosine_error_deg: float = 0.0
+    # inverted before the sun vector is formed when all six faces are read; 0: taken as an
+    # ideal cosine. Measured (docs/sun_sensor_response.md): the sun direction from 1.14° to
+    # 0.32° RMS without albedo, the camera pass with wheels from 1.23-1.35° to 0.49-0.61°;
+    # with a face missing (its component rebuilt from the magnitude) it did harm, so a set
+    # with a face missing is taken as it is.
+    sun_cosine_error_deg: float = 2.6
     # The model's albedo scaled by what the faces turned from the Sun read against it,
     # low-passed over this time (flightsw.ads.models.albedo.AlbedoScale), learnt only while
     # the filter has converged; 0: the model's reflectivity as it is. In TS5.3 (truth 0.35,

@@ -303,8 +303,10 @@ def process(
     if albedo_currents_a is not None and (seen_albedo or not config.albedo_auto_off):
         face = np.clip(face - albedo_currents_a, 0.0, None)
     full_sun = full_sun_current_a(sun_distance_au)
-    if config.sun_cosine_error_deg:
+    if config.sun_cosine_error_deg and available.all():
         # The calibrated response is the sun sensors'; a solar panel standing in keeps its own.
+        # With a face missing its component is rebuilt from the full-sun magnitude, and there
+        # the inversion was measured to do harm (docs/sun_sensor_response.md): full sets only.
         inverted = invert_angular_response(face, full_sun, config.sun_cosine_error_deg)
         face = np.where(read_by_sensor, inverted, face)
     if eclipse:
