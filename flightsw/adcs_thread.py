@@ -135,7 +135,9 @@ class AdcsThread:
         if new.tle != old.tle:
             self.ads.orbit = Orbit.from_tle(*new.tle)
         if new.ads.operation != old.ads.operation:
+            learnt = self.ads.albedo_scale  # the Earth against the model: not the operation's
             self.ads = AttitudeDetermination(new.ads, self.ads.orbit)
+            self.ads.albedo_scale = learnt
         self.ads.config = new.ads
 
     def _upload(self, new: cfgmod.AdcsConfig) -> dict[str, Any]:
@@ -314,6 +316,7 @@ class AdcsThread:
                 source=est.source,
                 operation=est.operation.value,
                 ekf_converged=est.ekf_converged,
+                albedo_scale=round(r.ads.albedo_scale, 4),
             )
             if r.ads.implausible:
                 validity["implausible"] = list(r.ads.implausible)

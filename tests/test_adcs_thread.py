@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sqlite3
 
+import numpy as np
 import pytest
 
 from fakes.simbus import SimBus, emulated_board
@@ -212,6 +213,7 @@ def test_the_thread_boots_through_init_to_fs_and_estimates_an_attitude():
     labels = [t.label for t in thread.modes.transitions]
     assert labels[:2] == ["A", "B"] and thread.modes.mode is ObcMode.FS
     assert thread.last.ads.estimate.q is not None
+    assert thread.last.ads.albedo_scale == thread.ads.albedo_scale.scale  # reported
 
 
 # --- configuration ------------------------------------------------------------------------
@@ -258,6 +260,17 @@ def test_s2_each_item_can_be_uploaded():
     assert c.ads.sun_calibration[0] == 1.1 and c.ads.blacklist.sun == {2}
     assert not c.ads.set_reset and c.ads.operation.value == "secondary"
     assert cfgmod.loads(cfgmod.dumps(c)) == c
+
+
+def test_a_new_operation_restarts_attitude_determination_but_keeps_the_albedo_scale():
+    _, _, thread = make_thread()
+    learnt = thread.ads.albedo_scale
+    shaded = np.array([0, 0.3, 0, 0, 0, 0])  # -X, away from the Sun, reads 1.2 x the model
+    learnt.update(shaded, shaded / 1.2, np.array([1.0, 0, 0]), 1.0, 1.0)
+    before = thread.ads
+    thread._apply_config(cfgmod.with_value(thread.config, "ads.operation", "secondary"))
+    assert thread.ads is not before and thread.ads.selector.config.operation.value == "secondary"
+    assert thread.ads.albedo_scale is learnt and learnt.scale == pytest.approx(1.2)
 
 
 def test_config_file_is_replaced_atomically(tmp_path):

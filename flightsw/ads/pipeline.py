@@ -50,6 +50,7 @@ class AdsOutput:
     sun_reference: np.ndarray | None  # after the report correction, when it is on
     implausible: tuple[str, ...] = ()  # what the plausibility checks kept out, and why
     suspects: tuple[tuple[str, int], ...] = ()  # sensors they point at
+    albedo_scale: float = 1.0  # how much brighter the Earth reads than the albedo model
 
 
 def reference_vectors(orbit: Orbit, unix_time: float, igrf_degree: int) -> ReferenceVectors:
@@ -298,4 +299,6 @@ class AttitudeDetermination:
         self._converged = estimate.ekf_converged
         ekf = self.selector.ekf
         self._attitude_settled = estimate.ekf_converged or (ekf.initialised and ekf.converged())
-        return AdsOutput(estimate, m, refs, sun_ref, verdict.flags, verdict.suspects)
+        return AdsOutput(
+            estimate, m, refs, sun_ref, verdict.flags, verdict.suspects, self.albedo_scale.scale
+        )
