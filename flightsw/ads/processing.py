@@ -119,12 +119,15 @@ RESPONSE_INVERSION_MIN = 0.1
 
 
 @lru_cache(maxsize=4)
-def _response_table(cosine_error_deg: float) -> tuple[np.ndarray, np.ndarray]:
+def _response_table(cosine_error_deg: float) -> tuple[np.ndarray, np.ndarray, float]:
     """(reading, cos θ) of a sensor whose incidence θ reads as θ + a·sin 2θ, readings
-    increasing (the response is monotonic while |a| < 28°)."""
+    increasing (the response is monotonic while |a| < 28°), and the factor that scales
+    readings below :data:`RESPONSE_INVERSION_MIN`."""
     theta = np.linspace(0.0, math.pi / 2, 1801)
     seen = np.minimum(theta + math.radians(cosine_error_deg) * np.sin(2 * theta), math.pi / 2)
-    return np.cos(seen)[::-1].copy(), np.cos(theta)[::-1].copy()
+    reading, cos_theta = np.cos(seen)[::-1].copy(), np.cos(theta)[::-1].copy()
+    low = RESPONSE_INVERSION_MIN
+    return reading, cos_theta, float(np.interp(low, reading, cos_theta)) / low
 
 
 def invert_angular_response(
@@ -136,11 +139,9 @@ def invert_angular_response(
     :data:`RESPONSE_INVERSION_MIN` of full sun are scaled by the factor at that level."""
     if cosine_error_deg == 0.0:
         return face_currents_a
-    reading, cos_theta = _response_table(cosine_error_deg)
+    reading, cos_theta, at_low = _response_table(cosine_error_deg)
     c = np.asarray(face_currents_a, dtype=float) / full_sun_a
-    low = RESPONSE_INVERSION_MIN
-    at_low = float(np.interp(low, reading, cos_theta)) / low
-    ideal = np.where(c < low, c * at_low, np.interp(c, reading, cos_theta))
+    ideal = np.where(c < RESPONSE_INVERSION_MIN, c * at_low, np.interp(c, reading, cos_theta))
     ideal = np.where(c > 1.0, c, ideal)  # square on (δ(0) = 0), or brighter than full sun
     return np.where(np.isfinite(c), ideal, c) * full_sun_a
 
