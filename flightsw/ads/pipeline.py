@@ -170,13 +170,14 @@ class AttitudeDetermination:
 
     def _predicted_albedo(self, refs: ReferenceVectors, body_from_eci) -> np.ndarray | None:
         """The albedo current on each face at ``body_from_eci`` (A of an attitude), when the
-        model correction is on."""
+        model correction is on, at the model's reflectivity (:attr:`albedo_scale` applies
+        what the sensors have shown of it)."""
         c = self.config
         if c.albedo_correction is not AlbedoCorrection.MODEL or body_from_eci is None:
             return None
         if refs.eclipse:
             return None
-        return self.albedo_scale.scale * albedo.predicted_albedo_currents_a(
+        return albedo.predicted_albedo_currents_a(
             refs.r_eci_m, refs.sun_eci, body_from_eci, c.albedo_reflectivity
         )
 
@@ -224,7 +225,8 @@ class AttitudeDetermination:
         refs = reference_vectors(self.orbit, unix_time, c.igrf_degree)
         believed = self._believed_attitude()
         a_believed = None if believed is None else attitude_matrix(believed)
-        albedo_now = self._predicted_albedo(refs, a_believed)
+        albedo_model = self._predicted_albedo(refs, a_believed)  # at the model's reflectivity
+        albedo_now = self.albedo_scale.apply(albedo_model)
         m = self._process(hk, refs, panel_readings, albedo_now)
         if (
             believed is None
@@ -238,7 +240,9 @@ class AttitudeDetermination:
                 first = self.selector.deterministic.solve(
                     m.field.vector, m.sun.vector, refs.field_eci_t, refs.sun_eci
                 )
-                albedo_first = self._predicted_albedo(refs, attitude_matrix(first))
+                albedo_first = self.albedo_scale.apply(
+                    self._predicted_albedo(refs, attitude_matrix(first))
+                )
                 m = self._process(hk, refs, panel_readings, albedo_first)
             except ValueError:
                 pass
@@ -256,10 +260,10 @@ class AttitudeDetermination:
             hk, m, c, model_field, self._last_measurements, dt, isolated, model_angle, full_sun
         )
         m = verdict.measurements
-        if albedo_now is not None and m.sun.valid and self._attitude_settled:
+        if albedo_model is not None and m.sun.valid and self._attitude_settled:
             self.albedo_scale.update(
                 m.sun_currents_a,
-                albedo_now / self.albedo_scale.scale,
+                albedo_model,
                 a_believed @ refs.sun_eci,
                 full_sun,
                 dt,

@@ -174,6 +174,10 @@ class AlbedoScale:
             return 1.0
         return min(max(self._num / self._den, self.bounds[0]), self.bounds[1])
 
+    def apply(self, predicted_a: np.ndarray | None) -> np.ndarray | None:
+        """The model's prediction (reflectivity scale 1) scaled; None stays None."""
+        return None if predicted_a is None else self.scale * predicted_a
+
     def update(
         self,
         measured_a: np.ndarray,
