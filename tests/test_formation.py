@@ -100,8 +100,12 @@ def linear_settling_days(r_weight: float, spacing_deg: float = 60.0) -> float:
     return last / 86400
 
 
+# The report's two-satellite case, on steps coarser than the command's (for test time).
+TWO_SATS = dict(sats=2, spacing_deg=60, step_s=120, period_s=1200, progress=False)
+
+
 def test_two_satellites_settle_at_60_degrees_as_the_linear_design_predicts():
-    result = run(sats=2, spacing_deg=60, days=420, step_s=120, period_s=1200, progress=False)
+    result = run(days=420, **TWO_SATS)
     predicted = linear_settling_days(fc.U_MAX**-2)
     settling = result["settling_time_days"][0]
     print(
@@ -120,9 +124,7 @@ REPORT_SETTLING_DAYS = 2e7 / 86400  # §4.7: "2×10^7 [s], equivalent to 230 day
 
 
 def test_two_satellites_on_a_planned_path_settle_as_the_report_says_without_saturation():
-    result = run(
-        sats=2, spacing_deg=60, days=300, step_s=120, period_s=1200, plan_share=0.5, progress=False
-    )
+    result = run(days=300, plan_share=0.5, **TWO_SATS)
     settling = result["settling_time_days"][0]
     print(
         f"\n2 satellites to 60° on a path asking half the differential drag: settled in "
@@ -192,9 +194,21 @@ def test_radiation_pressure_pushes_from_the_sun_and_stops_in_the_shadow():
 def test_radiation_pressure_is_felt_by_the_formation_and_stays_a_perturbation():
     """The pressure on the areas the drag commands show (comparable to drag at 600 km,
     but along the Sun line, so it mostly cancels over an orbit)."""
-    common = dict(sats=2, spacing_deg=60, days=60, step_s=120, period_s=1200, progress=False)
-    with_srp, without = run(srp=True, **common), run(**common)
+    with_srp, without = run(days=60, srp=True, **TWO_SATS), run(days=60, **TWO_SATS)
     assert with_srp["srp"] is True and without["srp"] is False
     moved = abs(with_srp["final_error_deg"]["max"] - without["final_error_deg"]["max"])
     print(f"\n60 days with radiation pressure: the angle moved by {moved:.4f}°")
     assert 1e-4 < moved < 1.0
+
+
+def test_the_formation_plot_is_drawn_where_it_is_asked_for(tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    from tools.formation import plot
+
+    monkeypatch.chdir(tmp_path)
+    result = run(days=5, plan_share=0.5, keep_series=True, **TWO_SATS)
+    png = tmp_path / "out" / "f.png"
+    png.parent.mkdir()
+    plot(result.pop("series"), result, str(png))
+    assert png.stat().st_size > 10_000
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]  # nothing written anywhere else

@@ -14,15 +14,18 @@ import time
 
 import numpy as np
 
-from fakes.world.orbit import NumericalOrbit, solar_radiation_acceleration
-from flightsw.ads.models.sun import sun_direction
+from fakes.world.ephemeris import eclipse_fraction, sun_position_teme
+from fakes.world.orbit import (
+    EARTH_EQUATORIAL_RADIUS_M,
+    NumericalOrbit,
+    solar_radiation_acceleration,
+)
 from flightsw.formation import attitude as fa
 from flightsw.formation import controller as fc
 from tools.sim.harness import Progress
 
 DAY = 86400.0
 START_UNIX = 1_750_507_200.0  # 2025-06-21 12:00 UTC: where the Sun is when --srp is on
-EARTH_RADIUS_M = 6_378_137.0
 
 
 def initial_states(n: int, radius_m: float, start: str, rng) -> np.ndarray:
@@ -88,24 +91,21 @@ def run(
     states = initial_states(sats, radius, start, rng)
     u = np.full(sats, cfg.u_min if algorithm == "global" else cfg.u_medium)
     density_scale = 1.0 + density_error  # the truth's density against the model's
-    rho0_alt = radius - 6_378_137.0
+    rho0_alt = radius - EARTH_EQUATORIAL_RADIUS_M
 
     def drag_u(t, s):
         if not exponential_atmosphere:
             return u * density_scale
-        alt = np.linalg.norm(s[:, :3], axis=1) - 6_378_137.0
+        alt = np.linalg.norm(s[:, :3], axis=1) - EARTH_EQUATORIAL_RADIUS_M
         return u * density_scale * np.exp(-(alt - rho0_alt) / 71.835e3)
 
-    sun = sun_direction(START_UNIX)  # moved once per control period (1°/day)
+    sun, sun_distance = sun_position_teme(START_UNIX)  # moved once per control period
 
     def radiation(t, s):
         """Eq. 4.6 on the area each satellite shows for its drag command (the box shows
-        the Sun an area of the same size), none in the Earth's cylindrical shadow."""
-        r = s[:, :3]
-        along = r @ sun
-        shadow = (along < 0) & (np.linalg.norm(r - along[:, None] * sun, axis=1) < EARTH_RADIUS_M)
-        area = np.array([fa.area_for_drag(x) for x in u])
-        return solar_radiation_acceleration(sun, area, cfg.mass_kg, lit=~shadow)
+        the Sun an area of the same size), by the visible fraction of the solar disk."""
+        lit = [eclipse_fraction(r, sun, sun_distance) for r in s[:, :3]]
+        return solar_radiation_acceleration(sun, fa.area_for_drag(u), cfg.mass_kg, lit=lit)
 
     orbit = NumericalOrbit(
         states, mass_kg=cfg.mass_kg, j2=j2, drag_u=drag_u, srp=radiation if srp else None
@@ -125,7 +125,8 @@ def run(
     plans = None  # one planned path per neighbour pair, from the first measured angles
     bar = Progress(f"formation {sats} sats {algorithm}", duration) if progress else None
     while orbit.t < duration:
-        sun = sun_direction(START_UNIX + orbit.t)
+        if srp:
+            sun, sun_distance = sun_position_teme(START_UNIX + orbit.t)
         theta = neighbour_angles(orbit.states)  # i ahead of i+1
         if start == "same" and previous is None:
             theta = np.zeros(sats - 1)
@@ -224,10 +225,10 @@ def plot(series: dict, result: dict, path: str) -> None:
     a1.plot(days, series["angles"], lw=0.8)
     a1.axhline(result["spacing_deg"], color="k", ls="--", lw=0.5)
     a1.set_ylabel("angle to the next satellite [°]")
-    path = "step to the reference"
+    reference = "step to the reference"
     if result.get("plan_share"):
-        path = f"planned path asking {result['plan_share']:g} of the differential drag"
-    a1.set_title(f"{result['sats']} satellites, {result['algorithm']} algorithm, {path}")
+        reference = f"planned path asking {result['plan_share']:g} of the differential drag"
+    a1.set_title(f"{result['sats']} satellites, {result['algorithm']} algorithm, {reference}")
     a2.plot(days, series["u"], lw=0.8)
     a2.set_ylabel("drag command u [kg/m]")
     a2.set_xlabel("time [days]")
