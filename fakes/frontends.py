@@ -128,13 +128,17 @@ class SunSensor:
 # --- thermistors (§5.3) ---------------------------------------------------------------------
 
 
-def thermistor_resistance(temperature_c: float | np.ndarray) -> np.ndarray:
+def thermistor_resistance(temperature_c: float | np.ndarray) -> float | np.ndarray:
     """Inverse of Steinhart-Hart eq. 5.3: solve ``C x³ + B x + A − 1/T = 0`` for ``x = ln R``.
 
     Cardano's formula for the depressed cubic (one real root since B, C > 0).
     """
-    inv_t = 1.0 / (np.asarray(temperature_c, dtype=float) + 273.15)
     p = k.STEINHART_HART_B / k.STEINHART_HART_C
+    if isinstance(temperature_c, float | int):  # one sensor: math is ten times cheaper
+        q = (k.STEINHART_HART_A - 1.0 / (temperature_c + 273.15)) / k.STEINHART_HART_C
+        root = math.sqrt(q * q / 4 + p**3 / 27)
+        return math.exp(math.cbrt(-q / 2 + root) + math.cbrt(-q / 2 - root))
+    inv_t = 1.0 / (np.asarray(temperature_c, dtype=float) + 273.15)
     q = (k.STEINHART_HART_A - inv_t) / k.STEINHART_HART_C
     root = np.sqrt(q * q / 4 + p**3 / 27)
     ln_r = np.cbrt(-q / 2 + root) + np.cbrt(-q / 2 - root)

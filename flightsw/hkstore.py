@@ -44,6 +44,9 @@ COLUMNS = (
     "lateness",
     "bus",
 )
+_INSERT = (
+    f"INSERT OR REPLACE INTO hk ({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))})"
+)
 
 
 @dataclass(frozen=True)
@@ -101,7 +104,7 @@ class HousekeepingStore:
         if self._uncommitted == 0:
             self.db.execute("BEGIN")
         self.db.execute(
-            f"INSERT OR REPLACE INTO hk ({', '.join(COLUMNS)}) VALUES ({', '.join('?' * 12)})",
+            _INSERT,
             (
                 r.t,
                 r.tick,

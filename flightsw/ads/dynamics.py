@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from flightsw import constants as k
-from flightsw.vec import cross3, norm
+from flightsw.vec import cross3, floats, norm
 
 MU_EARTH = k.MU_EARTH_M3_S2  # m³/s²
 
@@ -80,10 +80,7 @@ def rk4_step(
     """One RK4 step of attitude and rate (plain floats for speed; ``j``, ``ji`` as nested
     lists); the quaternion comes back normalised. ``wheel_momentum`` (N·m·s, SCB, held
     over the step) adds the wheels' gyroscopic coupling; their motor torque is in ``tau``."""
-    hw = tuple(float(x) for x in wheel_momentum)
-    q0 = tuple(float(x) for x in q)
-    w0 = tuple(float(x) for x in w)
-    tau = tuple(float(x) for x in tau)
+    hw, q0, w0, tau = floats(wheel_momentum), floats(q), floats(w), floats(tau)
     h = dt
     k1q, k1w = _deriv(q0, w0, tau, j, ji, hw)
     qa = [a + 0.5 * h * b for a, b in zip(q0, k1q)]  # noqa: B905

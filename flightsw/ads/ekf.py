@@ -38,7 +38,7 @@ import numpy as np
 
 from flightsw.ads.dynamics import INERTIA_SCB, as_lists, rk4_step
 from flightsw.ads.quaternion import attitude_matrix, multiply
-from flightsw.vec import cross3, norm
+from flightsw.vec import cross3, floats, norm
 
 STATE_SIZE = 6  # [δq, Δω]  (eq. 11.13)
 STATE_SIZE_WITH_DIPOLE = 9  # [δq, Δω, Δm]
@@ -46,7 +46,8 @@ STATE_SIZE_WITH_DIPOLE = 9  # [δq, Δω, Δm]
 
 def skew(v: np.ndarray) -> np.ndarray:
     """``[v×]``: ``skew(a) @ b == cross(a, b)``."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    v1, v2, v3 = floats(v)
+    return np.array([[0.0, -v3, v2], [v3, 0.0, -v1], [-v2, v1, 0.0]])
 
 
 @dataclass(frozen=True)

@@ -10,12 +10,12 @@ import math
 
 import numpy as np
 
-from flightsw.vec import cross3, norm
+from flightsw.vec import cross3, floats, norm
 
 
 def attitude_matrix(q: np.ndarray) -> np.ndarray:
     """``A(q)``, ECI -> body, for a unit scalar-last quaternion."""
-    q1, q2, q3, q4 = q
+    q1, q2, q3, q4 = floats(q)
     return np.array([
         [q1*q1 - q2*q2 - q3*q3 + q4*q4, 2*(q1*q2 + q3*q4), 2*(q1*q3 - q2*q4)],
         [2*(q1*q2 - q3*q4), -q1*q1 + q2*q2 - q3*q3 + q4*q4, 2*(q2*q3 + q1*q4)],
@@ -25,8 +25,8 @@ def attitude_matrix(q: np.ndarray) -> np.ndarray:
 
 def multiply(q: np.ndarray, p: np.ndarray) -> np.ndarray:
     """``q ⊗ p`` such that ``A(q ⊗ p) = A(q) A(p)`` (rotation p first, then q)."""
-    q1, q2, q3, q4 = q
-    p1, p2, p3, p4 = p
+    q1, q2, q3, q4 = floats(q)
+    p1, p2, p3, p4 = floats(p)
     return np.array([
         q4 * p1 + q3 * p2 - q2 * p3 + q1 * p4,
         -q3 * p1 + q4 * p2 + q1 * p3 + q2 * p4,
@@ -36,7 +36,8 @@ def multiply(q: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def conjugate(q: np.ndarray) -> np.ndarray:
-    return np.array([-q[0], -q[1], -q[2], q[3]])
+    q1, q2, q3, q4 = floats(q)
+    return np.array([-q1, -q2, -q3, q4])
 
 
 def from_axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
