@@ -249,7 +249,8 @@ class AdcsThread:
             return f"reference write: {exc}"
         self.reference_writes += 1
         if self.config.control.actuator == "wheels":
-            self._wheel_torque_now = self._expected_wheel_torque(reference)
+            # What the PIC's law makes of the reference it decodes, not of the one sent.
+            self._wheel_torque_now = self._expected_wheel_torque(p.reference_as_received(reference))
         return None
 
     def _feed_forward(self, reference: p.Reference, ads_out: AdsOutput) -> p.Reference:

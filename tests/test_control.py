@@ -125,7 +125,8 @@ def test_control_config_round_trips_and_rejects_bad_values():
 
 def test_obc_gives_the_wheel_torque_it_asked_for_to_the_ekf_two_ticks_later():
     """The PIC flies a reference in its next second: the torque of the interval ending at
-    tick k comes from the reference written at tick k−2."""
+    tick k comes from the reference written at tick k−2. What the OBC books is what the
+    PIC's law makes of the reference as it decodes it (module 2's int16 rounding)."""
     from flightsw.adcs_thread import AdcsThread
     from flightsw.modes import ObcMode
     from flightsw.pic_client import PicClient
@@ -147,7 +148,7 @@ def test_obc_gives_the_wheel_torque_it_asked_for_to_the_ekf_two_ticks_later():
         return real_tick(utc, hk, panels, actuator_torque_body)
 
     thread.ads.tick = spy
-    asked, gyroscopic = [], []
+    asked, gyroscopic, motor = [], [], []
     for k in range(10):
         loop.advance_to(float(k))
         if k == 2:
@@ -157,12 +158,15 @@ def test_obc_gives_the_wheel_torque_it_asked_for_to_the_ekf_two_ticks_later():
         gyroscopic.append(np.zeros(3) if w_last is None else -np.cross(w_last, h_booked))
         thread.tick(Tick(k, float(k), float(k)))
         asked.append(thread._wheel_torque[-1])
+        motor.append(loop.emulator.firmware.wheels.torque_nm.copy())  # second k's command
     assert thread.modes.mode is ObcMode.PS and thread.reference_writes >= 5
     flown = [k for k in range(2, 10) if asked[k - 2] is not None]
     assert len(flown) >= 4
     for k in flown:  # the asked torque, plus the gyroscopic torque −ω×h of the booked momentum
         assert np.allclose(seen[k], asked[k - 2] + gyroscopic[k], rtol=1e-12, atol=0)
     assert not seen[0].any() and not seen[1].any()  # nothing asked yet
+    for k in flown:  # the PIC flew reference k−2 in second k−1: the same torque, to the bit
+        assert np.array_equal(-motor[k - 1], asked[k - 2])
     # The wheel momentum booked is minus the body torque asked for (eq. 5.13), summed.
     booked = -sum(a for a in asked[:-2] if a is not None)
     assert np.allclose(thread.wheel_momentum_nms, booked)
