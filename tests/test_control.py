@@ -68,6 +68,17 @@ def test_pointing_laws_push_back_against_the_error_and_stop_on_a_stale_reference
     assert np.all(law.dipole(ControlInputs(B, B, 1.0, None)) == 0)
 
 
+def test_sliding_mode_is_the_slow_pd_inside_its_boundary_layer_and_bounded_outside():
+    """A magnetorquer loop must stay as slow as the PD: inside the layer the sliding-mode
+    torque is the PD's; a large error gets at most K per axis."""
+    smc, pd = SlidingMode(), CrossProductPD()
+    dq, dw = np.array([0.02, -0.01, 0.005]), np.array([1e-5, 2e-5, -1e-5])
+    assert np.abs(dw + smc.slope_rad_s * dq).max() < smc.boundary_rad_s
+    assert np.allclose(smc.torque(dq, dw), pd.torque(dq, dw), rtol=1e-12, atol=0)
+    big = smc.torque(np.array([0.7, 0.0, -0.7]), np.array([0.01, 0.0, 0.0]))
+    assert np.allclose(np.abs(big), smc.switching_torque_nm)
+
+
 def test_wheel_law_spins_the_wheels_against_the_torque_it_wants_and_dumps_momentum():
     law = WheelPD()
     h = np.array([4e-4, -1e-4, 2e-4])

@@ -42,7 +42,7 @@ from flightsw.hkstore import HousekeepingStore, integrity_ok
 from flightsw.pic_client import PicClient
 from flightsw.reference import CAMERA_AXIS_BODY, SUN_CORNER_BODY, site_eci_m
 from flightsw.scheduler import PeriodicScheduler
-from hal.pic.control import POINTING_LAWS, CrossProductPD, WheelPD
+from hal.pic.control import POINTING_LAWS, WheelPD
 from tools.sim.harness import Progress, error_stats, sun_plane_raan
 from tools.sim.sides import InProcessSide, Truth
 
@@ -220,10 +220,8 @@ def run(
             damping=c.wheel_damping,
             max_wheel_torque_nm=c.max_wheel_torque_nm,
         )
-    elif law == "pd":
-        pointing_law = CrossProductPD(residual_dipole_am2=tuple(calibrated))
-    else:
-        pointing_law = POINTING_LAWS[law]()
+    else:  # the magnetorquer laws fly the calibrated residual dipole
+        pointing_law = POINTING_LAWS[law](residual_dipole_am2=tuple(calibrated))
     side = InProcessSide(cfg, seed, pointing_law)
     faulty = None
     if faults:
