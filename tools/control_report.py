@@ -1,5 +1,4 @@
-"""Closed-loop pointing over seeds and laws: ``python -m tools.control_report [SEEDS]``
-(the sliding-mode law, which does not hold the Sun, on the first seed only).
+"""Closed-loop pointing over seeds and laws: ``python -m tools.control_report [SEEDS]``.
 
 For each law (magnetorquer PD, sliding mode, reaction wheels) runs ``sun-pointing`` and
 ``camera`` and prints the pointing error after settling (PS: Sun corner to Sun, sunlit and
@@ -22,7 +21,7 @@ def main(seeds: int = 3) -> int:
     print("scenario      law     seed  PS sunlit  PS eclipse  photo   knowledge   speed")
     for scenario in ("sun-pointing", "camera"):
         for law in ("pd", "smc", "wheels"):
-            for seed in range(1 if law == "smc" else seeds):
+            for seed in range(seeds):
                 r = run(scenario, seed, law=law)
                 p = r["pointing_error_deg"]
                 print(
