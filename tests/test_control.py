@@ -72,11 +72,12 @@ def test_sliding_mode_is_the_slow_pd_inside_its_boundary_layer_and_bounded_outsi
     """A magnetorquer loop must stay as slow as the PD: inside the layer the sliding-mode
     torque is the PD's; a large error gets at most K per axis."""
     smc, pd = SlidingMode(), CrossProductPD()
+    slope, switching = smc.surface()
     dq, dw = np.array([0.02, -0.01, 0.005]), np.array([1e-5, 2e-5, -1e-5])
-    assert np.abs(dw + smc.slope_rad_s * dq).max() < smc.boundary_rad_s
+    assert np.abs(dw + slope * dq).max() < smc.boundary_rad_s
     assert np.allclose(smc.torque(dq, dw), pd.torque(dq, dw), rtol=1e-12, atol=0)
     big = smc.torque(np.array([0.7, 0.0, -0.7]), np.array([0.01, 0.0, 0.0]))
-    assert np.allclose(np.abs(big), smc.switching_torque_nm)
+    assert np.allclose(np.abs(big), switching)
 
 
 def test_wheel_law_spins_the_wheels_against_the_torque_it_wants_and_dumps_momentum():

@@ -177,7 +177,7 @@ class CrossProductPD(MagnetorquerLaw):
 
 
 @dataclass
-class SlidingMode(MagnetorquerLaw):
+class SlidingMode(CrossProductPD):
     """PS/CAM sliding-mode law (formation report ch. 5: "given the nonlinear nature of the
     system a SMC is implemented"), magnetorquers only.
 
@@ -189,38 +189,21 @@ class SlidingMode(MagnetorquerLaw):
     :class:`CrossProductPD`), so inside the layer this is that PD: ``K/φ = k_d`` and
     ``λ = k_p/k_d`` of the same ``ω_n``, ``ζ``. Outside it (a slew, a recovery, a
     disturbance the PD would answer in proportion) the torque stays at ``K``: the law
-    is a PD with a bounded, direction-keeping torque. ``residual_dipole_am2`` as for the
-    PD (the first version had neither this nor the slow tuning, and lost the Sun: a
-    boundary layer of 0.004 rad/s and K = 1.5e-6 N·m were 50 times the PD's stiffness).
+    is a PD with a bounded, direction-keeping torque; the residual dipole is handled as
+    by the PD. (The first version was tuned on its own, with a boundary layer of
+    0.004 rad/s and K = 1.5e-6 N·m, 50 times the PD's stiffness, and lost the Sun.)
     """
 
-    natural_frequency_rad_s: float = k.MAGNETORQUER_NATURAL_FREQUENCY_RAD_S
-    damping: float = k.MAGNETORQUER_DAMPING
     boundary_rad_s: float = 1e-3  # φ: steady errors (δω ~ 1e-4 rad/s) stay inside
-    inertia_kg_m2: float = k.MEAN_INERTIA_KG_M2
-    max_dipole: float = k.COIL_MAX_DIPOLE_AM2
-    residual_dipole_am2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
-    @property
-    def slope_rad_s(self) -> float:
+    def surface(self) -> tuple[float, float]:
+        """``(λ, K)`` from the PD's gains."""
         kp, kd = k.pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
-        return kp / kd  # λ
-
-    @property
-    def switching_torque_nm(self) -> float:
-        _, kd = k.pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
-        return kd * self.boundary_rad_s  # K
+        return kp / kd, kd * self.boundary_rad_s
 
     def torque(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray:
-        s = dw + self.slope_rad_s * dq
-        return -self.switching_torque_nm * np.clip(s / self.boundary_rad_s, -1, 1)
-
-    def dipole(self, inputs: ControlInputs) -> np.ndarray:
-        ref = _reference_arrays(inputs)
-        if ref is None or inputs.b_body_t is None:
-            return np.zeros(3)
-        m = cross_product_dipole(self.torque(*ref), inputs.b_body_t, self.max_dipole)
-        return saturate_vector(m - np.asarray(self.residual_dipole_am2), self.max_dipole)
+        slope, switching = self.surface()
+        return -switching * np.clip((dw + slope * dq) / self.boundary_rad_s, -1, 1)
 
 
 @dataclass
