@@ -244,13 +244,13 @@ class AdcsThread:
         except p.ValueRangeError as exc:
             return f"reference not sent: {exc}"
         try:
-            self.pic.set_reference(reference)
+            received = self.pic.set_reference(reference)
         except PicUnavailable as exc:
             return f"reference write: {exc}"
         self.reference_writes += 1
         if self.config.control.actuator == "wheels":
             # What the PIC's law makes of the reference it decodes, not of the one sent.
-            self._wheel_torque_now = self._expected_wheel_torque(p.reference_as_received(reference))
+            self._wheel_torque_now = self._expected_wheel_torque(received)
         return None
 
     def _feed_forward(self, reference: p.Reference, ads_out: AdsOutput) -> p.Reference:

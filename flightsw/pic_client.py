@@ -209,12 +209,15 @@ class PicClient:
             self.counters.alg_onoff_restored += 1
             self.set_alg_onoff(self.alg_onoff)
 
-    def set_reference(self, reference: p.Reference) -> None:
+    def set_reference(self, reference: p.Reference) -> p.Reference:
         """Module 2: error quaternion and rate for the PIC's control law, written
-        ``reference_copies`` times in a row (the PIC compares the copies)."""
+        ``reference_copies`` times in a row (the PIC compares the copies). Returns the
+        reference as the PIC decodes it: module 2's int16 rounding (a rate LSB of 1e-5
+        rad/s is 3.6e-9 N·m of the wheel law's damping, as much as the torque itself)."""
         frame = p.reference_frame(reference)
         for _ in range(self.reference_copies):
             self._with_retries("reference write", lambda: self.bus.write(self.address, frame))
+        return p.decode_reference(frame[1:-1])  # module, payload, checksum
 
     def set_alg_onoff(self, value: p.AlgOnOff, verify: bool = True) -> None:
         """Module 1, read back through module 4 when ``verify`` (writes carry no answer)."""

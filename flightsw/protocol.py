@@ -423,12 +423,6 @@ def decode_reference(payload: bytes) -> Reference:
     return Reference(q, w)  # type: ignore[arg-type]
 
 
-def reference_as_received(ref: Reference) -> Reference:
-    """``ref`` as the PIC decodes it: the int16 rounding of module 2 (a rate LSB of
-    1e-5 rad/s is 3.6e-9 N·m of the wheel law's damping, as much as the torque itself)."""
-    return decode_reference(encode_reference(ref))
-
-
 # --- write cycles (modules 1, 2, 3) --------------------------------------------------------
 
 WRITE_PAYLOAD_LENGTH: dict[Module, int] = {

@@ -80,9 +80,10 @@ def test_wrong_address_is_nacked_and_client_gives_up(board):
 def test_reference_lands_at_positions_30_to_43(board):
     _, bus, pic = board
     ref = p.Reference((0.0, 0.6, 0.0, 0.8), (0.01, -0.02, 0.003))
-    pic.set_reference(ref)
+    received = pic.set_reference(ref)
     assert bytes(bus.emulator.data[30:44]) == p.encode_reference(ref)
     assert bus.emulator.firmware.reference == p.decode_reference(p.encode_reference(ref))
+    assert received == bus.emulator.firmware.reference  # what the client says the PIC flies
 
 
 def test_alg_onoff_write_is_verified_by_read_back(board):
