@@ -353,7 +353,7 @@ def test_the_albedo_scale_learns_only_at_a_converged_attitude_and_finds_the_brig
     class Recording(ts5.AttitudeDetermination):
         def tick(self, *args, **kwargs):
             out = super().tick(*args, **kwargs)
-            result_scale.append((self.albedo_scale.scale, self._attitude_settled))
+            result_scale.append((self.albedo_scale.scale, self.selector.filter_converged))
             return out
 
     monkeypatch.setattr(ts5, "AttitudeDetermination", Recording)

@@ -146,9 +146,6 @@ class AttitudeDetermination:
         self._last_t: float | None = None
         self._last_measurements: processing.Measurements | None = None
         self._converged = False  # the EKF had converged at the last tick
-        # The flown filter's own convergence, also while the acquisition bank still runs:
-        # the albedo scale learns only at an attitude that is right.
-        self._attitude_settled = False
         self.implausible_ticks = 0
 
     @property
@@ -260,7 +257,9 @@ class AttitudeDetermination:
             hk, m, c, model_field, self._last_measurements, dt, isolated, model_angle, full_sun
         )
         m = verdict.measurements
-        if albedo_model is not None and m.sun.valid and self._attitude_settled:
+        # The scale learns only at an attitude that is right: where the flown filter had
+        # converged at the last tick (also while the acquisition bank still runs).
+        if albedo_model is not None and m.sun.valid and self.selector.filter_converged:
             self.albedo_scale.update(
                 m.sun_currents_a,
                 albedo_model,
@@ -301,8 +300,6 @@ class AttitudeDetermination:
             m.sun_partial,
         )
         self._converged = estimate.ekf_converged
-        ekf = self.selector.ekf
-        self._attitude_settled = estimate.ekf_converged or (ekf.initialised and ekf.converged())
         return AdsOutput(
             estimate, m, refs, sun_ref, verdict.flags, verdict.suspects, self.albedo_scale.scale
         )

@@ -91,6 +91,9 @@ class Selector:
         self._last_converged: float | None = None
         self._reinit_pending = False
         self._bank: list[Mekf] = []
+        # The flown filter's own verdict at the last step, also while the acquisition bank
+        # still runs (the estimate's ekf_converged waits for the bank to be decided).
+        self.filter_converged = False
 
     def _switch(self, t: float, event: str, cause: str) -> None:
         self.switches.append(Switch(t, event, cause))
@@ -176,6 +179,7 @@ class Selector:
         """One tick with unit vectors (None where unavailable); ``field_body_t`` is the
         measured field in tesla (the residual dipole's torque, when the EKF estimates it)."""
         c = self.config
+        self.filter_converged = False
         if self._start is None:
             self._start = t
             if c.operation is Operation.TERTIARY:
@@ -223,7 +227,8 @@ class Selector:
                 field_body_t,
                 sun_partial,  # the hypotheses see the sun as the filter does
             )
-        converged = self.ekf.converged() and not self._bank
+        self.filter_converged = self.ekf.converged()
+        converged = self.filter_converged and not self._bank
         if converged:
             self._last_converged = t
         return Estimate(
