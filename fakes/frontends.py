@@ -133,16 +133,13 @@ def thermistor_resistance(temperature_c: float | np.ndarray) -> float | np.ndarr
 
     Cardano's formula for the depressed cubic (one real root since B, C > 0).
     """
+    one = isinstance(temperature_c, float | int)
+    xp = math if one else np  # one sensor: math is ten times cheaper than 0-d numpy
+    t = temperature_c if one else np.asarray(temperature_c, dtype=float)
     p = k.STEINHART_HART_B / k.STEINHART_HART_C
-    if isinstance(temperature_c, float | int):  # one sensor: math is ten times cheaper
-        q = (k.STEINHART_HART_A - 1.0 / (temperature_c + 273.15)) / k.STEINHART_HART_C
-        root = math.sqrt(q * q / 4 + p**3 / 27)
-        return math.exp(math.cbrt(-q / 2 + root) + math.cbrt(-q / 2 - root))
-    inv_t = 1.0 / (np.asarray(temperature_c, dtype=float) + 273.15)
-    q = (k.STEINHART_HART_A - inv_t) / k.STEINHART_HART_C
-    root = np.sqrt(q * q / 4 + p**3 / 27)
-    ln_r = np.cbrt(-q / 2 + root) + np.cbrt(-q / 2 - root)
-    return np.exp(ln_r)
+    q = (k.STEINHART_HART_A - 1.0 / (t + 273.15)) / k.STEINHART_HART_C
+    root = xp.sqrt(q * q / 4 + p**3 / 27)
+    return xp.exp(xp.cbrt(-q / 2 + root) + xp.cbrt(-q / 2 - root))
 
 
 @dataclass
