@@ -213,15 +213,19 @@ def run(
     config = AdcsConfig(
         ads=ads, tle=cfg.tle, control=ControlConfig("wheels" if wheels else "magnetorquers")
     )
-    if wheels:  # the board flies the gains the OBC is configured with
-        c = config.control
+    c = config.control  # the board flies the gains the OBC is configured with (its models)
+    if wheels:
         pointing_law = WheelPD(
             natural_frequency_rad_s=c.wheel_natural_frequency_rad_s,
             damping=c.wheel_damping,
             max_wheel_torque_nm=c.max_wheel_torque_nm,
         )
-    else:  # the magnetorquer laws fly the calibrated residual dipole
-        pointing_law = POINTING_LAWS[law](residual_dipole_am2=tuple(calibrated))
+    else:  # the magnetorquer laws, with the calibrated residual dipole
+        pointing_law = POINTING_LAWS[law](
+            natural_frequency_rad_s=c.magnetorquer_natural_frequency_rad_s,
+            damping=c.magnetorquer_damping,
+            residual_dipole_am2=tuple(calibrated),
+        )
     side = InProcessSide(cfg, seed, pointing_law)
     faulty = None
     if faults:
