@@ -78,6 +78,12 @@ COIL_RESISTANCE_OHM = 30.0
 COIL_SUPPLY_V = 5.0
 COIL_MAX_CURRENT_A = COIL_SUPPLY_V / COIL_RESISTANCE_OHM
 COIL_MAX_DIPOLE_AM2 = COIL_TURNS * COIL_AREA_M2 * COIL_MAX_CURRENT_A
+# The PIC turns the coils off for the magnetometer window at the start of each firmware
+# second (1 s) and drives them for the rest. What turns the body is the mean dipole over the
+# second: the driven dipole (what the current sense reads mid-drive) times this fraction.
+MAGNETOMETER_WINDOW_S = 0.020
+COIL_DRIVEN_FRACTION = 1.0 - MAGNETOMETER_WINDOW_S / 1.0
+COIL_MAX_MEAN_DIPOLE_AM2 = COIL_MAX_DIPOLE_AM2 * COIL_DRIVEN_FRACTION
 # Satellite (ADS report ch. 6): principal inertia of eq. 6.2, g·mm² -> kg·m²; a 700 km orbit.
 PRINCIPAL_INERTIA_KG_M2 = (1983221.309e-9, 2100895.792e-9, 1882314.372e-9)
 MU_EARTH_M3_S2 = 3.986004418e14

@@ -298,7 +298,9 @@ def test_coils_read_zero_in_the_magnetometer_window_and_the_command_otherwise():
     board = Board(pointing_law=COIL_LAW)
     board.boot(p.Mode.PS)
     hk = board.run(1.0)  # currents are sampled mid-drive, half a second into PS
-    expected_amps = np.array(COIL_LAW.m) / k.COIL_MAX_DIPOLE_AM2 * k.COIL_MAX_CURRENT_A
+    # Driven a little harder than the dipole asked for: the mean over the second is it.
+    driven_dipole = np.array(COIL_LAW.m) / k.COIL_DRIVEN_FRACTION
+    expected_amps = driven_dipole / k.COIL_MAX_DIPOLE_AM2 * k.COIL_MAX_CURRENT_A
     expected_counts = 2048 + expected_amps * k.CURRENT_SENSE_V_PER_A / (5 / 4096)
     assert np.all(np.abs(np.array(hk.current) - expected_counts) <= 3)
     assert np.all(np.abs(np.array(board.firmware.current_window_counts) - 2048) <= 3)
@@ -308,7 +310,25 @@ def test_coils_read_zero_in_the_magnetometer_window_and_the_command_otherwise():
     assert np.all(fw.coils.currents() == 0) and np.all(fw.coil_dipole(t0 + 0.005) == 0)
     fw.advance_to(t0 + 0.1)  # driven
     assert np.allclose(fw.coils.currents(), expected_amps)
-    assert np.allclose(fw.coils.dipole(), COIL_LAW.m)
+    assert np.allclose(fw.coils.dipole(), driven_dipole)
+
+
+def test_the_mean_dipole_over_a_second_is_the_laws_and_the_obc_books_it():
+    """The coils are off in the magnetometer window: the firmware drives them harder so
+    that the mean over the second (what turns the body) is the law's dipole, and the OBC's
+    torque (eq. 11.18) from the housekeeping current is that mean, not the driven one."""
+    from flightsw.ads.pipeline import coil_torque_body
+
+    board = Board(pointing_law=COIL_LAW)
+    board.boot(p.Mode.PS)
+    hk = board.run(1.0)
+    t0 = math.floor(board.clock.now()) + 1.0
+    mean = board.firmware.mean_coil_dipole(t0, t0 + 1.0)
+    assert np.allclose(mean, COIL_LAW.m, rtol=1e-9)
+    b = np.array([20e-6, -30e-6, 10e-6])
+    booked = coil_torque_body(hk, b)
+    # Within the current sense's resolution (0.15 % at this current); the window is 2 %.
+    assert np.allclose(booked, np.cross(COIL_LAW.m, b), rtol=5e-3, atol=0)
 
 
 def test_disabling_a_coil_in_alg_onoff_stops_it():

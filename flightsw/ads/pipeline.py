@@ -69,12 +69,15 @@ def coil_torque_body(
     hk: Housekeeping, field_body_t: np.ndarray | None, residual_dipole_am2=(0.0, 0.0, 0.0)
 ) -> np.ndarray:
     """Eq. 11.18: ``n = n·A·I × B`` with the measured coil currents and field, plus the
-    satellite's own (ground-calibrated) residual dipole in the same field."""
+    satellite's own (ground-calibrated) residual dipole in the same field. The currents are
+    sampled mid-drive; the coils are off in the magnetometer window, so the mean dipole over
+    the second is that times :data:`~flightsw.constants.COIL_DRIVEN_FRACTION`."""
     if field_body_t is None:
         return np.zeros(3)
     volts = k.counts_to_volts(np.array(hk.current))
     amps = (volts - k.CURRENT_SENSE_ZERO_V) / k.CURRENT_SENSE_V_PER_A
-    dipole = k.COIL_TURNS * k.COIL_AREA_M2 * amps + np.asarray(residual_dipole_am2)
+    coils = k.COIL_DRIVEN_FRACTION * k.COIL_TURNS * k.COIL_AREA_M2 * amps
+    dipole = coils + np.asarray(residual_dipole_am2)
     return cross3(dipole, field_body_t)
 
 

@@ -121,7 +121,7 @@ class BDot(MagnetorquerLaw):
     """
 
     gain: float = field(default_factory=bdot_gain)
-    max_dipole: float = k.COIL_MAX_DIPOLE_AM2
+    max_dipole: float = k.COIL_MAX_MEAN_DIPOLE_AM2
 
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
         if inputs.b_body_t is None or inputs.b_previous_t is None or inputs.dt_s <= 0:
@@ -161,7 +161,7 @@ class CrossProductPD(MagnetorquerLaw):
     natural_frequency_rad_s: float = k.MAGNETORQUER_NATURAL_FREQUENCY_RAD_S
     damping: float = k.MAGNETORQUER_DAMPING
     inertia_kg_m2: float = k.MEAN_INERTIA_KG_M2
-    max_dipole: float = k.COIL_MAX_DIPOLE_AM2
+    max_dipole: float = k.COIL_MAX_MEAN_DIPOLE_AM2
     residual_dipole_am2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def torque(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray:
@@ -223,7 +223,7 @@ class WheelPD:
     inertia_kg_m2: float = k.MEAN_INERTIA_KG_M2
     max_wheel_torque_nm: float = k.WHEEL_MAX_TORQUE_NM
     dump_gain_per_s: float = 1.0e-3
-    max_dipole: float = k.COIL_MAX_DIPOLE_AM2
+    max_dipole: float = k.COIL_MAX_MEAN_DIPOLE_AM2
 
     def actuate(self, inputs: ControlInputs) -> Actuation:
         h = inputs.wheel_momentum_nms
@@ -242,6 +242,8 @@ class WheelPD:
 POINTING_LAWS = {"pd": CrossProductPD, "smc": SlidingMode, "wheels": WheelPD}
 
 
-def dipole_to_duty(m: np.ndarray) -> np.ndarray:
-    """PWM duty per coil for dipole ``m`` (A·m²): ``m = n·A·I``, ``I = duty·I_max``."""
-    return np.clip(np.asarray(m) / k.COIL_MAX_DIPOLE_AM2, -1.0, 1.0)
+def dipole_to_duty(m: np.ndarray, driven_fraction: float = k.COIL_DRIVEN_FRACTION) -> np.ndarray:
+    """PWM duty per coil for the mean dipole ``m`` (A·m²) over a firmware second whose
+    coils are driven for ``driven_fraction`` of it (off in the magnetometer window):
+    ``m = f·n·A·I``, ``I = duty·I_max``."""
+    return np.clip(np.asarray(m) / (k.COIL_MAX_DIPOLE_AM2 * driven_fraction), -1.0, 1.0)

@@ -65,7 +65,7 @@ COIL_MASK = E.COIL_X | E.COIL_Y | E.COIL_Z
 @dataclass
 class FirmwareConfig:
     init_self_test_s: float = 1.0
-    magnetometer_window_s: float = 0.020  # coils off around the sampling
+    magnetometer_window_s: float = k.MAGNETOMETER_WINDOW_S  # coils off around the sampling
     current_sample_s: float = 0.5
     reference_tolerance: float = 0.02
     sun_max_counts: int = 3700  # 1.3 mA sun + albedo, with margin, of 4095 at 1.7 mA
@@ -334,7 +334,7 @@ class Firmware:
                 wheel_momentum_nms=None if self.wheels is None else self.wheels.momentum(),
             )
             act = law.actuate(inputs)
-            self.coils.command(dipole_to_duty(act.dipole_am2))
+            self.coils.command(dipole_to_duty(act.dipole_am2, 1.0 - c.magnetometer_window_s))
             if self.wheels is not None:
                 torque = act.wheel_torque_nm
                 self.wheels.command(np.zeros(3) if torque is None else torque)
