@@ -216,6 +216,35 @@ def test_known_magnetorquer_torque_is_used_in_the_propagation():
     assert np.allclose(ekf.w, expected, rtol=1e-3)
 
 
+def test_the_residual_dipole_is_only_learnt_once_the_filter_has_converged():
+    """Before convergence the dipole is a consider state: residuals of a wrong attitude
+    are not taken for torque (the estimate and its variance stay), after it they are."""
+    field = 30e-6 * np.array([0.6, 0.0, 0.8])
+
+    def filter_after(steps: int, start: np.ndarray) -> Mekf:
+        ekf = Mekf(EkfConfig(estimate_residual_dipole=True))
+        ekf.initialise(start, np.zeros(3))
+        b, s = field / np.linalg.norm(field), np.array([0.0, 1.0, 0.0])
+        for _ in range(steps):  # the truth: at rest at the identity, no torque
+            ekf.predict(1.0, None, field)
+            ekf.update(b, b, s, s)
+        return ekf
+
+    wrong = from_axis_angle(np.array([1.0, 1.0, 0.0]), math.radians(120))
+    far = filter_after(5, wrong)
+    assert not far.converged()
+    assert np.all(far.m == 0.0)
+    assert np.allclose(far.p[6:9, 6:9], np.eye(3) * EkfConfig().p0_residual_dipole, rtol=1e-6)
+    near = filter_after(120, np.array([0.0, 0.0, 0.0, 1.0]))
+    assert near.converged()
+    before = near.m.copy()
+    near.predict(1.0, None, field)
+    tilted = attitude_matrix(from_axis_angle(np.array([0.0, 1.0, 0.0]), math.radians(0.5)))
+    b = field / np.linalg.norm(field)
+    near.update(tilted @ b, b, tilted @ np.array([0.0, 1.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    assert np.linalg.norm(near.m - before) > 0.0
+
+
 # --- selector (§3.5) --------------------------------------------------------------------------
 
 

@@ -20,7 +20,9 @@ with ``q̄ = δq̄ ⊗ q̂`` (eq. 11.14).
   torque ``m × B`` in the measured field enters the propagation; ``∂ω̇/∂m = −J⁻¹[B×]``.
   A few 1e-4 A·m² left after ground calibration turn a 2 g·m² body by degrees per eclipse;
   the sun and field vectors of the sunlit arcs make the dipole observable. The estimate is
-  a property of the satellite and survives a re-initialisation of the attitude.
+  a property of the satellite and survives a re-initialisation of the attitude. Until the
+  filter has converged the dipole is a consider state (Schmidt): kept in the covariance,
+  not corrected, since the residuals of a wrong attitude would be taken for torque.
 
 Beyond the report: while the innovations show that the linearisation cannot be right
 (one huge, or a window of them too large for a right attitude), the attitude covariance
@@ -198,6 +200,7 @@ class Mekf:
             variances += [sigma * sigma] * 3
         if not rows:
             return
+        learning_dipole = self.n > STATE_SIZE and self.converged()
         h = np.vstack(rows)
         y = np.concatenate(residuals)
         worst = max(math.degrees(2 * math.asin(min(1.0, float(norm(e)) / 2))) for e in residuals)
@@ -212,6 +215,11 @@ class Mekf:
         r = np.diag(variances)
         s = h @ self.p @ h.T + r
         k = np.linalg.solve(s, h @ self.p).T  # K = P Hᵀ S⁻¹ (S symmetric)
+        if self.n > STATE_SIZE and not learning_dipole:
+            # Schmidt's consider state: the dipole is not corrected by updates of a filter
+            # that has not converged (its residuals are attitude error, not torque), but its
+            # covariance and correlations are kept; Joseph form is right for any gain.
+            k[6:9] = 0.0
         dx = k @ y
         i_kh = np.eye(self.n) - k @ h
         self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
