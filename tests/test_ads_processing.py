@@ -153,6 +153,24 @@ def test_angular_response_inversion_at_its_edges():
     assert np.array_equal(processing.invert_angular_response(c[:-1], full, 0.0), c[:-1])
 
 
+def test_the_model_albedo_is_removed_even_where_the_sensors_do_not_show_albedo():
+    """Near the terminator the Earth light on a face stays below the lit threshold, so no
+    fourth face or opposite pair shows it, yet it moves the sun vector by degrees; the
+    model correction predicts it per face and takes it out (the auto-off is the report
+    correction's, whose fixed nadir weighting needs it)."""
+    albedo = np.array([45.0, 0.0, 45.0, 0.0, 0.0, 45.0])  # W/m² on +X, +Y and -Z
+    env = env_with(sun_body=np.array([0.3, 0.0, 0.95]), albedo_w_m2=albedo)
+    predicted = k.SUN_SHORT_CIRCUIT_A * albedo / k.SOLAR_FLUX_MAX_W_M2
+    truth = env.sun_body
+    _, plain, board = measure(env)
+    hk = board.pic.read_housekeeping()
+    corrected = processing.process(hk, ProcessingConfig(), albedo_currents_a=predicted)
+    assert not plain.albedo_visible and not corrected.albedo_visible
+    before = math.degrees(vector_angle(plain.sun.vector, truth))
+    after = math.degrees(vector_angle(corrected.sun.vector, truth))
+    assert before > 2.0 and after < 0.5 * before
+
+
 def test_eclipse_is_declared_below_the_sunlight_threshold():
     _, m, _ = measure(env_with(solar_irradiance_w_m2=0.0))
     assert m.eclipse and not m.sun.valid and "eclipse" in m.sun.reason

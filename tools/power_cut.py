@@ -32,8 +32,9 @@ class PowerCutFailure(AssertionError):
 
 
 # The constant scene is on no orbit: its Sun and field do not match the on-board models,
-# and the plausibility checks would (rightly) keep its vectors out.
-CONSTANT_SCENE_CONFIG = "[ads]\nplausibility = false\n"
+# and the plausibility checks would (rightly) keep its vectors out; it has no Earth, so
+# there is no albedo for the model correction to remove.
+CONSTANT_SCENE_CONFIG = '[ads]\nplausibility = false\nalbedo_correction = "off"\n'
 
 
 def start_run(tmp: Path, speed: float = 4.0) -> subprocess.Popen:

@@ -82,6 +82,8 @@ class ProcessingConfig:
     blacklist: Blacklist = field(default_factory=Blacklist)  # S2.2
     set_reset: bool = True  # S2.3
     albedo_correction: AlbedoCorrection = AlbedoCorrection.MODEL  # S2.7
+    # The report correction only where the sensors show albedo (§8.2.2's advice); the
+    # model correction predicts each face's albedo, zero where none is seen, and always runs.
     albedo_auto_off: bool = True
     albedo_fraction: float = 0.30  # the report correction's nadir weight (§8.2.2)
     albedo_reflectivity: float = 0.30  # the model correction's Earth reflectivity

@@ -301,7 +301,7 @@ def process(
         eclipse = False  # cannot be told; a dark reading then gives no sun vector below
     seen_albedo = albedo_visible(_finite_or_zero(currents), available, config.lit_threshold_a)
     face = _finite_or_zero(currents)
-    if albedo_currents_a is not None and (seen_albedo or not config.albedo_auto_off):
+    if albedo_currents_a is not None:
         face = np.clip(face - albedo_currents_a, 0.0, None)
     full_sun = full_sun_current_a(sun_distance_au)
     if config.sun_cosine_error_deg and available.all():
