@@ -1,6 +1,9 @@
 """Benchmark: one EKF predict + update (field and sun) of flightsw.ads.ekf.
 
 python -m tools.bench_ekf
+
+Two configurations: the report's six states, and the flight default's nine (with the
+residual dipole, whose torque in the measured field enters the propagation).
 """
 
 from __future__ import annotations
@@ -9,31 +12,41 @@ import time
 
 import numpy as np
 
-from flightsw.ads.ekf import Mekf
+from flightsw.ads.ekf import EkfConfig, Mekf
 
 
-def main() -> None:
-    ekf = Mekf()
+def bench(config: EkfConfig, steps: int = 5000) -> np.ndarray:
+    """Microseconds per predict + update, after 200 steps to settle."""
+    ekf = Mekf(config)
     ekf.initialise(
         np.array([0.1, 0.2, 0.3, 0.927]) / np.linalg.norm([0.1, 0.2, 0.3, 0.927]),
         np.array([1e-4, -2e-4, 3e-4]),
     )
     b, s = np.array([0.3, -0.5, 0.81]), np.array([0.9, 0.1, 0.42])
     torque = np.array([1e-7, -2e-7, 5e-8])
+    field_t = 30e-6 * b / np.linalg.norm(b)
     for _ in range(200):
-        ekf.predict(1.0, torque)
+        ekf.predict(1.0, torque, field_t)
         ekf.update(b, b, s, s)
     times = []
-    for _ in range(5000):
+    for _ in range(steps):
         t0 = time.perf_counter()
-        ekf.predict(1.0, torque)
+        ekf.predict(1.0, torque, field_t)
         ekf.update(b, b, s, s)
         times.append(time.perf_counter() - t0)
-    us = np.array(times) * 1e6
-    print(
-        f"EKF predict + update (field and sun): median {np.median(us):.0f} µs, "
-        f"p95 {np.percentile(us, 95):.0f} µs over {len(us)} steps"
-    )
+    return np.array(times) * 1e6
+
+
+def main() -> None:
+    for label, config in (
+        ("6 states (report)", EkfConfig()),
+        ("9 states (with the residual dipole)", EkfConfig(estimate_residual_dipole=True)),
+    ):
+        us = bench(config)
+        print(
+            f"EKF predict + update (field and sun), {label}: median {np.median(us):.0f} µs, "
+            f"p95 {np.percentile(us, 95):.0f} µs over {len(us)} steps"
+        )
 
 
 if __name__ == "__main__":
