@@ -100,6 +100,7 @@ class Mekf:
         self.q_noise = np.diag(noise)
         self.initialised = False
         self._innovations: deque[float] = deque(maxlen=c.innovation_window_s)
+        self.settled = False  # converged() after the last update (evaluated once there)
         self.large_angle_updates = 0
         self.reinflations = 0
 
@@ -122,6 +123,7 @@ class Mekf:
             self.p[6:9, 6:9] = dipole_p
         self._innovations.clear()
         self.initialised = True
+        self.settled = False
 
     # --- propagation -------------------------------------------------------------------
 
@@ -198,9 +200,11 @@ class Mekf:
             rows.append(h)
             residuals.append(meas / norm(meas) - predicted)
             variances += [sigma * sigma] * 3
+        # The dipole learns only from a filter that had converged (consider state below).
+        learning_dipole = self.settled
         if not rows:
+            self.settled = self.converged()
             return
-        learning_dipole = self.n > STATE_SIZE and self.converged()
         h = np.vstack(rows)
         y = np.concatenate(residuals)
         worst = max(math.degrees(2 * math.asin(min(1.0, float(norm(e)) / 2))) for e in residuals)
@@ -227,6 +231,7 @@ class Mekf:
         self._apply(dx)
         rms_chord = float(norm(y)) / (2 * len(rows) ** 0.5)
         self._innovations.append(math.degrees(2 * math.asin(min(1.0, rms_chord))))
+        self.settled = self.converged()
 
     def _apply(self, dx: np.ndarray) -> None:
         dq = dx[:3]

@@ -227,7 +227,7 @@ class Selector:
                 field_body_t,
                 sun_partial,  # the hypotheses see the sun as the filter does
             )
-        self.filter_converged = self.ekf.converged()
+        self.filter_converged = self.ekf.settled
         converged = self.filter_converged and not self._bank
         if converged:
             self._last_converged = t

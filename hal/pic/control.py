@@ -242,7 +242,7 @@ class WheelPD:
 POINTING_LAWS = {"pd": CrossProductPD, "smc": SlidingMode, "wheels": WheelPD}
 
 
-def dipole_to_duty(m: np.ndarray, driven_fraction: float = k.COIL_DRIVEN_FRACTION) -> np.ndarray:
+def dipole_to_duty(m: np.ndarray, driven_fraction: float) -> np.ndarray:
     """PWM duty per coil for the mean dipole ``m`` (A·m²) over a firmware second whose
     coils are driven for ``driven_fraction`` of it (off in the magnetometer window):
     ``m = f·n·A·I``, ``I = duty·I_max``."""
