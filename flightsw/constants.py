@@ -84,6 +84,11 @@ COIL_MAX_DIPOLE_AM2 = COIL_TURNS * COIL_AREA_M2 * COIL_MAX_CURRENT_A
 MAGNETOMETER_WINDOW_S = 0.020
 COIL_DRIVEN_FRACTION = 1.0 - MAGNETOMETER_WINDOW_S / 1.0
 COIL_MAX_MEAN_DIPOLE_AM2 = COIL_MAX_DIPOLE_AM2 * COIL_DRIVEN_FRACTION
+# The body axis each pointing mode puts on its target (ADS report §3.2, fig. 3.2): in PS
+# the corner shared by the solar-panel faces −X, +Y and +Z (every face but the camera's
+# +X carries panels) on the Sun; in CAM the camera axis +X on the ground target.
+SUN_CORNER_BODY = np.array([-1.0, 1.0, 1.0]) / math.sqrt(3.0)
+CAMERA_AXIS_BODY = np.array([1.0, 0.0, 0.0])
 # Satellite (ADS report ch. 6): principal inertia of eq. 6.2, g·mm² -> kg·m²; a 700 km orbit.
 PRINCIPAL_INERTIA_KG_M2 = (1983221.309e-9, 2100895.792e-9, 1882314.372e-9)
 MU_EARTH_M3_S2 = 3.986004418e14
@@ -92,8 +97,12 @@ MEAN_INERTIA_KG_M2 = sum(PRINCIPAL_INERTIA_KG_M2) / 3
 
 # PS/CAM pointing laws: the PIC flies them, the OBC models them (wheel torque for the EKF,
 # disturbance feed-forward); both take these defaults (configurable in [control]).
-MAGNETORQUER_NATURAL_FREQUENCY_RAD_S = 0.002
+MAGNETORQUER_NATURAL_FREQUENCY_RAD_S = 0.003
 MAGNETORQUER_DAMPING = 1.0
+# Weight of the rotation about the pointed axis against the two pointing axes when the
+# magnetorquer laws choose the torque they can make (hal.pic.control.prioritised_torque):
+# 1 is the plain cross-product law; below 1 the pointing gets the coils first.
+MAGNETORQUER_ROLL_WEIGHT = 0.05
 WHEEL_NATURAL_FREQUENCY_RAD_S = 0.1
 WHEEL_DAMPING = 0.9
 WHEEL_MAX_TORQUE_NM = 1.0e-4

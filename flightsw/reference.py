@@ -5,6 +5,8 @@
   −X, +Y and +Z, the body direction ``(−1, +1, +1)/√3``. A direction alone leaves the
   rotation about it free; the second constraint is that the body +Z axis lies as close as
   it can to the orbit normal, which keeps the attitude inertially fixed over an orbit.
+  The power does not depend on that rotation, so the magnetorquer laws hold it with a
+  lower priority than the pointing (``hal.pic.control.prioritised_torque``).
 * CAM (§3.2): the camera axis +X points from the satellite to the target site on the
   ground; the second constraint is again +Z towards the orbit normal.
 
@@ -22,11 +24,10 @@ import numpy as np
 from flightsw.ads.deterministic import triad
 from flightsw.ads.models import frames
 from flightsw.ads.quaternion import attitude_matrix, conjugate, multiply
+from flightsw.constants import CAMERA_AXIS_BODY, SUN_CORNER_BODY
 from flightsw.protocol import Reference
 from flightsw.vec import cross3, norm
 
-SUN_CORNER_BODY = np.array([-1.0, 1.0, 1.0]) / math.sqrt(3.0)
-CAMERA_AXIS_BODY = np.array([1.0, 0.0, 0.0])
 Z_BODY = np.array([0.0, 0.0, 1.0])
 EARTH_RADIUS_M = 6_378_137.0
 

@@ -22,6 +22,7 @@ from hal.pic.control import (
     WheelPD,
     bdot_gain,
     cross_product_dipole,
+    prioritised_torque,
     saturate_vector,
 )
 
@@ -55,6 +56,37 @@ def test_cross_product_law_gives_the_wanted_torque_less_its_part_along_the_field
     assert np.allclose(saturate_vector(np.array([2.0, -1.0, 0.5]), 1.0), [1.0, -0.5, 0.25])
 
 
+def test_prioritised_torque_keeps_the_pointing_and_gives_up_the_rotation_about_the_axis():
+    """Among the torques the coils can make (across the field), the one nearest the wanted
+    torque with the rotation about the pointed axis weighted ``w``: ``w = 1`` is the
+    cross-product law; smaller ``w`` leaves less of the pointing torque out."""
+    rng = np.random.default_rng(3)
+    axis = np.array([-1.0, 1.0, 1.0]) / math.sqrt(3.0)
+    across = np.eye(3) - np.outer(axis, axis)
+    for _ in range(200):
+        tau, b = rng.normal(size=3) * 1e-7, rng.normal(size=3) * 3e-5
+        b_hat = b / np.linalg.norm(b)
+        plain = prioritised_torque(tau, b, axis, 1.0)
+        assert np.allclose(plain, tau - (tau @ b_hat) * b_hat, rtol=0, atol=1e-20)
+        assert np.allclose(prioritised_torque(tau, b, None, 0.05), plain, rtol=0, atol=1e-20)
+        left_out = [np.linalg.norm(across @ (plain - tau))]
+        for w in (0.3, 0.05, 1e-3):
+            t = prioritised_torque(tau, b, axis, w)
+            assert abs(t @ b_hat) < 1e-12 * np.linalg.norm(tau)  # the coils can make it
+            left_out.append(np.linalg.norm(across @ (t - tau)))
+            about = abs((t - tau) @ axis)  # what the rotation about the axis takes
+            assert about <= abs(tau @ b_hat) / (2 * math.sqrt(w * (1 - w))) * (1 + 1e-9)
+        assert all(a >= b * (1 - 1e-9) for a, b in zip(left_out, left_out[1:], strict=False))
+        # The weighted optimum: no torque across the field is nearer in the weighted norm.
+        weight = np.eye(3) - (1 - 0.05) * np.outer(axis, axis)
+        best = prioritised_torque(tau, b, axis, 0.05)
+        for _ in range(5):
+            other = best + np.cross(b_hat, rng.normal(size=3)) * 1e-9
+            assert (other - tau) @ weight @ (other - tau) >= (best - tau) @ weight @ (best - tau)
+    with pytest.raises(ValueError, match="roll_weight"):
+        CrossProductPD(roll_weight=0.0)
+
+
 @pytest.mark.parametrize("law", [CrossProductPD(), SlidingMode()])
 def test_pointing_laws_push_back_against_the_error_and_stop_on_a_stale_reference(law):
     inp = inputs()
@@ -76,8 +108,8 @@ def test_sliding_mode_is_the_slow_pd_inside_its_boundary_layer_and_bounded_outsi
     dq, dw = np.array([0.02, -0.01, 0.005]), np.array([1e-5, 2e-5, -1e-5])
     assert np.abs(dw + slope * dq).max() < smc.boundary_rad_s
     assert np.allclose(smc.torque(dq, dw), pd.torque(dq, dw), rtol=1e-12, atol=0)
-    big = smc.torque(np.array([0.7, 0.0, -0.7]), np.array([0.01, 0.0, 0.0]))
-    assert np.allclose(np.abs(big), switching)
+    big = smc.torque(np.array([0.7, 0.0, -0.7]), np.array([0.01, 0.0, -0.01]))
+    assert np.allclose(big, [-switching, 0.0, switching], rtol=1e-12, atol=0)
 
 
 def test_wheel_law_spins_the_wheels_against_the_torque_it_wants_and_dumps_momentum():

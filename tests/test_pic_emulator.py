@@ -410,6 +410,25 @@ def test_single_event_upset_makes_the_watchdog_reset_to_init(variable):
     assert board.run(1.0).mode is p.Mode.FS
 
 
+def test_the_pointing_law_is_told_the_body_axis_each_mode_points():
+    """PS flies the Sun corner, CAM the camera axis (§3.2): the laws give that axis's
+    pointing priority over the rotation about it."""
+
+    axes = []
+
+    class Recording(ConstantDipole):
+        def actuate(self, inputs):
+            axes.append(inputs.pointing_axis_body)
+            return super().actuate(inputs)
+
+    board = Board(pointing_law=Recording())
+    for mode, axis in ((p.Mode.PS, k.SUN_CORNER_BODY), (p.Mode.CAM, k.CAMERA_AXIS_BODY)):
+        board.pic.set_mode(mode)
+        board.run(2.0)
+        assert axes and all(a is not None and np.allclose(a, axis) for a in axes[-2:])
+    assert np.allclose(k.SUN_CORNER_BODY, np.array([-1.0, 1.0, 1.0]) / math.sqrt(3.0))
+
+
 def test_a_crashing_control_law_is_caught_by_the_watchdog():
     class Broken:
         def actuate(self, inputs):

@@ -14,7 +14,11 @@ For small errors the vector part is half the rotation angle: ``δq₁₋₃ ≈ 
 
 Magnetorquers can only make torque perpendicular to the field. The pointing laws ask for a
 torque ``τ`` and use the cross-product law ``m = B × τ / |B|²``, whose torque
-``m × B = τ − (τ·b̂) b̂`` is the wanted torque less its part along the field.
+``m × B = τ − (τ·b̂) b̂`` is the wanted torque less its part along the field. Only the
+pointed axis is judged in PS and CAM (the corner on the Sun, the camera on the target); the
+rotation about it is held by the second constraint with a lower priority, so the laws first
+choose, among the torques across the field, the one that keeps the pointing torque
+(:func:`prioritised_torque`).
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ class ControlInputs:
     reference: Reference | None  # error quaternion and rate from the OBC (module 2)
     reference_age_s: float = 0.0  # seconds since the OBC last wrote module 2
     wheel_momentum_nms: np.ndarray | None = None  # tachometers, SCB (boards with wheels)
+    pointing_axis_body: np.ndarray | None = None  # the body axis the mode points (PS, CAM)
 
 
 @dataclass(frozen=True)
@@ -75,6 +80,29 @@ def cross_product_dipole(torque: np.ndarray, b_body_t: np.ndarray, limit: float)
     t0, t1, t2 = (float(x) for x in torque)
     b_cross_t = np.array([b1 * t2 - b2 * t1, b2 * t0 - b0 * t2, b0 * t1 - b1 * t0])
     return saturate_vector(b_cross_t / (b0 * b0 + b1 * b1 + b2 * b2), limit)
+
+
+def prioritised_torque(
+    torque: np.ndarray, b_body_t: np.ndarray, axis: np.ndarray | None, weight: float
+) -> np.ndarray:
+    """The torque across the field nearest to ``torque`` when its part about the unit
+    ``axis`` counts ``weight`` (0 < weight ≤ 1) and the rest counts 1.
+
+    Minimises ``(τ − τ_w)ᵀ W (τ − τ_w)`` with ``W = I − (1 − w) â âᵀ`` subject to
+    ``τ · b̂ = 0``: ``τ = τ_w − (b̂·τ_w)/(b̂·u) u`` with ``u = W⁻¹ b̂ =
+    b̂ + (1/w − 1)(â·b̂) â``. With ``w = 1`` (or no axis) this is ``τ_w − (τ_w·b̂) b̂``,
+    the cross-product law's torque. With ``w < 1`` the part along the field that the coils
+    cannot make is given up mostly about ``axis``: the pointing gets its torque whenever
+    the field is not across the axis, where plain cross-product loses it wherever the
+    torque wanted has a part along the field. The rotation about the axis takes the
+    difference, at most ``|τ_w·b̂| / (2√(w(1 − w)))``, and is brought back when the geometry
+    allows.
+    """
+    b_hat = b_body_t / float(np.sqrt(b_body_t @ b_body_t))
+    u = b_hat
+    if axis is not None and weight < 1.0:
+        u = b_hat + (1.0 / weight - 1.0) * float(axis @ b_hat) * axis
+    return torque - float(b_hat @ torque) / float(b_hat @ u) * u
 
 
 def _reference_arrays(inputs: ControlInputs) -> tuple[np.ndarray, np.ndarray] | None:
@@ -143,15 +171,24 @@ class ConstantDipole(MagnetorquerLaw):
 
 @dataclass
 class CrossProductPD(MagnetorquerLaw):
-    """PS/CAM with magnetorquers only: PD torque ``τ = −k_p δq₁₋₃ − k_d δω`` through the
-    cross-product law.
+    """PS/CAM with magnetorquers only: PD torque ``τ = −k_p δq₁₋₃ − k_d δω``, made across
+    the field by :func:`prioritised_torque` and the cross-product law.
 
     Gains: a magnetorquer can only act across the field, so the loop is stable only when
     it is slow against the field's turning along the orbit (Lovera & Astolfi, "Spacecraft
     attitude control using magnetic actuators", Automatica 40, 2004: gains ``ε² k_p``,
     ``ε k_d`` with ε small). Faster loops let the body fall into turning about the field
-    line, which no coil can stop (measured: ``ω_n`` = 0.005 rad/s and above lose the Sun
-    altogether); the default ``ω_n`` = 0.002 rad/s is about twice the orbit rate.
+    line, which no coil can stop. The default ``ω_n`` = 0.003 rad/s is about three times
+    the orbit rate; it is stable only with the priority below (plain cross-product loses
+    the Sun there, 77° RMS, and is stable up to about 0.002 rad/s).
+
+    ``roll_weight``: how much the rotation about the pointed axis counts against the
+    pointing when the torque is chosen across the field (1: the plain cross-product law).
+    Measured with ``adcs sim sun-pointing`` on seeds 0–2, sunlit pointing RMS:
+    7.3–7.5° with weight 1 at ``ω_n`` = 0.002 rad/s, and 2.5–2.9° with 0.05 at
+    0.003 rad/s. With 0.05 the rotation about the Sun line is 16° RMS, at most 40°; the
+    power does not depend on it. Weight 0.01 at 0.004 rad/s points to 1.4–1.8°, but lets
+    that rotation reach 69°.
 
     ``residual_dipole_am2``: the satellite's own dipole as measured on ground, subtracted
     from every command (at this stiffness an uncompensated 1e-3 A·m² pulls the attitude
@@ -163,6 +200,11 @@ class CrossProductPD(MagnetorquerLaw):
     inertia_kg_m2: float = k.MEAN_INERTIA_KG_M2
     max_dipole: float = k.COIL_MAX_MEAN_DIPOLE_AM2
     residual_dipole_am2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    roll_weight: float = k.MAGNETORQUER_ROLL_WEIGHT
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.roll_weight <= 1.0:
+            raise ValueError(f"roll_weight = {self.roll_weight!r}: expected 0 < weight <= 1")
 
     def torque(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray:
         gains = k.pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
@@ -172,7 +214,11 @@ class CrossProductPD(MagnetorquerLaw):
         ref = _reference_arrays(inputs)
         if ref is None or inputs.b_body_t is None:
             return np.zeros(3)
-        m = cross_product_dipole(self.torque(*ref), inputs.b_body_t, self.max_dipole)
+        b = inputs.b_body_t
+        torque = prioritised_torque(
+            self.torque(*ref), b, inputs.pointing_axis_body, self.roll_weight
+        )
+        m = cross_product_dipole(torque, b, self.max_dipole)
         return saturate_vector(m - np.asarray(self.residual_dipole_am2), self.max_dipole)
 
 
@@ -192,9 +238,12 @@ class SlidingMode(CrossProductPD):
     is a PD with a bounded, direction-keeping torque; the residual dipole is handled as
     by the PD. (The first version was tuned on its own, with a boundary layer of
     0.004 rad/s and K = 1.5e-6 N·m, 50 times the PD's stiffness, and lost the Sun.)
+    The layer, 3e-3 rad/s, keeps the slow turning of an acquisition inside it: with
+    1e-3 rad/s at ``ω_n`` = 0.003 rad/s the camera scenario's seed 0 never settled in PS
+    (22° RMS sunlit, the body turning at 0.1–0.17°/s), and 4.4° with 3e-3.
     """
 
-    boundary_rad_s: float = 1e-3  # φ: steady errors (δω ~ 1e-4 rad/s) stay inside
+    boundary_rad_s: float = 3e-3  # φ: steady errors and slow drifts (δω < 0.17°/s) inside
 
     def surface(self) -> tuple[float, float]:
         """``(λ, K)`` from the PD's gains."""
