@@ -39,6 +39,7 @@ from flightsw.hkstore import HkRecord, HousekeepingStore
 from flightsw.modes import PIC_MODE, ModeMachine, ObcMode, PlanEntry, TickInput
 from flightsw.pic_client import PicClient, PicUnavailable
 from flightsw.reference import (
+    Z_BODY,
     camera_reference,
     error_reference,
     power_save_reference,
@@ -227,20 +228,22 @@ class AdcsThread:
         target = self.modes.camera_target
         w_ref = None
         if mode is ObcMode.CAM and target is not None:
+            # The roll about the camera axis stays where it is: +Z where the estimate has it.
+            z_eci = attitude_matrix(est.q).T @ Z_BODY
             q_ref = camera_reference(
-                target.latitude_deg, target.longitude_deg, utc, refs.r_eci_m, refs.v_eci_m_s
+                target.latitude_deg, target.longitude_deg, utc, refs.r_eci_m, z_eci
             )
             # The target moves across the sky: feed its rate forward (one second ahead).
-            r_km, v_km = self.ads.orbit.position_velocity(utc + 1.0)
+            r_km, _ = self.ads.orbit.position_velocity(utc + 1.0)
             q_next = camera_reference(
-                target.latitude_deg, target.longitude_deg, utc + 1.0, r_km * 1e3, v_km * 1e3
+                target.latitude_deg, target.longitude_deg, utc + 1.0, r_km * 1e3, z_eci
             )
             w_ref = reference_rate(q_ref, q_next, 1.0)
         else:
             q_ref = power_save_reference(refs.sun_eci, refs.r_eci_m, refs.v_eci_m_s)
         try:
             reference = error_reference(est.q, est.w, q_ref, w_ref)
-            reference = self._feed_forward(reference, ads_out)
+            reference = self._feed_forward(reference, ads_out, mode is ObcMode.CAM)
         except p.ValueRangeError as exc:
             return f"reference not sent: {exc}"
         try:
@@ -253,7 +256,9 @@ class AdcsThread:
             self._wheel_torque_now = self._expected_wheel_torque(received)
         return None
 
-    def _feed_forward(self, reference: p.Reference, ads_out: AdsOutput) -> p.Reference:
+    def _feed_forward(
+        self, reference: p.Reference, ads_out: AdsOutput, camera: bool
+    ) -> p.Reference:
         """Magnetorquers: add the known disturbance torque ``τ_d`` to the error as
         ``δq₁₋₃ += τ_d/k_p``, so that the PIC's PD asks for ``−k_p δq − k_d δω − τ_d`` and
         cancels it. ``τ_d``: the residual dipole the EKF estimates beyond the calibrated
@@ -273,7 +278,7 @@ class AdcsThread:
         disturbance = cross3(ekf.m, b) + gravity_gradient_torque(
             a @ ads_out.references.r_eci_m, INERTIA_SCB
         )
-        kp, _ = c.magnetorquer_gains()
+        kp, _ = c.magnetorquer_gains(camera)
         v = np.asarray(reference.q[:3]) + disturbance / kp
         n = float(norm(v))
         if n > 0.99:  # keep a unit quaternion: the direction, at most 0.99

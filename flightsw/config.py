@@ -59,6 +59,9 @@ class ControlConfig:
     # torque fed forward through module 2: the residual dipole the EKF estimates beyond the
     # calibrated one, and gravity gradient, as the equivalent attitude error δq += τ/k_p.
     magnetorquer_natural_frequency_rad_s: float = k.MAGNETORQUER_NATURAL_FREQUENCY_RAD_S
+    magnetorquer_camera_natural_frequency_rad_s: float = (
+        k.MAGNETORQUER_CAMERA_NATURAL_FREQUENCY_RAD_S
+    )
     magnetorquer_damping: float = k.MAGNETORQUER_DAMPING
     disturbance_feed_forward: bool = True
     wheel_natural_frequency_rad_s: float = k.WHEEL_NATURAL_FREQUENCY_RAD_S
@@ -74,6 +77,7 @@ class ControlConfig:
             raise ConfigError("control.disturbance_feed_forward: expected true or false")
         for name, low, high in (
             ("magnetorquer_natural_frequency_rad_s", 1e-4, 0.1),
+            ("magnetorquer_camera_natural_frequency_rad_s", 1e-4, 0.5),
             ("magnetorquer_damping", 0.1, 5.0),
             ("wheel_natural_frequency_rad_s", 1e-4, 1.0),
             ("wheel_damping", 0.1, 5.0),
@@ -87,9 +91,14 @@ class ControlConfig:
         """``(k_p, k_d)`` of the wheel law (:func:`flightsw.constants.pd_gains`)."""
         return k.pd_gains(self.wheel_natural_frequency_rad_s, self.wheel_damping)
 
-    def magnetorquer_gains(self) -> tuple[float, float]:
-        """``(k_p, k_d)`` of the magnetorquer PD law, the same rule."""
-        return k.pd_gains(self.magnetorquer_natural_frequency_rad_s, self.magnetorquer_damping)
+    def magnetorquer_gains(self, camera: bool = False) -> tuple[float, float]:
+        """``(k_p, k_d)`` of the magnetorquer PD law in PS (or CAM), the same rule."""
+        frequency = (
+            self.magnetorquer_camera_natural_frequency_rad_s
+            if camera
+            else self.magnetorquer_natural_frequency_rad_s
+        )
+        return k.pd_gains(frequency, self.magnetorquer_damping)
 
 
 @dataclass(frozen=True)

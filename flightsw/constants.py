@@ -98,6 +98,9 @@ MEAN_INERTIA_KG_M2 = sum(PRINCIPAL_INERTIA_KG_M2) / 3
 # PS/CAM pointing laws: the PIC flies them, the OBC models them (wheel torque for the EKF,
 # disturbance feed-forward); both take these defaults (configurable in [control]).
 MAGNETORQUER_NATURAL_FREQUENCY_RAD_S = 0.003
+# CAM lasts minutes, not orbits, and the free roll about the camera axis leaves the coils
+# only the pointing to do: its loop can be fifty times stiffer (hal.pic.control).
+MAGNETORQUER_CAMERA_NATURAL_FREQUENCY_RAD_S = 0.15
 MAGNETORQUER_DAMPING = 1.0
 # Weight of the rotation about the pointed axis against the two pointing axes when the
 # magnetorquer laws choose the torque they can make (hal.pic.control.prioritised_torque):

@@ -8,7 +8,14 @@
   The power does not depend on that rotation, so the magnetorquer laws hold it with a
   lower priority than the pointing (``hal.pic.control.prioritised_torque``).
 * CAM (§3.2): the camera axis +X points from the satellite to the target site on the
-  ground; the second constraint is again +Z towards the orbit normal.
+  ground. The rotation about the camera axis does not matter for the photo, so it is left
+  where the body has it: the second constraint is body +Z as near as it can be to where
+  the estimate has it now, and the reference is the smallest turn that puts the camera on
+  the target. (The first version held +Z towards the orbit normal here too. Following
+  that roll as the line of sight turns needs torque about the camera axis, and the field
+  on this pass lies within 15–40° of that axis. Magnetorquers cannot make that torque, so
+  the roll error grew by the line of sight's 0.33°/s. Its torque demand then crowded out
+  the pointing torque: 42° RMS over the photo window.)
 
 The error sent to the PIC is the body attitude relative to the reference,
 ``δq = q ⊗ q_ref⁻¹`` (scalar last, ``δq₄ ≥ 0``), and the body rate relative to the
@@ -63,10 +70,13 @@ def camera_reference(
     longitude_deg: float,
     unix_time: float,
     r_eci: np.ndarray,
-    v_eci: np.ndarray,
+    z_eci: np.ndarray,
 ) -> np.ndarray:
+    """The camera on the line of sight to the site, body +Z as near ``z_eci`` as that
+    allows. The OBC passes the current estimate's +Z, so the roll about the camera axis
+    is left where it is."""
     line_of_sight = site_eci_m(latitude_deg, longitude_deg, unix_time) - r_eci
-    return point_and_constrain(CAMERA_AXIS_BODY, line_of_sight, orbit_normal(r_eci, v_eci))
+    return point_and_constrain(CAMERA_AXIS_BODY, line_of_sight, z_eci)
 
 
 def reference_rate(q_ref: np.ndarray, q_ref_next: np.ndarray, dt: float) -> np.ndarray:

@@ -151,6 +151,49 @@ def test_reference_rate_recovers_the_rate_of_a_turning_frame():
     assert error_reference(off, w, q, w).q[2] > 0  # body turned +z from the reference
 
 
+def test_camera_reference_turns_the_camera_onto_the_target_and_leaves_the_roll():
+    """CAM's second constraint is the body's own +Z: a body whose camera is on the target
+    is on the reference whatever its roll; one off the target is turned about an axis
+    across the camera axis (no roll asked for)."""
+    from flightsw.ads.quaternion import attitude_matrix
+    from flightsw.reference import CAMERA_AXIS_BODY, Z_BODY, camera_reference, site_eci_m
+
+    rng = np.random.default_rng(5)
+    t = 1056199500.0
+    site = site_eci_m(57.05, 9.92, t)
+    r = site * (1 + 700e3 / np.linalg.norm(site)) + np.array([2e5, -1e5, 3e4])
+    los = (site - r) / np.linalg.norm(site - r)
+    on_target = None
+    for roll in rng.uniform(-math.pi, math.pi, size=5):
+        # A body with +X on the line of sight, rolled about it.
+        ref0 = camera_reference(57.05, 9.92, t, r, np.array([0.0, 0.0, 1.0]))
+        on_target = multiply(ref0, from_axis_angle(los, roll))  # roll about the LOS (ECI)
+        a = attitude_matrix(on_target)
+        assert np.allclose(a @ los, CAMERA_AXIS_BODY, atol=1e-12)
+        q_ref = camera_reference(57.05, 9.92, t, r, a.T @ Z_BODY)
+        dq = error_reference(on_target, None, q_ref).q
+        assert np.allclose(dq, [0, 0, 0, 1], atol=1e-9)
+    # Off the target by 10°: the error is a turn across the camera axis.
+    off = multiply(from_axis_angle(np.array([0.0, 1.0, 0.0]), math.radians(10)), on_target)
+    q_ref = camera_reference(57.05, 9.92, t, r, attitude_matrix(off).T @ Z_BODY)
+    dq = np.array(error_reference(off, None, q_ref).q)
+    assert math.degrees(2 * math.asin(np.linalg.norm(dq[:3]))) == pytest.approx(10, abs=1e-6)
+    assert abs(dq[0]) < 1e-3 * np.linalg.norm(dq[:3])  # no roll about +X
+
+
+def test_magnetorquer_laws_fly_camera_gains_in_cam():
+    pd, smc = CrossProductPD(), SlidingMode()
+    dq, dw = np.array([0.01, -0.02, 0.005]), np.zeros(3)
+    ratio = (pd.camera_natural_frequency_rad_s / pd.natural_frequency_rad_s) ** 2
+    assert np.allclose(pd.torque(dq, dw, p.Mode.CAM), ratio * pd.torque(dq, dw, p.Mode.PS))
+    assert np.allclose(
+        smc.surface(p.Mode.CAM)[0], pd.gains(p.Mode.CAM)[0] / pd.gains(p.Mode.CAM)[1]
+    )
+    c = ControlConfig()
+    assert c.magnetorquer_gains(camera=True) == pd.gains(p.Mode.CAM)
+    assert c.magnetorquer_gains() == pd.gains(p.Mode.PS)
+
+
 def test_control_config_round_trips_and_rejects_bad_values():
     c = AdcsConfig(
         control=ControlConfig(

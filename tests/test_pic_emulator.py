@@ -20,7 +20,7 @@ from flightsw import protocol as p
 from flightsw.pic_client import PicClient
 from flightsw.scheduler import SimulatedClock
 from hal.pic.board import REPORT_PRINTED_SEQUENCE, Adc, Strap
-from hal.pic.control import ConstantDipole
+from hal.pic.control import POINTED_AXIS, ConstantDipole
 from hal.pic.emulator import PicEmulator
 
 E = p.ErrorFlags
@@ -410,23 +410,23 @@ def test_single_event_upset_makes_the_watchdog_reset_to_init(variable):
     assert board.run(1.0).mode is p.Mode.FS
 
 
-def test_the_pointing_law_is_told_the_body_axis_each_mode_points():
-    """PS flies the Sun corner, CAM the camera axis (§3.2): the laws give that axis's
-    pointing priority over the rotation about it."""
-
-    axes = []
+def test_the_pointing_law_is_told_the_mode_it_flies():
+    """PS flies the Sun corner, CAM the camera axis (§3.2), with different gains: the law
+    is told which mode it is flying."""
+    modes = []
 
     class Recording(ConstantDipole):
         def actuate(self, inputs):
-            axes.append(inputs.pointing_axis_body)
+            modes.append(inputs.mode)
             return super().actuate(inputs)
 
     board = Board(pointing_law=Recording())
-    for mode, axis in ((p.Mode.PS, k.SUN_CORNER_BODY), (p.Mode.CAM, k.CAMERA_AXIS_BODY)):
+    for mode in (p.Mode.PS, p.Mode.CAM):
         board.pic.set_mode(mode)
         board.run(2.0)
-        assert axes and all(a is not None and np.allclose(a, axis) for a in axes[-2:])
-    assert np.allclose(k.SUN_CORNER_BODY, np.array([-1.0, 1.0, 1.0]) / math.sqrt(3.0))
+        assert modes[-2:] == [mode, mode]
+    assert np.allclose(POINTED_AXIS[p.Mode.PS], np.array([-1.0, 1.0, 1.0]) / math.sqrt(3.0))
+    assert np.allclose(POINTED_AXIS[p.Mode.CAM], [1.0, 0.0, 0.0])
 
 
 def test_a_crashing_control_law_is_caught_by_the_watchdog():

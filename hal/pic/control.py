@@ -30,6 +30,7 @@ from typing import Protocol
 import numpy as np
 
 from flightsw import constants as k
+from flightsw import protocol as p
 from flightsw.protocol import Reference
 
 REFERENCE_MAX_AGE_S = 5.0  # an older reference is not flown: the OBC has stopped steering
@@ -43,7 +44,11 @@ class ControlInputs:
     reference: Reference | None  # error quaternion and rate from the OBC (module 2)
     reference_age_s: float = 0.0  # seconds since the OBC last wrote module 2
     wheel_momentum_nms: np.ndarray | None = None  # tachometers, SCB (boards with wheels)
-    pointing_axis_body: np.ndarray | None = None  # the body axis the mode points (PS, CAM)
+    mode: p.Mode | None = None  # the mode the law flies (PS and CAM point different axes)
+
+
+# The body axis each pointing mode flies onto its target (ADS report §3.2).
+POINTED_AXIS = {p.Mode.PS: k.SUN_CORNER_BODY, p.Mode.CAM: k.CAMERA_AXIS_BODY}
 
 
 @dataclass(frozen=True)
@@ -182,6 +187,12 @@ class CrossProductPD(MagnetorquerLaw):
     the orbit rate; it is stable only with the priority below (plain cross-product loses
     the Sun there, 77° RMS, and is stable up to about 0.002 rad/s).
 
+    ``camera_natural_frequency_rad_s``: CAM's loop. A photo pass lasts minutes, and the
+    OBC's camera reference leaves the roll about the camera axis free
+    (:func:`flightsw.reference.camera_reference`), so the coils only point. Measured with
+    ``adcs sim camera`` on seeds 0–2, photo-window RMS: 2.0° at 0.05 rad/s, 0.3–0.44° at
+    0.15 rad/s (the default), 0.2° at 0.4 rad/s (seed 0).
+
     ``roll_weight``: how much the rotation about the pointed axis counts against the
     pointing when the torque is chosen across the field (1: the plain cross-product law).
     Measured with ``adcs sim sun-pointing`` on seeds 0–2, sunlit pointing RMS:
@@ -196,6 +207,7 @@ class CrossProductPD(MagnetorquerLaw):
     """
 
     natural_frequency_rad_s: float = k.MAGNETORQUER_NATURAL_FREQUENCY_RAD_S
+    camera_natural_frequency_rad_s: float = k.MAGNETORQUER_CAMERA_NATURAL_FREQUENCY_RAD_S
     damping: float = k.MAGNETORQUER_DAMPING
     inertia_kg_m2: float = k.MEAN_INERTIA_KG_M2
     max_dipole: float = k.COIL_MAX_MEAN_DIPOLE_AM2
@@ -206,18 +218,25 @@ class CrossProductPD(MagnetorquerLaw):
         if not 0.0 < self.roll_weight <= 1.0:
             raise ValueError(f"roll_weight = {self.roll_weight!r}: expected 0 < weight <= 1")
 
-    def torque(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray:
-        gains = k.pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
-        return k.pd_torque(dq, dw, gains)
+    def gains(self, mode: p.Mode | None = None) -> tuple[float, float]:
+        """``(k_p, k_d)`` in ``mode``: CAM's stiffer loop, PS's otherwise."""
+        frequency = (
+            self.camera_natural_frequency_rad_s
+            if mode is p.Mode.CAM
+            else self.natural_frequency_rad_s
+        )
+        return k.pd_gains(frequency, self.damping, self.inertia_kg_m2)
+
+    def torque(self, dq: np.ndarray, dw: np.ndarray, mode: p.Mode | None = None) -> np.ndarray:
+        return k.pd_torque(dq, dw, self.gains(mode))
 
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
         ref = _reference_arrays(inputs)
         if ref is None or inputs.b_body_t is None:
             return np.zeros(3)
         b = inputs.b_body_t
-        torque = prioritised_torque(
-            self.torque(*ref), b, inputs.pointing_axis_body, self.roll_weight
-        )
+        wanted = self.torque(*ref, inputs.mode)
+        torque = prioritised_torque(wanted, b, POINTED_AXIS.get(inputs.mode), self.roll_weight)
         m = cross_product_dipole(torque, b, self.max_dipole)
         return saturate_vector(m - np.asarray(self.residual_dipole_am2), self.max_dipole)
 
@@ -245,13 +264,13 @@ class SlidingMode(CrossProductPD):
 
     boundary_rad_s: float = 3e-3  # φ: steady errors and slow drifts (δω < 0.17°/s) inside
 
-    def surface(self) -> tuple[float, float]:
-        """``(λ, K)`` from the PD's gains."""
-        kp, kd = k.pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
+    def surface(self, mode: p.Mode | None = None) -> tuple[float, float]:
+        """``(λ, K)`` from the PD's gains in ``mode``."""
+        kp, kd = self.gains(mode)
         return kp / kd, kd * self.boundary_rad_s
 
-    def torque(self, dq: np.ndarray, dw: np.ndarray) -> np.ndarray:
-        slope, switching = self.surface()
+    def torque(self, dq: np.ndarray, dw: np.ndarray, mode: p.Mode | None = None) -> np.ndarray:
+        slope, switching = self.surface(mode)
         return -switching * np.clip((dw + slope * dq) / self.boundary_rad_s, -1, 1)
 
 

@@ -60,8 +60,6 @@ E = p.ErrorFlags
 COIL_BITS = (E.COIL_X, E.COIL_Y, E.COIL_Z)
 MAG_BITS = (E.MAG_X, E.MAG_Y, E.MAG_Z)
 COIL_MASK = E.COIL_X | E.COIL_Y | E.COIL_Z
-# The body axis each pointing mode flies onto its target (the laws give it priority).
-POINTED_AXIS = {p.Mode.PS: k.SUN_CORNER_BODY, p.Mode.CAM: k.CAMERA_AXIS_BODY}
 
 
 @dataclass
@@ -334,7 +332,7 @@ class Firmware:
                 self.reference,
                 reference_age_s=t0 - self._reference_time,
                 wheel_momentum_nms=None if self.wheels is None else self.wheels.momentum(),
-                pointing_axis_body=POINTED_AXIS.get(mode),
+                mode=mode,
             )
             act = law.actuate(inputs)
             self.coils.command(dipole_to_duty(act.dipole_am2, 1.0 - c.magnetometer_window_s))

@@ -223,6 +223,7 @@ def run(
     else:  # the magnetorquer laws, with the calibrated residual dipole
         pointing_law = POINTING_LAWS[law](
             natural_frequency_rad_s=c.magnetorquer_natural_frequency_rad_s,
+            camera_natural_frequency_rad_s=c.magnetorquer_camera_natural_frequency_rad_s,
             damping=c.magnetorquer_damping,
             residual_dipole_am2=tuple(calibrated),
         )
