@@ -301,6 +301,27 @@ def test_report_errors_worked_out_for_the_whole_run_match_the_per_sample_formula
     assert np.allclose(series.knowledge, want, atol=1e-9)
 
 
+def test_the_report_sees_the_rotation_about_the_sun_line_that_the_pointing_does_not():
+    from types import SimpleNamespace
+
+    from flightsw.modes import ObcMode
+    from flightsw.reference import SUN_CORNER_BODY, power_save_reference
+    from tools.sim.closed_loop import _Series
+    from tools.sim.sides import Truth
+
+    sun = np.array([0.3, -0.8, 0.5])
+    sun /= np.linalg.norm(sun)
+    r, v = np.array([7.0e6, 1.0e5, -2.0e5]), np.array([0.0, 1.0e3, 7.4e3])
+    q_ref = power_save_reference(sun, r, v)
+    q = multiply(from_axis_angle(SUN_CORNER_BODY, math.radians(-30.0)), q_ref)  # body-frame roll
+    truth = Truth(0.0, 1056199500.0, q, np.zeros(3), sun, r, v, 1.0, np.zeros(3))
+    thread = SimpleNamespace(modes=SimpleNamespace(mode=ObcMode.PS))
+    series = _Series()
+    series.sample(truth, thread, SimpleNamespace(ads=None))
+    assert series.sun_error[0] == pytest.approx(0.0, abs=1e-6)
+    assert abs(series.roll[0]) == pytest.approx(30.0, abs=1e-6)
+
+
 def test_ads_options_override_what_the_closed_loop_sets_itself():
     from tools.sim import closed_loop
 

@@ -2,8 +2,9 @@
 
 For each law (magnetorquer PD, sliding mode, reaction wheels) runs ``sun-pointing`` and
 ``camera`` and prints the pointing error after settling (PS: Sun corner to Sun, sunlit and
-eclipse; CAM: camera axis to Aalborg during the photo window), the ADS knowledge error
-and the speed. About 25 s of wall time per run.
+eclipse; CAM: camera axis to Aalborg during the photo window), the rotation about the Sun
+line away from PS's second constraint (``roll``), the ADS knowledge error and the speed.
+About 35 s of wall time per run.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ def _rms(stats: dict | None) -> str:
 
 
 def main(seeds: int = 3) -> int:
-    print("scenario      law     seed  PS sunlit  PS eclipse  photo   knowledge   speed")
+    print("scenario      law     seed  PS sunlit  PS eclipse  photo   roll  knowledge   speed")
     for scenario in ("sun-pointing", "camera"):
         for law in ("pd", "smc", "wheels"):
             for seed in range(seeds):
@@ -26,7 +27,7 @@ def main(seeds: int = 3) -> int:
                 p = r["pointing_error_deg"]
                 print(
                     f"{scenario:12s}  {law:6s}  {seed:4d}  {_rms(p['sunlit'])}     "
-                    f"{_rms(p['eclipse'])}      {_rms(p['photo'])}  "
+                    f"{_rms(p['eclipse'])}      {_rms(p['photo'])}  {_rms(r['ps_roll_deg'])} "
                     f"{_rms(r['knowledge_error_deg'])}     {r['speed_x']:5.0f}×",
                     flush=True,
                 )

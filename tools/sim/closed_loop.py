@@ -36,11 +36,17 @@ from fakes.world import WorldConfig
 from fakes.world.orbit import make_tle
 from flightsw.adcs_thread import AdcsThread
 from flightsw.ads.config import ProcessingConfig
+from flightsw.ads.quaternion import conjugate, multiply
 from flightsw.config import AdcsConfig, ControlConfig
 from flightsw.dhcs import Request
 from flightsw.hkstore import HousekeepingStore, integrity_ok
 from flightsw.pic_client import PicClient
-from flightsw.reference import CAMERA_AXIS_BODY, SUN_CORNER_BODY, site_eci_m
+from flightsw.reference import (
+    CAMERA_AXIS_BODY,
+    SUN_CORNER_BODY,
+    power_save_reference,
+    site_eci_m,
+)
 from flightsw.scheduler import PeriodicScheduler
 from hal.pic.control import POINTING_LAWS, WheelPD
 from tools.sim.harness import Progress, error_stats, sun_plane_raan
@@ -421,6 +427,7 @@ class _Series:
         self.sun: list[np.ndarray] = []
         self.q_est: list[np.ndarray] = []
         self.camera_error: list[float] = []
+        self.roll: list[float] = []
         self.sunlit: list[bool] = []
         self.duty: list[float] = []
         self._done: dict | None = None
@@ -437,6 +444,13 @@ class _Series:
             self.camera_error.append(_angle_deg(a_t, line_of_sight))
         else:
             self.camera_error.append(math.nan)
+        if self.mode[-1] == "PS":  # the rotation about the Sun line, which PS holds loosely
+            q_ref = power_save_reference(s.sun_eci, s.r_eci_m, s.v_eci_m_s)
+            d = multiply(s.q, conjugate(q_ref))
+            d = d if d[3] >= 0 else -d
+            self.roll.append(math.degrees(2 * math.atan2(float(d[:3] @ SUN_CORNER_BODY), d[3])))
+        else:
+            self.roll.append(math.nan)
         est = record.ads.estimate if record.ads else None
         self.q_est.append(est.q if est is not None and est.q is not None else _NO_ESTIMATE)
         self.sunlit.append(s.eclipse_fraction >= 1.0)
@@ -490,6 +504,7 @@ class _Series:
                 detumble_time = float(t[settled] - t[first])
         ps_entries = np.array([tr[0] for tr in transitions if tr[1] == "PS"])
         pointing = {"sunlit": None, "eclipse": None, "photo": None}
+        roll = None
         if len(ps_entries):
             # Settled: at least settle_s after the latest entry into PS (the first one, and
             # the return from CAM).
@@ -497,6 +512,7 @@ class _Series:
             judged = (mode == "PS") & (t >= latest + spec.settle_s)
             pointing["sunlit"] = error_stats(sun_err[judged & sunlit])
             pointing["eclipse"] = error_stats(sun_err[judged & ~sunlit])
+            roll = error_stats(np.abs(np.array(self.roll))[judged])
         if photo_window is not None:
             in_photo = (t >= photo_window[0]) & (t < photo_window[1]) & (mode == "CAM")
             pointing["photo"] = error_stats(cam_err[in_photo])
@@ -509,6 +525,7 @@ class _Series:
             "speed_x": duration / wall_s if wall_s > 0 else None,
             "detumble_time_s": detumble_time,
             "pointing_error_deg": pointing,
+            "ps_roll_deg": roll,
             "knowledge_error_deg": error_stats(knowledge[judged_k]),
             "mode_timeline": timeline,
             "transitions": transitions,

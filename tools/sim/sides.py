@@ -31,6 +31,7 @@ class Truth:
     w_body: np.ndarray
     sun_eci: np.ndarray
     r_eci_m: np.ndarray
+    v_eci_m_s: np.ndarray
     eclipse_fraction: float
     coil_duty: np.ndarray
 
@@ -44,6 +45,7 @@ def _truth(world, firmware) -> Truth:
         s.w_body,
         s.sun_eci,
         s.r_eci_m,
+        s.v_eci_m_s,
         s.eclipse_fraction,
         firmware.coils.duty.copy(),
     )
