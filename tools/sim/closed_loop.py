@@ -36,17 +36,11 @@ from fakes.world import WorldConfig
 from fakes.world.orbit import make_tle
 from flightsw.adcs_thread import AdcsThread
 from flightsw.ads.config import ProcessingConfig
-from flightsw.ads.quaternion import conjugate, multiply
 from flightsw.config import AdcsConfig, ControlConfig
 from flightsw.dhcs import Request
 from flightsw.hkstore import HousekeepingStore, integrity_ok
 from flightsw.pic_client import PicClient
-from flightsw.reference import (
-    CAMERA_AXIS_BODY,
-    SUN_CORNER_BODY,
-    power_save_reference,
-    site_eci_m,
-)
+from flightsw.reference import CAMERA_AXIS_BODY, SUN_CORNER_BODY, Z_BODY, site_eci_m
 from flightsw.scheduler import PeriodicScheduler
 from hal.pic.control import POINTING_LAWS, WheelPD
 from tools.sim.harness import Progress, error_stats, sun_plane_raan
@@ -427,7 +421,8 @@ class _Series:
         self.sun: list[np.ndarray] = []
         self.q_est: list[np.ndarray] = []
         self.camera_error: list[float] = []
-        self.roll: list[float] = []
+        self.r: list[np.ndarray] = []
+        self.v: list[np.ndarray] = []
         self.sunlit: list[bool] = []
         self.duty: list[float] = []
         self._done: dict | None = None
@@ -444,13 +439,8 @@ class _Series:
             self.camera_error.append(_angle_deg(a_t, line_of_sight))
         else:
             self.camera_error.append(math.nan)
-        if self.mode[-1] == "PS":  # the rotation about the Sun line, which PS holds loosely
-            q_ref = power_save_reference(s.sun_eci, s.r_eci_m, s.v_eci_m_s)
-            d = multiply(s.q, conjugate(q_ref))
-            d = d if d[3] >= 0 else -d
-            self.roll.append(math.degrees(2 * math.atan2(float(d[:3] @ SUN_CORNER_BODY), d[3])))
-        else:
-            self.roll.append(math.nan)
+        self.r.append(s.r_eci_m)
+        self.v.append(s.v_eci_m_s)
         est = record.ads.estimate if record.ads else None
         self.q_est.append(est.q if est is not None and est.q is not None else _NO_ESTIMATE)
         self.sunlit.append(s.eclipse_fraction >= 1.0)
@@ -464,6 +454,23 @@ class _Series:
     def sun_error(self) -> np.ndarray:
         corner = _body_to_eci(np.array(self.q), SUN_CORNER_BODY)
         return _unit_angle_deg(corner, np.array(self.sun))
+
+    @property
+    def roll(self) -> np.ndarray:
+        """The rotation about the Sun line away from PS's second constraint (body +Z as
+        near the orbit normal as the pointing allows; flightsw.reference), per tick: the
+        angle about the Sun from where the reference puts ``corner × Z`` to where the body
+        has it."""
+        w2 = np.cross(SUN_CORNER_BODY, Z_BODY)
+        w2 /= np.linalg.norm(w2)
+        sun = np.array(self.sun)
+        sun /= np.linalg.norm(sun, axis=1, keepdims=True)
+        want = np.cross(sun, np.cross(np.array(self.r), np.array(self.v)))
+        want /= np.linalg.norm(want, axis=1, keepdims=True)
+        have = _body_to_eci(np.array(self.q), w2)
+        have -= np.sum(have * sun, axis=1, keepdims=True) * sun
+        sine = np.sum(np.cross(want, have) * sun, axis=1)
+        return np.degrees(np.arctan2(sine, np.sum(want * have, axis=1)))
 
     @property
     def knowledge(self) -> np.ndarray:
@@ -512,7 +519,7 @@ class _Series:
             judged = (mode == "PS") & (t >= latest + spec.settle_s)
             pointing["sunlit"] = error_stats(sun_err[judged & sunlit])
             pointing["eclipse"] = error_stats(sun_err[judged & ~sunlit])
-            roll = error_stats(np.abs(np.array(self.roll))[judged])
+            roll = error_stats(np.abs(self.roll)[judged])
         if photo_window is not None:
             in_photo = (t >= photo_window[0]) & (t < photo_window[1]) & (mode == "CAM")
             pointing["photo"] = error_stats(cam_err[in_photo])
