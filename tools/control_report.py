@@ -1,4 +1,5 @@
-"""Closed-loop pointing over seeds and laws: ``python -m tools.control_report [SEEDS]``.
+"""Closed-loop pointing over seeds and laws:
+``python -m tools.control_report [SEEDS] [--scenario NAME] [--law NAME]``.
 
 For each law (magnetorquer PD, sliding mode, reaction wheels) runs ``sun-pointing`` and
 ``camera`` and prints the pointing error after settling (PS: Sun corner to Sun, sunlit and
@@ -9,6 +10,7 @@ About 35 s of wall time per run.
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from tools.sim.closed_loop import run
@@ -18,10 +20,14 @@ def _rms(stats: dict | None) -> str:
     return "   -  " if stats is None else f"{stats['rms']:6.2f}"
 
 
-def main(seeds: int = 3) -> int:
+SCENARIOS = ("sun-pointing", "camera")
+LAWS = ("pd", "smc", "wheels")
+
+
+def main(seeds: int = 3, scenarios=SCENARIOS, laws=LAWS) -> int:
     print("scenario      law     seed  PS sunlit  PS eclipse  photo   roll  knowledge   speed")
-    for scenario in ("sun-pointing", "camera"):
-        for law in ("pd", "smc", "wheels"):
+    for scenario in scenarios:
+        for law in laws:
             for seed in range(seeds):
                 r = run(scenario, seed, law=law)
                 p = r["pointing_error_deg"]
@@ -36,4 +42,9 @@ def main(seeds: int = 3) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(int(sys.argv[1]) if len(sys.argv) > 1 else 3))
+    parser = argparse.ArgumentParser(description="closed-loop pointing over seeds and laws")
+    parser.add_argument("seeds", type=int, nargs="?", default=3, help="seeds 0..N-1")
+    parser.add_argument("--scenario", choices=SCENARIOS, action="append")
+    parser.add_argument("--law", choices=LAWS, action="append")
+    a = parser.parse_args()
+    sys.exit(main(a.seeds, a.scenario or SCENARIOS, a.law or LAWS))
