@@ -227,9 +227,10 @@ class AdcsThread:
             return None
         target = self.modes.camera_target
         w_ref = None
+        a_est = attitude_matrix(est.q)  # ECI -> body at the estimate (CAM, feed-forward)
         if mode is ObcMode.CAM and target is not None:
             # The roll about the camera axis stays where it is: +Z where the estimate has it.
-            z_eci = attitude_matrix(est.q).T @ Z_BODY
+            z_eci = a_est.T @ Z_BODY
             q_ref = camera_reference(
                 target.latitude_deg, target.longitude_deg, utc, refs.r_eci_m, z_eci
             )
@@ -243,7 +244,7 @@ class AdcsThread:
             q_ref = power_save_reference(refs.sun_eci, refs.r_eci_m, refs.v_eci_m_s)
         try:
             reference = error_reference(est.q, est.w, q_ref, w_ref)
-            reference = self._feed_forward(reference, ads_out, mode is ObcMode.CAM)
+            reference = self._feed_forward(reference, ads_out, a_est, mode is ObcMode.CAM)
         except p.ValueRangeError as exc:
             return f"reference not sent: {exc}"
         try:
@@ -257,12 +258,13 @@ class AdcsThread:
         return None
 
     def _feed_forward(
-        self, reference: p.Reference, ads_out: AdsOutput, camera: bool
+        self, reference: p.Reference, ads_out: AdsOutput, a_est: np.ndarray, camera: bool
     ) -> p.Reference:
         """Magnetorquers: add the known disturbance torque ``τ_d`` to the error as
         ``δq₁₋₃ += τ_d/k_p``, so that the PIC's PD asks for ``−k_p δq − k_d δω − τ_d`` and
         cancels it. ``τ_d``: the residual dipole the EKF estimates beyond the calibrated
-        one, in the measured field, and the gravity gradient at the estimated attitude."""
+        one, in the measured field, and the gravity gradient at the estimated attitude
+        (``a_est``, its attitude matrix). ``camera``: the PIC flies CAM's gains."""
         c = self.config.control
         ekf = self.ads.selector.ekf
         b = ads_out.measurements.field_body_t
@@ -274,9 +276,8 @@ class AdcsThread:
             or ekf.n == STATE_SIZE
         ):
             return reference
-        a = attitude_matrix(ads_out.estimate.q)
         disturbance = cross3(ekf.m, b) + gravity_gradient_torque(
-            a @ ads_out.references.r_eci_m, INERTIA_SCB
+            a_est @ ads_out.references.r_eci_m, INERTIA_SCB
         )
         kp, _ = c.magnetorquer_gains(camera)
         v = np.asarray(reference.q[:3]) + disturbance / kp

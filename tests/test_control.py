@@ -319,7 +319,7 @@ def test_the_report_sees_the_rotation_about_the_sun_line_that_the_pointing_does_
     series = _Series()
     series.sample(truth, thread, SimpleNamespace(ads=None))
     assert series.sun_error[0] == pytest.approx(0.0, abs=1e-6)
-    assert abs(series.roll[0]) == pytest.approx(30.0, abs=1e-6)
+    assert series.roll_deg(0) == pytest.approx(30.0, abs=1e-6)
 
 
 def test_ads_options_override_what_the_closed_loop_sets_itself():

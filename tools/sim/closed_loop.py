@@ -36,11 +36,17 @@ from fakes.world import WorldConfig
 from fakes.world.orbit import make_tle
 from flightsw.adcs_thread import AdcsThread
 from flightsw.ads.config import ProcessingConfig
+from flightsw.ads.quaternion import conjugate, multiply
 from flightsw.config import AdcsConfig, ControlConfig
 from flightsw.dhcs import Request
 from flightsw.hkstore import HousekeepingStore, integrity_ok
 from flightsw.pic_client import PicClient
-from flightsw.reference import CAMERA_AXIS_BODY, SUN_CORNER_BODY, Z_BODY, site_eci_m
+from flightsw.reference import (
+    CAMERA_AXIS_BODY,
+    SUN_CORNER_BODY,
+    power_save_reference,
+    site_eci_m,
+)
 from flightsw.scheduler import PeriodicScheduler
 from hal.pic.control import POINTING_LAWS, WheelPD
 from tools.sim.harness import Progress, error_stats, sun_plane_raan
@@ -455,22 +461,13 @@ class _Series:
         corner = _body_to_eci(np.array(self.q), SUN_CORNER_BODY)
         return _unit_angle_deg(corner, np.array(self.sun))
 
-    @property
-    def roll(self) -> np.ndarray:
-        """The rotation about the Sun line away from PS's second constraint (body +Z as
-        near the orbit normal as the pointing allows; flightsw.reference), per tick: the
-        angle about the Sun from where the reference puts ``corner × Z`` to where the body
-        has it."""
-        w2 = np.cross(SUN_CORNER_BODY, Z_BODY)
-        w2 /= np.linalg.norm(w2)
-        sun = np.array(self.sun)
-        sun /= np.linalg.norm(sun, axis=1, keepdims=True)
-        want = np.cross(sun, np.cross(np.array(self.r), np.array(self.v)))
-        want /= np.linalg.norm(want, axis=1, keepdims=True)
-        have = _body_to_eci(np.array(self.q), w2)
-        have -= np.sum(have * sun, axis=1, keepdims=True) * sun
-        sine = np.sum(np.cross(want, have) * sun, axis=1)
-        return np.degrees(np.arctan2(sine, np.sum(want * have, axis=1)))
+    def roll_deg(self, i: int) -> float:
+        """Tick ``i``'s rotation about the Sun line away from PS's second constraint: the
+        angle about the Sun corner of ``q ⊗ q_ref⁻¹``, ``q_ref`` the PS reference of the
+        truth (flightsw.reference), at most 180°."""
+        q_ref = power_save_reference(self.sun[i], self.r[i], self.v[i])
+        d = multiply(self.q[i], conjugate(q_ref))
+        return math.degrees(2 * math.atan2(abs(float(d[:3] @ SUN_CORNER_BODY)), abs(d[3])))
 
     @property
     def knowledge(self) -> np.ndarray:
@@ -519,7 +516,7 @@ class _Series:
             judged = (mode == "PS") & (t >= latest + spec.settle_s)
             pointing["sunlit"] = error_stats(sun_err[judged & sunlit])
             pointing["eclipse"] = error_stats(sun_err[judged & ~sunlit])
-            roll = error_stats(np.abs(self.roll)[judged])
+            roll = error_stats([self.roll_deg(i) for i in np.nonzero(judged)[0]])
         if photo_window is not None:
             in_photo = (t >= photo_window[0]) & (t < photo_window[1]) & (mode == "CAM")
             pointing["photo"] = error_stats(cam_err[in_photo])
