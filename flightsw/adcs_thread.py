@@ -30,7 +30,6 @@ from flightsw import constants as k
 from flightsw import protocol as p
 from flightsw.ads.config import ConfigError
 from flightsw.ads.dynamics import INERTIA_SCB, gravity_gradient_torque
-from flightsw.ads.ekf import STATE_SIZE
 from flightsw.ads.models.orbit import Orbit, PropagationError, TleError
 from flightsw.ads.pipeline import AdsOutput, AttitudeDetermination
 from flightsw.ads.quaternion import attitude_matrix
@@ -273,7 +272,7 @@ class AdcsThread:
             or not c.disturbance_feed_forward
             or b is None
             or not ekf.initialised
-            or ekf.n == STATE_SIZE
+            or ekf.dipole_states is None
         ):
             return reference
         disturbance = cross3(ekf.m, b) + gravity_gradient_torque(

@@ -284,6 +284,10 @@ def test_a_blacklisted_magnetometer_axis_is_rebuilt_from_the_model_strength():
         (dict(sunlight_threshold_a=-1), "sunlight_threshold_a"),
         (dict(set_reset="yes"), "set_reset"),
         (dict(operation="quaternary"), "operation"),
+        (dict(centre_of_mass_m=(0.0, 0.2, 0.0)), "centre_of_mass_m[1]"),
+        (dict(satellite_size_m=(0.1, 0.1)), "satellite_size_m"),
+        (dict(surface_specular=1.5), "surface_specular"),
+        (dict(estimate_centre_of_mass=1), "estimate_centre_of_mass"),
     ],
 )
 def test_configuration_errors_name_the_field(kwargs, field):

@@ -21,7 +21,13 @@ from flightsw.ads.deterministic import (
     svd_wahba,
     triad,
 )
-from flightsw.ads.dynamics import INERTIA_SCB, as_lists, rk4_step
+from flightsw.ads.dynamics import (
+    INERTIA_SCB,
+    SOLAR_PRESSURE_N_M2,
+    as_lists,
+    rk4_step,
+    solar_radiation,
+)
 from flightsw.ads.ekf import EkfConfig, Mekf
 from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_angle, multiply
 from flightsw.ads.selector import Selector, SelectorConfig
@@ -243,6 +249,53 @@ def test_the_residual_dipole_is_only_learnt_once_the_filter_has_converged():
     b = field / np.linalg.norm(field)
     near.update(tilted @ b, b, tilted @ np.array([0.0, 1.0, 0.0]), np.array([0.0, 1.0, 0.0]))
     assert np.linalg.norm(near.m - before) > 0.0
+
+
+def test_the_ekf_finds_the_centre_of_mass_the_solar_pressure_turns_the_body_about():
+    """A body whose centre of mass is 5 mm off its centre, turned by the solar pressure (as
+    much torque as the gravity gradient): the filter that estimates the offset, with the
+    force of its own absorbing-box model (the truth's faces also reflect), finds it; its
+    prediction over a minute without measurements then stays on the truth, where one that
+    does not know the offset has drifted."""
+    d_true = np.array([0.002, -0.003, 0.004])
+    j, ji = as_lists(INERTIA_SCB), as_lists(np.linalg.inv(INERTIA_SCB))
+    sun = np.array([0.2, 0.9, 0.39]) / np.linalg.norm([0.2, 0.9, 0.39])
+    rng = np.random.default_rng(7)
+    q, w = random_q(rng), np.array([1 / 700, 1 / 600, 1 / 500])
+    filters = {}
+    for estimate in (True, False):
+        f = Mekf(EkfConfig(sigma_field=0.003, sigma_sun=0.003, estimate_centre_of_mass=estimate))
+        f.initialise(q, w, p0_attitude=1e-4)
+        filters[estimate] = f
+
+    def srp(attitude):
+        return solar_radiation(
+            attitude_matrix(attitude) @ sun, SOLAR_PRESSURE_N_M2, (0.1,) * 3, 0.0
+        )
+
+    def advance(q, w, t, measure):
+        truth = solar_radiation(attitude_matrix(q) @ sun, SOLAR_PRESSURE_N_M2, (0.1,) * 3, 0.1)
+        q, w = rk4_step(q, w, truth.torque_nm(d_true), 1.0, j, ji)
+        q, w = np.array(q), np.array(w)
+        for f in filters.values():
+            model = srp(f.q)
+            f.predict(1.0, model.torque_centre_nm, None, model.force_n)
+            if measure:
+                a = attitude_matrix(q)
+                b, _ = field_and_sun(t)
+                f.update(a @ b + rng.normal(0, 0.001, 3), b, a @ sun + rng.normal(0, 0.001, 3), sun)
+        return q, w
+
+    for t in range(3000):
+        q, w = advance(q, w, t, True)
+    learnt = filters[True]
+    assert learnt.settled and np.linalg.norm(learnt.d - d_true) < 0.5e-3
+    assert np.all(filters[False].d == 0.0)
+    for t in range(3000, 3060):
+        q, w = advance(q, w, t, False)
+    kept, drifted = deg(filters[True].q, q), deg(filters[False].q, q)
+    print(f"\ncentre of mass {learnt.d * 1e3} mm; a minute unmeasured: {kept:.4f}°, {drifted:.4f}°")
+    assert kept < 0.5 * drifted
 
 
 # --- selector (§3.5) --------------------------------------------------------------------------

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -329,6 +330,26 @@ def test_the_mean_dipole_over_a_second_is_the_laws_and_the_obc_books_it():
     booked = coil_torque_body(hk, b)
     # Within the current sense's resolution (0.15 % at this current); the window is 2 %.
     assert np.allclose(booked, np.cross(COIL_LAW.m, b), rtol=5e-3, atol=0)
+
+
+def test_in_the_modes_without_control_the_current_senses_noise_is_not_booked_as_torque():
+    """INIT and FS drive no coil: the senses read mid-scale ±1 count (never 0 A: a count is
+    0.12 mA, 2e-9 N·m in the field, ten times the gravity gradient), which the OBC must not
+    take for current; the satellite's own dipole still turns it. PS books what they read."""
+    from flightsw.ads.pipeline import coil_torque_body
+
+    board = Board()
+    board.boot(p.Mode.FS)
+    hk = board.run(1.0)
+    assert hk.mode is p.Mode.FS and set(hk.current) <= {k.ADC_MID + i for i in range(-3, 4)}
+    b = np.array([20e-6, -30e-6, 10e-6])
+    noisy = p.Housekeeping(hk.mode, hk.error, hk.mag, hk.sun, (2047, 2048, 2050), hk.temp)
+    for mode in (p.Mode.INIT, p.Mode.FS):
+        assert np.all(coil_torque_body(dataclasses.replace(noisy, mode=mode), b) == 0.0)
+    own = (1e-3, 0.0, -2e-3)
+    assert np.allclose(coil_torque_body(noisy, b, own), np.cross(own, b), rtol=1e-12, atol=0)
+    driven = coil_torque_body(dataclasses.replace(noisy, mode=p.Mode.PS), b)
+    assert np.linalg.norm(driven) > 1e-9
 
 
 def test_disabling_a_coil_in_alg_onoff_stops_it():

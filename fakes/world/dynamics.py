@@ -19,17 +19,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fakes.world.vec import cross
 from flightsw.ads.dynamics import (
     A_SCB_TO_SCP,
     A_SCB_TO_SCP_PRINTED,
+    FACE_NORMALS,
     INERTIA_SCB,
     MU_EARTH,
     PRINCIPAL_INERTIA,
+    SOLAR_PRESSURE_N_M2,
     as_lists,
+    box_faces,
     gravity_gradient_torque,
     nearest_rotation,
     rk4_step,
+    solar_radiation_face_forces,
 )
 from flightsw.ads.quaternion import attitude_matrix
 from flightsw.vec import cross3, norm
@@ -46,6 +49,7 @@ __all__ = [
     "gravity_gradient_torque",
     "exponential_density",
     "FACE_NORMALS",
+    "SOLAR_PRESSURE_N_M2",
 ]
 
 
@@ -79,11 +83,6 @@ class RigidBody:
 
 # --- surface forces -------------------------------------------------------------------------
 
-FACE_NORMALS = np.array(
-    [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=float
-)
-SOLAR_PRESSURE_N_M2 = 4.56e-6  # at 1 AU, absorbed
-
 
 @dataclass
 class SurfaceModel:
@@ -95,23 +94,16 @@ class SurfaceModel:
     specular: float = 0.1  # specular reflectivity of the faces (rest absorbed)
 
     def __post_init__(self) -> None:
-        sx, sy, sz = self.size_m
-        half = np.array([sx, sy, sz]) / 2
-        self.areas = np.array([sy * sz, sy * sz, sx * sz, sx * sz, sx * sy, sx * sy])
-        self.arms = FACE_NORMALS * half - np.asarray(self.centre_of_mass_m)
-        self._arm_x_normal = cross(self.arms, FACE_NORMALS)
+        self.areas, centres = box_faces(self.size_m)
+        self.arms = centres - np.asarray(self.centre_of_mass_m)
 
     def solar_radiation_torque(self, sun_body: np.ndarray, pressure_n_m2: float) -> np.ndarray:
-        """Each lit face ``i`` takes ``F_i = −P A_i c_i [(1−s) ŝ + 2 s c_i n_i]``
-        (``c_i = n_i·ŝ > 0``); the torque ``Σ r_i × F_i`` is summed in two matrix products."""
+        """``Σ r_i × F_i`` of :func:`~flightsw.ads.dynamics.solar_radiation_face_forces`,
+        with the arms ``r_i`` from the centre of mass to the face centres."""
         if pressure_n_m2 <= 0:
             return np.zeros(3)
-        c = np.maximum(FACE_NORMALS @ sun_body, 0.0)
-        w = self.areas * c
-        spec = self.specular
-        return -pressure_n_m2 * (
-            (1 - spec) * cross3(w @ self.arms, sun_body) + 2 * spec * ((w * c) @ self._arm_x_normal)
-        )
+        forces = solar_radiation_face_forces(sun_body, pressure_n_m2, self.areas, self.specular)
+        return np.cross(self.arms, forces).sum(axis=0)
 
     def aerodynamic_torque(self, v_rel_body_m_s: np.ndarray, density_kg_m3: float) -> np.ndarray:
         """Each facing face takes ``−½ ρ C_D v² A_i cos_i v̂``: all along ``v̂``, so the torque

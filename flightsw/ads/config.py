@@ -111,7 +111,8 @@ class ProcessingConfig:
     # the deterministic weights and the EKF's R. None: the field's is the magnetometer's
     # 0.2° with the truncation error of the on-board IGRF degree (its own spectrum).
     field_sigma_deg: float | None = None
-    sun_sigma_deg: float = 1.0
+    # The sun's: after the albedo correction, 0.31° RMS and 0.53° p95 over TS5.3c.
+    sun_sigma_deg: float = 0.5
     # The satellite's own magnetic dipole as calibrated on ground (A·m², SCB): the EKF
     # knows its torque in the measured field as it knows the coils' (eq. 11.18).
     residual_dipole_am2: tuple[float, ...] = (0.0, 0.0, 0.0)
@@ -121,6 +122,16 @@ class ProcessingConfig:
     unmodelled_torque_nm: float = 3e-8
     # The EKF estimates what calibration left of the residual dipole (three more states).
     estimate_residual_dipole: bool = True
+    # Solar radiation pressure: the satellite is a box of this size (m, SCB axes) whose
+    # faces reflect this fraction of the light specularly (the rest absorbed); its torque
+    # about the centre of mass ground measured (m from the box's centre, SCB) is known to
+    # the EKF's propagation, as the gravity gradient is. A few millimetres off centre are
+    # as much torque as the gravity gradient.
+    satellite_size_m: tuple[float, ...] = (0.1, 0.1, 0.1)
+    surface_specular: float = 0.0
+    centre_of_mass_m: tuple[float, ...] = (0.0, 0.0, 0.0)
+    # The EKF estimates what the measurement left of the centre of mass (three more states).
+    estimate_centre_of_mass: bool = True
     # Plausibility checks (flightsw.ads.plausibility): a measurement that fails is kept out
     # of attitude determination for the tick and named in housekeeping.
     plausibility: bool = True
@@ -165,6 +176,16 @@ class ProcessingConfig:
             "residual_dipole_am2",
             _floats("residual_dipole_am2", self.residual_dipole_am2, 3, -0.1, 0.1),
         )
+        put(
+            self,
+            "satellite_size_m",
+            _floats("satellite_size_m", self.satellite_size_m, 3, 0.01, 1.0),
+        )
+        put(
+            self,
+            "centre_of_mass_m",
+            _floats("centre_of_mass_m", self.centre_of_mass_m, 3, -0.05, 0.05),
+        )
         if not isinstance(self.blacklist, Blacklist):
             raise ConfigError("blacklist: expected a Blacklist")
         put(
@@ -182,6 +203,7 @@ class ProcessingConfig:
             ("lit_threshold_a", 0.0, 1.7e-3),
             ("thermistor_offset_c", -10.0, 10.0),
             ("unmodelled_torque_nm", 0.0, 1e-5),
+            ("surface_specular", 0.0, 1.0),
             ("field_strength_tolerance", 0.01, 10.0),
             ("max_body_rate_deg_s", 0.1, 360.0),
             ("pair_angle_tolerance_deg", 0.1, 180.0),
@@ -207,6 +229,7 @@ class ProcessingConfig:
             "set_reset",
             "albedo_auto_off",
             "estimate_residual_dipole",
+            "estimate_centre_of_mass",
             "plausibility",
             "auto_exclude",
         ):

@@ -23,6 +23,13 @@ with ``q̄ = δq̄ ⊗ q̂`` (eq. 11.14).
   a property of the satellite and survives a re-initialisation of the attitude. Until the
   filter has converged the dipole is a consider state (Schmidt): kept in the covariance,
   not corrected, since the residuals of a wrong attitude would be taken for torque.
+* Optional (``estimate_centre_of_mass``, beyond the report): three more states, the error
+  ``d`` of the centre of mass (m, SCB) against where ground measured it. Solar radiation
+  pressure on the faces (its force ``F`` known from the Sun and the box) turns the body by
+  ``F × d`` (``∂ω̇/∂d = J⁻¹[F×]``): a few millimetres are as much torque as the gravity
+  gradient, and the propagation of a filter that does not know them drifts by tens of
+  degrees an orbit. Like the dipole it is learnt in sunlight, once the filter has
+  converged, and survives a re-initialisation.
 
 Beyond the report: while the innovations show that the linearisation cannot be right
 (one huge, or a window of them too large for a right attitude), the attitude covariance
@@ -42,8 +49,7 @@ from flightsw.ads.dynamics import INERTIA_SCB, as_lists, rk4_step
 from flightsw.ads.quaternion import attitude_matrix, multiply
 from flightsw.vec import cross3, floats, norm
 
-STATE_SIZE = 6  # [δq, Δω]  (eq. 11.13)
-STATE_SIZE_WITH_DIPOLE = 9  # [δq, Δω, Δm]
+STATE_SIZE = 6  # [δq, Δω]  (eq. 11.13); then Δm and Δd, each when estimated
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -57,13 +63,12 @@ class EkfConfig:
     """Tuning. Standard deviations of unit vectors are in radians (small-angle)."""
 
     q_attitude: float = 1e-11  # process noise on δq per second (eq. 11.31)
-    q_rate: float = 1e-13  # process noise on Δω per second, (rad/s)²
+    # Process noise on Δω per second, (rad/s)²: what the torque model does not know. The
+    # known torques (gravity gradient, coils, solar pressure at the estimated centre of
+    # mass) leave little; the pipeline adds the unmodelled torque it is configured with.
+    q_rate: float = 1e-16
     sigma_field: float = 0.015  # field direction: model error of a low-degree IGRF
     sigma_sun: float = 0.035  # sun direction: cosine error, albedo residual
-    # With a sun sensor missing, the direction of the Sun's projection on the plane the other
-    # axes span: fewer faces, so the cosine errors and the albedo residual no longer partly
-    # cancel between opposite faces (2: measured over TS5.3c seeds and faces, 1.5-2 best).
-    sun_partial_sigma_factor: float = 2.0
     p0_attitude: float = 0.3  # initial δq variance (half-angle²): large, any attitude
     p0_rate: float = 1e-5  # initial rate variance, (rad/s)²
     converged_deg: float = 5.0  # 3σ attitude bound for "converged"
@@ -79,6 +84,9 @@ class EkfConfig:
     estimate_residual_dipole: bool = False
     p0_residual_dipole: float = 1e-6  # initial variance of the dipole error, (A·m²)²
     q_residual_dipole: float = 1e-16  # its random walk, (A·m²)² per second
+    estimate_centre_of_mass: bool = False
+    p0_centre_of_mass: float = 2.5e-5  # initial variance of its error, m² (5 mm)
+    q_centre_of_mass: float = 1e-13  # its random walk, m² per second (0.1 mm a day)
 
 
 class Mekf:
@@ -89,27 +97,44 @@ class Mekf:
         self.inertia = np.asarray(inertia, dtype=float)
         self.inertia_inv = np.linalg.inv(self.inertia)
         self._j, self._ji = as_lists(self.inertia), as_lists(self.inertia_inv)
-        self.n = STATE_SIZE_WITH_DIPOLE if c.estimate_residual_dipole else STATE_SIZE
+        # Where the parameter states sit in [δq, Δω, …] (None: not estimated).
+        self.dipole_states = self.mass_states = None
+        n = STATE_SIZE
+        if c.estimate_residual_dipole:
+            self.dipole_states, n = slice(n, n + 3), n + 3
+        if c.estimate_centre_of_mass:
+            self.mass_states, n = slice(n, n + 3), n + 3
+        self.n = n
         self.q = np.array([0.0, 0.0, 0.0, 1.0])
         self.w = np.zeros(3)
         self.m = np.zeros(3)  # residual dipole estimate (with estimate_residual_dipole)
+        self.d = np.zeros(3)  # centre-of-mass error estimate (with estimate_centre_of_mass)
         self.p = self._p0(c.p0_attitude)
-        noise = [c.q_attitude] * 3 + [c.q_rate] * 3
-        if self.n == STATE_SIZE_WITH_DIPOLE:
-            noise += [c.q_residual_dipole] * 3
-        self.q_noise = np.diag(noise)
+        self.q_noise = np.diag(self._parameter_diagonal([c.q_attitude] * 3 + [c.q_rate] * 3))
         self.initialised = False
         self._innovations: deque[float] = deque(maxlen=c.innovation_window_s)
         self.settled = False  # converged() after the last update (evaluated once there)
+        # One hypothesis of the selector's acquisition: the dipole and the centre of mass
+        # are held where they are, neither learnt nor let into the covariance, so that all
+        # hypotheses are judged on one torque model and none takes the freedom of an
+        # uncertain torque to fit its own attitude (a wrong one would fit better).
+        self.acquiring = False
         self.large_angle_updates = 0
         self.reinflations = 0
 
+    def _parameter_diagonal(self, head: list[float], initial: bool = False) -> list[float]:
+        """``head`` (attitude and rate) followed by the parameter states' process noise,
+        or their initial variance."""
+        c = self.config
+        if self.dipole_states is not None:
+            head = head + [c.p0_residual_dipole if initial else c.q_residual_dipole] * 3
+        if self.mass_states is not None:
+            head = head + [c.p0_centre_of_mass if initial else c.q_centre_of_mass] * 3
+        return head
+
     def _p0(self, p0_attitude: float) -> np.ndarray:
         c = self.config
-        diagonal = [p0_attitude] * 3 + [c.p0_rate] * 3
-        if self.n == STATE_SIZE_WITH_DIPOLE:
-            diagonal += [c.p0_residual_dipole] * 3
-        return np.diag(diagonal)
+        return np.diag(self._parameter_diagonal([p0_attitude] * 3 + [c.p0_rate] * 3, True))
 
     def initialise(
         self, q: np.ndarray, w: np.ndarray | None = None, p0_attitude: float | None = None
@@ -117,25 +142,33 @@ class Mekf:
         c = self.config
         self.q = np.asarray(q, dtype=float) / norm(q)
         self.w = np.zeros(3) if w is None else np.asarray(w, dtype=float)
-        dipole_p = self.p[6:9, 6:9].copy() if self.initialised and self.n > STATE_SIZE else None
+        learnt = self.p[STATE_SIZE:, STATE_SIZE:].copy() if self.initialised else None
         self.p = self._p0(c.p0_attitude if p0_attitude is None else p0_attitude)
-        if dipole_p is not None:  # what was learnt of the dipole is kept
-            self.p[6:9, 6:9] = dipole_p
+        if learnt is not None:  # what was learnt of the dipole and the centre of mass is kept
+            self.p[STATE_SIZE:, STATE_SIZE:] = learnt
         self._innovations.clear()
         self.initialised = True
         self.settled = False
 
     # --- propagation -------------------------------------------------------------------
 
-    def transition(self, dt: float, field_body_t: np.ndarray | None = None) -> np.ndarray:
+    def transition(
+        self,
+        dt: float,
+        field_body_t: np.ndarray | None = None,
+        surface_force_n: np.ndarray | None = None,
+    ) -> np.ndarray:
         """``Φ = I + F·Ts`` (eq. 11.25) with F₁ of eq. 11.22 and F₂ of the full inertia."""
         w = self.w
         f = np.zeros((self.n, self.n))
         f[:3, :3] = -skew(w)
         f[:3, 3:6] = 0.5 * np.eye(3)
         f[3:6, 3:6] = self.inertia_inv @ (skew(self.inertia @ w) - skew(w) @ self.inertia)
-        if self.n > STATE_SIZE and field_body_t is not None:
-            f[3:6, 6:9] = -self.inertia_inv @ skew(field_body_t)  # ∂(J⁻¹ m×B)/∂m
+        if not self.acquiring:  # the parameters' uncertainty enters the rates
+            if self.dipole_states is not None and field_body_t is not None:
+                f[3:6, self.dipole_states] = -self.inertia_inv @ skew(field_body_t)  # ∂(m×B)/∂m
+            if self.mass_states is not None and surface_force_n is not None:
+                f[3:6, self.mass_states] = self.inertia_inv @ skew(surface_force_n)  # ∂(F×d)/∂d
         return np.eye(self.n) + f * dt
 
     def predict(
@@ -143,13 +176,17 @@ class Mekf:
         dt: float,
         torque_body: np.ndarray | None = None,
         field_body_t: np.ndarray | None = None,
+        surface_force_n: np.ndarray | None = None,
     ) -> None:
         """Propagate by ``dt`` with the known torque; ``field_body_t`` (the measured field,
-        T) carries the estimated residual dipole's torque when that is estimated."""
+        T) carries the estimated residual dipole's torque and ``surface_force_n`` (SCB, N:
+        the solar pressure's) that of the estimated centre-of-mass error, when estimated."""
         tau = np.zeros(3) if torque_body is None else torque_body
-        phi = self.transition(dt, field_body_t)
-        if self.n > STATE_SIZE and field_body_t is not None:
+        phi = self.transition(dt, field_body_t, surface_force_n)
+        if self.dipole_states is not None and field_body_t is not None:
             tau = tau + cross3(self.m, field_body_t)
+        if self.mass_states is not None and surface_force_n is not None:
+            tau = tau + cross3(surface_force_n, self.d)
         q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
         self.q, self.w = np.array(q), np.array(w)
         self.p = phi @ self.p @ phi.T + self.q_noise * dt
@@ -163,31 +200,11 @@ class Mekf:
         field_ref: np.ndarray | None,
         sun_body: np.ndarray | None = None,
         sun_ref: np.ndarray | None = None,
-        sun_partial: np.ndarray | None = None,
     ) -> None:
-        """Correct with unit vectors (body measurement, ECI reference); None drops a pair.
-        ``sun_partial``: in place of ``sun_body``, the body sun components the sensors
-        measure (nan where unknown), with a sensor missing: their direction in the plane
-        they span is used."""
+        """Correct with unit vectors (body measurement, ECI reference); None drops a pair."""
         c = self.config
         a = attitude_matrix(self.q)
         rows, residuals, variances = [], [], []
-        if sun_partial is not None and sun_ref is not None:
-            # The direction of the Sun's projection on the plane of the measured axes: a
-            # ratio of currents, free of the irradiance and gain errors their size carries.
-            predicted = a @ (sun_ref / norm(sun_ref))
-            known = ~np.isnan(sun_partial)
-            p_plane, z_plane = predicted[known], sun_partial[known]
-            size = float(norm(p_plane))
-            if size > 0.2 and float(norm(z_plane)) > 0.2:
-                u = p_plane / size
-                h = np.zeros((3, self.n))
-                h[:, :3] = 2.0 * skew(predicted)  # eq. 11.30
-                h_plane = (np.eye(len(u)) - np.outer(u, u)) @ h[known] / size
-                rows.append(h_plane)
-                residuals.append(z_plane / float(norm(z_plane)) - u)
-                variances += [(c.sun_partial_sigma_factor * c.sigma_sun / size) ** 2] * len(u)
-            sun_body = None
         for meas, ref, sigma in (
             (field_body, field_ref, c.sigma_field),
             (sun_body, sun_ref, c.sigma_sun),
@@ -200,8 +217,8 @@ class Mekf:
             rows.append(h)
             residuals.append(meas / norm(meas) - predicted)
             variances += [sigma * sigma] * 3
-        # The dipole learns only from a filter that had converged (consider state below).
-        learning_dipole = self.settled
+        # The parameters learn only from a filter that had converged (consider states below).
+        learning = self.settled and not self.acquiring
         if not rows:
             self.settled = self.converged()
             return
@@ -219,11 +236,12 @@ class Mekf:
         r = np.diag(variances)
         s = h @ self.p @ h.T + r
         k = np.linalg.solve(s, h @ self.p).T  # K = P Hᵀ S⁻¹ (S symmetric)
-        if self.n > STATE_SIZE and not learning_dipole:
-            # Schmidt's consider state: the dipole is not corrected by updates of a filter
-            # that has not converged (its residuals are attitude error, not torque), but its
-            # covariance and correlations are kept; Joseph form is right for any gain.
-            k[6:9] = 0.0
+        if not learning:
+            # Schmidt's consider states: the parameters are not corrected by updates of a
+            # filter that has not converged (its residuals are attitude error, not torque),
+            # but their covariance and correlations are kept; Joseph form is right for any
+            # gain.
+            k[STATE_SIZE:] = 0.0
         dx = k @ y
         i_kh = np.eye(self.n) - k @ h
         self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
@@ -246,8 +264,10 @@ class Mekf:
         if self.q[3] < 0:
             self.q = -self.q
         self.w = self.w + dx[3:6]  # eq. 11.15
-        if self.n > STATE_SIZE:
-            self.m = self.m + dx[6:9]
+        if self.dipole_states is not None:
+            self.m = self.m + dx[self.dipole_states]
+        if self.mass_states is not None:
+            self.d = self.d + dx[self.mass_states]
 
     # --- health ------------------------------------------------------------------------
 
@@ -256,7 +276,7 @@ class Mekf:
     def diverged(self) -> bool:
         """The state or covariance is non-finite, or the rate is beyond physics."""
         # One sum: any NaN or infinity in the parts makes it non-finite.
-        total = float(self.q.sum() + self.w.sum() + self.p.sum() + self.m.sum())
+        total = float(self.q.sum() + self.w.sum() + self.p.sum() + self.m.sum() + self.d.sum())
         return not (math.isfinite(total) and norm(self.w) < self.MAX_RATE_RAD_S)
 
     @property

@@ -19,17 +19,28 @@ from flightsw import constants as k
 from flightsw.ads import plausibility, processing
 from flightsw.ads.config import AlbedoCorrection, ProcessingConfig
 from flightsw.ads.deterministic import DeterministicEstimator
-from flightsw.ads.dynamics import INERTIA_SCB, PRINCIPAL_INERTIA, gravity_gradient_torque
+from flightsw.ads.dynamics import (
+    INERTIA_SCB,
+    PRINCIPAL_INERTIA,
+    SOLAR_PRESSURE_N_M2,
+    gravity_gradient_torque,
+    solar_radiation,
+)
 from flightsw.ads.ekf import EkfConfig, Mekf
 from flightsw.ads.models import albedo, frames, igrf, sun
 from flightsw.ads.models.orbit import Orbit
 from flightsw.ads.models.timescales import decimal_year
 from flightsw.ads.quaternion import attitude_matrix
 from flightsw.ads.selector import Estimate, Selector, SelectorConfig
-from flightsw.protocol import Housekeeping
+from flightsw.protocol import Housekeeping, Mode
 from flightsw.vec import cross3, norm
 
 EARTH_RADIUS_M = 6_378_137.0
+# The PIC drives no coil in these modes (INIT's self-test pulses are momentary, FS turns
+# the coils off). The current senses still read their noise and the half-count offset of
+# the mid-scale code: taken for current, ~1e-4 A·m², ~2e-9 N·m in the field, ten times the
+# gravity gradient, a random torque that would cost the EKF its trust in the dynamics.
+COILS_OFF_MODES = frozenset({Mode.INIT, Mode.FS})
 
 
 @dataclass(frozen=True)
@@ -74,10 +85,11 @@ def coil_torque_body(
     the second is that times :data:`~flightsw.constants.COIL_DRIVEN_FRACTION`."""
     if field_body_t is None:
         return np.zeros(3)
-    volts = k.counts_to_volts(np.array(hk.current))
-    amps = (volts - k.CURRENT_SENSE_ZERO_V) / k.CURRENT_SENSE_V_PER_A
-    coils = k.COIL_DRIVEN_FRACTION * k.COIL_TURNS * k.COIL_AREA_M2 * amps
-    dipole = coils + np.asarray(residual_dipole_am2)
+    dipole = np.asarray(residual_dipole_am2, dtype=float)
+    if hk.mode not in COILS_OFF_MODES:
+        volts = k.counts_to_volts(np.array(hk.current))
+        amps = (volts - k.CURRENT_SENSE_ZERO_V) / k.CURRENT_SENSE_V_PER_A
+        dipole = dipole + k.COIL_DRIVEN_FRACTION * k.COIL_TURNS * k.COIL_AREA_M2 * amps
     return cross3(dipole, field_body_t)
 
 
@@ -126,6 +138,7 @@ def build_selector(
             "sigma_sun": ss,
             "q_rate": q_rate,
             "estimate_residual_dipole": config.estimate_residual_dipole,
+            "estimate_centre_of_mass": config.estimate_centre_of_mass,
         }
     )
     return Selector(
@@ -288,8 +301,18 @@ class AttitudeDetermination:
         torque = coil_torque_body(hk, field_for_torque, c.residual_dipole_am2)  # eq. 11.18
         if actuator_torque_body is not None:
             torque = torque + actuator_torque_body
+        surface_force = None
         if a_believed is not None:  # gravity gradient is known too: the orbit gives r
             torque = torque + gravity_gradient_torque(a_believed @ refs.r_eci_m, INERTIA_SCB)
+            if not refs.eclipse:  # and the solar pressure, the Sun's direction in the body
+                srp = solar_radiation(
+                    a_believed @ refs.sun_eci,
+                    SOLAR_PRESSURE_N_M2 / refs.sun_distance_au**2,
+                    c.satellite_size_m,
+                    c.surface_specular,
+                )
+                torque = torque + srp.torque_nm(c.centre_of_mass_m)
+                surface_force = srp.force_n
         estimate = self.selector.step(
             unix_time,
             dt,
@@ -301,6 +324,7 @@ class AttitudeDetermination:
             torque,
             m.field_body_t,
             m.sun_partial,
+            surface_force,
         )
         self._converged = estimate.ekf_converged
         return AdsOutput(

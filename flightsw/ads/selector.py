@@ -30,6 +30,19 @@ from flightsw.ads.ekf import Mekf
 from flightsw.ads.quaternion import from_axis_angle, multiply
 
 
+def _whole_sun(sun_body, sun_ref, sun_partial) -> tuple:
+    """The sun pair the EKF takes: none while a face is missing on the lit side
+    (``sun_partial``, even where the processing rebuilt the vector for the deterministic
+    solution). Fewer faces no longer cancel each other's cosine errors and albedo residual;
+    the field and the dynamics (with the solar pressure's torque) carry the attitude better:
+    TS5.3c with the +Y sensor black-listed, sunlit 1.65° against 2.6° with the direction of
+    the Sun's projection on the measured axes as a measurement, and 3.1° with the vector
+    rebuilt from the full-sun magnitude."""
+    if sun_partial is not None:
+        return None, None
+    return sun_body, sun_ref
+
+
 def _cube_rotations() -> list[np.ndarray]:
     """The 24 proper rotations of a cube (identity first), as quaternions."""
     out = [np.array([0.0, 0.0, 0.0, 1.0])]
@@ -104,6 +117,7 @@ class Selector:
         self._last_converged = t
         self._reinit_pending = False
         self._bank = []
+        self.ekf.acquiring = False
         if p0_deg is None and self.config.acquisition_hypotheses:
             self._bank = [
                 self._copy_filter(multiply(r, np.asarray(q, dtype=float)))
@@ -111,6 +125,8 @@ class Selector:
             ]
             self._bank_until = t + self.config.acquisition_s
             self._bank_score = [0.0] * (len(self._bank) + 1)
+            for f in (self.ekf, *self._bank):
+                f.acquiring = True  # one torque model for all (Mekf.acquiring)
         self._switch(t, event, cause)
 
     def fall_back(self, t: float, lost: str) -> None:
@@ -143,19 +159,21 @@ class Selector:
         sun_ref,
         field_t=None,
         sun_partial: np.ndarray | None = None,
+        surface_force_n: np.ndarray | None = None,
     ) -> None:
         """Advance every hypothesis; at the end of acquisition keep the most consistent."""
         filters = [self.ekf, *self._bank]
         for i, f in enumerate(filters):
             if i:
-                f.predict(dt, torque, field_t)
-                f.update(field_body, field_ref, sun_body, sun_ref, sun_partial)
+                f.predict(dt, torque, field_t, surface_force_n)
+                f.update(field_body, field_ref, *_whole_sun(sun_body, sun_ref, sun_partial))
             if f.last_innovation_deg is not None:
                 self._bank_score[i] += f.last_innovation_deg**2
         if t >= self._bank_until:
             best = int(np.argmin(self._bank_score))
             if best:
                 self.ekf = filters[best]
+            self.ekf.acquiring = False
             self._bank = []
             self._switch(
                 t,
@@ -175,9 +193,12 @@ class Selector:
         torque_body: np.ndarray | None = None,
         field_body_t: np.ndarray | None = None,
         sun_partial: np.ndarray | None = None,
+        surface_force_n: np.ndarray | None = None,
     ) -> Estimate:
         """One tick with unit vectors (None where unavailable); ``field_body_t`` is the
-        measured field in tesla (the residual dipole's torque, when the EKF estimates it)."""
+        measured field in tesla (the residual dipole's torque, when the EKF estimates it),
+        ``surface_force_n`` the solar pressure's force (N, SCB; that of the centre-of-mass
+        error)."""
         c = self.config
         self.filter_converged = False
         if self._start is None:
@@ -205,8 +226,8 @@ class Selector:
             source = "none" if det.q is None else ("held" if det.held else "deterministic")
             return Estimate(det.q, w_det, source, c.operation, False, det.held, det.reason)
 
-        self.ekf.predict(dt, torque_body, field_body_t)
-        self.ekf.update(field_body, field_ref, sun_body, sun_ref, sun_partial)
+        self.ekf.predict(dt, torque_body, field_body_t, surface_force_n)
+        self.ekf.update(field_body, field_ref, *_whole_sun(sun_body, sun_ref, sun_partial))
         if self.ekf.diverged():
             # Never fly a filter that has left physics: drop it and start again the way
             # the operation starts it (primary: at the next deterministic solution).
@@ -226,6 +247,7 @@ class Selector:
                 sun_ref,
                 field_body_t,
                 sun_partial,  # the hypotheses see the sun as the filter does
+                surface_force_n,
             )
         self.filter_converged = self.ekf.settled
         converged = self.filter_converged and not self._bank
