@@ -81,6 +81,10 @@ class EkfConfig:
     # ... and while the innovations of the last window are consistently larger than a
     # right attitude can give (a false solution, e.g. magnetometer-only from far off).
     reinflate_window_deg: float = 6.0
+    # With a sun sensor missing, the direction of the Sun's projection on the plane the other
+    # axes span: fewer faces, so the cosine errors and the albedo residual no longer partly
+    # cancel between opposite faces (2: measured over TS5.3c seeds and faces, 1.5-2 best).
+    sun_partial_sigma_factor: float = 2.0
     estimate_residual_dipole: bool = False
     p0_residual_dipole: float = 1e-6  # initial variance of the dipole error, (A·m²)²
     q_residual_dipole: float = 1e-16  # its random walk, (A·m²)² per second
@@ -200,11 +204,38 @@ class Mekf:
         field_ref: np.ndarray | None,
         sun_body: np.ndarray | None = None,
         sun_ref: np.ndarray | None = None,
+        sun_partial: np.ndarray | None = None,
     ) -> None:
-        """Correct with unit vectors (body measurement, ECI reference); None drops a pair."""
+        """Correct with unit vectors (body measurement, ECI reference); None drops a pair.
+        ``sun_partial``: in place of ``sun_body``, the body sun components the sensors
+        measure (nan where unknown), with a sensor missing: their direction in the plane
+        they span is used by a hypothesis of the selector's acquisition only."""
         c = self.config
         a = attitude_matrix(self.q)
         rows, residuals, variances = [], [], []
+        if sun_partial is not None and sun_ref is not None and self.acquiring:
+            # The direction of the Sun's projection on the plane of the measured axes: a
+            # ratio of currents, free of the irradiance and gain errors their size carries.
+            # Its errors no longer cancel between opposite faces: it tells one hypothesis
+            # of the acquisition from another, but drags a filter that tracks, which the
+            # field and the dynamics carry better (TS5.3c with the +Y sensor black-listed:
+            # sunlit 1.3° without it, 2.6° with it; the same with the +X sensor, whose
+            # acquisition from the default attitude needs it, picks a wrong hypothesis
+            # without it).
+            predicted = a @ (sun_ref / norm(sun_ref))
+            known = ~np.isnan(sun_partial)
+            p_plane, z_plane = predicted[known], sun_partial[known]
+            size = float(norm(p_plane))
+            if size > 0.2 and float(norm(z_plane)) > 0.2:
+                u = p_plane / size
+                h = np.zeros((3, self.n))
+                h[:, :3] = 2.0 * skew(predicted)  # eq. 11.30
+                h_plane = (np.eye(len(u)) - np.outer(u, u)) @ h[known] / size
+                rows.append(h_plane)
+                residuals.append(z_plane / float(norm(z_plane)) - u)
+                variances += [(c.sun_partial_sigma_factor * c.sigma_sun / size) ** 2] * len(u)
+        if sun_partial is not None:  # the vector rebuilt for the deterministic solution
+            sun_body = None
         for meas, ref, sigma in (
             (field_body, field_ref, c.sigma_field),
             (sun_body, sun_ref, c.sigma_sun),

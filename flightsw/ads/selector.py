@@ -30,19 +30,6 @@ from flightsw.ads.ekf import Mekf
 from flightsw.ads.quaternion import from_axis_angle, multiply
 
 
-def _whole_sun(sun_body, sun_ref, sun_partial) -> tuple:
-    """The sun pair the EKF takes: none while a face is missing on the lit side
-    (``sun_partial``, even where the processing rebuilt the vector for the deterministic
-    solution). Fewer faces no longer cancel each other's cosine errors and albedo residual;
-    the field and the dynamics (with the solar pressure's torque) carry the attitude better:
-    TS5.3c with the +Y sensor black-listed, sunlit 1.65° against 2.6° with the direction of
-    the Sun's projection on the measured axes as a measurement, and 3.1° with the vector
-    rebuilt from the full-sun magnitude."""
-    if sun_partial is not None:
-        return None, None
-    return sun_body, sun_ref
-
-
 def _cube_rotations() -> list[np.ndarray]:
     """The 24 proper rotations of a cube (identity first), as quaternions."""
     out = [np.array([0.0, 0.0, 0.0, 1.0])]
@@ -166,7 +153,7 @@ class Selector:
         for i, f in enumerate(filters):
             if i:
                 f.predict(dt, torque, field_t, surface_force_n)
-                f.update(field_body, field_ref, *_whole_sun(sun_body, sun_ref, sun_partial))
+                f.update(field_body, field_ref, sun_body, sun_ref, sun_partial)
             if f.last_innovation_deg is not None:
                 self._bank_score[i] += f.last_innovation_deg**2
         if t >= self._bank_until:
@@ -227,7 +214,7 @@ class Selector:
             return Estimate(det.q, w_det, source, c.operation, False, det.held, det.reason)
 
         self.ekf.predict(dt, torque_body, field_body_t, surface_force_n)
-        self.ekf.update(field_body, field_ref, *_whole_sun(sun_body, sun_ref, sun_partial))
+        self.ekf.update(field_body, field_ref, sun_body, sun_ref, sun_partial)
         if self.ekf.diverged():
             # Never fly a filter that has left physics: drop it and start again the way
             # the operation starts it (primary: at the next deterministic solution).
