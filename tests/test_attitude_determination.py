@@ -22,11 +22,12 @@ from flightsw.ads.deterministic import (
     triad,
 )
 from flightsw.ads.dynamics import (
+    FACE_NORMALS,
     INERTIA_SCB,
     SOLAR_PRESSURE_N_M2,
+    Box,
     as_lists,
     rk4_step,
-    solar_radiation,
 )
 from flightsw.ads.ekf import EkfConfig, Mekf
 from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_angle, multiply
@@ -251,6 +252,32 @@ def test_the_residual_dipole_is_only_learnt_once_the_filter_has_converged():
     assert np.linalg.norm(near.m - before) > 0.0
 
 
+def test_the_solar_pressure_on_a_box_has_no_moment_about_its_centre():
+    """The flight software books the solar pressure's torque as ``F × d``: the faces'
+    forces, summed face by face about the centre of mass at ``d``, give exactly that for any
+    box, reflectivity and Sun. An absorbing cube's force is ``−P A ‖ŝ‖₁ ŝ``."""
+    rng = np.random.default_rng(3)
+    for size, specular in (((0.1,) * 3, 0.0), ((0.3, 0.1, 0.2), 0.4)):
+        box = Box(size, specular)
+        half = np.asarray(size) / 2
+        for _ in range(20):
+            s = rng.normal(size=3)
+            s /= np.linalg.norm(s)
+            c = np.maximum(FACE_NORMALS @ s, 0.0)
+            faces = (
+                -1.0
+                * (box.areas * c)[:, None]
+                * ((1 - specular) * s + 2 * specular * c[:, None] * FACE_NORMALS)
+            )
+            d = rng.normal(0, 0.005, 3)
+            by_face = np.cross(FACE_NORMALS * half - d, faces).sum(axis=0)
+            force = box.solar_radiation_force(s, 1.0)
+            assert np.allclose(force, faces.sum(axis=0), rtol=1e-12, atol=0)
+            assert np.allclose(np.cross(force, d), by_face, rtol=1e-9, atol=1e-18)
+            if specular == 0.0:
+                assert np.allclose(force, -0.01 * np.abs(s).sum() * s, rtol=1e-12, atol=0)
+
+
 def test_the_ekf_finds_the_centre_of_mass_the_solar_pressure_turns_the_body_about():
     """A body whose centre of mass is 5 mm off its centre, turned by the solar pressure (as
     much torque as the gravity gradient): the filter that estimates the offset, with the
@@ -268,18 +295,15 @@ def test_the_ekf_finds_the_centre_of_mass_the_solar_pressure_turns_the_body_abou
         f.initialise(q, w, p0_attitude=1e-4)
         filters[estimate] = f
 
-    def srp(attitude):
-        return solar_radiation(
-            attitude_matrix(attitude) @ sun, SOLAR_PRESSURE_N_M2, (0.1,) * 3, 0.0
-        )
+    reflecting, absorbing = Box((0.1,) * 3, 0.1), Box((0.1,) * 3, 0.0)
 
     def advance(q, w, t, measure):
-        truth = solar_radiation(attitude_matrix(q) @ sun, SOLAR_PRESSURE_N_M2, (0.1,) * 3, 0.1)
-        q, w = rk4_step(q, w, truth.torque_nm(d_true), 1.0, j, ji)
+        truth = reflecting.solar_radiation_force(attitude_matrix(q) @ sun, SOLAR_PRESSURE_N_M2)
+        q, w = rk4_step(q, w, np.cross(truth, d_true), 1.0, j, ji)
         q, w = np.array(q), np.array(w)
         for f in filters.values():
-            model = srp(f.q)
-            f.predict(1.0, model.torque_centre_nm, None, model.force_n)
+            force = absorbing.solar_radiation_force(attitude_matrix(f.q) @ sun, SOLAR_PRESSURE_N_M2)
+            f.predict(1.0, None, None, force)
             if measure:
                 a = attitude_matrix(q)
                 b, _ = field_and_sun(t)

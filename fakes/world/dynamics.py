@@ -27,12 +27,11 @@ from flightsw.ads.dynamics import (
     MU_EARTH,
     PRINCIPAL_INERTIA,
     SOLAR_PRESSURE_N_M2,
+    Box,
     as_lists,
-    box_faces,
     gravity_gradient_torque,
     nearest_rotation,
     rk4_step,
-    solar_radiation_face_forces,
 )
 from flightsw.ads.quaternion import attitude_matrix
 from flightsw.vec import cross3, norm
@@ -94,16 +93,18 @@ class SurfaceModel:
     specular: float = 0.1  # specular reflectivity of the faces (rest absorbed)
 
     def __post_init__(self) -> None:
-        self.areas, centres = box_faces(self.size_m)
-        self.arms = centres - np.asarray(self.centre_of_mass_m)
+        self.box = Box(self.size_m, self.specular)  # the faces, as the flight software has them
+        self.areas = self.box.areas
+        half = np.asarray(self.size_m, dtype=float) / 2
+        self.arms = FACE_NORMALS * half - np.asarray(self.centre_of_mass_m)
 
     def solar_radiation_torque(self, sun_body: np.ndarray, pressure_n_m2: float) -> np.ndarray:
-        """``Σ r_i × F_i`` of :func:`~flightsw.ads.dynamics.solar_radiation_face_forces`,
-        with the arms ``r_i`` from the centre of mass to the face centres."""
+        """``F × d`` of :meth:`flightsw.ads.dynamics.Box.solar_radiation_force`, ``d`` the
+        centre of mass from the box's centre (the faces' forces have no moment about it)."""
         if pressure_n_m2 <= 0:
             return np.zeros(3)
-        forces = solar_radiation_face_forces(sun_body, pressure_n_m2, self.areas, self.specular)
-        return np.cross(self.arms, forces).sum(axis=0)
+        force = self.box.solar_radiation_force(sun_body, pressure_n_m2)
+        return cross3(force, np.asarray(self.centre_of_mass_m, dtype=float))
 
     def aerodynamic_torque(self, v_rel_body_m_s: np.ndarray, density_kg_m3: float) -> np.ndarray:
         """Each facing face takes ``−½ ρ C_D v² A_i cos_i v̂``: all along ``v̂``, so the torque

@@ -20,6 +20,7 @@ import numpy as np
 from sgp4.api import WGS72, Satrec
 from sgp4.exporter import export_tle
 
+from flightsw.ads.dynamics import SOLAR_PRESSURE_N_M2  # P = F_s / c at 1 AU (eq. 4.5)
 from flightsw.ads.models.timescales import julian_date_split
 
 MU_EARTH = 3.986004418e14
@@ -116,9 +117,6 @@ def two_body_j2_acceleration(r: np.ndarray, j2: bool = True) -> np.ndarray:
         a[:, 1] += MU_EARTH * a_j2 * (15 * y * z2 / r7 - 3 * y / r5)
         a[:, 2] += MU_EARTH * a_j2 * (15 * z * z2 / r7 - 9 * z / r5)
     return a
-
-
-SOLAR_PRESSURE_N_M2 = 4.56e-6  # P = F_s / c at 1 AU (eq. 4.5)
 
 
 def solar_radiation_acceleration(

@@ -12,7 +12,7 @@ Shared by the truth world and the on-board filter (with its own parameters):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -112,43 +112,31 @@ FACE_NORMALS = np.array(
 SOLAR_PRESSURE_N_M2 = 4.56e-6  # P = F_s / c at 1 AU (formation report eq. 4.5)
 
 
-def box_faces(size_m) -> tuple[np.ndarray, np.ndarray]:
-    """Areas (m²) and centres (m, from the box's centre) of its six faces, in the order of
-    :data:`FACE_NORMALS`."""
-    sx, sy, sz = floats(size_m)
-    areas = np.array([sy * sz, sy * sz, sx * sz, sx * sz, sx * sy, sx * sy])
-    return areas, FACE_NORMALS * (np.array([sx, sy, sz]) / 2)
-
-
-def solar_radiation_face_forces(
-    sun_body: np.ndarray, pressure_n_m2: float, areas: np.ndarray, specular: float
-) -> np.ndarray:
-    """The force on each face (rows, N, SCB): a lit face ``i`` (``c_i = n_i·ŝ > 0``) takes
-    ``F_i = −P A_i c_i [(1−s) ŝ + 2 s c_i n_i]``, the rest of the light absorbed."""
-    c = np.maximum(FACE_NORMALS @ sun_body, 0.0)
-    w = pressure_n_m2 * areas * c
-    return (
-        -np.outer(w * (1.0 - specular), sun_body) - (2.0 * specular * w * c)[:, None] * FACE_NORMALS
-    )
-
-
 @dataclass(frozen=True)
-class SurfaceForce:
-    """A surface force in SCB: the total ``force_n`` and its torque ``torque_centre_nm``
-    about the box's centre. About a centre of mass at ``d`` from it the torque is
-    ``torque_centre_nm + force_n × d``: linear in ``d``, which the EKF can estimate."""
+class Box:
+    """The satellite as a box of ``size_m`` (m, along SCB) whose faces reflect ``specular``
+    of the light specularly and absorb the rest; ``areas`` (m²) of its faces, in the order
+    of :data:`FACE_NORMALS`."""
 
-    force_n: np.ndarray
-    torque_centre_nm: np.ndarray
+    size_m: tuple[float, ...] = (0.1, 0.1, 0.1)
+    specular: float = 0.0
+    areas: np.ndarray = field(init=False, repr=False, compare=False)
 
-    def torque_nm(self, centre_of_mass_m) -> np.ndarray:
-        return self.torque_centre_nm + cross3(self.force_n, floats(centre_of_mass_m))
+    def __post_init__(self) -> None:
+        sx, sy, sz = floats(self.size_m)
+        areas = np.array([sy * sz, sy * sz, sx * sz, sx * sz, sx * sy, sx * sy])
+        object.__setattr__(self, "areas", areas)
 
+    def solar_radiation_force(self, sun_body: np.ndarray, pressure_n_m2: float) -> np.ndarray:
+        """The force (N, SCB) lit from ``sun_body`` (unit): each lit face ``i``
+        (``c_i = n_i·ŝ > 0``) takes ``F_i = −P A_i c_i [(1−s) ŝ + 2 s c_i n_i]`` at its centre.
 
-def solar_radiation(
-    sun_body: np.ndarray, pressure_n_m2: float, size_m, specular: float
-) -> SurfaceForce:
-    """Solar radiation pressure on a box of ``size_m`` lit from ``sun_body`` (unit, SCB)."""
-    areas, centres = box_faces(size_m)
-    forces = solar_radiation_face_forces(sun_body, pressure_n_m2, areas, specular)
-    return SurfaceForce(forces.sum(axis=0), np.cross(centres, forces).sum(axis=0))
+        The faces' forces have no moment about the box's centre: the absorbed parts sum to
+        ``(V/2) Σ c_i n_i × ŝ = (V/2) ŝ × ŝ`` (the lit face of axis ``k`` shows ``A_k |s_k|``
+        at ``h_k``, and ``A_k h_k`` is half the volume ``V`` for every axis), the reflected
+        parts lie along the normals through it. About a centre of mass at ``d`` from the
+        centre the torque is therefore ``F × d``: linear in ``d``, which the EKF estimates."""
+        c = np.maximum(FACE_NORMALS @ sun_body, 0.0)
+        w = pressure_n_m2 * self.areas * c
+        s = self.specular
+        return -float(np.sum(w) * (1.0 - s)) * sun_body - (2.0 * s * w * c) @ FACE_NORMALS

@@ -28,8 +28,9 @@ with ``q̄ = δq̄ ⊗ q̂`` (eq. 11.14).
   pressure on the faces (its force ``F`` known from the Sun and the box) turns the body by
   ``F × d`` (``∂ω̇/∂d = J⁻¹[F×]``): a few millimetres are as much torque as the gravity
   gradient, and the propagation of a filter that does not know them drifts by tens of
-  degrees an orbit. Like the dipole it is learnt in sunlight, once the filter has
-  converged, and survives a re-initialisation.
+  degrees an orbit. The force acts only in sunlight, so the sunlit arcs make ``d``
+  observable; like the dipole it is learnt once the filter has converged (a consider state
+  before, and held during the selector's acquisition) and survives a re-initialisation.
 
 Beyond the report: while the innovations show that the linearisation cannot be right
 (one huge, or a window of them too large for a right attitude), the attitude covariance
@@ -69,6 +70,10 @@ class EkfConfig:
     q_rate: float = 1e-16
     sigma_field: float = 0.015  # field direction: model error of a low-degree IGRF
     sigma_sun: float = 0.035  # sun direction: cosine error, albedo residual
+    # With a sun sensor missing, the direction of the Sun's projection on the plane the other
+    # axes span: fewer faces, so the cosine errors and the albedo residual no longer partly
+    # cancel between opposite faces (2: measured over TS5.3c seeds and faces, 1.5-2 best).
+    sun_partial_sigma_factor: float = 2.0
     p0_attitude: float = 0.3  # initial δq variance (half-angle²): large, any attitude
     p0_rate: float = 1e-5  # initial rate variance, (rad/s)²
     converged_deg: float = 5.0  # 3σ attitude bound for "converged"
@@ -81,10 +86,6 @@ class EkfConfig:
     # ... and while the innovations of the last window are consistently larger than a
     # right attitude can give (a false solution, e.g. magnetometer-only from far off).
     reinflate_window_deg: float = 6.0
-    # With a sun sensor missing, the direction of the Sun's projection on the plane the other
-    # axes span: fewer faces, so the cosine errors and the albedo residual no longer partly
-    # cancel between opposite faces (2: measured over TS5.3c seeds and faces, 1.5-2 best).
-    sun_partial_sigma_factor: float = 2.0
     estimate_residual_dipole: bool = False
     p0_residual_dipole: float = 1e-6  # initial variance of the dipole error, (A·m²)²
     q_residual_dipole: float = 1e-16  # its random walk, (A·m²)² per second
@@ -101,20 +102,27 @@ class Mekf:
         self.inertia = np.asarray(inertia, dtype=float)
         self.inertia_inv = np.linalg.inv(self.inertia)
         self._j, self._ji = as_lists(self.inertia), as_lists(self.inertia_inv)
-        # Where the parameter states sit in [δq, Δω, …] (None: not estimated).
+        # Where the parameter states sit in [δq, Δω, …] (None: not estimated), and their
+        # initial variance and process noise.
         self.dipole_states = self.mass_states = None
+        self._parameters_p0: list[float] = []
+        parameters_q: list[float] = []
         n = STATE_SIZE
         if c.estimate_residual_dipole:
             self.dipole_states, n = slice(n, n + 3), n + 3
+            self._parameters_p0 += [c.p0_residual_dipole] * 3
+            parameters_q += [c.q_residual_dipole] * 3
         if c.estimate_centre_of_mass:
             self.mass_states, n = slice(n, n + 3), n + 3
+            self._parameters_p0 += [c.p0_centre_of_mass] * 3
+            parameters_q += [c.q_centre_of_mass] * 3
         self.n = n
         self.q = np.array([0.0, 0.0, 0.0, 1.0])
         self.w = np.zeros(3)
         self.m = np.zeros(3)  # residual dipole estimate (with estimate_residual_dipole)
         self.d = np.zeros(3)  # centre-of-mass error estimate (with estimate_centre_of_mass)
         self.p = self._p0(c.p0_attitude)
-        self.q_noise = np.diag(self._parameter_diagonal([c.q_attitude] * 3 + [c.q_rate] * 3))
+        self.q_noise = np.diag([c.q_attitude] * 3 + [c.q_rate] * 3 + parameters_q)
         self.initialised = False
         self._innovations: deque[float] = deque(maxlen=c.innovation_window_s)
         self.settled = False  # converged() after the last update (evaluated once there)
@@ -126,19 +134,9 @@ class Mekf:
         self.large_angle_updates = 0
         self.reinflations = 0
 
-    def _parameter_diagonal(self, head: list[float], initial: bool = False) -> list[float]:
-        """``head`` (attitude and rate) followed by the parameter states' process noise,
-        or their initial variance."""
-        c = self.config
-        if self.dipole_states is not None:
-            head = head + [c.p0_residual_dipole if initial else c.q_residual_dipole] * 3
-        if self.mass_states is not None:
-            head = head + [c.p0_centre_of_mass if initial else c.q_centre_of_mass] * 3
-        return head
-
     def _p0(self, p0_attitude: float) -> np.ndarray:
         c = self.config
-        return np.diag(self._parameter_diagonal([p0_attitude] * 3 + [c.p0_rate] * 3, True))
+        return np.diag([p0_attitude] * 3 + [c.p0_rate] * 3 + self._parameters_p0)
 
     def initialise(
         self, q: np.ndarray, w: np.ndarray | None = None, p0_attitude: float | None = None

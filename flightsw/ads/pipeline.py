@@ -23,8 +23,8 @@ from flightsw.ads.dynamics import (
     INERTIA_SCB,
     PRINCIPAL_INERTIA,
     SOLAR_PRESSURE_N_M2,
+    Box,
     gravity_gradient_torque,
-    solar_radiation,
 )
 from flightsw.ads.ekf import EkfConfig, Mekf
 from flightsw.ads.models import albedo, frames, igrf, sun
@@ -175,6 +175,7 @@ class AttitudeDetermination:
         self._config = config
         self.albedo_scale.time_constant_s = config.albedo_scale_time_s
         self._family_lost = sensor_family_lost(config)
+        self._box = Box(config.satellite_size_m, config.surface_specular)
 
     def _believed_attitude(self) -> np.ndarray | None:
         if self.selector.ekf.initialised:
@@ -305,14 +306,10 @@ class AttitudeDetermination:
         if a_believed is not None:  # gravity gradient is known too: the orbit gives r
             torque = torque + gravity_gradient_torque(a_believed @ refs.r_eci_m, INERTIA_SCB)
             if not refs.eclipse:  # and the solar pressure, the Sun's direction in the body
-                srp = solar_radiation(
-                    a_believed @ refs.sun_eci,
-                    SOLAR_PRESSURE_N_M2 / refs.sun_distance_au**2,
-                    c.satellite_size_m,
-                    c.surface_specular,
-                )
-                torque = torque + srp.torque_nm(c.centre_of_mass_m)
-                surface_force = srp.force_n
+                surface_force = self._box.solar_radiation_force(
+                    a_believed @ refs.sun_eci, SOLAR_PRESSURE_N_M2 / refs.sun_distance_au**2
+                )  # about the centre of mass ground measured; the EKF adds its error's
+                torque = torque + cross3(surface_force, c.centre_of_mass_m)
         estimate = self.selector.step(
             unix_time,
             dt,
