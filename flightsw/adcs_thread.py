@@ -2,7 +2,10 @@
 
 Each tick (1 Hz, :mod:`flightsw.scheduler`):
 
-1. apply a configuration upload acknowledged since the last tick;
+1. take what ground had acknowledged since the last tick (:mod:`flightsw.uplink`: a
+   configuration, a commanded mode, plan changes, panel readings) — the command server
+   answers in its own threads (:mod:`flightsw.telecommands`), so the tick never waits
+   for ground;
 2. read housekeeping from the PIC (S1.2);
 3. run the ADS (:class:`flightsw.ads.pipeline.AttitudeDetermination`), whose plausibility
    checks keep implausible measurements out; with ``ads.auto_exclude``, black-list a
@@ -10,13 +13,15 @@ Each tick (1 Hz, :mod:`flightsw.scheduler`):
 4. step the mode state machine and command the PIC's mode when it differs (module 3);
 5. in PS and CAM, write the attitude error against the mode's reference (module 2), when
    the PIC reports that mode (not while it restarts or has not yet been commanded back);
-6. serve pending DHCS requests (S1.3–S1.5);
-7. store the housekeeping record, with the tick's lateness and the deadlines missed so far.
+6. store the housekeeping record, with the tick's lateness and the deadlines missed so far.
+
+No exception from the bus, the ADS or the store ends a tick: each is a failure recorded
+in the tick's housekeeping (and logged when it starts and ends).
 """
 
 from __future__ import annotations
 
-import dataclasses
+import logging
 import math
 from collections import deque
 from collections.abc import Callable
@@ -30,10 +35,10 @@ from flightsw import constants as k
 from flightsw import protocol as p
 from flightsw.ads.config import ConfigError
 from flightsw.ads.dynamics import INERTIA_SCB, gravity_gradient_torque
-from flightsw.ads.models.orbit import Orbit, PropagationError, TleError
+from flightsw.ads.models.orbit import Orbit, TleError, tle_epoch_unix, validate_tle
 from flightsw.ads.pipeline import AdsOutput, AttitudeDetermination
 from flightsw.ads.quaternion import attitude_matrix
-from flightsw.dhcs import CommandServer, Request
+from flightsw.durable import GroundState, StateFile
 from flightsw.hkstore import HkRecord, HousekeepingStore
 from flightsw.modes import PIC_MODE, ModeMachine, ObcMode, PlanEntry, TickInput
 from flightsw.pic_client import PicClient, PicUnavailable
@@ -45,11 +50,12 @@ from flightsw.reference import (
     reference_rate,
 )
 from flightsw.scheduler import Tick
+from flightsw.uplink import Uplink
 from flightsw.vec import cross3, norm
 
+log = logging.getLogger("adcs")
 
-def _listed(v) -> list[float] | None:
-    return None if v is None else [float(x) for x in v]
+TLE_WARN_AGE_DAYS = 7.0  # an older element set is taken with a warning
 
 
 def error_names(error: p.ErrorFlags) -> str:
@@ -92,24 +98,27 @@ class AdcsThread:
         out: TextIO | None = None,
         config_file: cfgmod.ConfigFile | None = None,
         store: HousekeepingStore | None = None,
-        server: CommandServer | None = None,
         config: cfgmod.AdcsConfig | None = None,
         utc_of_tick: Callable[[Tick], float] | None = None,
+        state_file: StateFile | None = None,
+        ground: GroundState | None = None,
     ) -> None:
         self.pic = pic
         self.utc_now = utc_now
         self.utc_of_tick = utc_of_tick
         self.out = out
-        self.config_file = config_file
         self.store = store
-        self.server = server
         self.config = config or (config_file.load() if config_file else cfgmod.AdcsConfig())
+        self.uplink = Uplink(self.config, config_file, state_file, ground)
         self.modes = ModeMachine(self.config.modes)
         self.ads = AttitudeDetermination(self.config.ads, Orbit.from_tle(*self.config.tle))
         self.panels: np.ndarray | None = None
         self.last: TickRecord | None = None
-        self._pending_config: cfgmod.AdcsConfig | None = None
+        self._restore(self.uplink.ground)
         self.ads_failures = 0
+        self.tick_faults = 0  # exceptions a part of the tick raised and the tick survived
+        self._logged_failure: str | None = None
+        self._logged_implausible: tuple[str, ...] = ()
         self.missed_deadlines = 0
         self.overruns = 0
         self._last_index: int | None = None
@@ -140,19 +149,70 @@ class AdcsThread:
             self.ads.albedo_scale = learnt
         self.ads.config = new.ads
 
-    def _upload(self, new: cfgmod.AdcsConfig) -> dict[str, Any]:
-        """Persist first (the acknowledgement means it is on disk), apply at the next tick."""
-        if self.config_file is not None:
-            self.config_file.save(new)
-        self._pending_config = new
-        return {"ok": True}
+    def _restore(self, ground: GroundState) -> None:
+        """After a restart: the mode ground commanded (entered once the PIC is out of INIT)
+        and the flight-plan entries still ahead."""
+        if ground.mode is not None:
+            self.modes.command(ObcMode(ground.mode), "restored after restart")
+        now = self.utc_now()
+        for e in ground.plan:
+            if e.end > now:
+                self.modes.add_plan_entry(PlanEntry(e.start, e.end, e.lat, e.lon, e.id))
+
+    def _take_uplink(self) -> None:
+        changes = self.uplink.take()
+        if changes.config is not None:
+            self._apply_config(changes.config)
+        if changes.mode is not None:
+            self.modes.command(ObcMode(changes.mode), "DHCS command")
+        for e in changes.plan_added:
+            self.modes.add_plan_entry(PlanEntry(e.start, e.end, e.lat, e.lon, e.id))
+        for entry_id in changes.plan_deleted:
+            self.modes.remove_plan_entry(entry_id)
+        if changes.panels is not None:
+            self.panels = changes.panels
+
+    def try_config(self, new: cfgmod.AdcsConfig) -> list[str]:
+        """Validate an upload by building what the tick will build from it: the orbit
+        (SGP4 initialised and propagated to now), the ADS, run once on the last
+        housekeeping frame, the mode machine and the control gains. Raises
+        :class:`ConfigError` naming what failed; returns warnings to pass on."""
+        warnings = []
+        utc = self.utc_now()
+        if new.tle != self.uplink.config.tle:
+            try:
+                validate_tle(*new.tle, now_unix=utc)
+            except TleError as exc:
+                raise ConfigError(f"orbit.tle: {exc}") from None
+            age_days = (utc - tle_epoch_unix(new.tle[0])) / 86400.0
+            if age_days > new.max_tle_age_days:
+                raise ConfigError(
+                    f"orbit.tle: epoch {age_days:.1f} days old "
+                    f"(orbit.max_tle_age_days = {new.max_tle_age_days})"
+                )
+            if age_days > TLE_WARN_AGE_DAYS:
+                warnings.append(f"TLE epoch is {age_days:.1f} days old")
+        try:
+            orbit = Orbit.from_tle(*new.tle)
+            orbit.position_velocity(utc)
+            orbit.position_velocity(utc + 86400.0)  # and still through the next day
+            ads = AttitudeDetermination(new.ads, orbit)
+            last = self.last
+            if last is not None and last.housekeeping is not None:
+                ads.tick(last.utc + 1.0, last.housekeeping, self.panels, None)
+            ModeMachine(new.modes)
+            new.control.magnetorquer_gains(camera=True)
+            new.control.wheel_gains()
+        except ConfigError:
+            raise
+        except Exception as exc:  # what the tick would have met: refuse it here instead
+            raise ConfigError(f"the tick cannot run with it: {type(exc).__name__}: {exc}") from None
+        return warnings
 
     # --- one tick ------------------------------------------------------------------------------
 
     def tick(self, tick: Tick) -> TickRecord:
-        if self._pending_config is not None:
-            self._apply_config(self._pending_config)
-            self._pending_config = None
+        self._take_uplink()
         if self._last_index is not None and tick.index > self._last_index + 1:
             self.overruns += 1  # the scheduler skipped deadlines after a late tick
             self.missed_deadlines += tick.index - self._last_index - 1
@@ -166,35 +226,62 @@ class AdcsThread:
             hk, raw = self.pic.read_housekeeping_raw()
         except PicUnavailable as exc:
             failure = str(exc)
+        except Exception as exc:  # a back end's own error (a lost port): a bus failure
+            failure = self._fault("housekeeping read", exc)
         wheel_torque = self._wheel_torque_known()  # flown whether or not this read worked
         if hk is not None:
             try:
                 ads_out = self.ads.tick(utc, hk, self.panels, wheel_torque)
-            except (PropagationError, ValueError) as exc:
+            except Exception as exc:
                 self.ads_failures += 1
-                failure = f"ADS: {exc}"
+                failure = f"ADS: {type(exc).__name__}: {exc}"
         rate = None
         if ads_out is not None and ads_out.estimate.w is not None:
             rate = math.degrees(float(norm(ads_out.estimate.w)))
+        seen = len(self.modes.transitions)
         command = self.modes.step(TickInput(utc, hk.mode if hk else None, rate))
+        for t in self.modes.transitions[seen:]:
+            log.info("mode %s -> %s (%s): %s", t.source.value, t.target.value, t.label, t.cause)
         if command is not None:
             try:
                 self.pic.set_mode(command)
             except PicUnavailable as exc:
                 failure = f"mode write: {exc}"
+            except Exception as exc:
+                failure = self._fault("mode write", exc)
         if ads_out is not None:
             self._auto_exclude(utc, ads_out.suspects)
-        failure = self._write_reference(utc, ads_out, hk) or failure
+        try:
+            failure = self._write_reference(utc, ads_out, hk) or failure
+        except Exception as exc:
+            failure = self._fault("reference", exc)
         self._wheel_torque.append(self._wheel_torque_now)
         record = TickRecord(tick.index, utc, hk, raw, failure, ads_out)
-        if self.server is not None:
-            for request in self.server.pending():
-                request.answer(self.serve(request))
         if self.store is not None:
             self.store.append(self._hk_record(record, tick))
         self._print(tick, record)
+        self._log_changes(record)
         self.last = record
         return record
+
+    def _fault(self, where: str, exc: Exception) -> str:
+        self.tick_faults += 1
+        return f"{where}: {type(exc).__name__}: {exc}"
+
+    def _log_changes(self, r: TickRecord) -> None:
+        """Log what changed, not every tick: the board lost and back, implausibility."""
+        lost = r.failure if r.housekeeping is None else None
+        if lost != self._logged_failure:
+            if lost is None:
+                log.warning("attitude board answering again")
+            elif self._logged_failure is None:
+                log.error("attitude board lost: %s", lost)
+            self._logged_failure = lost
+        implausible = tuple(r.ads.implausible) if r.ads else ()
+        if implausible != self._logged_implausible:
+            if implausible:
+                log.warning("implausible measurements: %s", ", ".join(implausible))
+            self._logged_implausible = implausible
 
     def _auto_exclude(self, utc: float, suspects: tuple[tuple[str, int], ...]) -> None:
         """``ads.auto_exclude``: blacklist a sensor the checks have pointed at in
@@ -207,7 +294,9 @@ class AdcsThread:
             listed = getattr(c.blacklist, kind)
             if ticks >= c.auto_exclude_after_ticks and index not in listed:
                 value = str(sorted(listed | {index}))
-                self._upload(cfgmod.with_value(self.config, f"ads.blacklist.{kind}", value))
+                new = cfgmod.with_value(self.uplink.config, f"ads.blacklist.{kind}", value)
+                self.uplink.upload_config(new, must_persist=False)
+                log.warning("%s%d excluded automatically", kind, index + 1)
                 self.auto_excluded.append((utc, kind, index))
 
     def _write_reference(
@@ -355,101 +444,3 @@ class AdcsThread:
             q = r.ads.estimate.q if r.ads else None
             print(status_line(tick, r.utc, r.housekeeping, self.modes.mode.value, q), file=self.out)
         self.out.flush()
-
-    # --- DHCS -----------------------------------------------------------------------------------
-
-    def serve(self, request: Request) -> dict[str, Any]:
-        body = request.body
-        handler = getattr(self, "_cmd_" + body["cmd"], None)
-        if handler is None:
-            return {"ok": False, "error": f"unknown command {body['cmd']!r}"}
-        try:
-            return handler(body)
-        except (ConfigError, TleError, ValueError, KeyError, TypeError, OverflowError) as exc:
-            return {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
-
-    def _cmd_status(self, body) -> dict[str, Any]:
-        r = self.last
-        est = r.ads.estimate if r and r.ads else None
-        return {
-            "ok": True,
-            "mode": self.modes.mode.value,
-            "pic_mode": r.housekeeping.mode.name if r and r.housekeeping else None,
-            "error": int(r.housekeeping.error) if r and r.housekeeping else None,
-            "q": None if est is None or est.q is None else [float(x) for x in est.q],
-            "source": est.source if est else None,
-            "operation": self.config.ads.operation.value,
-            "sun_valid": bool(r.ads.measurements.sun.valid) if r and r.ads else None,
-            "sun_body": _listed(r.ads.measurements.sun.vector) if r and r.ads else None,
-            "field_body": _listed(r.ads.measurements.field.vector) if r and r.ads else None,
-            "notes": list(r.ads.measurements.notes) if r and r.ads else [],
-            "panels": None if self.panels is None else [float(x) for x in self.panels],
-            "transitions": [
-                [t.t, t.source.value, t.target.value, t.label, t.cause]
-                for t in self.modes.transitions[-20:]
-            ],
-            "bus": self.pic.counters.as_dict(),
-            "resyncs": self.modes.resyncs,
-            "implausible": list(r.ads.implausible) if r and r.ads else [],
-            "auto_excluded": [f"{kind}{i + 1}" for _, kind, i in self.auto_excluded],
-        }
-
-    def _cmd_mode(self, body) -> dict[str, Any]:
-        self.modes.command(ObcMode(str(body["mode"]).upper()), "DHCS command")
-        return {"ok": True}
-
-    def _cmd_config_get(self, body) -> dict[str, Any]:
-        key = body.get("key")
-        if key is not None and not isinstance(key, str):
-            raise TypeError(f"config_get: key must be a string, got {key!r}")
-        return {"ok": True, "value": cfgmod.get_value(self.config, key)}
-
-    def _cmd_config_set(self, body) -> dict[str, Any]:
-        return self._upload(cfgmod.with_value(self.config, str(body["key"]), str(body["value"])))
-
-    def _cmd_tle_upload(self, body) -> dict[str, Any]:
-        line1, line2 = str(body["line1"]), str(body["line2"])
-        from flightsw.ads.models.orbit import validate_tle
-
-        validate_tle(line1, line2, now_unix=self.utc_now())
-        return self._upload(dataclasses.replace(self.config, tle=(line1.rstrip(), line2.rstrip())))
-
-    def _cmd_blacklist(self, body) -> dict[str, Any]:
-        kind, index = str(body["kind"]), int(body["index"])
-        current = set(cfgmod.get_value(self.config, f"ads.blacklist.{kind}"))
-        current.discard(index) if body.get("off") else current.add(index)
-        return self._upload(
-            cfgmod.with_value(self.config, f"ads.blacklist.{kind}", str(sorted(current)))
-        )
-
-    def _cmd_panels(self, body) -> dict[str, Any]:
-        values = np.array([float(v) for v in body["values"]])
-        if values.shape != (5,) or not np.all(np.isfinite(values)) or np.any(values < 0):
-            raise ValueError("panels: expected five non-negative readings")
-        self.panels = values
-        return {"ok": True}
-
-    def _cmd_hk_latest(self, body) -> dict[str, Any]:
-        if self.store is None:
-            raise ValueError("no housekeeping store (run with --db)")
-        r = self.store.latest()
-        return {"ok": True, "record": r.to_json() if r else None}
-
-    def _cmd_hk_range(self, body) -> dict[str, Any]:
-        if self.store is None:
-            raise ValueError("no housekeeping store (run with --db)")
-        rows = self.store.range(
-            float(body["t0"]), float(body["t1"]), limit=int(body.get("limit", 3600))
-        )
-        return {"ok": True, "records": [r.to_json() for r in rows]}
-
-    def _cmd_plan_add(self, body) -> dict[str, Any]:
-        self.modes.add_plan_entry(
-            PlanEntry(
-                float(body["start"]), float(body["end"]), float(body["lat"]), float(body["lon"])
-            )
-        )
-        return {"ok": True}
-
-    def _cmd_plan_list(self, body) -> dict[str, Any]:
-        return {"ok": True, "plan": [dataclasses.asdict(e) for e in self.modes.plan]}

@@ -15,10 +15,7 @@ The defaults live in this module; ``config/default.toml`` is generated from them
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import os
-import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,8 +30,11 @@ from flightsw.ads.config import (
     ConfigError,
     Operation,
     ProcessingConfig,
+    is_integer_in,
+    is_number_in,
 )
 from flightsw.ads.models.orbit import TleError, validate_tle
+from flightsw.durable import atomic_write_text
 
 # A 700 km sun-synchronous orbit at the start of the report's simulations (table 11.1).
 DEFAULT_TLE = (
@@ -84,7 +84,7 @@ class ControlConfig:
             ("max_wheel_torque_nm", 1e-7, 1e-1),
         ):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not low <= v <= high:
+            if not is_number_in(v, low, high):
                 raise ConfigError(f"control.{name} = {v!r}: expected a number in [{low}, {high}]")
 
     def wheel_gains(self) -> tuple[float, float]:
@@ -117,9 +117,9 @@ class ModeConfig:
             ("detumble_timeout_s", 60.0, 10 * 86400.0),
         ):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not low <= v <= high:
+            if not is_number_in(v, low, high):
                 raise ConfigError(f"modes.{name} = {v!r}: expected a number in [{low}, {high}]")
-        if isinstance(self.pic_fail_ticks, bool) or self.pic_fail_ticks not in range(1, 1001):
+        if not is_integer_in(self.pic_fail_ticks, 1, 1000):
             raise ConfigError(f"modes.pic_fail_ticks = {self.pic_fail_ticks!r}: expected 1-1000")
 
 
@@ -129,14 +129,11 @@ class HousekeepingConfig:
     commit_every: int = 1  # records per transaction (1: every tick is durable at once)
 
     def __post_init__(self) -> None:
-        if (
-            not isinstance(self.retention_days, int | float)
-            or not 0.01 <= self.retention_days <= 3650
-        ):
+        if not is_number_in(self.retention_days, 0.01, 3650):
             raise ConfigError(
                 f"housekeeping.retention_days = {self.retention_days!r}: expected 0.01-3650"
             )
-        if isinstance(self.commit_every, bool) or self.commit_every not in range(1, 3601):
+        if not is_integer_in(self.commit_every, 1, 3600):
             raise ConfigError(f"housekeeping.commit_every = {self.commit_every!r}: expected 1-3600")
 
 
@@ -147,8 +144,15 @@ class AdcsConfig:
     modes: ModeConfig = field(default_factory=ModeConfig)
     housekeeping: HousekeepingConfig = field(default_factory=HousekeepingConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
+    # An uploaded TLE older than this (against the on-board clock) is refused: SGP4's
+    # error grows by kilometres a day, and an epoch years old is a wrong file.
+    max_tle_age_days: float = 60.0
 
     def __post_init__(self) -> None:
+        if not is_number_in(self.max_tle_age_days, 1.0, 3650.0):
+            raise ConfigError(
+                f"orbit.max_tle_age_days = {self.max_tle_age_days!r}: expected 1-3650"
+            )
         if not (
             isinstance(self.tle, tuple | list)
             and len(self.tle) == 2
@@ -187,7 +191,7 @@ def to_dict(config: AdcsConfig) -> dict[str, Any]:
         ads[f.name] = v
     return {
         "ads": ads,
-        "orbit": {"tle": list(config.tle)},
+        "orbit": {"tle": list(config.tle), "max_tle_age_days": config.max_tle_age_days},
         "modes": dataclasses.asdict(config.modes),
         "housekeeping": dataclasses.asdict(config.housekeeping),
         "control": dataclasses.asdict(config.control),
@@ -224,12 +228,14 @@ def from_dict(data: dict[str, Any]) -> AdcsConfig:
             raise ConfigError(f"{section}: {exc}") from None
     orbit = data.get("orbit", {})
     if orbit:
-        if not isinstance(orbit, dict) or set(orbit) - {"tle"}:
-            raise ConfigError("orbit: expected only the key tle")
+        if not isinstance(orbit, dict) or set(orbit) - {"tle", "max_tle_age_days"}:
+            raise ConfigError("orbit: expected only the keys tle and max_tle_age_days")
         tle = orbit.get("tle", DEFAULT_TLE)
         if not isinstance(tle, list | tuple):
             raise ConfigError(f"orbit.tle: expected a list of two lines, got {tle!r}")
         kwargs["tle"] = tuple(tle)
+        if "max_tle_age_days" in orbit:
+            kwargs["max_tle_age_days"] = orbit["max_tle_age_days"]
     return AdcsConfig(**kwargs)
 
 
@@ -272,6 +278,8 @@ def with_value(config: AdcsConfig, key: str, value_text: str) -> AdcsConfig:
     section, _, name = key.partition(".")
     if not name:
         raise ConfigError(f"{key!r}: expected section.key, e.g. ads.igrf_degree")
+    if _nesting(value_text) > MAX_VALUE_NESTING:
+        raise ConfigError(f"{key}: value nested deeper than {MAX_VALUE_NESTING} levels")
     try:
         value = tomllib.loads(f"v = {value_text}")["v"]
     except tomllib.TOMLDecodeError:
@@ -288,6 +296,21 @@ def with_value(config: AdcsConfig, key: str, value_text: str) -> AdcsConfig:
     else:
         data[section][name] = value
     return from_dict(data)
+
+
+MAX_VALUE_NESTING = 4  # no setting is deeper than a list (a TLE, a calibration)
+
+
+def _nesting(text: str) -> int:
+    """How deep ``[`` and ``{`` nest in ``text`` (an upper bound: strings are not skipped)."""
+    depth = deepest = 0
+    for c in text:
+        if c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth = max(depth - 1, 0)
+    return deepest
 
 
 def get_value(config: AdcsConfig, key: str | None = None) -> Any:
@@ -315,22 +338,5 @@ class ConfigFile:
         return loads(self.path.read_text())
 
     def save(self, config: AdcsConfig) -> None:
-        text = dumps(config)
-        directory = self.path.parent
-        directory.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=directory)
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(text)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, self.path)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-            raise
-        dir_fd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
+        """Persist ``config`` (raises ``OSError`` when the file system refuses)."""
+        atomic_write_text(self.path, dumps(config))

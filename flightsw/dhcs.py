@@ -1,56 +1,116 @@
-"""The DHCS command interface (S1.3–S1.5, S2): a local Unix-domain socket, JSON lines.
+"""The DHCS command link (S1.3–S1.5, S2): a local Unix-domain socket, JSON lines.
 
 Every request is one JSON object on one line with a ``cmd`` field; every reply is one JSON
-object with ``ok`` and, when false, ``error``. Requests are queued and answered by the ADCS
-thread at its next tick, so the flight state is only ever touched from that thread.
-Malformed input is answered at once with an error and never reaches the flight state.
+object with ``ok`` and, when false, ``error``. The commands are the table of
+:mod:`flightsw.telecommands`; they are answered in the server's threads, never in the tick.
 
-========================= ===================================================================
-``status``                mode, PIC mode, last attitude, counters
-``mode`` mode=FS|DT|PS|CAM force or command a mode
-``config_get`` [key]      the configuration, or one setting
-``config_set`` key value  upload one setting (validated in full, persisted, then applied)
-``tle_upload`` line1 line2
-``blacklist`` kind index [off]
-``panels`` values[5]      solar-panel readings (S1.4)
-``hk_latest``             the latest stored (acknowledged) housekeeping record
-``hk_range`` t0 t1        stored records between two UTC times
-``plan_add`` start end lat lon, ``plan_list``
-========================= ===================================================================
+The link is built to outlive its clients:
+
+* a line is read at most :data:`MAX_LINE` bytes at a time; a longer one is refused and the
+  connection closed, so no client can make the process hold more than that;
+* JSON nested deeper than :data:`MAX_NESTING` is refused before it is decoded;
+* at most :data:`MAX_CLIENTS` connections are served at once (the rest wait in the
+  listen backlog), each closed after :data:`IDLE_TIMEOUT_S` without a request;
+* ``accept()`` failing (no descriptors left, no threads) is logged and retried: the link
+  comes back by itself when the resource does;
+* each connection's peer is known (``SO_PEERCRED``): commands that change the flight
+  state are for the peers :class:`Access` allows.
+
+:class:`CommandServer` binds only where nothing is, or where a stale socket of its own
+was left (the caller holds the instance lock of ``PATH``): any other file at the path is
+left alone and the server refuses to start.
 """
 
 from __future__ import annotations
 
+import errno
 import json
+import logging
 import os
-import queue
 import socket
+import stat
+import struct
 import threading
-from dataclasses import dataclass, field
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
+log = logging.getLogger("adcs.dhcs")
+
 MAX_LINE = 64 * 1024
+MAX_NESTING = 16
+MAX_CLIENTS = 16
+IDLE_TIMEOUT_S = 60.0
+ACCEPT_RETRY_S = 0.5
 REPLY_TIMEOUT_S = 30.0
+DEFAULT_SOCKET = "/run/adcs/adcs.sock"
 
 
-@dataclass
-class Request:
-    body: dict[str, Any]
-    done: threading.Event = field(default_factory=threading.Event)
-    reply: dict[str, Any] | None = None
+class LinkError(Exception):
+    """The command socket cannot be served (something else is at its path)."""
 
-    def answer(self, reply: dict[str, Any]) -> None:
-        self.reply = reply
-        self.done.set()
+
+@dataclass(frozen=True)
+class Peer:
+    pid: int
+    uid: int
+    gid: int
+
+    def groups(self) -> set[int]:
+        """The peer's primary and supplementary groups (from ``/proc``, where readable)."""
+        out = {self.gid}
+        try:
+            with open(f"/proc/{self.pid}/status") as f:
+                for line in f:
+                    if line.startswith("Groups:"):
+                        out.update(int(g) for g in line.split()[1:])
+        except (OSError, ValueError):
+            pass
+        return out
+
+
+def peer_of(conn: socket.socket) -> Peer:
+    creds = conn.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
+    return Peer(*struct.unpack("3i", creds))
+
+
+@dataclass(frozen=True)
+class Access:
+    """Who may change the flight state: root, the flight process's own user, and the
+    listed users and groups. Anyone who can open the socket may read."""
+
+    uids: frozenset[int] = frozenset()
+    gids: frozenset[int] = frozenset()
+
+    def allows(self, peer: Peer) -> bool:
+        if peer.uid in (0, os.getuid()) or peer.uid in self.uids:
+            return True
+        return bool(self.gids and self.gids & peer.groups())
+
+
+def _nesting(line: bytes) -> int:
+    """How deep ``[`` and ``{`` nest (an upper bound: brackets in strings count too)."""
+    depth = deepest = 0
+    for c in line:
+        if c in (0x5B, 0x7B):
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+        elif c in (0x5D, 0x7D) and depth:
+            depth -= 1
+    return deepest
 
 
 def parse_request(line: bytes) -> dict[str, Any]:
     """Decode one request line, or raise ValueError with a message for the client."""
     if len(line) > MAX_LINE:
         raise ValueError(f"request longer than {MAX_LINE} bytes")
+    if (b"[" in line or b"{" in line) and _nesting(line) > MAX_NESTING:
+        raise ValueError(f"request nested deeper than {MAX_NESTING} levels")
     try:
         body = json.loads(line.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise ValueError(f"not a JSON object: {exc}") from None
     if not isinstance(body, dict):
         raise ValueError("a request is a JSON object")
@@ -59,76 +119,181 @@ def parse_request(line: bytes) -> dict[str, Any]:
     return body
 
 
-class CommandServer:
-    """Accepts connections on ``path`` and queues their requests for the ADCS thread."""
+def prepare_socket_path(path: str) -> None:
+    """Make the socket's directory (0750) and remove a stale socket of ours. The caller
+    holds the instance lock of ``path``, so a socket found there is stale; anything that
+    is not a socket is refused."""
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, mode=0o750, exist_ok=True)
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    if not stat.S_ISSOCK(st.st_mode):
+        raise LinkError(f"{path} exists and is not a socket: not touching it")
+    if st.st_uid != os.getuid():
+        raise LinkError(f"{path} is a socket of uid {st.st_uid}, not ours: not touching it")
+    os.unlink(path)
 
-    def __init__(self, path: str) -> None:
+
+class CommandServer:
+    """Serves ``handle(body, peer) -> reply`` on the Unix socket ``path``."""
+
+    def __init__(
+        self,
+        path: str,
+        handle: Callable[[dict[str, Any], Peer], dict[str, Any]],
+        max_clients: int = MAX_CLIENTS,
+        idle_timeout_s: float = IDLE_TIMEOUT_S,
+    ) -> None:
         self.path = path
-        self.requests: queue.Queue[Request] = queue.Queue()
-        if os.path.exists(path):
-            os.unlink(path)
+        self.handle = handle
+        self.idle_timeout_s = idle_timeout_s
+        self.accept_failures = 0
+        self.oversize = 0
+        self.served = 0
+        prepare_socket_path(path)
         self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        self._sock.bind(path)
-        os.chmod(path, 0o660)
-        self._sock.listen(8)
+        old = os.umask(0o117)  # the socket is born 0660, never briefly wider
+        try:
+            self._sock.bind(path)
+        finally:
+            os.umask(old)
+        self._inode = os.stat(path).st_ino
+        self._sock.listen(128)
+        self._sock.settimeout(1.0)  # so close() is seen
+        self._slots = threading.BoundedSemaphore(max_clients)
         self._running = True
         self._thread = threading.Thread(target=self._accept, name="dhcs", daemon=True)
         self._thread.start()
 
+    def status(self) -> dict[str, int]:
+        return {
+            "served": self.served,
+            "accept_failures": self.accept_failures,
+            "oversize_requests": self.oversize,
+        }
+
     def _accept(self) -> None:
         while self._running:
+            if not self._slots.acquire(timeout=1.0):
+                continue
             try:
                 conn, _ = self._sock.accept()
-            except OSError:
-                return
-            threading.Thread(target=self._serve, args=(conn,), daemon=True).start()
+            except TimeoutError:
+                self._slots.release()
+                continue
+            except OSError as exc:
+                self._slots.release()
+                if not self._running:
+                    return
+                self._accept_failed(exc)
+                continue
+            try:
+                threading.Thread(target=self._serve, args=(conn,), daemon=True).start()
+            except RuntimeError as exc:  # no thread could be started
+                conn.close()
+                self._slots.release()
+                self._accept_failed(exc)
+
+    def _accept_failed(self, exc: Exception) -> None:
+        """Out of descriptors or threads: wait and try again, the tick goes on meanwhile."""
+        self.accept_failures += 1
+        if self.accept_failures == 1 or getattr(exc, "errno", None) not in (
+            errno.EMFILE,
+            errno.ENFILE,
+        ):
+            log.error("command link: accept failed (%s), retrying", exc)
+        time.sleep(ACCEPT_RETRY_S)
 
     def _serve(self, conn: socket.socket) -> None:
-        with conn, conn.makefile("rb") as reader:
-            for line in reader:
-                try:
-                    body = parse_request(line.strip())
-                except ValueError as exc:
-                    reply = {"ok": False, "error": str(exc)}
-                else:
-                    request = Request(body)
-                    self.requests.put(request)
-                    if request.done.wait(REPLY_TIMEOUT_S):
-                        reply = request.reply or {"ok": False, "error": "no reply"}
+        try:
+            conn.settimeout(self.idle_timeout_s)
+            peer = peer_of(conn)
+            with conn.makefile("rb") as reader:
+                while self._running:
+                    line = reader.readline(MAX_LINE + 1)
+                    if not line:
+                        return
+                    if len(line) > MAX_LINE and not line.endswith(b"\n"):
+                        self.oversize += 1
+                        self._reply(
+                            conn, {"ok": False, "error": f"request longer than {MAX_LINE} bytes"}
+                        )
+                        return  # the rest of that line is not read: the connection ends
+                    try:
+                        body = parse_request(line.strip())
+                    except ValueError as exc:
+                        reply = {"ok": False, "error": str(exc)}
                     else:
-                        reply = {"ok": False, "error": "the ADCS thread did not answer in time"}
-                try:
-                    conn.sendall((json.dumps(reply) + "\n").encode())
-                except OSError:
-                    return
+                        reply = self.handle(body, peer)
+                    self.served += 1
+                    if not self._reply(conn, reply):
+                        return
+        except (OSError, ValueError):
+            return  # the client went, timed out, or its socket failed: nothing to answer
+        finally:
+            conn.close()
+            self._slots.release()
 
-    def pending(self) -> list[Request]:
-        out = []
-        while True:
-            try:
-                out.append(self.requests.get_nowait())
-            except queue.Empty:
-                return out
+    @staticmethod
+    def _reply(conn: socket.socket, reply: dict[str, Any]) -> bool:
+        try:
+            conn.sendall((json.dumps(reply) + "\n").encode())
+        except (OSError, TypeError, ValueError):
+            return False
+        return True
 
     def close(self) -> None:
         self._running = False
         try:
             self._sock.close()
         finally:
-            if os.path.exists(self.path):
-                os.unlink(self.path)
+            try:  # ours only: the inode we bound
+                if os.stat(self.path).st_ino == self._inode:
+                    os.unlink(self.path)
+            except OSError:
+                pass
 
 
-def send(path: str, body: dict[str, Any], timeout: float = REPLY_TIMEOUT_S + 5) -> dict[str, Any]:
-    """Client: one request, one reply."""
-    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
-        s.settimeout(timeout)
-        s.connect(path)
-        s.sendall((json.dumps(body) + "\n").encode())
-        data = b""
-        while not data.endswith(b"\n"):
-            chunk = s.recv(65536)
-            if not chunk:
-                break
-            data += chunk
-    return json.loads(data.decode())
+class ClientError(Exception):
+    """The command socket could not be reached, or did not answer in one JSON line."""
+
+
+def send(path: str, body: dict[str, Any], timeout: float = REPLY_TIMEOUT_S) -> dict[str, Any]:
+    """Client: one request, one reply. Refuses a socket owned by another user than root
+    or the caller (a socket in a shared directory can be planted)."""
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        raise ClientError(f"cannot reach {path}: {exc.strerror}") from None
+    if not stat.S_ISSOCK(st.st_mode):
+        raise ClientError(f"{path} is not a socket")
+    if st.st_uid not in (0, os.getuid()):
+        raise ClientError(f"{path} belongs to uid {st.st_uid}: not trusted")
+    data = b""
+    try:
+        with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+            s.settimeout(timeout)
+            s.connect(path)
+            s.sendall((json.dumps(body) + "\n").encode())
+            while not data.endswith(b"\n"):
+                chunk = s.recv(65536)
+                if not chunk:
+                    break
+                data += chunk
+    except (ConnectionResetError, BrokenPipeError):
+        data = b""  # the far end closed: said below, like a close without a reply
+    except OSError as exc:
+        raise ClientError(f"{path}: {exc}") from None
+    try:
+        reply = json.loads(data.decode())
+    except (UnicodeDecodeError, ValueError):
+        raise ClientError(
+            f"{path}: the flight process closed the link without a reply"
+            if not data
+            else f"{path}: an answer that is not JSON: {data[:80]!r}"
+        ) from None
+    if not isinstance(reply, dict):
+        raise ClientError(f"{path}: an answer that is not a JSON object")
+    return reply

@@ -63,6 +63,7 @@ class PlanEntry:
     end: float
     latitude_deg: float
     longitude_deg: float
+    id: int = 0  # the ground's number for it (plan_delete)
 
     def __post_init__(self) -> None:
         if not self.end > self.start:
@@ -94,6 +95,7 @@ class ModeMachine:
         self._failed_ticks = 0
         self._pending: tuple[ObcMode, str] | None = None
         self._active_plan: PlanEntry | None = None
+        self._cancelled = False  # the active entry was deleted by ground
         self._reset_pic = False
 
     def _go(self, t: float, target: ObcMode, label: str, cause: str) -> None:
@@ -113,6 +115,12 @@ class ModeMachine:
     def add_plan_entry(self, entry: PlanEntry) -> None:
         self.plan.append(entry)
         self.plan.sort(key=lambda e: e.start)
+
+    def remove_plan_entry(self, entry_id: int) -> None:
+        """Ground deleted an entry; the photo in progress, if it is that one, ends."""
+        self.plan = [e for e in self.plan if e.id != entry_id]
+        if self._active_plan is not None and self._active_plan.id == entry_id:
+            self._cancelled = True
 
     # --- one tick ----------------------------------------------------------------------------
 
@@ -198,6 +206,11 @@ class ModeMachine:
             self._go(t, ObcMode.FS, "D", f"not detumbled in {c.detumble_timeout_s:.0f} s")
 
     def _follow_plan(self, t: float) -> None:
+        if self._cancelled:
+            self._cancelled = False
+            self._active_plan = None
+            if self.mode is ObcMode.CAM:
+                self._go(t, ObcMode.PS, "G", "flight-plan entry deleted by ground")
         if self._active_plan is not None and t >= self._active_plan.end:
             done = self._active_plan
             self._active_plan = None

@@ -22,11 +22,15 @@ Link frame (before COBS, then a 0x00 delimiter)::
   survived, else kind ``LINK_ERROR`` and sequence 0xFF), and a client that rejects a
   corrupted answer resends at once. Only a lost delimiter costs a full timeout. Writes
   may therefore execute twice; every write of Appendix G sets a value, so that is harmless.
+* A lost port (a USB adapter unplugged: ``SerialException``, EIO) is a bus failure, not
+  the end of either side: the client raises :class:`LinkLost` (a :class:`BusTimeout`) and
+  reopens the port at the next transaction; the server waits for the port to come back.
 """
 
 from __future__ import annotations
 
 import enum
+import logging
 import struct
 import time
 from collections.abc import Callable, Iterator
@@ -39,6 +43,7 @@ from cobs import cobs
 from hal.bus import BusError, BusNak, BusTimeout, I2CBus, _check_address
 
 crc16 = crcmod.predefined.mkCrcFun("crc-ccitt-false")
+log = logging.getLogger("adcs.bridge")
 
 DELIMITER = b"\x00"
 MAX_FRAME = 300  # bytes of decoded frame; anything longer is garbage
@@ -61,6 +66,13 @@ class Status(enum.IntEnum):
     TIMEOUT = 2
     BAD_REQUEST = 3
     LINK_CRC = 4
+
+
+class LinkLost(BusTimeout):
+    """The serial port itself failed or is gone; it is reopened at the next transaction."""
+
+
+PortOpener = Callable[[], serial.SerialBase]
 
 
 class BridgeError(BusError):
@@ -155,13 +167,46 @@ class BridgeBus(I2CBus):
     timeout is the slave's answer and is raised at once.
     """
 
-    def __init__(self, port: serial.SerialBase, timeout: float = 0.05, retries: int = 3) -> None:
-        self.port = port
+    def __init__(
+        self,
+        port: serial.SerialBase | None,
+        timeout: float = 0.05,
+        retries: int = 3,
+        reopen: PortOpener | None = None,
+    ) -> None:
+        self.port = port  # None: lost (or not there at start), reopened when asked
         self.timeout = timeout
         self.retries = retries
+        self.reopen = reopen
         self.counters = LinkCounters()
+        self.link_losses = 0
+        self.reopens = 0
         self._decoder = FrameDecoder(self.counters)
         self._seq = 0
+
+    def _port(self) -> serial.SerialBase:
+        if self.port is None:
+            if self.reopen is None:
+                raise LinkLost("serial port lost and no way to reopen it")
+            try:
+                self.port = self.reopen()
+            except (serial.SerialException, OSError, ValueError) as exc:
+                raise LinkLost(f"serial port not available: {exc}") from None
+            self.reopens += 1
+            log.warning("serial port %s open", getattr(self.port, "port", ""))
+            self._decoder = FrameDecoder(self.counters)
+        return self.port
+
+    def _lost(self, exc: Exception) -> LinkLost:
+        self.link_losses += 1
+        log.error("serial link lost: %s", exc)
+        port, self.port = self.port, None
+        try:
+            if port is not None:
+                port.close()
+        except (serial.SerialException, OSError):
+            pass
+        return LinkLost(f"serial link lost: {exc}")
 
     def write(self, addr7: int, data: bytes) -> None:
         _check_address(addr7)
@@ -182,17 +227,22 @@ class BridgeBus(I2CBus):
         return LinkCounters(*struct.unpack(f"<{len(_STATS_FIELDS)}I", reply))
 
     def close(self) -> None:
-        self.port.close()
+        if self.port is not None:
+            self.port.close()
 
     def _transact(self, kind: Kind, body: bytes) -> bytes:
+        port = self._port()
         for attempt in range(self.retries + 1):
             if attempt:
                 self.counters.resends += 1
             self._seq = (self._seq + 1) & 0xFF
             seq = self._seq
-            self.port.write(encode_frame(bytes([kind, seq]) + body))
-            self.port.flush()
-            reply = self._await_reply(kind, seq)
+            try:
+                port.write(encode_frame(bytes([kind, seq]) + body))
+                port.flush()
+                reply = self._await_reply(port, kind, seq)
+            except (serial.SerialException, OSError) as exc:
+                raise self._lost(exc) from None
             if reply is None:
                 continue
             status, data = reply
@@ -211,15 +261,17 @@ class BridgeBus(I2CBus):
             f"of {self.timeout * 1000:.0f} ms"
         )
 
-    def _await_reply(self, kind: Kind, seq: int) -> tuple[Status, bytes] | None:
+    def _await_reply(
+        self, port: serial.SerialBase, kind: Kind, seq: int
+    ) -> tuple[Status, bytes] | None:
         deadline = time.monotonic() + self.timeout
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 self.counters.timeouts += 1
                 return None
-            self.port.timeout = remaining
-            chunk = self.port.read(max(1, self.port.in_waiting))
+            port.timeout = remaining
+            chunk = port.read(max(1, port.in_waiting))
             rejected = self.counters.rejected
             for payload in self._decoder.feed(chunk):
                 if payload[0] == LINK_ERROR and len(payload) == 3:
@@ -267,11 +319,17 @@ class BridgeServer:
         port: serial.SerialBase,
         devices: dict[int, SlaveDevice],
         on_idle: Callable[[], None] | None = None,
+        reopen: PortOpener | None = None,
+        reopen_every_s: float = 0.5,
     ) -> None:
         self.port = port
         self.devices = devices
         self.on_idle = on_idle
+        self.reopen = reopen
+        self.reopen_every_s = reopen_every_s
         self.counters = LinkCounters()
+        self.link_losses = 0
+        self.reopens = 0
         self._decoder = FrameDecoder(self.counters, on_reject=self._ask_resend)
         self._running = True
 
@@ -279,13 +337,42 @@ class BridgeServer:
         self._running = False
 
     def serve_forever(self, poll: float = 0.01) -> None:
+        """Serve until :meth:`stop`. A lost port is waited for (reopened every
+        ``reopen_every_s``) while the emulated board keeps running; without ``reopen``
+        the server returns."""
         self.port.timeout = poll
         while self._running:
-            chunk = self.port.read(max(1, self.port.in_waiting))
-            for payload in self._decoder.feed(chunk):
-                self.port.write(self.handle(payload))
+            try:
+                chunk = self.port.read(max(1, self.port.in_waiting))
+                for payload in self._decoder.feed(chunk):
+                    self.port.write(self.handle(payload))
+            except (serial.SerialException, OSError) as exc:
+                self.link_losses += 1
+                log.error("serial link lost (%s); waiting for the port", exc)
+                try:
+                    self.port.close()
+                except (serial.SerialException, OSError):
+                    pass
+                if self.reopen is None or not self._wait_for_port(poll):
+                    return
             if self.on_idle is not None:
                 self.on_idle()
+
+    def _wait_for_port(self, poll: float) -> bool:
+        while self._running:
+            try:
+                self.port = self.reopen()  # type: ignore[misc]
+            except (serial.SerialException, OSError, ValueError):
+                if self.on_idle is not None:
+                    self.on_idle()
+                time.sleep(self.reopen_every_s)
+                continue
+            self.port.timeout = poll
+            self.reopens += 1
+            log.warning("serial link back")
+            self._decoder = FrameDecoder(self.counters, on_reject=self._ask_resend)
+            return True
+        return False
 
     def _ask_resend(self, corrupted: bytes | None) -> None:
         """A request was rejected on the link and is not executed. Ask for a resend at

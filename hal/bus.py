@@ -147,7 +147,12 @@ def open_bus(
         baud = int(_query_float(query, "baud", 115200))
         timeout = _query_float(query, "timeout", 0.05)
         retries = int(_query_float(query, "retries", 3))
-        return BridgeBus(serial.Serial(port, baudrate=baud, timeout=0), timeout, retries)
+
+        def opener() -> serial.Serial:
+            return serial.Serial(port, baudrate=baud, timeout=0)
+
+        # A port missing at start is a lost link like any other: reopened when asked.
+        return BridgeBus(None, timeout, retries, reopen=opener)
     raise BusUrlError(
         f"unknown bus URL {url!r}: expected sim://, i2c:///dev/i2c-N or serial://PORT?baud=B"
     )

@@ -18,6 +18,7 @@ from flightsw.hkstore import HkRecord, HousekeepingStore, integrity_ok
 from flightsw.modes import ModeMachine, ObcMode, PlanEntry, TickInput
 from flightsw.pic_client import PicClient
 from flightsw.scheduler import PeriodicScheduler, SimulatedClock, Tick
+from flightsw.telecommands import Telecommands
 
 START = 1056199500.0
 
@@ -287,10 +288,10 @@ def test_an_upload_is_persisted_before_it_is_acknowledged_and_applied_at_the_nex
     clock, _, thread = make_thread(config_file=f)
     sched = PeriodicScheduler(clock)
     sched.run(thread.tick, duration=2)
-    reply = thread.serve(
-        type("R", (), {"body": {"cmd": "config_set", "key": "ads.igrf_degree", "value": "6"}})()
+    reply = Telecommands(thread).handle(
+        {"cmd": "config_set", "key": "ads.igrf_degree", "value": "6"}
     )
-    assert reply == {"ok": True}
+    assert reply == {"ok": True, "persisted": True}
     assert f.load().ads.igrf_degree == 6  # on disk already
     assert thread.ads.config.igrf_degree == 13  # not yet in effect
     thread.tick(type("T", (), {"index": 2, "lateness": 0.0})())
@@ -321,7 +322,7 @@ def test_store_retention_and_range_query(tmp_path):
     store = HousekeepingStore(tmp_path / "hk.db", retention_days=1 / 24)  # one hour
     for t in range(0, 7200):
         store.append(record(float(t)))
-    assert store.count() == 3601  # the last hour (inclusive)
+    assert store.count() == 3600  # the last hour of ticks
     rows = store.range(7000, 7010)
     assert [r.t for r in rows] == [float(x) for x in range(7000, 7011)]
     assert store.latest().t == 7199.0

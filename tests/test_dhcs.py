@@ -125,14 +125,27 @@ def test_ts2_1_uploads_are_persisted_in_effect_after_restart_and_invalid_ones_re
         stop(proc)
 
 
-def test_flight_plan_add_and_list(running):
-    now = cmd(running, "hk", "latest")[1]
-    rc, reply = cmd(running, "plan", "add", "2000000000", "2000000100", "57.05", "9.92")
-    assert rc == 0
+def test_flight_plan_add_list_delete_and_what_is_refused(running):
+    now = wait_for(lambda: cmd(running, "hk", "latest")[1].get("record"))["t"]
+    start, end = now + 600, now + 900
+    rc, reply = cmd(running, "plan", "add", str(start), str(end), "57.05", "9.92")
+    assert rc == 0, reply
+    entry = reply["id"]
     rc, reply = cmd(running, "plan", "list")
-    assert reply["plan"][0]["latitude_deg"] == 57.05 and now["ok"]
-    rc, reply = cmd(running, "plan", "add", "2000000100", "2000000000", "57.05", "9.92")
-    assert rc == 1 and "before it starts" in reply["error"]
+    assert reply["plan"] == [{"id": entry, "start": start, "end": end, "lat": 57.05, "lon": 9.92}]
+    for args, why in (
+        ((end, start), "before it starts"),
+        ((now - 100, now + 100), "in the past"),
+        ((start + 60, end + 60), f"overlaps entry {entry}"),
+        ((start + 1e4, start + 1e4 + 7200), "lasts 7200 s"),
+        ((start + 1e4, float("inf")), "must be a number"),
+    ):
+        rc, reply = cmd(running, "plan", "add", *map(str, args), "57.05", "9.92")
+        assert rc == 1 and why in reply["error"], (args, reply)
+    assert cmd(running, "plan", "delete", str(entry))[0] == 0
+    assert cmd(running, "plan", "list")[1]["plan"] == []
+    rc, reply = cmd(running, "plan", "delete", str(entry))
+    assert rc == 1 and f"no plan entry {entry}" in reply["error"]
 
 
 def test_malformed_requests_get_errors_and_the_server_keeps_serving(running):

@@ -13,9 +13,9 @@ from hypothesis import strategies as st
 from fakes.simbus import SimBus, emulated_board
 from flightsw import config as cfgmod
 from flightsw.adcs_thread import AdcsThread
-from flightsw.dhcs import Request
 from flightsw.pic_client import PicClient
 from flightsw.scheduler import SimulatedClock
+from flightsw.telecommands import Telecommands
 from hal.bridge import BridgeServer
 from tools import fuzz
 
@@ -64,20 +64,24 @@ def _thread() -> AdcsThread:
     )
 
 
-THREAD = _thread()
+COMMANDS = Telecommands(_thread())
 
 
 @FAST
 @given(seed=st.integers())
 def test_dhcs_command_lines_get_a_reply_with_ok_and_an_error_when_refused(seed):
     line = fuzz.dhcs_line(random.Random(seed))
-    assert fuzz.check_dhcs(THREAD, line) in ("accepted", "refused", "rejected")
+    assert fuzz.check_dhcs(COMMANDS, line) in ("accepted", "refused", "rejected")
 
 
 @FAST
 @given(line=st.binary(max_size=200))
 def test_arbitrary_bytes_on_the_command_socket_are_refused_in_words(line):
-    assert fuzz.check_dhcs(THREAD, line.replace(b"\n", b" ")) in ("accepted", "refused", "rejected")
+    assert fuzz.check_dhcs(COMMANDS, line.replace(b"\n", b" ")) in (
+        "accepted",
+        "refused",
+        "rejected",
+    )
 
 
 BASE_CONFIG = cfgmod.default_file_text()
@@ -145,5 +149,5 @@ def test_found_by_fuzzing_blanks_inside_a_tle_angle_are_refused():
 
 
 def test_found_by_fuzzing_a_config_get_key_of_another_type_is_refused():
-    reply = THREAD.serve(Request({"cmd": "config_get", "key": 1.5}))
-    assert reply["ok"] is False and "key must be a string" in reply["error"]
+    reply = COMMANDS.handle({"cmd": "config_get", "key": 1.5})
+    assert reply["ok"] is False and "field 'key' must be a string" in reply["error"]

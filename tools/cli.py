@@ -13,7 +13,13 @@ import sys
 import time
 from collections.abc import Sequence
 
-DEFAULT_SOCKET = "/tmp/adcs.sock"
+
+def _default_socket() -> str:
+    import os
+
+    from flightsw.dhcs import DEFAULT_SOCKET
+
+    return os.environ.get("ADCS_SOCKET", DEFAULT_SOCKET)
 
 
 def _positive_float(text: str) -> float:
@@ -43,111 +49,53 @@ def _fault_spec(text: str) -> str:
     return text
 
 
-def _sd_notify(message: str) -> None:
-    """systemd's notification protocol (READY=1, WATCHDOG=1), no dependency needed."""
-    import os
-    import socket
+def _group_id(text: str) -> int:
+    import grp
 
-    path = os.environ.get("NOTIFY_SOCKET")
-    if not path:
-        return
-    if path.startswith("@"):
-        path = "\0" + path[1:]
-    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:
-        try:
-            s.connect(path)
-            s.sendall(message.encode())
-        except OSError:
-            pass
+    try:
+        return int(text) if text.isdigit() else grp.getgrnam(text).gr_gid
+    except KeyError:
+        raise argparse.ArgumentTypeError(f"no group {text!r}") from None
+
+
+def _user_id(text: str) -> int:
+    import pwd
+
+    try:
+        return int(text) if text.isdigit() else pwd.getpwnam(text).pw_uid
+    except KeyError:
+        raise argparse.ArgumentTypeError(f"no user {text!r}") from None
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from flightsw.adcs_thread import AdcsThread
-    from flightsw.ads.config import ConfigError
-    from flightsw.ads.models.orbit import tle_epoch_unix
-    from flightsw.config import AdcsConfig, ConfigFile
-    from flightsw.dhcs import CommandServer
-    from flightsw.hkstore import HousekeepingStore
-    from flightsw.pic_client import PicClient
-    from flightsw.scheduler import MonotonicClock, PeriodicScheduler, ScaledClock
-    from hal.bus import BusUrlError, open_bus
-
     if args.print_default_config:
         from flightsw.config import default_file_text
 
         sys.stdout.write(default_file_text())
         return 0
-    config_file = ConfigFile(args.config) if args.config else None
-    try:
-        config = config_file.load() if config_file else AdcsConfig()
-    except ConfigError as exc:
-        print(f"adcs run: configuration {args.config} is invalid: {exc}", file=sys.stderr)
-        return 2
-    clock = ScaledClock(args.speed) if args.speed != 1 else MonotonicClock()
-    origin = clock.now()
-    simulated = args.bus.startswith("sim:")
-    if args.utc_start is not None:
-        utc_origin = args.utc_start
-    elif simulated:
-        # The emulated world has no date of its own: start at the orbit's epoch.
-        utc_origin = tle_epoch_unix(config.tle[0])
-    else:
-        utc_origin = time.time()
-    try:
-        bus = open_bus(args.bus, clock=lambda: clock.now() - origin, orbit=(config.tle, utc_origin))
-    except (BusUrlError, OSError) as exc:
-        print(f"adcs run: cannot open bus {args.bus}: {exc}", file=sys.stderr)
-        return 2
-    store = None
-    if args.db:
-        hk_cfg = config.housekeeping
-        store = HousekeepingStore(args.db, hk_cfg.retention_days, hk_cfg.commit_every)
-    server = CommandServer(args.socket) if args.socket else None
-    pic = PicClient(bus)
-    thread = AdcsThread(
-        pic,
-        utc_now=lambda: utc_origin + (clock.now() - origin),
-        utc_of_tick=lambda t: utc_origin + t.index * 1.0,  # the scheduled instant, exactly
-        out=None if args.quiet else sys.stdout,
-        config_file=config_file,
-        store=store,
-        server=server,
-        config=config,
-    )
-    scheduler = PeriodicScheduler(clock, period=1.0)
-    signal.signal(signal.SIGTERM, lambda *_: scheduler.stop())
-    _sd_notify("READY=1")
+    from flightsw.app import RunOptions, run
 
-    def tick(t):
-        thread.tick(t)
-        _sd_notify("WATCHDOG=1")
-
-    try:
-        stats = scheduler.run(tick, duration=args.duration)
-    except KeyboardInterrupt:
-        stats = scheduler.stats
-    finally:
-        bus.close()
-        if store is not None:
-            store.close()
-        if server is not None:
-            server.close()
-    c = pic.counters
-    print(
-        f"adcs run: {stats.ticks} ticks, {stats.overruns} overruns, {stats.missed} missed; "
-        f"bus: {c.transactions} transactions, {c.checksum_errors} checksum errors, "
-        f"{c.frame_errors} frame errors, {c.bus_errors} bus errors, "
-        f"{c.disagreements} disagreeing reads, {c.pic_rejections} PIC rejections, "
-        f"{c.failures} failures; ticks with implausible measurements: "
-        f"{thread.ads.implausible_ticks}; mode {thread.modes.mode.value}"
+    return run(
+        RunOptions(
+            bus=args.bus,
+            config=args.config,
+            db=args.db,
+            socket=args.socket,
+            state_dir=args.state_dir,
+            duration=args.duration,
+            speed=args.speed,
+            quiet=args.quiet,
+            utc_start=args.utc_start,
+            operator_uids=frozenset(args.operator_user),
+            operator_gids=frozenset(args.operator_group),
+        )
     )
-    return 0
 
 
 def cmd_cmd(args: argparse.Namespace) -> int:
     import json
 
-    from flightsw.dhcs import send
+    from flightsw.dhcs import ClientError, send
 
     body: dict = {"cmd": args.action.replace("-", "_")}
     a = args.action
@@ -177,27 +125,40 @@ def cmd_cmd(args: argparse.Namespace) -> int:
     elif a == "panels":
         body["values"] = args.values
     elif a == "hk":
-        body = (
-            {"cmd": "hk_latest"}
-            if args.op == "latest"
-            else {"cmd": "hk_range", "t0": args.t0, "t1": args.t1}
-        )
+        if args.op == "latest":
+            body = {"cmd": "hk_latest"}
+        elif args.t0 is None or args.t1 is None:
+            print("adcs cmd hk range: T0 and T1 (UTC unix seconds) needed", file=sys.stderr)
+            return 2
+        else:
+            body = {"cmd": "hk_range", "t0": args.t0, "t1": args.t1}
+            if args.limit is not None:
+                body["limit"] = args.limit
+            if args.after_id is not None:
+                body["after_id"] = args.after_id
     elif a == "plan":
-        body = (
-            {"cmd": "plan_list"}
-            if args.op == "list"
-            else {
+        if args.op == "list":
+            body = {"cmd": "plan_list"}
+        elif args.op == "delete":
+            if args.start is None or args.start != int(args.start):
+                print("adcs cmd plan delete: the entry's ID needed", file=sys.stderr)
+                return 2
+            body = {"cmd": "plan_delete", "id": int(args.start)}
+        elif None in (args.start, args.end, args.lat, args.lon):
+            print("adcs cmd plan add: START END LAT LON needed", file=sys.stderr)
+            return 2
+        else:
+            body = {
                 "cmd": "plan_add",
                 "start": args.start,
                 "end": args.end,
                 "lat": args.lat,
                 "lon": args.lon,
             }
-        )
     try:
         reply = send(args.socket, body)
-    except OSError as exc:
-        print(json.dumps({"ok": False, "error": f"cannot reach {args.socket}: {exc}"}))
+    except ClientError as exc:
+        print(json.dumps({"ok": False, "error": str(exc)}))
         return 1
     print(json.dumps(reply))
     return 0 if reply.get("ok") else 1
@@ -207,13 +168,16 @@ def cmd_hk(args: argparse.Namespace) -> int:
     import json
     import os
 
-    from flightsw.hkstore import HousekeepingStore
-
     if not os.path.exists(args.db):
         print(f"adcs hk: no database at {args.db}", file=sys.stderr)
         return 2
-    store = HousekeepingStore(args.db)
-    rows = store.query(args.since, args.until, limit=args.limit)
+    from flightsw.hkstore import HousekeepingReader, StorageError
+
+    try:
+        rows = HousekeepingReader(args.db).query(args.since, args.until, limit=args.limit)
+    except StorageError as exc:
+        print(f"adcs hk: {exc}", file=sys.stderr)
+        return 2
     if args.plot:
         from tools.hkplot import plot_housekeeping
 
@@ -228,7 +192,6 @@ def cmd_hk(args: argparse.Namespace) -> int:
                 f"{r.t:.0f} tick={r.tick} mode={r.mode} pic={r.pic_mode} "
                 f"error=0x{(r.error or 0):04X} q={q}"
             )
-    store.db.close()
     return 0
 
 
@@ -246,10 +209,15 @@ def cmd_pic_emulator(args: argparse.Namespace) -> int:
     emulator = emulated_board(args.seed)
     origin = time.monotonic()
     device = emulator if args.log_frames is None else _FrameLog(emulator, args.log_frames)
+    from flightsw.app import setup_logging
+
+    setup_logging()
     server = BridgeServer(
         port,
         {emulator.address: device},
         on_idle=lambda: emulator.advance_to(time.monotonic() - origin),
+        # A pulled adapter is waited for; the emulated board runs on meanwhile.
+        reopen=lambda: serial.Serial(args.serial, baudrate=args.baud, timeout=0.01),
     )
     signal.signal(signal.SIGTERM, lambda *_: server.stop())
     print(f"adcs pic-emulator: serving the emulated PIC on {args.serial}", flush=True)
@@ -394,6 +362,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--db", metavar="PATH", help="housekeeping database (SQLite)")
     run.add_argument("--socket", metavar="PATH", help="DHCS command socket (Unix domain)")
+    run.add_argument(
+        "--state-dir",
+        metavar="DIR",
+        help="where the ground state (commanded mode, flight plan) and, without --config, "
+        "the configuration are kept (default: $STATE_DIRECTORY, else $XDG_STATE_HOME/adcs "
+        "or ~/.local/state/adcs)",
+    )
+    run.add_argument(
+        "--operator-group",
+        type=_group_id,
+        action="append",
+        default=[],
+        metavar="GROUP",
+        help="a group whose members may send commands that change the flight state "
+        "(root and the process's own user always may; anyone who can open the socket may "
+        "read); repeatable",
+    )
+    run.add_argument(
+        "--operator-user",
+        type=_user_id,
+        action="append",
+        default=[],
+        metavar="USER",
+        help="a user who may send commands that change the flight state; repeatable",
+    )
     run.add_argument("--quiet", action="store_true", help="no status line per tick")
     run.add_argument(
         "--utc-start",
@@ -488,7 +481,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     cmd = sub.add_parser("cmd", help="send DHCS commands to a running 'adcs run'")
     cmd.add_argument(
-        "--socket", default=DEFAULT_SOCKET, help="command socket (default: %(default)s)"
+        "--socket",
+        default=_default_socket(),
+        help="command socket (default: $ADCS_SOCKET, else %(default)s)",
     )
     actions = cmd.add_subparsers(dest="action", metavar="ACTION", required=True)
     actions.add_parser("status", help="mode, attitude, counters")
@@ -511,8 +506,10 @@ def build_parser() -> argparse.ArgumentParser:
     h.add_argument("op", choices=["latest", "range"])
     h.add_argument("t0", type=float, nargs="?")
     h.add_argument("t1", type=float, nargs="?")
-    pl = actions.add_parser("plan", help="flight plan")
-    pl.add_argument("op", choices=["add", "list"])
+    h.add_argument("--limit", type=int, help="records at most (the server caps a reply)")
+    h.add_argument("--after-id", type=int, help="page on: records after this id")
+    pl = actions.add_parser("plan", help="flight plan: add START END LAT LON, list, delete ID")
+    pl.add_argument("op", choices=["add", "list", "delete"])
     pl.add_argument("start", type=float, nargs="?")
     pl.add_argument("end", type=float, nargs="?")
     pl.add_argument("lat", type=float, nargs="?")

@@ -27,9 +27,11 @@ from flightsw import protocol as p
 from flightsw.adcs_thread import AdcsThread
 from flightsw.ads.config import ConfigError
 from flightsw.ads.models.orbit import Orbit, PropagationError, TleError, validate_tle
-from flightsw.dhcs import Request, parse_request
+from flightsw.dhcs import parse_request
+from flightsw.durable import GroundState
 from flightsw.pic_client import PicClient
 from flightsw.scheduler import SimulatedClock, Tick
+from flightsw.telecommands import Telecommands
 from hal.bridge import BridgeServer, FrameDecoder, LinkCounters, SlaveDevice, encode_frame
 from hal.pic.emulator import PicEmulator
 
@@ -201,7 +203,7 @@ DHCS_EXAMPLES = [
     {"cmd": "blacklist", "kind": "sun", "index": 2},
     {"cmd": "blacklist", "kind": "mag", "index": 1, "off": True},
     {"cmd": "panels", "values": [1e-4, 2e-4, 0, 0, 3e-4]},
-    {"cmd": "plan_add", "start": 1.0e9, "end": 1.0e9 + 600, "lat": 57.0, "lon": 9.9},
+    {"cmd": "plan_add", "start": 1.0e9 + 4e5, "end": 1.0e9 + 4e5 + 600, "lat": 57.0, "lon": 9.9},
     {"cmd": "plan_list"},
     {"cmd": "hk_latest"},
     {"cmd": "hk_range", "t0": 0, "t1": 1e10, "limit": 5},
@@ -239,14 +241,14 @@ def dhcs_line(rng: random.Random) -> bytes:
     return text.replace(b"\n", b" ")
 
 
-def check_dhcs(thread: AdcsThread, line: bytes) -> str:
+def check_dhcs(commands: Telecommands, line: bytes) -> str:
     """One line on the command socket: a parse error (answered at once) or a request the
     thread answers with ``{"ok": bool, "error": str when not ok}``."""
     try:
         body = parse_request(line)
     except ValueError:
         return "rejected"
-    reply = thread.serve(Request(body))
+    reply = commands.handle(body)
     if not isinstance(reply, dict) or not isinstance(reply.get("ok"), bool):
         raise Finding(f"{line!r}: reply {reply!r} has no ok")
     if not reply["ok"] and not isinstance(reply.get("error"), str):
@@ -259,13 +261,15 @@ def fuzz_dhcs(n: int, rng: random.Random) -> Counter[str]:
     clock = SimulatedClock()
     bus = SimBus(emulated_board(), clock=clock.now)
     thread = AdcsThread(PicClient(bus), utc_now=lambda: 1.0e9 + clock.now())
+    commands = Telecommands(thread)
     out: Counter[str] = Counter()
     for k in range(n):
-        out[check_dhcs(thread, dhcs_line(rng))] += 1
+        out[check_dhcs(commands, dhcs_line(rng))] += 1
         if k % 500 == 0:  # whatever was accepted, the flight thread still ticks
             clock.sleep_until(clock.now() + 1.0)
             thread.tick(Tick(k // 500, clock.now(), clock.now()))
             thread.modes.plan.clear()  # keep the plan (a flight list) from growing
+            thread.uplink.ground = GroundState()
     return out
 
 

@@ -1,7 +1,9 @@
 """Power cuts: ``adcs run`` killed (SIGKILL) at random moments while ground uploads
 configuration and reads housekeeping; after every cut the database must pass its
-integrity check, the configuration file must be the old or the new one whole, and no
-acknowledged upload or served housekeeping row may be lost.
+integrity check, the configuration file must be the old or the new one whole, no
+acknowledged upload may be lost, and every housekeeping row ever served must still be
+there with the content it was served with (rows are never overwritten: each start is a
+new boot).
 
     python -m tools.power_cut --cuts 1000 --workers 2 [--seed 11]
 
@@ -23,7 +25,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from flightsw import config as cfgmod
-from flightsw.hkstore import HousekeepingStore, integrity_ok
+from flightsw.hkstore import HousekeepingReader, integrity_ok
 from tools.cli import emit_json
 
 
@@ -59,6 +61,8 @@ def start_run(tmp: Path, speed: float = 4.0) -> subprocess.Popen:
             str(tmp / "hk.db"),
             "--config",
             str(tmp / "adcs.toml"),
+            "--state-dir",
+            str(tmp / "state"),
             "--quiet",
         ],
         stdout=subprocess.PIPE,
@@ -85,7 +89,7 @@ def cmd(tmp: Path, *args: str) -> tuple[int, dict]:
 
 def power_cuts(tmp_path: Path, cuts: int, seed: int = 11) -> dict:
     rng = random.Random(seed)
-    acknowledged_rows: list[float] = []
+    acknowledged_rows: dict[int, dict] = {}  # id -> the record as it was served
     last_ack_degree = None
     for i in range(cuts):
         proc = start_run(tmp_path, speed=20.0)
@@ -97,7 +101,7 @@ def power_cuts(tmp_path: Path, cuts: int, seed: int = 11) -> dict:
                     last_ack_degree = degree
                 rc, reply = cmd(tmp_path, "hk", "latest")
                 if rc == 0 and reply.get("record"):
-                    acknowledged_rows.append(reply["record"]["t"])
+                    acknowledged_rows[reply["record"]["id"]] = reply["record"]
             # and a write in flight when the power goes
             in_flight = rng.randrange(2, 14)
             pending = subprocess.Popen(
@@ -134,12 +138,14 @@ def power_cuts(tmp_path: Path, cuts: int, seed: int = 11) -> dict:
             allowed = {in_flight} | ({last_ack_degree} if last_ack_degree else {13})
             _check(degree in allowed, f"cut {i}: configuration {degree} not in {allowed}")
         last_ack_degree = degree
-        store = HousekeepingStore(tmp_path / "hk.db")
-        have = {r.t for r in store.query()}
-        store.db.close()
-        missing = [t for t in acknowledged_rows if t not in have]
-        _check(not missing, f"cut {i}: acknowledged rows lost: {missing[:3]}")
-    return {"cuts": cuts, "acknowledged_rows": len(acknowledged_rows)}
+        # Every served row is still there, by its id, with the content it was served with.
+        stored_rows = HousekeepingReader(tmp_path / "hk.db").records(list(acknowledged_rows))
+        lost = [i for i in acknowledged_rows if i not in stored_rows]
+        _check(not lost, f"cut {i}: acknowledged rows lost: {lost[:3]}")
+        altered = [i for i, r in acknowledged_rows.items() if stored_rows[i].to_json() != r]
+        _check(not altered, f"cut {i}: acknowledged rows altered: {altered[:3]}")
+    boots = len(HousekeepingReader(tmp_path / "hk.db").boots())
+    return {"cuts": cuts, "acknowledged_rows": len(acknowledged_rows), "boots": boots}
 
 
 def _check(ok: bool, message: str) -> None:
@@ -168,8 +174,11 @@ def main(argv: list[str] | None = None) -> int:
     out = {
         "cuts": sum(r["cuts"] for r in results),
         "acknowledged_rows_checked": sum(r["acknowledged_rows"] for r in results),
+        "boots_stored": sum(r["boots"] for r in results),
+        "checked": "every served row by id and content; configuration old or new, whole",
         "integrity_failures": 0,
         "lost_acknowledged": 0,
+        "altered_acknowledged": 0,
         "wall_s": time.perf_counter() - started,
     }
     return emit_json(out, args.json)

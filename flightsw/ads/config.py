@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import enum
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -31,12 +32,29 @@ class Operation(enum.StrEnum):
     TERTIARY = "tertiary"  # EKF only, from a default attitude
 
 
+def is_integer_in(value: object, low: int, high: int) -> bool:
+    """``value`` is an integer (not a bool, not a float like ``5.0``) in ``[low, high]``."""
+    return type(value) is int and low <= value <= high
+
+
+def is_number_in(value: object, low: float, high: float) -> bool:
+    """``value`` is a finite int or float (not a bool) in ``[low, high]``."""
+    return (
+        not isinstance(value, bool)
+        and isinstance(value, int | float)
+        and math.isfinite(value)
+        and low <= value <= high
+    )
+
+
 def _floats(
     name: str, values: Sequence[float], count: int, low: float, high: float
 ) -> tuple[float, ...]:
     try:
+        if any(isinstance(v, bool) or not isinstance(v, numbers.Real) for v in values):
+            raise TypeError
         out = tuple(float(v) for v in values)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ConfigError(f"{name}: expected {count} numbers, got {values!r}") from None
     if len(out) != count:
         raise ConfigError(f"{name}: expected {count} numbers, got {len(out)}")
@@ -209,19 +227,13 @@ class ProcessingConfig:
             ("pair_angle_tolerance_deg", 0.1, 180.0),
         ):
             value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int | float)
-                or not (math.isfinite(value) and low <= value <= high)
-            ):
+            if not is_number_in(value, low, high):
                 raise ConfigError(f"{name} = {value!r}: expected a number in [{low}, {high}]")
-        if self.field_sigma_deg is not None and not 0.01 <= self.field_sigma_deg <= 30:
+        if self.field_sigma_deg is not None and not is_number_in(self.field_sigma_deg, 0.01, 30):
             raise ConfigError(f"field_sigma_deg = {self.field_sigma_deg!r}: expected 0.01-30")
-        if not isinstance(self.sun_sigma_deg, int | float) or not 0.01 <= self.sun_sigma_deg <= 30:
+        if not is_number_in(self.sun_sigma_deg, 0.01, 30):
             raise ConfigError(f"sun_sigma_deg = {self.sun_sigma_deg!r}: expected 0.01-30")
-        if isinstance(
-            self.auto_exclude_after_ticks, bool
-        ) or self.auto_exclude_after_ticks not in range(1, 3601):
+        if not is_integer_in(self.auto_exclude_after_ticks, 1, 3600):
             raise ConfigError(
                 f"auto_exclude_after_ticks = {self.auto_exclude_after_ticks!r}: expected 1-3600"
             )
@@ -235,7 +247,7 @@ class ProcessingConfig:
         ):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name}: expected true or false")
-        if isinstance(self.igrf_degree, bool) or self.igrf_degree not in range(1, 14):
+        if not is_integer_in(self.igrf_degree, 1, 13):
             raise ConfigError(f"igrf_degree = {self.igrf_degree!r}: expected an integer 1-13")
 
 

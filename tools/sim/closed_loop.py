@@ -38,7 +38,6 @@ from flightsw.adcs_thread import AdcsThread
 from flightsw.ads.config import ProcessingConfig
 from flightsw.ads.quaternion import conjugate, multiply
 from flightsw.config import AdcsConfig, ControlConfig
-from flightsw.dhcs import Request
 from flightsw.hkstore import HousekeepingStore, integrity_ok
 from flightsw.pic_client import PicClient
 from flightsw.reference import (
@@ -48,6 +47,7 @@ from flightsw.reference import (
     site_eci_m,
 )
 from flightsw.scheduler import PeriodicScheduler
+from flightsw.telecommands import Telecommands
 from hal.pic.control import POINTING_LAWS, WheelPD
 from tools.sim.harness import Progress, error_stats, sun_plane_raan
 from tools.sim.sides import InProcessSide, Truth
@@ -257,6 +257,7 @@ def run(
             store=store,
             config=config,
         )
+        commands = Telecommands(thread)
         requests = sorted(spec.ground + ([(1.0, plan)] if plan else []), key=lambda x: x[0])
         series = _Series()
         progress = Progress(scenario, total)
@@ -265,7 +266,7 @@ def run(
             nonlocal wrong_accepted
             while requests and requests[0][0] <= t.index:
                 _, body = requests.pop(0)
-                reply = thread.serve(Request(dict(body)))
+                reply = commands.handle(dict(body))
                 if not reply.get("ok"):
                     raise RuntimeError(f"ground request {body} refused: {reply}")
             record = thread.tick(t)

@@ -1,0 +1,275 @@
+"""``adcs run``: the flight process, wired in one place (its composition root).
+
+What it owns, and how it stays up:
+
+* a **state directory** (``--state-dir``; systemd's ``$STATE_DIRECTORY``, else
+  ``$XDG_STATE_HOME/adcs``): the configuration when no ``--config`` is given, and the
+  ground state (commanded mode, flight plan), so that everything acknowledged survives
+  a restart;
+* one **instance lock** per file it writes (state directory, database, socket): a second
+  ``adcs run`` on the same files is refused with the first one's pid;
+* files born 0640 and directories 0750 (umask 027);
+* a configuration or ground state that no longer loads is moved aside
+  (``NAME.invalid-N``) and the process flies the defaults, in FS, and says so in
+  ``status`` and the log: the flight software never refuses to start over a file;
+* the 1 Hz tick (:class:`~flightsw.adcs_thread.AdcsThread`) on absolute deadlines,
+  feeding systemd's watchdog; an exception a tick did not handle itself is logged and
+  counted, and the next tick runs;
+* the command link (:mod:`flightsw.dhcs`) answering ground in its own threads.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import socket
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flightsw.adcs_thread import AdcsThread
+from flightsw.ads.config import ConfigError
+from flightsw.ads.models.orbit import tle_epoch_unix
+from flightsw.config import AdcsConfig, ConfigFile
+from flightsw.dhcs import Access, CommandServer, LinkError
+from flightsw.durable import AlreadyRunning, GroundState, InstanceLock, StateError, StateFile
+from flightsw.hkstore import HousekeepingStore
+from flightsw.pic_client import PicClient
+from flightsw.scheduler import MonotonicClock, PeriodicScheduler, ScaledClock
+from flightsw.telecommands import Telecommands
+from hal.bus import BusUrlError, open_bus
+
+log = logging.getLogger("adcs")
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    bus: str = "sim://"
+    config: str | None = None
+    db: str | None = None
+    socket: str | None = None
+    state_dir: str | None = None
+    duration: float | None = None
+    speed: float = 1.0
+    quiet: bool = False
+    utc_start: float | None = None
+    operator_uids: frozenset[int] = frozenset()
+    operator_gids: frozenset[int] = frozenset()
+
+
+def default_state_dir() -> Path:
+    if os.environ.get("STATE_DIRECTORY"):  # systemd's StateDirectory=
+        return Path(os.environ["STATE_DIRECTORY"].split(":")[0])
+    base = os.environ.get("XDG_STATE_HOME") or os.path.join(
+        os.path.expanduser("~"), ".local", "state"
+    )
+    return Path(base) / "adcs"
+
+
+def setup_logging(level: int = logging.INFO) -> None:
+    """To stderr, which systemd gives to the journal; one line per event."""
+    root = logging.getLogger("adcs")
+    if not root.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+        root.addHandler(handler)
+    root.setLevel(level)
+
+
+def sd_notify(message: str) -> None:
+    """systemd's notification protocol (READY=1, WATCHDOG=1), no dependency needed."""
+    path = os.environ.get("NOTIFY_SOCKET")
+    if not path:
+        return
+    if path.startswith("@"):
+        path = "\0" + path[1:]
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect(path)
+            s.sendall(message.encode())
+        except OSError:
+            pass
+
+
+def _set_aside(path: Path, why: str) -> str:
+    n = 1
+    while path.with_name(f"{path.name}.invalid-{n}").exists():
+        n += 1
+    target = path.with_name(f"{path.name}.invalid-{n}")
+    try:
+        os.replace(path, target)
+    except OSError as exc:
+        return f"{path} is invalid ({why}) and could not be moved aside: {exc}"
+    return f"{path} was invalid ({why}): moved to {target.name}, flying the defaults"
+
+
+def load_config(file: ConfigFile) -> tuple[AdcsConfig, str | None]:
+    try:
+        return file.load(), None
+    except (ConfigError, OSError, UnicodeDecodeError, RecursionError) as exc:
+        note = _set_aside(file.path, str(exc))
+        log.error("configuration: %s", note)
+        return AdcsConfig(), note
+
+
+def load_ground(file: StateFile) -> tuple[GroundState, str | None]:
+    try:
+        return file.load(), None
+    except StateError as exc:
+        note = _set_aside(file.path, str(exc))
+        log.error("ground state: %s", note)
+        return GroundState(), note
+
+
+class FlightProcess:
+    """Everything ``adcs run`` holds, built from :class:`RunOptions`."""
+
+    def __init__(self, opts: RunOptions, out=None) -> None:
+        self.opts = opts
+        self.locks: list[InstanceLock] = []
+        self.notes: list[str] = []
+        self.tick_exceptions = 0
+        self.bus = self.store = self.server = None
+        try:
+            self._build(opts, out)
+        except BaseException:
+            self.close()  # the locks and files taken so far, for whoever tries next
+            raise
+
+    def _build(self, opts: RunOptions, out) -> None:
+        state_dir = Path(opts.state_dir) if opts.state_dir else default_state_dir()
+        state_dir.mkdir(parents=True, exist_ok=True, mode=0o750)
+        self._lock(state_dir / "adcs")
+        config_path = Path(opts.config) if opts.config else state_dir / "adcs.toml"
+        if opts.config:
+            self._lock(config_path)
+        self.config_file = ConfigFile(config_path)
+        config, note = load_config(self.config_file)
+        self._note(note)
+        self.state_file = StateFile(state_dir / "ground.json")
+        ground, note = load_ground(self.state_file)
+        self._note(note)
+
+        self.clock = ScaledClock(opts.speed) if opts.speed != 1 else MonotonicClock()
+        self.origin = self.clock.now()
+        if opts.utc_start is not None:
+            self.utc_origin = opts.utc_start
+        elif opts.bus.startswith("sim:"):
+            # The emulated world has no date of its own: start at the orbit's epoch.
+            self.utc_origin = tle_epoch_unix(config.tle[0])
+        else:
+            self.utc_origin = time.time()
+        self.bus = open_bus(
+            opts.bus, clock=self.elapsed, orbit=(config.tle, self.utc_origin)
+        )  # BusUrlError, OSError: the caller says so and exits
+        if opts.db:
+            self._lock(opts.db)
+            hk = config.housekeeping
+            self.store = HousekeepingStore(opts.db, hk.retention_days, hk.commit_every)
+        self.pic = PicClient(self.bus)
+        self.thread = AdcsThread(
+            self.pic,
+            utc_now=lambda: self.utc_origin + self.elapsed(),
+            utc_of_tick=lambda t: self.utc_origin + t.index * 1.0,  # the scheduled instant
+            out=out,
+            config_file=self.config_file,
+            store=self.store,
+            config=config,
+            state_file=self.state_file,
+            ground=ground,
+        )
+        self.commands = Telecommands(
+            self.thread,
+            reader=self.store.reader() if self.store else None,
+            allowed=Access(opts.operator_uids, opts.operator_gids).allows,
+            health=self.health,
+        )
+        if opts.socket:
+            self._lock(opts.socket)
+            self.server = CommandServer(opts.socket, self.commands.handle)
+        self.scheduler = PeriodicScheduler(self.clock, period=1.0)
+
+    def elapsed(self) -> float:
+        return self.clock.now() - self.origin
+
+    def _lock(self, path: str | Path) -> None:
+        self.locks.append(InstanceLock(path))
+
+    def _note(self, note: str | None) -> None:
+        if note:
+            self.notes.append(note)
+
+    def health(self) -> dict[str, Any]:
+        return {
+            "process": {
+                "tick_exceptions": self.tick_exceptions,
+                "notes": list(self.notes),
+                "commands_refused": self.commands.refused,
+                "internal_errors": self.commands.internal_errors,
+            },
+            "link": self.server.status() if self.server else None,
+        }
+
+    def tick(self, t) -> None:
+        try:
+            self.thread.tick(t)
+        except Exception:  # the tick handles its parts' faults; this is the last guard
+            self.tick_exceptions += 1
+            log.exception("tick %d raised; the next tick runs", t.index)
+        sd_notify("WATCHDOG=1")
+
+    def run(self):
+        signal.signal(signal.SIGTERM, lambda *_: self.scheduler.stop())
+        sd_notify("READY=1")
+        log.info(
+            "flying: bus %s, config %s, state %s",
+            self.opts.bus,
+            self.config_file.path,
+            self.state_file.path,
+        )
+        try:
+            return self.scheduler.run(self.tick, duration=self.opts.duration)
+        except KeyboardInterrupt:
+            return self.scheduler.stats
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        for part in (self.server, self.bus, self.store):
+            if part is not None:
+                try:
+                    part.close()
+                except Exception:
+                    log.exception("closing %s", type(part).__name__)
+        for lock in self.locks:
+            lock.release()
+        self.locks = []
+
+
+def run(opts: RunOptions) -> int:
+    """``adcs run``; returns the exit status."""
+    setup_logging()
+    os.umask(0o027)
+    try:
+        process = FlightProcess(opts, out=None if opts.quiet else sys.stdout)
+    except AlreadyRunning as exc:
+        print(f"adcs run: {exc}", file=sys.stderr)
+        return 2
+    except (BusUrlError, LinkError, OSError) as exc:
+        print(f"adcs run: cannot start: {exc}", file=sys.stderr)
+        return 2
+    stats = process.run()
+    c = process.pic.counters
+    thread = process.thread
+    print(
+        f"adcs run: {stats.ticks} ticks, {stats.overruns} overruns, {stats.missed} missed; "
+        f"bus: {c.transactions} transactions, {c.checksum_errors} checksum errors, "
+        f"{c.frame_errors} frame errors, {c.bus_errors} bus errors, "
+        f"{c.disagreements} disagreeing reads, {c.pic_rejections} PIC rejections, "
+        f"{c.failures} failures; ticks with implausible measurements: "
+        f"{thread.ads.implausible_ticks}; mode {thread.modes.mode.value}"
+    )
+    return 0
