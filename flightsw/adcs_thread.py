@@ -278,10 +278,13 @@ class AdcsThread:
                 log.error("attitude board lost: %s", lost)
             self._logged_failure = lost
         implausible = tuple(r.ads.implausible) if r.ads else ()
-        if implausible != self._logged_implausible:
+        kinds = tuple(sorted({text.split(":", 1)[0] for text in implausible}))
+        if kinds != self._logged_implausible:  # what is implausible, not by how much
             if implausible:
-                log.warning("implausible measurements: %s", ", ".join(implausible))
-            self._logged_implausible = implausible
+                log.warning("implausible measurements: %s", "; ".join(implausible))
+            elif self._logged_implausible:
+                log.info("measurements plausible again")
+            self._logged_implausible = kinds
 
     def _auto_exclude(self, utc: float, suspects: tuple[tuple[str, int], ...]) -> None:
         """``ads.auto_exclude``: blacklist a sensor the checks have pointed at in

@@ -38,7 +38,13 @@ from flightsw.dhcs import Access, CommandServer, LinkError
 from flightsw.durable import AlreadyRunning, GroundState, InstanceLock, StateError, StateFile
 from flightsw.hkstore import HousekeepingStore
 from flightsw.pic_client import PicClient
-from flightsw.scheduler import MonotonicClock, PeriodicScheduler, ScaledClock
+from flightsw.scheduler import (
+    Clock,
+    MonotonicClock,
+    PeriodicScheduler,
+    ScaledClock,
+    SimulatedClock,
+)
 from flightsw.telecommands import Telecommands
 from hal.bus import BusUrlError, open_bus
 
@@ -54,10 +60,30 @@ class RunOptions:
     state_dir: str | None = None
     duration: float | None = None
     speed: float = 1.0
+    simulated_clock: bool = False  # time jumps to each deadline (tests, simulation)
     quiet: bool = False
     utc_start: float | None = None
-    operator_uids: frozenset[int] = frozenset()
-    operator_gids: frozenset[int] = frozenset()
+    operator_users: tuple[str, ...] = ()  # names or numbers
+    operator_groups: tuple[str, ...] = ()
+
+
+def operators(users: tuple[str, ...], groups: tuple[str, ...]) -> tuple[Access, list[str]]:
+    """The :class:`Access` of the named operators; a name this system does not know is
+    left out and noted (the flight process starts all the same)."""
+    import grp
+    import pwd
+
+    uids, gids, notes = set(), set(), []
+    for names, lookup, ids, kind in (
+        (users, lambda n: pwd.getpwnam(n).pw_uid, uids, "user"),
+        (groups, lambda n: grp.getgrnam(n).gr_gid, gids, "group"),
+    ):
+        for name in names:
+            try:
+                ids.add(int(name) if name.isdigit() else lookup(name))
+            except KeyError:
+                notes.append(f"operator {kind} {name!r} does not exist: left out")
+    return Access(frozenset(uids), frozenset(gids)), notes
 
 
 def default_state_dir() -> Path:
@@ -153,7 +179,12 @@ class FlightProcess:
         ground, note = load_ground(self.state_file)
         self._note(note)
 
-        self.clock = ScaledClock(opts.speed) if opts.speed != 1 else MonotonicClock()
+        if opts.simulated_clock:
+            self.clock: Clock = SimulatedClock()
+        elif opts.speed != 1:
+            self.clock = ScaledClock(opts.speed)
+        else:
+            self.clock = MonotonicClock()
         self.origin = self.clock.now()
         if opts.utc_start is not None:
             self.utc_origin = opts.utc_start
@@ -181,10 +212,14 @@ class FlightProcess:
             state_file=self.state_file,
             ground=ground,
         )
+        access, notes = operators(opts.operator_users, opts.operator_groups)
+        for note in notes:
+            log.error("%s", note)
+            self._note(note)
         self.commands = Telecommands(
             self.thread,
             reader=self.store.reader() if self.store else None,
-            allowed=Access(opts.operator_uids, opts.operator_gids).allows,
+            allowed=access.allows,
             health=self.health,
         )
         if opts.socket:

@@ -41,7 +41,8 @@ log = logging.getLogger("adcs.dhcs")
 MAX_LINE = 64 * 1024
 MAX_NESTING = 16
 MAX_CLIENTS = 16
-IDLE_TIMEOUT_S = 60.0
+LISTEN_BACKLOG = 512  # clients beyond MAX_CLIENTS wait here (and then retry)
+IDLE_TIMEOUT_S = 10.0  # a client that holds a slot without asking is let go
 ACCEPT_RETRY_S = 0.5
 REPLY_TIMEOUT_S = 30.0
 DEFAULT_SOCKET = "/run/adcs/adcs.sock"
@@ -51,28 +52,31 @@ class LinkError(Exception):
     """The command socket cannot be served (something else is at its path)."""
 
 
+SO_PEERGROUPS = getattr(socket, "SO_PEERGROUPS", 59)  # Linux ≥ 4.13; Python may not name it
+
+
 @dataclass(frozen=True)
 class Peer:
+    """Who is at the other end of a connection, as the kernel says (not as it claims)."""
+
     pid: int
     uid: int
     gid: int
+    supplementary: tuple[int, ...] = ()
 
     def groups(self) -> set[int]:
-        """The peer's primary and supplementary groups (from ``/proc``, where readable)."""
-        out = {self.gid}
-        try:
-            with open(f"/proc/{self.pid}/status") as f:
-                for line in f:
-                    if line.startswith("Groups:"):
-                        out.update(int(g) for g in line.split()[1:])
-        except (OSError, ValueError):
-            pass
-        return out
+        return {self.gid, *self.supplementary}
 
 
 def peer_of(conn: socket.socket) -> Peer:
     creds = conn.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
-    return Peer(*struct.unpack("3i", creds))
+    pid, uid, gid = struct.unpack("3i", creds)
+    try:
+        raw = conn.getsockopt(socket.SOL_SOCKET, SO_PEERGROUPS, 4 * 256)
+        groups = struct.unpack(f"{len(raw) // 4}I", raw)
+    except OSError:
+        groups = ()
+    return Peer(pid, uid, gid, tuple(groups))
 
 
 @dataclass(frozen=True)
@@ -160,7 +164,7 @@ class CommandServer:
         finally:
             os.umask(old)
         self._inode = os.stat(path).st_ino
-        self._sock.listen(128)
+        self._sock.listen(LISTEN_BACKLOG)
         self._sock.settimeout(1.0)  # so close() is seen
         self._slots = threading.BoundedSemaphore(max_clients)
         self._running = True
@@ -272,10 +276,18 @@ def send(path: str, body: dict[str, Any], timeout: float = REPLY_TIMEOUT_S) -> d
     if st.st_uid not in (0, os.getuid()):
         raise ClientError(f"{path} belongs to uid {st.st_uid}: not trusted")
     data = b""
+    deadline = time.monotonic() + timeout
     try:
         with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
             s.settimeout(timeout)
-            s.connect(path)
+            while True:
+                try:
+                    s.connect(path)
+                    break
+                except BlockingIOError:  # the backlog is full: the server is busy, wait
+                    if time.monotonic() > deadline:
+                        raise ClientError(f"{path}: busy for {timeout:.0f} s") from None
+                    time.sleep(0.02)
             s.sendall((json.dumps(body) + "\n").encode())
             while not data.endswith(b"\n"):
                 chunk = s.recv(65536)

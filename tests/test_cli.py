@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -37,8 +38,12 @@ def test_each_subcommand_has_help(name, capsys):
     assert f"usage: adcs {name}" in capsys.readouterr().out
 
 
-def test_run_against_the_built_in_emulated_board():
-    result = adcs("run", "--bus", "sim://", "--duration", "10", "--speed", "10")
+def test_run_against_the_built_in_emulated_board(tmp_path):
+    """On the simulated clock: the same ticks on a busy machine as on an idle one."""
+    result = adcs(
+        "run", "--bus", "sim://", "--duration", "10", "--simulated-clock",
+        "--state-dir", str(tmp_path),
+    )  # fmt: skip
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
     ticks = [line for line in lines if line.startswith("tick=")]
@@ -50,8 +55,24 @@ def test_run_against_the_built_in_emulated_board():
     assert "0 failures" in lines[-1]
 
 
-def test_run_with_an_unknown_bus_url_fails_clearly():
-    result = adcs("run", "--bus", "usb://x", "--duration", "1")
+def test_the_readme_run_at_ten_times_real_time_accounts_for_every_deadline(tmp_path):
+    """The README's command on the wall clock: a loaded machine may skip deadlines, but
+    every one is either ticked or counted as missed, and nothing fails."""
+    result = adcs(
+        "run", "--bus", "sim://", "--duration", "10", "--speed", "10",
+        "--state-dir", str(tmp_path),
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    summary = re.search(r"(\d+) ticks, (\d+) overruns, (\d+) missed", lines[-1])
+    ticks, missed = int(summary[1]), int(summary[3])
+    assert ticks + missed == 10
+    assert len([line for line in lines if line.startswith("tick=")]) == ticks
+    assert "0 failures" in lines[-1] and "Traceback" not in result.stderr
+
+
+def test_run_with_an_unknown_bus_url_fails_clearly(tmp_path):
+    result = adcs("run", "--bus", "usb://x", "--duration", "1", "--state-dir", str(tmp_path))
     assert result.returncode == 2
     assert "unknown bus URL 'usb://x'" in result.stderr
 

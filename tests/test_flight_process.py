@@ -29,7 +29,7 @@ from flightsw.scheduler import PeriodicScheduler, SimulatedClock, Tick
 from flightsw.telecommands import MAX_RANGE_RECORDS, Telecommands
 from hal.bridge import BridgeBus, BridgeServer
 from hal.bus import I2CBus
-from tools.attack import BAD_UPLOADS, tle_with
+from tools.attack import BAD_UPLOADS, as_user, tle_with
 from tools.cable import Cable
 
 EPOCH = tle_epoch_unix(cfgmod.DEFAULT_TLE[0])
@@ -337,37 +337,13 @@ def test_a_peer_that_is_not_an_operator_may_read_but_not_command(tmp_path):
     os.chmod(path, 0o666)
     try:
         got = as_user(65534, lambda: [send(path, {"cmd": c})["ok"] for c in ("status", "mode")])
+        if got == "cannot change uid":
+            pytest.skip(got)
         assert got == [True, False]
         assert seen == [65534, 65534]
     finally:
         server.close()
         shutil.rmtree(shared)
-
-
-def as_user(uid: int, work):
-    """``work()`` in a forked child running as ``uid``; its JSON result."""
-    read, write = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the child
-        try:
-            try:
-                os.setgid(uid)
-                os.setuid(uid)
-            except PermissionError:
-                os.write(write, b'"cannot change uid"')
-            else:
-                os.write(write, json.dumps(work()).encode())
-        except BaseException as exc:
-            os.write(write, json.dumps(f"{type(exc).__name__}: {exc}").encode())
-        finally:
-            os._exit(0)
-    os.close(write)
-    with os.fdopen(read) as f:
-        out = json.loads(f.read())
-    os.waitpid(pid, 0)
-    if out == "cannot change uid":
-        pytest.skip("cannot change uid here")
-    return out
 
 
 def test_hk_range_is_capped_and_says_so(tmp_path):

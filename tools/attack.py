@@ -17,6 +17,7 @@ import json
 import os
 import random
 import resource
+import shutil
 import signal
 import socket
 import subprocess
@@ -203,7 +204,7 @@ class Flight:
         return rss, hwm
 
     def stderr(self) -> str:
-        return self.log.read_text()[-2000:] if self.log.exists() else ""
+        return self.log.read_text() if self.log.exists() else ""
 
     def wait_ticks(self, n: int, timeout: float = 60.0) -> dict:
         first = self.status()["tick"] or 0
@@ -251,14 +252,14 @@ def restarts(work: Path, count: int) -> list[Outcome]:
         try:
             s = flight.status()
             if expect is not None:
+                # the commanded mode comes back once the PIC is out of INIT (a few ticks)
+                s = wait_status(flight, lambda s: (s["tick"] or 0) >= 4, 30) or s
                 got = flight.cmd({"cmd": "config_get", "key": "ads.igrf_degree"})["value"]
                 lost["config"] += got != expect["degree"]
                 plan = flight.cmd({"cmd": "plan_list"})["plan"]
                 lost["plan"] += expect["entry"] not in plan
                 lost["deleted back"] += any(e["id"] == expect["deleted"] for e in plan)
-                restored = [t for t in s["transitions"] if t[4] == "restored after restart"]
-                queued = s["mode"] in ("OFF", "INIT")  # restored once the PIC is out of INIT
-                lost["mode"] += not (queued or (restored and restored[-1][2] == expect["mode"]))
+                lost["mode"] += s["mode"] != expect["mode"]
                 for e in plan:  # keep the plan short: ground tidies up
                     if e["id"] != expect["entry"]["id"]:
                         flight.cmd({"cmd": "plan_delete", "id": e["id"]})
@@ -318,6 +319,7 @@ def concurrent_writers(work: Path) -> list[Outcome]:
             except ClientError as exc:
                 replies.append({"ok": False, "error": str(exc)})
 
+        burst_t0 = flight.status()["utc"]
         started = time.monotonic()
         threads = [threading.Thread(target=writer, args=(k,)) for k in range(300)]
         for t in threads:
@@ -328,11 +330,14 @@ def concurrent_writers(work: Path) -> list[Outcome]:
         s = flight.wait_ticks(2)
         missed = s["ticks"]["missed_deadlines"] - before
         acked = sum(r["ok"] for r in replies)
+        during = flight.cmd({"cmd": "hk_range", "t0": burst_t0, "t1": s["utc"]})["records"]
+        late_ms = 1000 * max(r["lateness"] for r in during)
         out.append(
             Outcome(
                 "300 concurrent config set at 1 Hz",
                 "all acknowledged, 0 ticks missed",
-                f"{acked}/300 acknowledged in {writers_s:.1f} s, {missed} missed",
+                f"{acked}/300 acknowledged in {writers_s:.1f} s, {missed} missed, "
+                f"latest tick start {late_ms:.0f} ms after its deadline",
                 acked == 300 and missed == 0,
             )
         )
@@ -423,11 +428,16 @@ def long_line(work: Path) -> list[Outcome]:
 
 
 def descriptors(work: Path) -> list[Outcome]:
-    """The process limited to 40 descriptors; clients hold connections until accept()
-    fails (EMFILE); then they let go and the link must be back within 5 s."""
-    with flying(work / "fds", nofile=40) as flight:
+    """The running process's descriptor limit is cut (prlimit) to what it uses plus six;
+    clients connect until accept() fails with EMFILE; then they let go, the limit is put
+    back, and the link must answer again within 5 s."""
+    with flying(work / "fds") as flight:
+        pid = flight.proc.pid
+        in_use = len(os.listdir(f"/proc/{pid}/fd"))
+        before = resource.prlimit(pid, resource.RLIMIT_NOFILE)
+        resource.prlimit(pid, resource.RLIMIT_NOFILE, (in_use + 6, before[1]))
         held = []
-        for _ in range(200):
+        for _ in range(12):  # below the server's cap of clients: the descriptors run out first
             s = socket.socket(socket.AF_UNIX)
             s.settimeout(2)
             try:
@@ -436,11 +446,11 @@ def descriptors(work: Path) -> list[Outcome]:
                 s.close()
                 break
             held.append(s)
-        time.sleep(3)  # the server's accept loop meets EMFILE (or its client cap)
-        failures = _status_field(flight, "link", "accept_failures", timeout=1)
+        time.sleep(3)  # the accept loop meets EMFILE and retries
         for s in held:
             s.close()
         released = time.monotonic()
+        resource.prlimit(pid, resource.RLIMIT_NOFILE, before)
         back = None
         while time.monotonic() - released < 30:
             try:
@@ -450,32 +460,23 @@ def descriptors(work: Path) -> list[Outcome]:
             except ClientError:
                 time.sleep(0.05)
         s = flight.status()
-        ticking = s["ticks"]["missed_deadlines"] == 0
+        alive = flight.alive()
+    failures = s["link"]["accept_failures"]
     return [
         Outcome(
-            f"descriptor exhaustion (RLIMIT_NOFILE 40, {len(held)} idle clients)",
-            "accept failures survived, link back within 5 s, tick unaffected",
-            f"accept failures while held: {failures}, link back after "
-            f"{'never' if back is None else f'{back:.2f} s'}, "
-            f"accept failures in all {s['link']['accept_failures']}, missed "
-            f"{s['ticks']['missed_deadlines']}",
-            back is not None and back < 5 and ticking and flight_alive(flight),
-        )
+            f"descriptor exhaustion ({in_use} in use, limit cut to {in_use + 6}, "
+            f"{len(held)} clients)",
+            "accept() failures survived, link back within 5 s, no tick missed",
+            f"accept failures {failures}, link back after "
+            f"{'never' if back is None else f'{back:.2f} s'}, missed "
+            f"{s['ticks']['missed_deadlines']}, alive {alive}",
+            failures > 0
+            and back is not None
+            and back < 5
+            and alive
+            and s["ticks"]["missed_deadlines"] == 0,
+        )  # fmt: skip
     ]
-
-
-def _status_field(flight: Flight, *keys: str, timeout: float = 5) -> object:
-    try:
-        node: object = flight.cmd({"cmd": "status"}, timeout=timeout)
-    except ClientError as exc:
-        return f"(status not answered: {exc})"
-    for k in keys:
-        node = node[k]  # type: ignore[index]
-    return node
-
-
-def flight_alive(flight: Flight) -> bool:
-    return flight.alive()
 
 
 def full_disk(work: Path) -> list[Outcome]:
@@ -703,23 +704,18 @@ def instances_and_files(work: Path) -> list[Outcome]:
     )
     victim.unlink()
     with flying(root) as first:
-        second = Flight(root)
-        second.start_error = ""
-        try:
-            second.start(timeout=10)
-            took_over = True
-        except RuntimeError:
-            took_over = False
+        second = subprocess.run(first.args, capture_output=True, text=True, timeout=60)
+        took_over = second.returncode != 2
         modes = {
             p.name: oct(p.stat().st_mode & 0o777)
-            for p in (root / "hk.db", root / "adcs.sock", root / "adcs.toml", root / "state")
+            for p in (root / "hk.db", root / "adcs.sock", root / "state")
         }
         serving = first.status()["ok"]
     out.append(
         Outcome(
             "a second adcs run on the same files",
             "refused with the first's pid, the first still serving",
-            f"second started {took_over}: {second.stderr().strip().splitlines()[-1][:70]}; "
+            f"second exited {second.returncode}: {second.stderr.strip().splitlines()[-1][:90]}; "
             f"first serving {serving}",
             not took_over and serving,
         )
@@ -788,21 +784,48 @@ def wait_status(flight: Flight, ok: Callable[[dict], bool], timeout: float) -> d
     return None
 
 
+def as_user(uid: int, work: Callable[[], object]) -> object:
+    """``work()`` in a forked child running as ``uid`` (the modules already loaded, so no
+    file of this installation need be readable to it); its JSON result, or the string
+    ``"cannot change uid"``."""
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child
+        try:
+            try:
+                os.setgid(uid)
+                os.setuid(uid)
+            except PermissionError:
+                os.write(write, b'"cannot change uid"')
+            else:
+                os.write(write, json.dumps(work()).encode())
+        except BaseException as exc:
+            os.write(write, json.dumps(f"{type(exc).__name__}: {exc}").encode())
+        finally:
+            os._exit(0)
+    os.close(write)
+    with os.fdopen(read) as f:
+        out = json.loads(f.read() or "null")
+    os.waitpid(pid, 0)
+    return out
+
+
 def access(work: Path) -> list[Outcome]:
-    root = work / "access"
-    with flying(root) as flight:
-        os.chmod(root, 0o755)
-        os.chmod(flight.sock, 0o666)  # let nobody reach the socket, to see the peer check
-        code = (
-            "import os, json; os.setgid(65534); os.setuid(65534);"
-            "from flightsw.dhcs import send;"
-            f"print(json.dumps([send({str(flight.sock)!r}, b) for b in "
-            "({'cmd': 'status'}, {'cmd': 'mode', 'mode': 'DT'})]))"
-        )
-        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    if r.returncode != 0:
-        return [Outcome("a non-operator uid", "", f"skipped: {r.stderr[-80:]!r}", True)]
-    status, mode = json.loads(r.stdout)
+    root = Path(tempfile.mkdtemp(prefix="adcs-access-"))  # a directory others may enter
+    os.chmod(root, 0o755)
+    try:
+        with flying(root) as flight:
+            os.chmod(flight.sock, 0o666)  # let nobody reach the socket, to see the peer check
+            sock = str(flight.sock)
+            got = as_user(
+                65534,
+                lambda: [send(sock, b) for b in ({"cmd": "status"}, {"cmd": "mode", "mode": "DT"})],
+            )
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    if not isinstance(got, list):
+        return [Outcome("a non-operator uid", "", f"skipped: {got!r}", True)]
+    status, mode = got
     return [
         Outcome(
             "uid 65534 (not an operator) sends status and mode DT",

@@ -49,24 +49,6 @@ def _fault_spec(text: str) -> str:
     return text
 
 
-def _group_id(text: str) -> int:
-    import grp
-
-    try:
-        return int(text) if text.isdigit() else grp.getgrnam(text).gr_gid
-    except KeyError:
-        raise argparse.ArgumentTypeError(f"no group {text!r}") from None
-
-
-def _user_id(text: str) -> int:
-    import pwd
-
-    try:
-        return int(text) if text.isdigit() else pwd.getpwnam(text).pw_uid
-    except KeyError:
-        raise argparse.ArgumentTypeError(f"no user {text!r}") from None
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     if args.print_default_config:
         from flightsw.config import default_file_text
@@ -84,10 +66,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             state_dir=args.state_dir,
             duration=args.duration,
             speed=args.speed,
+            simulated_clock=args.simulated_clock,
             quiet=args.quiet,
             utc_start=args.utc_start,
-            operator_uids=frozenset(args.operator_user),
-            operator_gids=frozenset(args.operator_group),
+            operator_users=tuple(args.operator_user),
+            operator_groups=tuple(args.operator_group),
         )
     )
 
@@ -371,7 +354,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--operator-group",
-        type=_group_id,
         action="append",
         default=[],
         metavar="GROUP",
@@ -381,11 +363,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--operator-user",
-        type=_user_id,
         action="append",
         default=[],
         metavar="USER",
         help="a user who may send commands that change the flight state; repeatable",
+    )
+    run.add_argument(
+        "--simulated-clock",
+        action="store_true",
+        help="time jumps to each deadline: as fast as the code runs, the same on any "
+        "machine (tests and simulation with sim://; not for a real bus)",
     )
     run.add_argument("--quiet", action="store_true", help="no status line per tick")
     run.add_argument(
