@@ -231,7 +231,16 @@ class FlightProcess:
         return self.clock.now() - self.origin
 
     def _lock(self, path: str | Path) -> None:
-        self.locks.append(InstanceLock(path))
+        """One instance per file. A lock that cannot even be made (a full or read-only
+        file system) is noted and flown without: the ADCS must run."""
+        try:
+            self.locks.append(InstanceLock(path))
+        except AlreadyRunning:
+            raise
+        except OSError as exc:
+            note = f"no instance lock for {path}: {exc}"
+            log.error("%s", note)
+            self._note(note)
 
     def _note(self, note: str | None) -> None:
         if note:

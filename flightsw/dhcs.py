@@ -296,6 +296,11 @@ def send(path: str, body: dict[str, Any], timeout: float = REPLY_TIMEOUT_S) -> d
                 data += chunk
     except (ConnectionResetError, BrokenPipeError):
         data = b""  # the far end closed: said below, like a close without a reply
+    except TimeoutError:
+        raise ClientError(
+            f"{path}: no answer in {timeout:.0f} s; a command that changes state may still "
+            "have been carried out: read it back"
+        ) from None
     except OSError as exc:
         raise ClientError(f"{path}: {exc}") from None
     try:

@@ -71,8 +71,11 @@ class InstanceLock:
             raise AlreadyRunning(
                 f"{path} is in use by another adcs run (pid {holder}, lock {self.path})"
             ) from None
-        os.ftruncate(self._fd, 0)
-        os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+        try:  # the holder's pid, for the message of whoever is refused (best effort)
+            os.ftruncate(self._fd, 0)
+            os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+        except OSError:
+            pass
 
     def release(self) -> None:
         if self._fd >= 0:

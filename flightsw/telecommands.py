@@ -48,11 +48,11 @@ class Denied(CommandError):
     """The peer may read but not change the flight state."""
 
 
-_NUMBER = "number"
-_INTEGER = "integer"
-_STRING = "string"
-_BOOL = "bool"
-_NUMBERS5 = "five numbers"
+_NUMBER = "a number"
+_INTEGER = "an integer"
+_STRING = "a string"
+_BOOL = "true or false"
+_NUMBERS5 = "a list of five numbers"
 
 
 @dataclass(frozen=True)
@@ -131,7 +131,7 @@ def check_request(body: dict[str, Any]) -> Command:
     for name, kind in fields.items():
         if name in body and not _is(kind, body[name]):
             raise CommandError(
-                f"{command.name}: field {name!r} must be a {kind}, got {body[name]!r:.60}"
+                f"{command.name}: field {name!r} must be {kind}, got {body[name]!r:.60}"
             )
     return command
 

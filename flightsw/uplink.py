@@ -92,7 +92,9 @@ class Uplink:
         if start < now:
             raise ValueError(f"plan entry starts {now - start:.0f} s in the past")
         if end - start > MAX_PLAN_ENTRY_S:
-            raise ValueError(f"plan entry lasts {end - start:.0f} s (at most {MAX_PLAN_ENTRY_S})")
+            raise ValueError(
+                f"plan entry lasts {end - start:.4g} s (at most {MAX_PLAN_ENTRY_S:.0f})"
+            )
         if start - now > MAX_PLAN_AHEAD_S:
             raise ValueError(
                 f"plan entry starts more than {MAX_PLAN_AHEAD_S / 86400:.0f} days ahead"

@@ -177,6 +177,24 @@ def test_one_instance_per_state_db_and_socket_and_nothing_else_is_unlinked(tmp_p
         first.close()
 
 
+def test_a_configuration_or_ground_state_that_no_longer_loads_is_set_aside_and_flown_without(
+    tmp_path,
+):
+    state = tmp_path / "state"
+    state.mkdir()
+    (state / "adcs.toml").write_text("[ads]\nigrf_degree = 5.0\n")  # from an older release
+    (state / "ground.json").write_text('{"mode": "WARP"}')
+    process = FlightProcess(RunOptions(bus="sim://?scene=constant", state_dir=str(state)))
+    try:
+        notes = process.health()["process"]["notes"]
+        assert len(notes) == 2 and all("flying the defaults" in n for n in notes)
+        assert process.thread.config == cfgmod.AdcsConfig()
+        assert (state / "adcs.toml.invalid-1").read_text().startswith("[ads]")
+        assert (state / "ground.json.invalid-1").exists()
+    finally:
+        process.close()
+
+
 # --- uploads that bricked it -------------------------------------------------------------------
 
 
@@ -346,6 +364,35 @@ def test_a_peer_that_is_not_an_operator_may_read_but_not_command(tmp_path):
         shutil.rmtree(shared)
 
 
+def test_a_member_of_an_operator_group_may_command_by_its_supplementary_group(tmp_path):
+    """The kernel's word on the peer's groups (SO_PEERGROUPS), not the peer's own."""
+    import tempfile
+
+    from flightsw.dhcs import Access
+
+    access = Access(gids=frozenset({4343}))
+    shared = Path(tempfile.mkdtemp(prefix="adcs-peer-"))
+    os.chmod(shared, 0o755)
+    path, server = _server(shared, lambda body, peer: {"ok": access.allows(peer)})
+    os.chmod(path, 0o666)
+
+    def as_member(groups):
+        def work():
+            os.setgroups(groups)  # still root here: then become nobody
+            os.setgid(65534)
+            os.setuid(65534)
+            return send(path, {"cmd": "mode"})["ok"]
+
+        return work
+
+    try:
+        assert as_user(0, as_member([4343])) is True
+        assert as_user(0, as_member([4444])) is False
+    finally:
+        server.close()
+        shutil.rmtree(shared)
+
+
 def test_hk_range_is_capped_and_says_so(tmp_path):
     store = HousekeepingStore(tmp_path / "hk.db", commit_every=500)
     for tick in range(2500):
@@ -365,7 +412,7 @@ def test_hk_range_is_capped_and_says_so(tmp_path):
         body = {**body, "after_id": reply["next_after_id"]}
     assert got == list(range(2500))
     reply = commands.handle({"cmd": "hk_range", "t0": EPOCH})
-    assert not reply["ok"] and "field 't1' (number) is missing" in reply["error"]
+    assert not reply["ok"] and "field 't1' (a number) is missing" in reply["error"]
 
 
 # --- the serial link -----------------------------------------------------------------------------

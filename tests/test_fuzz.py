@@ -4,6 +4,7 @@ rejection, never an exception, a reply of the wrong shape or a changed state."""
 
 from __future__ import annotations
 
+import json
 import random
 
 import serial
@@ -151,3 +152,35 @@ def test_found_by_fuzzing_blanks_inside_a_tle_angle_are_refused():
 def test_found_by_fuzzing_a_config_get_key_of_another_type_is_refused():
     reply = COMMANDS.handle({"cmd": "config_get", "key": 1.5})
     assert reply["ok"] is False and "field 'key' must be a string" in reply["error"]
+
+
+# --- the paths the first fuzzer never reached ----------------------------------------------------
+
+
+def test_tle_uploads_that_reach_sgp4_are_refused_in_words_or_flown():
+    out = fuzz.fuzz_sgp4_uploads(150, random.Random(3))
+    assert out["refused"] > 0 and out["accepted and flown"] > 0
+
+
+def test_uploads_while_the_disk_refuses_are_acknowledged_only_when_stored():
+    out = fuzz.fuzz_config_writes(150, random.Random(4))
+    assert out["refused, disk"] > 0 and out["acknowledged and stored"] > 0
+
+
+def test_housekeeping_appends_on_a_full_database_lose_nothing_they_do_not_count():
+    out = fuzz.fuzz_full_disk(3000, random.Random(5))
+    assert out["degraded"] > 0 and out["recoveries"] > 0
+
+
+def test_housekeeping_reads_over_a_serial_link_that_comes_and_goes():
+    out = fuzz.fuzz_link_loss(2000, random.Random(6))
+    assert out["link_losses"] > 0 and out["housekeeping"] > out["unavailable"]
+
+
+def test_deep_nesting_in_command_lines_is_refused_in_words():
+    for depth in (17, 600, 30_000):
+        line = b'{"cmd": "status", "x": ' + b"[" * depth + b"]" * depth + b"}"
+        assert fuzz.check_dhcs(COMMANDS, line) == "rejected"
+    value = "[" * 10 + "1" + "]" * 10  # past the line's check, into the setting's
+    line = json.dumps({"cmd": "config_set", "key": "ads.igrf_degree", "value": value}).encode()
+    assert fuzz.check_dhcs(COMMANDS, line) == "refused"

@@ -13,7 +13,9 @@ a flight thread that no longer ticks) is a finding. The hypothesis tests in
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import random
 import time
 from collections import Counter
@@ -234,8 +236,18 @@ def dhcs_line(rng: random.Random) -> bytes:
         key = rng.choice([*body, "cmd", "extra"])
         body[key] = rng.choice(_ODD_VALUES)
         text = json.dumps(body, allow_nan=True).encode()
-    elif r < 0.85:
+    elif r < 0.75:
         text = mutate(json.dumps(body).encode(), rng)
+    elif r < 0.85:  # nesting: in the JSON itself, or inside a setting's TOML text
+        depth = rng.choice([rng.randrange(1, 20), rng.randrange(20, 40_000)])
+        if rng.random() < 0.5:
+            key = rng.choice([*body, "cmd"])
+            text = json.dumps(body)[:-1].encode() + b', "%s": ' % key.encode()
+            text += b"[" * depth + b"]" * depth + b"}"
+        else:
+            value = "[" * depth + "1" + "]" * depth
+            text = json.dumps({"cmd": "config_set", "key": "ads.igrf_degree", "value": value})
+            text = text.encode()
     else:
         text = random_bytes(rng, 60)
     return text.replace(b"\n", b" ")
@@ -341,6 +353,229 @@ def fuzz_tle(n: int, rng: random.Random) -> Counter[str]:
     return Counter(check_tle(*tle_lines(rng)) for _ in range(n))
 
 
+# --- uploads that reach SGP4, the disk and the bus -------------------------------------------
+
+
+def _checksum(line: str) -> str:
+    total = sum(int(c) if c.isdigit() else c == "-" for c in line[:68])
+    return line[:68] + str(total % 10)
+
+
+_TLE_FIELDS = (
+    # line, first column, width, makes a value
+    (1, 19, 14, lambda r: f"{r.randrange(0, 100):02d}{r.uniform(1, 366.99):012.8f}"),
+    (1, 54, 8, lambda r: f"{r.choice(' -')}{r.randrange(0, 99999):05d}-{r.randrange(0, 9)}"),
+    (2, 9, 8, lambda r: f"{r.uniform(0, 180):8.4f}"),
+    (2, 27, 7, lambda r: f"{r.randrange(0, 10 ** r.randrange(1, 8)):07d}"),
+    (2, 53, 11, lambda r: f"{r.uniform(0.05, 20.0):11.8f}"),
+)
+
+
+def sgp4_tle(rng: random.Random) -> tuple[str, str]:
+    """The default TLE with one to three fields given new values of the right width and
+    the checksums redone: the format checks pass, and SGP4 gets to judge the orbit."""
+    lines = list(cfgmod.DEFAULT_TLE)
+    for _ in range(rng.randint(1, 3)):
+        line, column, width, value = rng.choice(_TLE_FIELDS)
+        text = value(rng)[:width].rjust(width)
+        old = lines[line - 1]
+        lines[line - 1] = _checksum(old[: column - 1] + text + old[column - 1 + width :])
+    return lines[0], lines[1]
+
+
+def check_upload(commands: Telecommands, clock: SimulatedClock, body: dict) -> str:
+    """An upload is refused in words, or acknowledged and then flown: the next two ticks
+    run the ADS without a failure."""
+    reply = commands.handle(body)
+    if not reply["ok"]:
+        if not isinstance(reply.get("error"), str):
+            raise Finding(f"{body}: refusal {reply!r} without an error message")
+        return "refused"
+    thread = commands.thread
+    for _ in range(2):
+        clock.advance(1.0)
+        n = (thread.last.tick + 1) if thread.last else 0
+        thread.tick(Tick(n, clock.now(), clock.now()))
+    if thread.last.failure is not None or thread.last.ads is None:
+        raise Finding(f"{body}: acknowledged, then the tick failed: {thread.last.failure}")
+    return "accepted and flown"
+
+
+def _ticking_thread(config_file: cfgmod.ConfigFile | None = None):
+    clock = SimulatedClock()
+    epoch = cfgmod.AdcsConfig().tle
+    from flightsw.ads.models.orbit import tle_epoch_unix
+
+    start = tle_epoch_unix(epoch[0])
+    bus = SimBus(emulated_board(), clock=clock.now)
+    thread = AdcsThread(
+        PicClient(bus),
+        utc_now=lambda: start + clock.now(),
+        utc_of_tick=lambda t: start + t.index,
+        config_file=config_file,
+    )
+    for k in range(3):
+        clock.advance(1.0)
+        thread.tick(Tick(k, clock.now(), clock.now()))
+    return clock, thread
+
+
+def fuzz_sgp4_uploads(n: int, rng: random.Random) -> Counter[str]:
+    clock, thread = _ticking_thread()
+    commands = Telecommands(thread)
+    out: Counter[str] = Counter()
+    for _ in range(n):
+        line1, line2 = sgp4_tle(rng)
+        out[
+            check_upload(commands, clock, {"cmd": "tle_upload", "line1": line1, "line2": line2})
+        ] += 1
+        if thread.config.tle != cfgmod.DEFAULT_TLE:  # back to the real orbit for the next
+            commands.handle({"cmd": "tle_upload", "line1": cfgmod.DEFAULT_TLE[0],
+                             "line2": cfgmod.DEFAULT_TLE[1]})  # fmt: skip
+    return out
+
+
+def fuzz_config_writes(n: int, rng: random.Random) -> Counter[str]:
+    """Uploads while the configuration's directory comes and goes (``OSError`` on write):
+    acknowledged means the file holds it; refused means nothing changed."""
+    import shutil
+    import tempfile
+
+    root = tempfile.mkdtemp(dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
+    directory = os.path.join(root, "etc")
+    try:
+        os.mkdir(directory)
+        config_file = cfgmod.ConfigFile(os.path.join(directory, "adcs.toml"))
+        clock, thread = _ticking_thread(config_file)
+        commands = Telecommands(thread)
+        out: Counter[str] = Counter()
+        for _ in range(n):
+            broken = rng.random() < 0.3
+            if broken != os.path.isfile(directory):
+                if broken:
+                    shutil.rmtree(directory)
+                    open(directory, "w").close()  # a file where the directory was
+                else:
+                    os.unlink(directory)
+                    os.mkdir(directory)
+            before = thread.uplink.config
+            value = str(rng.randrange(0, 16))
+            reply = commands.handle({"cmd": "config_set", "key": "ads.igrf_degree", "value": value})
+            if reply["ok"]:
+                if config_file.load() != thread.uplink.config or broken:
+                    raise Finding(f"acknowledged {value} but the file does not hold it")
+                out["acknowledged and stored"] += 1
+            else:
+                if thread.uplink.config != before:
+                    raise Finding(f"refused {value} ({reply['error']}) but the upload took")
+                out["refused, disk" if "not stored" in reply["error"] else "refused, value"] += 1
+        return out
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            os.unlink(directory)
+
+
+def fuzz_full_disk(n: int, rng: random.Random) -> Counter[str]:
+    """Housekeeping appends while SQLite's page limit (its own 'disk is full') is cut and
+    raised at random: no append raises, and at the end every record is stored once, in
+    order, or counted as dropped."""
+    import tempfile
+
+    from flightsw.hkstore import HkRecord, HousekeepingReader, HousekeepingStore
+
+    out: Counter[str] = Counter()
+    with tempfile.TemporaryDirectory(dir="/dev/shm" if os.path.isdir("/dev/shm") else None) as d:
+        store = HousekeepingStore(os.path.join(d, "hk.db"), retention_days=30, retry_every=3)
+        for tick in range(n):
+            if store.db is not None and rng.random() < 0.01:
+                pages = store.db.execute("PRAGMA page_count").fetchone()[0]
+                limit = pages + rng.randrange(0, 3) if rng.random() < 0.5 else 10**9
+                store.db.execute(f"PRAGMA max_page_count = {limit}")
+            record = HkRecord(float(tick), tick, "FS", "FS", 0, bytes(31), {"x": tick}, None,
+                              None, {}, 0.0, {})  # fmt: skip
+            store.append(record)
+            out[store.health.state] += 1
+        if store.db is not None:
+            store.db.execute("PRAGMA max_page_count = 1000000000")
+        store.close()
+        ticks = [r.tick for r in HousekeepingReader(os.path.join(d, "hk.db")).query()]
+        if ticks != sorted(set(ticks)) or len(ticks) + store.health.dropped != n:
+            raise Finding(f"{n} appended, {len(ticks)} stored, {store.health.dropped} dropped")
+        out["recoveries"] = store.health.recoveries
+    return out
+
+
+class _FlakyPort:
+    """A serial port to an in-process bridge server that fails as a pulled adapter does:
+    ``SerialException`` on read or write, and 'not there' on reopen while unplugged."""
+
+    def __init__(self, server: BridgeServer, rng: random.Random) -> None:
+        self.server, self.rng = server, rng
+        self.rx = bytearray()
+        self.timeout = 0.0
+
+    def _fault(self) -> None:
+        if self.rng.random() < 0.03:
+            raise serial.SerialException("device reports readiness to read but returned no data")
+
+    def write(self, data: bytes) -> None:
+        self._fault()
+        for payload in self.server._decoder.feed(data):
+            self.rx += self.server.handle(payload)
+
+    def flush(self) -> None:
+        pass
+
+    @property
+    def in_waiting(self) -> int:
+        return len(self.rx)
+
+    def read(self, n: int) -> bytes:
+        self._fault()
+        data, self.rx[:n] = bytes(self.rx[:n]), b""
+        return data
+
+    def close(self) -> None:
+        pass
+
+
+def fuzz_link_loss(n: int, rng: random.Random) -> Counter[str]:
+    """Housekeeping reads over a serial bridge whose port fails and goes away at random:
+    every read gives checked housekeeping or PicUnavailable, and once the port is back
+    and healthy the next read succeeds."""
+    from flightsw.pic_client import PicUnavailable
+    from hal.bridge import BridgeBus
+
+    server = BridgeServer(serial.serial_for_url("loop://"), {0x40: _Slave(emulated_board())})
+    unplugged = {"left": 0}
+
+    def reopen() -> _FlakyPort:
+        if unplugged["left"] > 0:
+            unplugged["left"] -= 1
+            raise serial.SerialException("could not open port: No such file or directory")
+        return _FlakyPort(server, rng)
+
+    bus = BridgeBus(None, timeout=0.05, retries=1, reopen=reopen)
+    pic = PicClient(bus, attempts=2)
+    out: Counter[str] = Counter()
+    for _ in range(n):
+        if rng.random() < 0.02:
+            unplugged["left"] = rng.randrange(1, 6)
+            bus.port = None  # pulled: the next open fails for a while
+        try:
+            hk, raw = pic.read_housekeeping_raw()
+        except PicUnavailable:
+            out["unavailable"] += 1
+            continue
+        if hk is None or len(raw) != 31:
+            raise Finding(f"read answered {hk!r} / {raw!r}")
+        out["housekeeping"] += 1
+    out["link_losses"] = bus.link_losses
+    out["reopens"] = bus.reopens
+    return out
+
+
 # --- all of them ------------------------------------------------------------------------------
 
 BOUNDARIES: dict[str, tuple[Callable[[int, random.Random], Counter[str]], float]] = {
@@ -348,12 +583,19 @@ BOUNDARIES: dict[str, tuple[Callable[[int, random.Random], Counter[str]], float]
     "i2c_frames": (fuzz_i2c, 0.3),
     "bridge_frames": (fuzz_bridge, 0.3),
     "dhcs_commands": (fuzz_dhcs, 0.1),
-    "config_files": (fuzz_config, 0.15),
-    "tle_uploads": (fuzz_tle, 0.15),
+    "config_files": (fuzz_config, 0.1),
+    "tle_uploads": (fuzz_tle, 0.1),
+    "sgp4_uploads": (fuzz_sgp4_uploads, 0.01),
+    "config_writes": (fuzz_config_writes, 0.02),
+    "full_disk": (fuzz_full_disk, 0.03),
+    "link_loss": (fuzz_link_loss, 0.04),
 }
 
 
 def fuzz_all(inputs: int = 1_000_000, seed: int = 6) -> dict:
+    import logging
+
+    logging.getLogger("adcs").setLevel(logging.CRITICAL)  # a million refusals, unlogged
     rng = random.Random(seed)
     out: dict = {"inputs": 0, "findings": 0, "boundaries": {}}
     for name, (fuzzer, share) in BOUNDARIES.items():
