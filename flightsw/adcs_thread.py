@@ -161,8 +161,14 @@ class AdcsThread:
 
     def _take_uplink(self) -> None:
         changes = self.uplink.take()
+        if changes is None:
+            return
         if changes.config is not None:
-            self._apply_config(changes.config)
+            try:
+                self._apply_config(changes.config)
+            except Exception as exc:  # validated before it was acknowledged: a bug if here
+                self.tick_faults += 1
+                log.exception("acknowledged configuration not applied: %s", exc)
         if changes.mode is not None:
             self.modes.command(ObcMode(changes.mode), "DHCS command")
         for e in changes.plan_added:
@@ -278,6 +284,8 @@ class AdcsThread:
                 log.error("attitude board lost: %s", lost)
             self._logged_failure = lost
         implausible = tuple(r.ads.implausible) if r.ads else ()
+        if not implausible and not self._logged_implausible:
+            return
         kinds = tuple(sorted({text.split(":", 1)[0] for text in implausible}))
         if kinds != self._logged_implausible:  # what is implausible, not by how much
             if implausible:

@@ -1,10 +1,12 @@
 """Housekeeping store (S1.2): one SQLite row per tick, never overwritten.
 
-* Rows are keyed by an autoincrement ``id`` and by ``(boot, tick)``: every start of the
-  flight process is a new boot (table ``boots``), so a restart can never write over the
-  rows of an earlier one. ``t`` (UTC of the tick) is data, not a key.
+* Rows are keyed by an autoincrement ``id`` and carry ``(boot, tick)``: every start of
+  the flight process is a new boot (table ``boots``), and rows are only ever inserted, so
+  a restart can never write over the rows of an earlier one. ``t`` (UTC of the tick) is
+  data, not a key.
 * Retention counts rows, not the clock: the oldest rows beyond ``retention_days`` of
-  ticks are deleted. A clock that jumps ahead (a boot 30 days in the future) deletes
+  ticks are deleted (every :data:`RETENTION_EVERY` rows: for a moment up to that many
+  more are kept). A clock that jumps ahead (a boot 30 days in the future) deletes
   nothing; the jump is noted in the boot's row and in housekeeping.
 * WAL journal with ``synchronous=FULL``: a committed row survives a power cut. Rows are
   committed every ``commit_every`` ticks; readers (:class:`HousekeepingReader`, on their
@@ -50,8 +52,7 @@ CREATE TABLE IF NOT EXISTS hk (
     w TEXT,                      -- body rate, rad/s, or null
     validity TEXT,               -- measurement validity and estimate source, JSON
     lateness REAL,               -- tick start minus its deadline, s
-    bus TEXT,                    -- PIC client counters, JSON
-    UNIQUE (boot, tick)
+    bus TEXT                     -- PIC client counters, JSON
 );
 CREATE INDEX IF NOT EXISTS hk_t ON hk (t);
 """
@@ -77,6 +78,7 @@ _SELECT = f"SELECT id, {', '.join(COLUMNS)} FROM hk"
 BACKLOG_RECORDS = 3600  # an hour of ticks held in memory while storage is degraded
 RETRY_EVERY = 10  # appends between two attempts to recover storage
 CLOCK_JUMP_S = 3600.0  # a boot this far from the last stored row is noted
+RETENTION_EVERY = 64  # rows between two deletions of what is past retention
 
 
 class StorageError(Exception):
@@ -310,8 +312,10 @@ class HousekeepingStore:
             db.execute("BEGIN IMMEDIATE")
             if self.boot is None:
                 self._start_boot(records[0])
-            db.executemany(_INSERT, [_row(self.boot, r) for r in records])
-            db.execute("DELETE FROM hk WHERE id <= (SELECT max(id) FROM hk) - ?", (self.max_rows,))
+            for r in records:
+                last_id = db.execute(_INSERT, _row(self.boot, r)).lastrowid
+            if last_id % RETENTION_EVERY < len(records):  # beyond retention, in batches
+                db.execute("DELETE FROM hk WHERE id <= ?", (last_id - self.max_rows,))
             db.execute("COMMIT")
         except sqlite3.Error:
             if db.in_transaction:
@@ -366,6 +370,13 @@ class HousekeepingStore:
         self.commit()
         if self._backlog and self.db is not None:
             self._recover()
+        if self.db is not None and self.health.state == "ok":
+            try:  # retention exactly, at rest
+                self.db.execute(
+                    "DELETE FROM hk WHERE id <= (SELECT max(id) FROM hk) - ?", (self.max_rows,)
+                )
+            except sqlite3.Error as exc:
+                self._failed(exc)
         self._close_db()
 
 

@@ -56,10 +56,15 @@ class Uplink:
         self.state_file = state_file
         self.ground = ground if ground is not None else GroundState()
         self._changes = UplinkChanges()
+        self._pending = False  # something in _changes
 
-    def take(self) -> UplinkChanges:
+    def take(self) -> UplinkChanges | None:
+        """What ground has had acknowledged since the last call; None when nothing."""
+        if not self._pending:  # read without the lock: a change now is taken next tick
+            return None
         with self.lock:
             changes, self._changes = self._changes, UplinkChanges()
+            self._pending = False
         return changes
 
     # --- under the lock: persist, then publish ------------------------------------------------
@@ -79,11 +84,13 @@ class Uplink:
                     log.error("configuration applied but not stored: %s", exc)
             self.config = new
             self._changes.config = new
+            self._pending = True
 
     def command_mode(self, mode: str) -> None:
         with self.lock:
             self._save(replace(self.ground, mode=mode))
             self._changes.mode = mode
+            self._pending = True
 
     def add_plan_entry(self, start: float, end: float, lat: float, lon: float, now: float) -> int:
         """Refuse entries in the past, too long, too far ahead or overlapping another."""
@@ -112,6 +119,7 @@ class Uplink:
             plan = sorted([*plan, entry], key=lambda e: e.start)
             self._save(replace(self.ground, plan=tuple(plan), next_plan_id=entry.id + 1))
             self._changes.plan_added.append(entry)
+            self._pending = True
             return entry.id
 
     def delete_plan_entry(self, entry_id: int) -> None:
@@ -121,6 +129,7 @@ class Uplink:
             plan = tuple(e for e in self.ground.plan if e.id != entry_id)
             self._save(replace(self.ground, plan=plan))
             self._changes.plan_deleted.append(entry_id)
+            self._pending = True
 
     def plan(self, now: float) -> list[StoredPlanEntry]:
         return [e for e in self.ground.plan if e.end > now]
@@ -128,6 +137,7 @@ class Uplink:
     def set_panels(self, values: np.ndarray) -> None:
         with self.lock:
             self._changes.panels = values
+            self._pending = True
 
     def _save(self, state: GroundState) -> None:
         if self.state_file is not None:

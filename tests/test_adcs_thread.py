@@ -14,7 +14,7 @@ from flightsw import protocol as p
 from flightsw.adcs_thread import AdcsThread
 from flightsw.ads.config import ConfigError, ProcessingConfig
 from flightsw.config import AdcsConfig, ConfigFile, ModeConfig
-from flightsw.hkstore import HkRecord, HousekeepingStore, integrity_ok
+from flightsw.hkstore import RETENTION_EVERY, HkRecord, HousekeepingStore, integrity_ok
 from flightsw.modes import ModeMachine, ObcMode, PlanEntry, TickInput
 from flightsw.pic_client import PicClient
 from flightsw.scheduler import PeriodicScheduler, SimulatedClock, Tick
@@ -322,10 +322,13 @@ def test_store_retention_and_range_query(tmp_path):
     store = HousekeepingStore(tmp_path / "hk.db", retention_days=1 / 24)  # one hour
     for t in range(0, 7200):
         store.append(record(float(t)))
-    assert store.count() == 3600  # the last hour of ticks
+    # the last hour of ticks, deleted in batches while flying, exactly at rest
+    assert 3600 <= store.count() < 3600 + RETENTION_EVERY
     rows = store.range(7000, 7010)
     assert [r.t for r in rows] == [float(x) for x in range(7000, 7011)]
     assert store.latest().t == 7199.0
+    store.close()
+    assert store.count() == 3600 and store.query()[0].t == 3600.0
 
 
 def test_uncommitted_rows_are_not_served(tmp_path):

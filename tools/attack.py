@@ -361,15 +361,25 @@ def concurrent_writers(work: Path) -> list[Outcome]:
         started = time.monotonic()
         reply = flight.cmd({"cmd": "hk_range", "t0": 0, "t1": 1e12, "limit": 150_000})
         one_s = time.monotonic() - started
-        pages, body = 0, {"cmd": "hk_range", "t0": 0, "t1": 1e12, "limit": 150_000}
-        served = 0
-        while True:  # and the whole 150,000 rows, page by page, by two clients at once
-            r = flight.cmd(body)
-            pages += 1
-            served += len(r["records"])
-            if not r["truncated"]:
-                break
-            body = {**body, "after_id": r["next_after_id"]}
+        counts: list[tuple[int, int]] = []  # (rows, pages) of each client
+
+        def page_all() -> None:
+            body = {"cmd": "hk_range", "t0": 0, "t1": 1e12, "limit": 150_000}
+            rows = pages = 0
+            while True:
+                r = flight.cmd(body)
+                rows, pages = rows + len(r["records"]), pages + 1
+                if not r["truncated"]:
+                    break
+                body = {**body, "after_id": r["next_after_id"]}
+            counts.append((rows, pages))
+
+        readers = [threading.Thread(target=page_all) for _ in range(2)]  # two at once
+        for t in readers:
+            t.start()
+        for t in readers:
+            t.join()
+        served, pages = min(counts)
         s = flight.wait_ticks(2)
         missed = s["ticks"]["missed_deadlines"] - before
         out.append(
@@ -377,7 +387,8 @@ def concurrent_writers(work: Path) -> list[Outcome]:
                 "hk range with limit 150000 on a 150,000-row database",
                 "a capped reply that says so; every row by paging; 0 missed",
                 f"{len(reply['records'])} records in {one_s:.2f} s, truncated="
-                f"{reply['truncated']}; {served} rows in {pages} pages; {missed} missed",
+                f"{reply['truncated']}; all rows paged by two clients at once: {served} rows in "
+                f"{pages} pages each; {missed} missed",
                 reply["truncated"] and served >= 150_000 and missed == 0,
             )
         )
