@@ -121,13 +121,16 @@ class Flight:
         db: Path | None = None,
         nofile: int | None = None,
         extra: tuple[str, ...] = (),
+        config_option: bool = True,
     ) -> None:
         self.root = root
         root.mkdir(parents=True, exist_ok=True)
         self.sock = root / "adcs.sock"
         self.db = db or root / "hk.db"
-        self.config = root / "adcs.toml"
+        # without --config the configuration lives in the state directory
+        self.config = root / "adcs.toml" if config_option else root / "state" / "adcs.toml"
         if not self.config.exists():
+            self.config.parent.mkdir(exist_ok=True)
             self.config.write_text(CONSTANT_SCENE_CONFIG)
         self.args = [
             sys.executable,
@@ -142,8 +145,7 @@ class Flight:
             str(self.sock),
             "--db",
             str(self.db),
-            "--config",
-            str(self.config),
+            *(["--config", str(self.config)] if config_option else []),
             "--state-dir",
             str(root / "state"),
             "--quiet",
@@ -847,7 +849,85 @@ def access(work: Path) -> list[Outcome]:
     ]
 
 
+def kills_without_config(work: Path, cuts: int = 25) -> list[Outcome]:
+    """SIGKILL while uploads are in flight, with no --config: every acknowledged value is
+    there after the restart."""
+    root = work / "noconfig"
+    lost, acked = 0, 0
+    rng = random.Random(25)
+    last = None
+
+    def upload(flight: Flight, degree: int, replies: list[tuple[int, dict]]) -> None:
+        body = {"cmd": "config_set", "key": "ads.igrf_degree", "value": str(degree)}
+        with contextlib.suppress(ClientError):
+            replies.append((degree, flight.cmd(body)))
+
+    for _ in range(cuts):
+        flight = Flight(root, speed=20.0, config_option=False).start()
+        replies: list[tuple[int, dict]] = []
+        writer = threading.Thread(target=upload, args=(flight, rng.randrange(2, 14), replies))
+        try:
+            if last is not None:
+                got = flight.cmd({"cmd": "config_get", "key": "ads.igrf_degree"})["value"]
+                lost += got != last
+            writer.start()
+            time.sleep(rng.uniform(0.0, 0.05))
+        finally:
+            flight.stop(signal.SIGKILL)
+            if writer.is_alive() or writer.ident is not None:
+                writer.join()
+        for degree, reply in replies:
+            if reply.get("ok"):
+                acked += 1
+                last = degree
+    flight = Flight(root, speed=20.0, config_option=False).start()
+    try:
+        lost += last is not None and (
+            flight.cmd({"cmd": "config_get", "key": "ads.igrf_degree"})["value"] != last
+        )
+    finally:
+        flight.stop()
+    return [
+        Outcome(
+            f"{cuts} SIGKILLs during uploads, no --config",
+            "every acknowledged value there after the restart (kept in the state directory)",
+            f"{acked} acknowledged in flight, {lost} lost",
+            lost == 0 and acked > 0,
+        )
+    ]
+
+
+def clock_jumps(work: Path) -> list[Outcome]:
+    """A boot with the clock 30 days ahead between two with the right one (14-day
+    retention): nothing deleted, and ``hk latest`` is the newest row, not the largest t."""
+    root = work / "clock"
+    counts = []
+    for utc in (EPOCH, EPOCH + 30 * 86400, EPOCH + 600):
+        flight = Flight(root, speed=10.0, extra=("--utc-start", str(utc))).start()
+        try:
+            flight.wait_ticks(5)
+            latest = flight.cmd({"cmd": "hk_latest"})["record"]
+            note = flight.status()["storage"]["clock_note"]
+        finally:
+            flight.stop()
+        counts.append(HousekeepingReader(root / "hk.db").count())
+    return [
+        Outcome(
+            "boots at the right clock, 30 days ahead, the right clock again",
+            "no row deleted; latest is the last boot's; the jump noted",
+            f"rows after each boot {counts}; latest from boot {latest['boot']} at "
+            f"t - epoch = {latest['t'] - EPOCH:.0f} s; note {note!r}",
+            counts[0] < counts[1] < counts[2]
+            and latest["boot"] == 3
+            and latest["t"] < EPOCH + 3600
+            and note is not None,
+        )  # fmt: skip
+    ]
+
+
 ATTACKS: dict[str, Callable[..., list[Outcome]]] = {
+    "noconfig": kills_without_config,
+    "clock": clock_jumps,
     "hostile": hostile_requests,
     "files": instances_and_files,
     "access": access,
