@@ -34,6 +34,7 @@ from flightsw.ads.config import (
     is_number_in,
 )
 from flightsw.ads.models.orbit import TleError, validate_tle
+from flightsw.dhcs import nesting_depth
 from flightsw.durable import atomic_write_text
 
 # A 700 km sun-synchronous orbit at the start of the report's simulations (table 11.1).
@@ -278,7 +279,7 @@ def with_value(config: AdcsConfig, key: str, value_text: str) -> AdcsConfig:
     section, _, name = key.partition(".")
     if not name:
         raise ConfigError(f"{key!r}: expected section.key, e.g. ads.igrf_degree")
-    if _nesting(value_text) > MAX_VALUE_NESTING:
+    if nesting_depth(value_text) > MAX_VALUE_NESTING:
         raise ConfigError(f"{key}: value nested deeper than {MAX_VALUE_NESTING} levels")
     try:
         value = tomllib.loads(f"v = {value_text}")["v"]
@@ -299,18 +300,6 @@ def with_value(config: AdcsConfig, key: str, value_text: str) -> AdcsConfig:
 
 
 MAX_VALUE_NESTING = 4  # no setting is deeper than a list (a TLE, a calibration)
-
-
-def _nesting(text: str) -> int:
-    """How deep ``[`` and ``{`` nest in ``text`` (an upper bound: strings are not skipped)."""
-    depth = deepest = 0
-    for c in text:
-        if c in "[{":
-            depth += 1
-            deepest = max(deepest, depth)
-        elif c in "]}":
-            depth = max(depth - 1, 0)
-    return deepest
 
 
 def get_value(config: AdcsConfig, key: str | None = None) -> Any:

@@ -93,16 +93,16 @@ class Access:
         return bool(self.gids and self.gids & peer.groups())
 
 
-def _nesting(line: bytes) -> int:
-    """How deep ``[`` and ``{`` nest (an upper bound: brackets in strings count too)."""
+def nesting_depth(text: str) -> int:
+    """How deep ``[`` and ``{`` nest in ``text`` (an upper bound: strings are not skipped),
+    counted before a parser that recurses is given it."""
     depth = deepest = 0
-    for c in line:
-        if c in (0x5B, 0x7B):
+    for c in text:
+        if c in "[{":
             depth += 1
-            if depth > deepest:
-                deepest = depth
-        elif c in (0x5D, 0x7D) and depth:
-            depth -= 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth = max(depth - 1, 0)
     return deepest
 
 
@@ -110,7 +110,7 @@ def parse_request(line: bytes) -> dict[str, Any]:
     """Decode one request line, or raise ValueError with a message for the client."""
     if len(line) > MAX_LINE:
         raise ValueError(f"request longer than {MAX_LINE} bytes")
-    if (b"[" in line or b"{" in line) and _nesting(line) > MAX_NESTING:
+    if (b"[" in line or b"{" in line) and nesting_depth(line.decode("latin-1")) > MAX_NESTING:
         raise ValueError(f"request nested deeper than {MAX_NESTING} levels")
     try:
         body = json.loads(line.decode("utf-8"))

@@ -30,22 +30,20 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from flightsw import config as cfgmod
-from flightsw.ads.models.orbit import tle_epoch_unix
+from flightsw.ads.models.orbit import tle_checksum, tle_epoch_unix
 from flightsw.dhcs import ClientError, send
 from flightsw.hkstore import HkRecord, HousekeepingReader, HousekeepingStore
+from tools.power_cut import CONSTANT_SCENE_CONFIG
 
 EPOCH = tle_epoch_unix(cfgmod.DEFAULT_TLE[0])
-# The constant scene is on no orbit: its Sun and field do not match the on-board models
-# (plausibility off), and it has no Earth (no albedo to remove). See tools.power_cut.
-CONSTANT_SCENE_CONFIG = '[ads]\nplausibility = false\nalbedo_correction = "off"\n'
 
 
 # --- TLEs that pass the format checks and that SGP4 cannot fly --------------------------------
 
 
 def _checksum(line: str) -> str:
-    total = sum(int(c) if c.isdigit() else c == "-" for c in line[:68])
-    return line[:68] + str(total % 10)
+    """``line`` with its column 69 made right for columns 1-68."""
+    return line[:68] + str(tle_checksum(line))
 
 
 def tle_edit(line: str, first_column: int, text: str) -> str:

@@ -28,7 +28,13 @@ from flightsw import config as cfgmod
 from flightsw import protocol as p
 from flightsw.adcs_thread import AdcsThread
 from flightsw.ads.config import ConfigError
-from flightsw.ads.models.orbit import Orbit, PropagationError, TleError, validate_tle
+from flightsw.ads.models.orbit import (
+    Orbit,
+    PropagationError,
+    TleError,
+    tle_checksum,
+    validate_tle,
+)
 from flightsw.dhcs import parse_request
 from flightsw.durable import GroundState
 from flightsw.pic_client import PicClient
@@ -357,8 +363,8 @@ def fuzz_tle(n: int, rng: random.Random) -> Counter[str]:
 
 
 def _checksum(line: str) -> str:
-    total = sum(int(c) if c.isdigit() else c == "-" for c in line[:68])
-    return line[:68] + str(total % 10)
+    """``line`` with its column 69 made right for columns 1-68."""
+    return line[:68] + str(tle_checksum(line))
 
 
 _TLE_FIELDS = (
