@@ -62,6 +62,7 @@ class Command:
     optional: tuple[tuple[str, str], ...] = ()
     changes_state: bool = False
     summary: str = ""
+    logged: bool = True  # accepted state changes are logged (not periodic data)
 
 
 COMMANDS = {
@@ -83,7 +84,9 @@ COMMANDS = {
             (("off", _BOOL),),
             changes_state=True,
         ),
-        Command("panels", (("values", _NUMBERS5),), changes_state=True, summary="S1.4"),
+        Command(
+            "panels", (("values", _NUMBERS5),), changes_state=True, summary="S1.4", logged=False
+        ),
         Command("hk_latest"),
         Command(
             "hk_range",
@@ -161,7 +164,7 @@ class Telecommands:
                 if not self.allowed(peer):
                     raise Denied(f"{command.name}: uid {peer.uid} may not change the flight state")
             reply = getattr(self, "_" + command.name)(body)
-            if command.changes_state:
+            if command.changes_state and command.logged:
                 log.info("accepted %s", _summary(body))
             return reply
         except (CommandError, ConfigError, TleError, StateError, StorageError, NotPersisted) as e:

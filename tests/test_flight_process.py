@@ -468,3 +468,22 @@ def test_ticks_go_on_when_the_bus_raises_what_no_back_end_should(tmp_path):
         thread.tick(Tick(k, float(k), float(k)))
     assert thread.last.failure.startswith("housekeeping read: OSError")
     assert thread.tick_faults == 3
+
+
+# --- the attack suite against a real adcs run -----------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["hostile", "files", "access", "line", "fds", "clock"])
+def test_the_quick_attacks_on_a_real_adcs_run_all_hold(tmp_path, name):
+    from tools.attack import ATTACKS
+
+    outcomes = ATTACKS[name](tmp_path)
+    failed = [o for o in outcomes if not o.held]
+    assert outcomes and not failed, failed
+
+
+@pytest.mark.slow
+def test_the_whole_attack_suite_holds():
+    from tools.attack import main
+
+    assert main(["--restarts", "50"]) == 0

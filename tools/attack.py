@@ -160,12 +160,10 @@ class Flight:
             if limit is not None:
                 resource.setrlimit(resource.RLIMIT_NOFILE, (limit, limit))
 
-        self.proc = subprocess.Popen(
-            self.args,
-            stdout=subprocess.DEVNULL,
-            stderr=open(self.log, "a"),  # noqa: SIM115 - the child keeps it
-            preexec_fn=limits,
-        )
+        with open(self.log, "a") as stderr:  # the child keeps its own copy
+            self.proc = subprocess.Popen(
+                self.args, stdout=subprocess.DEVNULL, stderr=stderr, preexec_fn=limits
+            )
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
