@@ -174,9 +174,12 @@ def test_malformed_requests_get_errors_and_the_server_keeps_serving(running):
 def test_power_cut_20_sigkills_lose_nothing_acknowledged(tmp_path):
     result = power_cuts(tmp_path, 20)
     print(f"\npower cuts: {result}")
+    assert result["failures"] == {}, result["examples"]
+    assert result["acknowledged_rows"] > 0
 
 
 @pytest.mark.slow
 def test_power_cut_200_sigkills_lose_nothing_acknowledged(tmp_path):
     result = power_cuts(tmp_path, 200)
     print(f"\npower cuts: {result}")
+    assert result["failures"] == {}, result["examples"]

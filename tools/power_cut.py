@@ -21,17 +21,13 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from flightsw import config as cfgmod
 from flightsw.hkstore import HousekeepingReader, integrity_ok
 from tools.cli import emit_json
-
-
-class PowerCutFailure(AssertionError):
-    """A cut left the database, the configuration or an acknowledged write damaged."""
-
 
 # The constant scene is on no orbit: its Sun and field do not match the on-board models,
 # and the plausibility checks would (rightly) keep its vectors out; it has no Earth, so
@@ -91,6 +87,15 @@ def power_cuts(tmp_path: Path, cuts: int, seed: int = 11) -> dict:
     rng = random.Random(seed)
     acknowledged_rows: dict[int, dict] = {}  # id -> the record as it was served
     last_ack_degree = None
+    failures: Counter[str] = Counter()
+    examples: list[str] = []
+
+    def check(ok: bool, kind: str, message: str) -> None:
+        if not ok:
+            failures[kind] += 1
+            if len(examples) < 5:
+                examples.append(message)
+
     for i in range(cuts):
         proc = start_run(tmp_path, speed=20.0)
         try:
@@ -129,28 +134,33 @@ def power_cuts(tmp_path: Path, cuts: int, seed: int = 11) -> dict:
         acked = False
         if out.strip():
             acked = bool(json.loads(out.strip().splitlines()[-1]).get("ok"))
-        _check(integrity_ok(tmp_path / "hk.db"), f"cut {i}: database damaged")
+        check(integrity_ok(tmp_path / "hk.db"), "integrity", f"cut {i}: database damaged")
         stored = cfgmod.ConfigFile(tmp_path / "adcs.toml").load()  # parses: old or new, whole
         degree = stored.ads.igrf_degree
         if acked:
-            _check(degree == in_flight, f"cut {i}: acknowledged upload lost")
+            check(degree == in_flight, "upload_lost", f"cut {i}: acknowledged upload lost")
         else:  # the old one, or the new one if it reached the disk before the cut
             allowed = {in_flight} | ({last_ack_degree} if last_ack_degree else {13})
-            _check(degree in allowed, f"cut {i}: configuration {degree} not in {allowed}")
+            check(degree in allowed, "config_mixed", f"cut {i}: config {degree} not in {allowed}")
         last_ack_degree = degree
         # Every served row is still there, by its id, with the content it was served with.
         stored_rows = HousekeepingReader(tmp_path / "hk.db").records(list(acknowledged_rows))
-        lost = [i for i in acknowledged_rows if i not in stored_rows]
-        _check(not lost, f"cut {i}: acknowledged rows lost: {lost[:3]}")
-        altered = [i for i, r in acknowledged_rows.items() if stored_rows[i].to_json() != r]
-        _check(not altered, f"cut {i}: acknowledged rows altered: {altered[:3]}")
+        lost = [k for k in acknowledged_rows if k not in stored_rows]
+        check(not lost, "rows_lost", f"cut {i}: acknowledged rows lost: {lost[:3]}")
+        altered = [
+            k
+            for k, r in acknowledged_rows.items()
+            if k in stored_rows and stored_rows[k].to_json() != r
+        ]
+        check(not altered, "rows_altered", f"cut {i}: acknowledged rows altered: {altered[:3]}")
     boots = len(HousekeepingReader(tmp_path / "hk.db").boots())
-    return {"cuts": cuts, "acknowledged_rows": len(acknowledged_rows), "boots": boots}
-
-
-def _check(ok: bool, message: str) -> None:
-    if not ok:
-        raise PowerCutFailure(message)
+    return {
+        "cuts": cuts,
+        "acknowledged_rows": len(acknowledged_rows),
+        "boots": boots,
+        "failures": dict(failures),
+        "examples": examples,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -176,12 +186,16 @@ def main(argv: list[str] | None = None) -> int:
         "acknowledged_rows_checked": sum(r["acknowledged_rows"] for r in results),
         "boots_stored": sum(r["boots"] for r in results),
         "checked": "every served row by id and content; configuration old or new, whole",
-        "integrity_failures": 0,
-        "lost_acknowledged": 0,
-        "altered_acknowledged": 0,
         "wall_s": time.perf_counter() - started,
     }
-    return emit_json(out, args.json)
+    total: Counter[str] = Counter()
+    for r in results:
+        total.update(r["failures"])
+    for kind in ("integrity", "upload_lost", "config_mixed", "rows_lost", "rows_altered"):
+        out[kind] = total[kind]  # cuts after which the check failed
+    out["examples"] = [e for r in results for e in r["examples"]][:5]
+    emit_json(out, args.json)
+    return 1 if total else 0
 
 
 if __name__ == "__main__":
