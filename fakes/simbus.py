@@ -10,9 +10,10 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
+from urllib.parse import SplitResult
 
 from fakes.frontends import SensorFrontEnds
-from hal.bus import BusNak, I2CBus, _check_address
+from hal.bus import BusNak, BusUrlError, I2CBus, check_address, query_float, query_int
 from hal.pic.emulator import PicEmulator
 
 if TYPE_CHECKING:  # the world needs pyerfa (the "world" extra): imported only when used
@@ -45,7 +46,7 @@ class SimBus(I2CBus):
         self.clock = clock
 
     def _device(self, addr7: int) -> PicEmulator:
-        _check_address(addr7)
+        check_address(addr7)
         if addr7 != self.emulator.address:
             raise BusNak(f"no device at 0x{addr7:02X}")
         now = self.clock()
@@ -83,3 +84,32 @@ def world_bus(
         tumbling_config(tle, start_unix, rate_deg_s, seed), seed, CrossProductPD()
     )
     return SimBus(emulator, clock=clock, world=world)
+
+
+def open_url(
+    parts: SplitResult,
+    query: dict[str, list[str]],
+    clock: Callable[[], float] | None = None,
+    orbit: tuple[tuple[str, str], float] | None = None,
+) -> SimBus:
+    """``sim://`` (registered with :func:`hal.bus.open_bus` in pyproject.toml): the board
+    in the truth world on the OBC's orbit (``orbit``: TLE and UTC start), ``?seed=N``,
+    ``?rate=DEG`` (the initial tumble per axis, default 3 °/s); ``?scene=constant`` for a
+    fixed sunlit scene. ``clock`` is the time base the emulated PIC runs on."""
+    url = parts.geturl()
+    seed = query_int(query, "seed", 0)
+    scene = query.get("scene", ["world"])[-1]
+    if scene == "constant":
+        return SimBus(emulated_board(seed), clock=clock)
+    if scene != "world":
+        raise BusUrlError(f"{url!r}: scene must be world or constant, got {scene!r}")
+    if orbit is None:
+        raise BusUrlError(f"{url!r}: the world needs the orbit (TLE and start time)")
+    try:
+        import erfa  # noqa: F401 - the world's Sun comes from ERFA
+    except ModuleNotFoundError:
+        raise BusUrlError(
+            "sim:// simulates the world with pyerfa: pip install 'aau-adcs[world]' "
+            "(or use sim://?scene=constant for a fixed sunlit scene)"
+        ) from None
+    return world_bus(orbit[0], orbit[1], clock, seed, query_float(query, "rate", 3.0))

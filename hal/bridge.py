@@ -35,12 +35,21 @@ import struct
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
+from urllib.parse import SplitResult
 
 import crcmod.predefined
 import serial
 from cobs import cobs
 
-from hal.bus import BusError, BusNak, BusTimeout, I2CBus, _check_address
+from hal.bus import (
+    BusError,
+    BusNak,
+    BusTimeout,
+    BusUrlError,
+    I2CBus,
+    check_address,
+    query_float,
+)
 
 crc16 = crcmod.predefined.mkCrcFun("crc-ccitt-false")
 log = logging.getLogger("adcs.bridge")
@@ -209,11 +218,11 @@ class BridgeBus(I2CBus):
         return LinkLost(f"serial link lost: {exc}")
 
     def write(self, addr7: int, data: bytes) -> None:
-        _check_address(addr7)
+        check_address(addr7)
         self._transact(Kind.WRITE, bytes([addr7, 0]) + bytes(data))
 
     def write_read(self, addr7: int, data: bytes, n: int) -> bytes:
-        _check_address(addr7)
+        check_address(addr7)
         if not 0 < n <= 255:
             raise ValueError(f"read length {n} outside 1-255")
         reply = self._transact(Kind.WRITE_READ, bytes([addr7, n]) + bytes(data))
@@ -407,3 +416,20 @@ class BridgeServer:
         if answer is None:
             return reply(Status.NAK)
         return reply(Status.OK, bytes(answer))
+
+
+def open_url(parts: SplitResult, query: dict[str, list[str]], **context: object) -> BridgeBus:
+    """``serial:///dev/ttyUSB0?baud=115200&timeout=0.05&retries=3``
+    (:func:`hal.bus.open_bus`). A port missing at start is a lost link like any other:
+    it is opened at the first transaction, and reopened whenever it is lost."""
+    port = parts.path or parts.netloc
+    if not port:
+        raise BusUrlError(f"{parts.geturl()!r}: expected serial:///dev/ttyUSB0?baud=115200")
+    baud = int(query_float(query, "baud", 115200))
+    timeout = query_float(query, "timeout", 0.05)
+    retries = int(query_float(query, "retries", 3))
+
+    def opener() -> serial.Serial:
+        return serial.Serial(port, baudrate=baud, timeout=0)
+
+    return BridgeBus(None, timeout, retries, reopen=opener)

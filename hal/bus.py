@@ -1,7 +1,9 @@
 """The I²C bus as the flight software sees it, and ``open_bus(url)`` to pick a back end.
 
 Modelled on pyserial's ``serial_for_url``: one constructor, a URL, and the rest of the
-flight software never knows which back end it talks to.
+flight software never knows which back end it talks to. The back ends are found by the
+URL's scheme (:data:`BACKENDS`, and the entry points of :data:`ENTRY_POINT_GROUP`); each
+module has an ``open_url(parts, query, **context)``.
 
 ========================================  ================================================
 URL                                        back end
@@ -22,6 +24,7 @@ checks keep them out unless ``ads.plausibility = false``).
 from __future__ import annotations
 
 import abc
+import importlib
 from collections.abc import Callable
 from types import TracebackType
 from urllib.parse import parse_qs, urlsplit
@@ -69,24 +72,27 @@ class I2CBus(abc.ABC):
         self.close()
 
 
-def _check_address(addr7: int) -> None:
+def check_address(addr7: int) -> None:
+    """Raise ``ValueError`` unless ``addr7`` is a 7-bit address a device may have."""
     if not 0x08 <= addr7 <= 0x77:
         raise ValueError(f"7-bit I2C address 0x{addr7:02X} outside 0x08-0x77")
 
 
-def _query_float(query: dict[str, list[str]], key: str, default: float) -> float:
+def query_float(query: dict[str, list[str]], key: str, default: float) -> float:
+    """A positive number from a URL's query (the last one given), or ``default``."""
     if key not in query:
         return default
     try:
         value = float(query[key][-1])
     except ValueError:
         raise BusUrlError(f"bus URL parameter {key}={query[key][-1]!r} is not a number") from None
-    if value <= 0:
+    if not value > 0:
         raise BusUrlError(f"bus URL parameter {key} must be positive, got {value}")
     return value
 
 
-def _query_int(query: dict[str, list[str]], key: str, default: int) -> int:
+def query_int(query: dict[str, list[str]], key: str, default: int) -> int:
+    """An integer from a URL's query (the last one given), or ``default``."""
     if key not in query:
         return default
     try:
@@ -95,64 +101,43 @@ def _query_int(query: dict[str, list[str]], key: str, default: int) -> int:
         raise BusUrlError(f"bus URL parameter {key}={query[key][-1]!r} is not an integer") from None
 
 
-def open_bus(
-    url: str,
-    *,
-    clock: Callable[[], float] | None = None,
-    orbit: tuple[tuple[str, str], float] | None = None,
-) -> I2CBus:
-    """Open the I²C back end that ``url`` names (see the module docstring).
+# Back ends by URL scheme, as ``"module:function"``: found when a URL asks for them, like
+# pyserial's URL handlers, so this module imports none. Other packages add schemes through
+# the entry-point group below (the emulated board registers ``sim`` in pyproject.toml).
+BACKENDS: dict[str, str] = {
+    "i2c": "hal.smbus_backend:open_url",
+    "serial": "hal.bridge:open_url",
+}
+ENTRY_POINT_GROUP = "aau_adcs.buses"
 
-    ``clock`` and ``orbit`` only concern ``sim://``: the time base the emulated PIC runs
-    on, and the TLE and UTC start (unix s) of the truth world it sits in.
-    """
+
+def _backend(scheme: str) -> Callable[..., I2CBus] | None:
+    target = BACKENDS.get(scheme)
+    if target is None:
+        from importlib.metadata import entry_points
+
+        found = [e for e in entry_points(group=ENTRY_POINT_GROUP) if e.name == scheme]
+        if not found:
+            return None
+        return found[0].load()
+    module, _, name = target.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def schemes() -> list[str]:
+    from importlib.metadata import entry_points
+
+    return sorted({*BACKENDS, *(e.name for e in entry_points(group=ENTRY_POINT_GROUP))})
+
+
+def open_bus(url: str, **context: object) -> I2CBus:
+    """Open the I²C back end that ``url`` names (see the module docstring). ``context``
+    goes to the back end: ``sim://`` takes ``clock`` (the time base the emulated PIC runs
+    on) and ``orbit`` (the TLE and UTC start of the truth world it sits in); the others
+    take none."""
     parts = urlsplit(url)
-    query = parse_qs(parts.query)
-    if parts.scheme == "sim":
-        # The emulated board with its sensor models is a fake by definition; it is
-        # imported only when asked for, so flight code never loads it.
-        from fakes.simbus import SimBus, emulated_board, world_bus
-
-        seed = _query_int(query, "seed", 0)
-        scene = query.get("scene", ["world"])[-1]
-        if scene == "constant":
-            return SimBus(emulated_board(seed), clock=clock)
-        if scene != "world":
-            raise BusUrlError(f"{url!r}: scene must be world or constant, got {scene!r}")
-        if orbit is None:
-            raise BusUrlError(f"{url!r}: the world needs the orbit (TLE and start time)")
-        try:
-            import erfa  # noqa: F401 - the world's Sun comes from ERFA
-        except ModuleNotFoundError:
-            raise BusUrlError(
-                "sim:// simulates the world with pyerfa: pip install 'aau-adcs[world]' "
-                "(or use sim://?scene=constant for a fixed sunlit scene)"
-            ) from None
-        rate = _query_float(query, "rate", 3.0)
-        return world_bus(orbit[0], orbit[1], clock, seed, rate)
-    if parts.scheme == "i2c":
-        from hal.smbus_backend import SMBusI2C
-
-        if not parts.path:
-            raise BusUrlError(f"{url!r}: expected i2c:///dev/i2c-N")
-        return SMBusI2C(parts.path)
-    if parts.scheme == "serial":
-        import serial
-
-        from hal.bridge import BridgeBus
-
-        port = parts.path or parts.netloc
-        if not port:
-            raise BusUrlError(f"{url!r}: expected serial:///dev/ttyUSB0?baud=115200")
-        baud = int(_query_float(query, "baud", 115200))
-        timeout = _query_float(query, "timeout", 0.05)
-        retries = int(_query_float(query, "retries", 3))
-
-        def opener() -> serial.Serial:
-            return serial.Serial(port, baudrate=baud, timeout=0)
-
-        # A port missing at start is a lost link like any other: reopened when asked.
-        return BridgeBus(None, timeout, retries, reopen=opener)
-    raise BusUrlError(
-        f"unknown bus URL {url!r}: expected sim://, i2c:///dev/i2c-N or serial://PORT?baud=B"
-    )
+    opener = _backend(parts.scheme) if parts.scheme else None
+    if opener is None:
+        known = ", ".join(f"{s}://" for s in schemes())
+        raise BusUrlError(f"unknown bus URL {url!r}: expected one of {known}")
+    return opener(parts, parse_qs(parts.query), **context)
