@@ -325,8 +325,7 @@ def concurrent_writers(work: Path) -> list[Outcome]:
         for t in threads:
             t.join()
         writers_s = time.monotonic() - started
-        s = flight.wait_ticks(2)
-        missed = s["ticks"]["missed_deadlines"] - before
+        s, missed = missed_since(flight, before)
         acked = sum(r["ok"] for r in replies)
         during = flight.cmd({"cmd": "hk_range", "t0": burst_t0, "t1": s["utc"]})["records"]
         late_ms = 1000 * max(r["lateness"] for r in during)
@@ -345,8 +344,7 @@ def concurrent_writers(work: Path) -> list[Outcome]:
         for k in range(1000):
             body = {"cmd": "plan_add", "start": t0 + 10 * k, "end": t0 + 10 * k + 5}
             ok += flight.cmd({**body, "lat": 0.0, "lon": 0.0})["ok"]
-        s = flight.wait_ticks(2)
-        missed = s["ticks"]["missed_deadlines"] - before
+        s, missed = missed_since(flight, before)
         out.append(
             Outcome(
                 "1000 plan add at 1 Hz",
@@ -378,8 +376,7 @@ def concurrent_writers(work: Path) -> list[Outcome]:
         for t in readers:
             t.join()
         served, pages = min(counts)
-        s = flight.wait_ticks(2)
-        missed = s["ticks"]["missed_deadlines"] - before
+        s, missed = missed_since(flight, before)
         out.append(
             Outcome(
                 "hk range with limit 150000 on a 150,000-row database",
@@ -391,6 +388,12 @@ def concurrent_writers(work: Path) -> list[Outcome]:
             )
         )
     return out
+
+
+def missed_since(flight: Flight, before: int) -> tuple[dict, int]:
+    """The status two ticks on, and the deadlines missed since ``before`` was read."""
+    s = flight.wait_ticks(2)
+    return s, s["ticks"]["missed_deadlines"] - before
 
 
 def prefill(db: Path, rows: int) -> None:
