@@ -38,7 +38,7 @@ from flightsw.ads.dynamics import INERTIA_SCB, gravity_gradient_torque
 from flightsw.ads.models.orbit import Orbit, TleError, tle_epoch_unix, validate_tle
 from flightsw.ads.pipeline import AdsOutput, AttitudeDetermination
 from flightsw.ads.quaternion import attitude_matrix
-from flightsw.durable import GroundState, StateFile
+from flightsw.durable import GroundState, StateFile, StoredPlanEntry
 from flightsw.hkstore import HkRecord, HousekeepingStore
 from flightsw.modes import PIC_MODE, ModeMachine, ObcMode, PlanEntry, TickInput
 from flightsw.pic_client import PicClient, PicUnavailable
@@ -56,6 +56,11 @@ from flightsw.vec import cross3, norm
 log = logging.getLogger("adcs")
 
 TLE_WARN_AGE_DAYS = 7.0  # an older element set is taken with a warning
+
+
+def _flown(e: StoredPlanEntry) -> PlanEntry:
+    """A plan entry as ground acknowledged it, as the mode machine flies it."""
+    return PlanEntry(e.start, e.end, e.lat, e.lon, e.id)
 
 
 def error_names(error: p.ErrorFlags) -> str:
@@ -157,7 +162,7 @@ class AdcsThread:
         now = self.utc_now()
         for e in ground.plan:
             if e.end > now:
-                self.modes.add_plan_entry(PlanEntry(e.start, e.end, e.lat, e.lon, e.id))
+                self.modes.add_plan_entry(_flown(e))
 
     def _take_uplink(self) -> None:
         changes = self.uplink.take()
@@ -172,7 +177,7 @@ class AdcsThread:
         if changes.mode is not None:
             self.modes.command(ObcMode(changes.mode), "DHCS command")
         for e in changes.plan_added:
-            self.modes.add_plan_entry(PlanEntry(e.start, e.end, e.lat, e.lon, e.id))
+            self.modes.add_plan_entry(_flown(e))
         for entry_id in changes.plan_deleted:
             self.modes.remove_plan_entry(entry_id)
         if changes.panels is not None:

@@ -17,6 +17,7 @@ import numpy as np
 
 from flightsw import config as cfgmod
 from flightsw.durable import GroundState, StateFile, StoredPlanEntry
+from flightsw.modes import PlanEntry
 
 log = logging.getLogger("adcs.uplink")
 
@@ -93,9 +94,10 @@ class Uplink:
             self._pending = True
 
     def add_plan_entry(self, start: float, end: float, lat: float, lon: float, now: float) -> int:
-        """Refuse entries in the past, too long, too far ahead or overlapping another."""
-        if not end > start:
-            raise ValueError(f"plan entry ends ({end}) before it starts ({start})")
+        """Refuse what the mode machine would (:class:`~flightsw.modes.PlanEntry`: ends
+        before it starts, a target not on Earth), and entries in the past, too long, too
+        far ahead or overlapping another."""
+        PlanEntry(start, end, lat, lon)
         if start < now:
             raise ValueError(f"plan entry starts {now - start:.0f} s in the past")
         if end - start > MAX_PLAN_ENTRY_S:
@@ -106,8 +108,6 @@ class Uplink:
             raise ValueError(
                 f"plan entry starts more than {MAX_PLAN_AHEAD_S / 86400:.0f} days ahead"
             )
-        if not (-90 <= lat <= 90 and -180 <= lon <= 360):
-            raise ValueError(f"plan target {lat}, {lon} is not on Earth")
         with self.lock:
             plan = [e for e in self.ground.plan if e.end > now]
             for e in plan:
