@@ -38,8 +38,8 @@ from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
-from flightsw import protocol as p
 from hal.bus import BusNak, BusTimeout, I2CBus
+from hal.icd import protocol as p
 from hal.pic.emulator import PicEmulator
 
 CORRUPTIONS = ("flip", "flip2", "drop", "extra")  # the bytes change on the wire

@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flightsw import constants as k
+from hal.icd import board as hw
 from hal.pic.board import Strap
 
-VOLTS_PER_COUNT = k.ADC_FULL_SCALE_V / k.ADC_COUNTS
+VOLTS_PER_COUNT = hw.ADC_FULL_SCALE_V / hw.ADC_COUNTS
 
 
 class NormalPool:
@@ -47,7 +48,7 @@ NormalSource = NormalPool | np.random.Generator  # what the sensor models draw n
 
 def _rails(v: np.ndarray) -> np.ndarray:
     """An amplifier output between its 0 V and 5 V rails (in place)."""
-    return np.minimum(np.maximum(v, 0.0, out=v), k.ADC_FULL_SCALE_V, out=v)
+    return np.minimum(np.maximum(v, 0.0, out=v), hw.ADC_FULL_SCALE_V, out=v)
 
 
 @dataclass
@@ -120,7 +121,7 @@ class SunSensor:
             return np.full(n, 4.9)
         if self.dead:
             return np.zeros(n)
-        v = self.current_a(env, face) / k.SUN_FULL_SCALE_A * k.ADC_FULL_SCALE_V
+        v = self.current_a(env, face) / hw.SUN_FULL_SCALE_A * hw.ADC_FULL_SCALE_V
         v = v + rng.normal(0.0, self.noise_counts * VOLTS_PER_COUNT, n)
         return _rails(v)
 
@@ -155,8 +156,8 @@ class Thermistor:
 
     def volts(self, temperature_c: float, n: int, rng: NormalSource) -> np.ndarray:
         r = float(thermistor_resistance(temperature_c + self.bias_c))
-        divider = k.THERMISTOR_DIVIDER_V * k.THERMISTOR_FIXED_OHM / (k.THERMISTOR_FIXED_OHM + r)
-        v = k.THERMISTOR_AMP_GAIN * divider + rng.normal(
+        divider = hw.THERMISTOR_DIVIDER_V * hw.THERMISTOR_FIXED_OHM / (hw.THERMISTOR_FIXED_OHM + r)
+        v = hw.THERMISTOR_AMP_GAIN * divider + rng.normal(
             0.0, self.noise_counts * VOLTS_PER_COUNT, n
         )
         return _rails(v)
@@ -192,12 +193,12 @@ class MagnetoresistiveBridge:
     def volts(self, b_axis_t: float, strap: Strap, n: int, rng: NormalSource) -> np.ndarray:
         if self.stuck_v is not None:
             return np.full(n, self.stuck_v)
-        fs = k.MAG_FULL_SCALE_T
+        fs = hw.MAG_FULL_SCALE_T
         b = b_axis_t + self.linearity * fs * math.sin(math.pi * b_axis_t / fs)
         sign = -1.0 if strap is Strap.RESET else 1.0
-        bridge = sign * self.gain * k.MAG_SENSITIVITY_V_PER_T * b + self.residual_offset_v
+        bridge = sign * self.gain * hw.MAG_SENSITIVITY_V_PER_T * b + self.residual_offset_v
         bridge = bridge + rng.normal(0.0, self.noise_v, n)
-        return _rails(k.MAG_ZERO_V + k.MAG_AMP_GAIN * bridge)
+        return _rails(hw.MAG_ZERO_V + hw.MAG_AMP_GAIN * bridge)
 
 
 # --- coil current sense, references -----------------------------------------------------------
@@ -210,7 +211,7 @@ class CurrentSense:
     noise_counts: float = 1.0
 
     def volts(self, amps: float, n: int, rng: NormalSource) -> np.ndarray:
-        v = k.CURRENT_SENSE_ZERO_V + k.CURRENT_SENSE_V_PER_A * amps
+        v = hw.amps_to_volts(amps)
         v = v + rng.normal(0.0, self.noise_counts * VOLTS_PER_COUNT, n)
         return _rails(v)
 
@@ -257,7 +258,7 @@ class SensorFrontEnds:
         if not self.sun:
             self.sun = [
                 SunSensor(
-                    normal=k.SUN_SENSOR_NORMALS_SCB[i],
+                    normal=hw.SUN_SENSOR_NORMALS_SCB[i],
                     cosine_error_deg=2.6 * (1 + 0.1 * unit.standard_normal()),
                 )
                 for i in range(6)
@@ -276,17 +277,17 @@ class SensorFrontEnds:
             self.current_sense = [CurrentSense() for _ in range(3)]
         if not self.references:
             self.references = {
-                "1v22": VoltageReference(k.SUN_MUX_REFERENCE_V),
-                "2v5": VoltageReference(k.TEMP_MUX_REFERENCE_V),
+                "1v22": VoltageReference(hw.SUN_MUX_REFERENCE_V),
+                "2v5": VoltageReference(hw.TEMP_MUX_REFERENCE_V),
             }
         self.t = 0.0
         self.env = self.environment(0.0)
-        self._b_mag = k.MAG_TO_SCB.T @ self.env.b_body_t
+        self._b_mag = hw.MAG_TO_SCB.T @ self.env.b_body_t
 
     def update(self, t: float) -> None:
         self.t = t
         self.env = self.environment(t)
-        self._b_mag = k.MAG_TO_SCB.T @ self.env.b_body_t  # SCB -> magnetometer A, B, C
+        self._b_mag = hw.MAG_TO_SCB.T @ self.env.b_body_t  # SCB -> magnetometer A, B, C
 
     def sun_sensor_volts(self, index: int, n: int) -> np.ndarray:
         return self.sun[index].volts(self.env, index, n, self.rng)

@@ -46,7 +46,7 @@ from flightsw.scheduler import (
     SimulatedClock,
 )
 from flightsw.telecommands import Telecommands
-from hal.bus import BusUrlError, open_bus
+from hal.bus import BusUrlError, I2CBus, open_bus
 
 log = logging.getLogger("adcs")
 
@@ -73,7 +73,9 @@ def operators(users: tuple[str, ...], groups: tuple[str, ...]) -> tuple[Access, 
     import grp
     import pwd
 
-    uids, gids, notes = set(), set(), []
+    uids: set[int] = set()
+    gids: set[int] = set()
+    notes: list[str] = []
     for names, lookup, ids, kind in (
         (users, lambda n: pwd.getpwnam(n).pw_uid, uids, "user"),
         (groups, lambda n: grp.getgrnam(n).gr_gid, gids, "group"),
@@ -158,7 +160,9 @@ class FlightProcess:
         self.locks: list[InstanceLock] = []
         self.notes: list[str] = []
         self.tick_exceptions = 0
-        self.bus = self.store = self.server = None
+        self.bus: I2CBus | None = None
+        self.store: HousekeepingStore | None = None
+        self.server: CommandServer | None = None
         try:
             self._build(opts, out)
         except BaseException:
@@ -193,14 +197,15 @@ class FlightProcess:
             self.utc_origin = tle_epoch_unix(config.tle[0])
         else:
             self.utc_origin = time.time()
-        self.bus = open_bus(
+        bus = open_bus(
             opts.bus, clock=self.elapsed, orbit=(config.tle, self.utc_origin)
         )  # BusUrlError, OSError: the caller says so and exits
+        self.bus = bus
         if opts.db:
             self._lock(opts.db)
             hk = config.housekeeping
             self.store = HousekeepingStore(opts.db, hk.retention_days, hk.commit_every)
-        self.pic = PicClient(self.bus)
+        self.pic = PicClient(bus)
         self.thread = AdcsThread(
             self.pic,
             utc_now=lambda: self.utc_origin + self.elapsed(),

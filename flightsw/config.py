@@ -23,7 +23,6 @@ from typing import Any
 
 import tomli_w
 
-from flightsw import constants as k
 from flightsw.ads.config import (
     AlbedoCorrection,
     Blacklist,
@@ -36,6 +35,7 @@ from flightsw.ads.config import (
 from flightsw.ads.models.orbit import TleError, validate_tle
 from flightsw.dhcs import nesting_depth
 from flightsw.durable import atomic_write_text
+from hal.icd import pointing
 
 # A 700 km sun-synchronous orbit at the start of the report's simulations (table 11.1).
 DEFAULT_TLE = (
@@ -51,23 +51,23 @@ class ControlConfig:
     With ``actuator = "wheels"`` the PIC runs the reaction-wheel PD law
     (``hal.pic.control.WheelPD``) with these gains; the wheels' torque reaches no
     housekeeping field, so the OBC computes the torque its own reference asks for and gives
-    it to the EKF as a known input (as eq. 11.18 does for the coils). The board and this
-    section must carry the same gains.
+    it to the EKF as a known input (as eq. 11.18 does for the coils). The board is given
+    the same gains from here (:meth:`gains`).
     """
 
     actuator: str = "magnetorquers"  # or "wheels"
     # The PIC's magnetorquer PD (hal.pic.control.CrossProductPD) and the known disturbance
     # torque fed forward through module 2: the residual dipole the EKF estimates beyond the
     # calibrated one, and gravity gradient, as the equivalent attitude error δq += τ/k_p.
-    magnetorquer_natural_frequency_rad_s: float = k.MAGNETORQUER_NATURAL_FREQUENCY_RAD_S
+    magnetorquer_natural_frequency_rad_s: float = pointing.MAGNETORQUER_NATURAL_FREQUENCY_RAD_S
     magnetorquer_camera_natural_frequency_rad_s: float = (
-        k.MAGNETORQUER_CAMERA_NATURAL_FREQUENCY_RAD_S
+        pointing.MAGNETORQUER_CAMERA_NATURAL_FREQUENCY_RAD_S
     )
-    magnetorquer_damping: float = k.MAGNETORQUER_DAMPING
+    magnetorquer_damping: float = pointing.MAGNETORQUER_DAMPING
     disturbance_feed_forward: bool = True
-    wheel_natural_frequency_rad_s: float = k.WHEEL_NATURAL_FREQUENCY_RAD_S
-    wheel_damping: float = k.WHEEL_DAMPING
-    max_wheel_torque_nm: float = k.WHEEL_MAX_TORQUE_NM
+    wheel_natural_frequency_rad_s: float = pointing.WHEEL_NATURAL_FREQUENCY_RAD_S
+    wheel_damping: float = pointing.WHEEL_DAMPING
+    max_wheel_torque_nm: float = pointing.WHEEL_MAX_TORQUE_NM
 
     def __post_init__(self) -> None:
         if self.actuator not in ("magnetorquers", "wheels"):
@@ -88,18 +88,24 @@ class ControlConfig:
             if not is_number_in(v, low, high):
                 raise ConfigError(f"control.{name} = {v!r}: expected a number in [{low}, {high}]")
 
+    def gains(self) -> pointing.PointingGains:
+        """The tuning the PIC's pointing laws are given, and the OBC models them with."""
+        return pointing.PointingGains(
+            self.magnetorquer_natural_frequency_rad_s,
+            self.magnetorquer_camera_natural_frequency_rad_s,
+            self.magnetorquer_damping,
+            self.wheel_natural_frequency_rad_s,
+            self.wheel_damping,
+            self.max_wheel_torque_nm,
+        )
+
     def wheel_gains(self) -> tuple[float, float]:
-        """``(k_p, k_d)`` of the wheel law (:func:`flightsw.constants.pd_gains`)."""
-        return k.pd_gains(self.wheel_natural_frequency_rad_s, self.wheel_damping)
+        """``(k_p, k_d)`` of the wheel law (:func:`hal.icd.pointing.pd_gains`)."""
+        return self.gains().wheel()
 
     def magnetorquer_gains(self, camera: bool = False) -> tuple[float, float]:
         """``(k_p, k_d)`` of the magnetorquer PD law in PS (or CAM), the same rule."""
-        frequency = (
-            self.magnetorquer_camera_natural_frequency_rad_s
-            if camera
-            else self.magnetorquer_natural_frequency_rad_s
-        )
-        return k.pd_gains(frequency, self.magnetorquer_damping)
+        return self.gains().magnetorquer(camera)
 
 
 @dataclass(frozen=True)

@@ -312,8 +312,9 @@ class HousekeepingStore:
             db.execute("BEGIN IMMEDIATE")
             if self.boot is None:
                 self._start_boot(records[0])
+            last_id = 0
             for r in records:
-                last_id = db.execute(_INSERT, _row(self.boot, r)).lastrowid
+                last_id = db.execute(_INSERT, _row(self.boot, r)).lastrowid or 0
             if last_id % RETENTION_EVERY < len(records):  # beyond retention, in batches
                 db.execute("DELETE FROM hk WHERE id <= ?", (last_id - self.max_rows,))
             db.execute("COMMIT")

@@ -24,7 +24,7 @@ import enum
 from dataclasses import dataclass, field
 
 from flightsw.config import ModeConfig
-from flightsw.protocol import Mode
+from hal.icd.protocol import Mode
 
 
 class ObcMode(enum.Enum):

@@ -1,6 +1,6 @@
 """The OBC's side of Appendix G: talks to the attitude PIC over any :class:`hal.I2CBus`.
 
-Every read is checked (checksum, length, contents) by :mod:`flightsw.protocol`; data from a
+Every read is checked (checksum, length, contents) by :mod:`hal.icd.protocol`; data from a
 frame that fails is never returned. The 8-bit checksum misses errors that compensate (two
 flips of one bit position in different bytes, opposite ways), so a read is also repeated
 until two checked frames agree, bit for bit (repetition, ADS report appendix A.1.2): a
@@ -20,8 +20,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
 
-from flightsw import protocol as p
 from hal.bus import BusError, I2CBus
+from hal.icd import protocol as p
 
 T = TypeVar("T")
 

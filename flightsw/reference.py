@@ -31,12 +31,12 @@ import numpy as np
 from flightsw.ads.deterministic import triad
 from flightsw.ads.models import frames
 from flightsw.ads.quaternion import attitude_matrix, conjugate, multiply
-from flightsw.constants import CAMERA_AXIS_BODY, SUN_CORNER_BODY
-from flightsw.protocol import Reference
+from flightsw.constants import EARTH_RADIUS_M
 from flightsw.vec import cross3, norm
+from hal.icd.pointing import CAMERA_AXIS_BODY, SUN_CORNER_BODY
+from hal.icd.protocol import Reference
 
 Z_BODY = np.array([0.0, 0.0, 1.0])
-EARTH_RADIUS_M = 6_378_137.0
 
 
 def orbit_normal(r_eci: np.ndarray, v_eci: np.ndarray) -> np.ndarray:

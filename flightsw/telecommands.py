@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from flightsw import config as cfgmod
+from flightsw import telemetry
 from flightsw.ads.config import ConfigError
 from flightsw.ads.models.orbit import TleError
 from flightsw.durable import StateError
@@ -288,46 +289,23 @@ class Telecommands:
 def status(thread: AdcsThread) -> dict[str, Any]:
     """What ``status`` reports of the thread (read from the server's thread: only
     references the tick replaces whole, or lists it appends to)."""
-    r = thread.last
-    ads = r.ads if r else None
-    est = ads.estimate if ads else None
-    hk = r.housekeeping if r else None
-    m = ads.measurements if ads else None
     return {
-        "mode": thread.modes.mode.value,
-        "pic_mode": hk.mode.name if hk else None,
-        "error": int(hk.error) if hk else None,
-        "utc": r.utc if r else None,
-        "tick": r.tick if r else None,
-        "failure": r.failure if r else None,
-        "q": None if est is None or est.q is None else [float(x) for x in est.q],
-        "source": est.source if est else None,
-        "operation": thread.config.ads.operation.value,
-        "sun_valid": bool(m.sun.valid) if m else None,
-        "sun_body": _listed(m.sun.vector) if m else None,
-        "field_body": _listed(m.field.vector) if m else None,
-        "notes": list(m.notes) if m else [],
-        "panels": None if thread.panels is None else [float(x) for x in thread.panels],
+        **telemetry.status(
+            thread.last,
+            thread.modes.mode.value,
+            thread.config.ads.operation.value,
+            thread.panels,
+            thread.counters,
+            thread.auto_excluded_names(),
+        ),
         "transitions": [
             [t.t, t.source.value, t.target.value, t.label, t.cause]
             for t in thread.modes.transitions[-20:]
         ],
         "bus": thread.pic.counters.as_dict(),
         "resyncs": thread.modes.resyncs,
-        "implausible": list(ads.implausible) if ads else [],
-        "auto_excluded": [f"{kind}{i + 1}" for _, kind, i in thread.auto_excluded],
-        "ticks": {
-            "missed_deadlines": thread.missed_deadlines,
-            "overruns": thread.overruns,
-            "ads_failures": thread.ads_failures,
-            "faults": thread.tick_faults,
-        },
         "storage": thread.store.status() if thread.store else None,
     }
-
-
-def _listed(v: Any) -> list[float] | None:
-    return None if v is None else [float(x) for x in v]
 
 
 def _summary(body: dict[str, Any]) -> str:

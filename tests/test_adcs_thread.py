@@ -10,7 +10,6 @@ import pytest
 
 from fakes.simbus import SimBus, emulated_board
 from flightsw import config as cfgmod
-from flightsw import protocol as p
 from flightsw.adcs_thread import AdcsThread
 from flightsw.ads.config import ConfigError, ProcessingConfig
 from flightsw.config import AdcsConfig, ConfigFile, ModeConfig
@@ -19,8 +18,8 @@ from flightsw.modes import ModeMachine, ObcMode, PlanEntry, TickInput
 from flightsw.pic_client import PicClient
 from flightsw.scheduler import PeriodicScheduler, SimulatedClock, Tick
 from flightsw.telecommands import Telecommands
-
-START = 1056199500.0
+from hal.icd import protocol as p
+from tools.sim.scenario import START_UNIX as START
 
 
 def machine(**kw) -> ModeMachine:
@@ -369,8 +368,8 @@ def test_in_ps_the_attitude_error_against_the_sun_corner_reaches_the_pic():
     from flightsw.config import ControlConfig
 
     clock, bus, thread = make_thread()
-    thread.config = dataclasses.replace(
-        thread.config, control=ControlConfig(disturbance_feed_forward=False)
+    thread._apply_config(
+        dataclasses.replace(thread.config, control=ControlConfig(disturbance_feed_forward=False))
     )
     thread.modes.command(ObcMode.PS)
     PeriodicScheduler(clock).run(thread.tick, duration=6)
@@ -410,7 +409,7 @@ def test_the_known_disturbance_is_fed_forward_as_an_equivalent_attitude_error():
         est.q, est.w, power_save_reference(refs.sun_eci, refs.r_eci_m, refs.v_eci_m_s)
     )
     b = record.ads.measurements.field_body_t
-    tau = np.cross(thread.ads.selector.ekf.m, b) + gravity_gradient_torque(
+    tau = np.cross(est.residual_dipole_am2, b) + gravity_gradient_torque(
         attitude_matrix(est.q) @ refs.r_eci_m, INERTIA_SCB
     )
     kp, _ = thread.config.control.magnetorquer_gains()

@@ -11,12 +11,13 @@ import pytest
 from fakes.frontends import Environment, thermistor_resistance
 from fakes.simbus import SimBus
 from flightsw import constants as k
-from flightsw import protocol as p
 from flightsw.ads import processing
 from flightsw.ads.config import Blacklist, ConfigError, ProcessingConfig
 from flightsw.ads.quaternion import vector_angle
 from flightsw.pic_client import PicClient
 from flightsw.scheduler import SimulatedClock
+from hal.icd import board as hw
+from hal.icd import protocol as p
 from tests.test_pic_emulator import Board
 
 RNG = np.random.default_rng(31)
@@ -189,7 +190,7 @@ def test_ts3_3_solar_panels_stand_in_for_blacklisted_sun_sensors():
     # sun-sensor current
     gain = 3.0 / processing.full_sun_current_a()
     panel_faces = np.array(processing.PANEL_FACES)
-    cosines = np.clip(k.SUN_SENSOR_NORMALS_SCB[panel_faces] @ env.sun_body, 0, None)
+    cosines = np.clip(hw.SUN_SENSOR_NORMALS_SCB[panel_faces] @ env.sun_body, 0, None)
     panels = gain * processing.full_sun_current_a() * cosines
     config = ProcessingConfig(blacklist=Blacklist(sun={1, 2, 5}), panel_calibration=(1 / gain,) * 5)
     _, m, board = measure(env, config, panel_readings=panels)
@@ -247,7 +248,7 @@ def test_hard_iron_offset_and_scale_are_calibrated_out():
     def biased(axis, strap, n, orig=board.front_ends.magnetometer_volts):
         volts = orig(axis, strap, n)
         sign = -1.0 if strap.name == "RESET" else 1.0
-        return volts + sign * hard_iron_mag[axis] * k.MAG_SENSITIVITY_V_PER_T * k.MAG_AMP_GAIN
+        return volts + sign * hard_iron_mag[axis] * hw.MAG_SENSITIVITY_V_PER_T * hw.MAG_AMP_GAIN
 
     board.front_ends.magnetometer_volts = biased
     hk = board.run(2.0)

@@ -30,6 +30,7 @@ from flightsw.ads.dynamics import (
     rk4_step,
 )
 from flightsw.ads.ekf import EkfConfig, Mekf
+from flightsw.ads.observations import Observations
 from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_angle, multiply
 from flightsw.ads.selector import Selector, SelectorConfig
 
@@ -330,8 +331,8 @@ def test_primary_operation_initialises_the_ekf_from_the_first_deterministic_solu
     q = random_q()
     a = attitude_matrix(q)
     b, s = field_and_sun(0)
-    assert sel.step(0.0, 1.0, a @ b, None, b, None, eclipse=True).source == "none"
-    est = sel.step(1.0, 1.0, a @ b, a @ s, b, s, eclipse=False)
+    assert sel.step(0.0, 1.0, Observations(a @ b, b, None, None, eclipse=True)).source == "none"
+    est = sel.step(1.0, 1.0, Observations(a @ b, b, a @ s, s, eclipse=False))
     assert est.source == "ekf" and deg(est.q, q) < 0.1
     assert sel.switches[0].event == "ekf from deterministic"
 
@@ -340,7 +341,7 @@ def test_primary_operation_falls_back_to_the_default_attitude_after_5_minutes():
     sel = Selector(SelectorConfig(default_after_s=300))
     b, _ = field_and_sun(0)
     for t in range(301):
-        est = sel.step(float(t), 1.0, b, None, b, None, eclipse=True)
+        est = sel.step(float(t), 1.0, Observations(b, b, None, None, eclipse=True))
     assert est.source == "ekf"
     assert (
         sel.switches[-1].event == "ekf from default attitude" and "300 s" in sel.switches[-1].cause
@@ -352,16 +353,16 @@ def test_primary_operation_reinitialises_after_30_minutes_not_converged_at_next_
     q = random_q()
     a = attitude_matrix(q)
     b, s = field_and_sun(0)
-    sel.step(0.0, 1.0, a @ b, a @ s, b, s, eclipse=False)
+    sel.step(0.0, 1.0, Observations(a @ b, b, a @ s, s, eclipse=False))
     rng = np.random.default_rng(5)
     t = 1.0
     while t < 1800 + 100:  # garbage field data keep the filter from converging, in eclipse
         junk = rng.normal(size=3)
-        sel.step(t, 1.0, junk / np.linalg.norm(junk), None, b, None, eclipse=True)
+        sel.step(t, 1.0, Observations(junk / np.linalg.norm(junk), b, None, None, eclipse=True))
         t += 1
     events = [s.event for s in sel.switches]
     assert events == ["ekf from deterministic", "re-initialisation requested"]
-    est = sel.step(t, 1.0, a @ b, a @ s, b, s, eclipse=False)  # back in sunlight
+    est = sel.step(t, 1.0, Observations(a @ b, b, a @ s, s, eclipse=False))  # back in sunlight
     assert sel.switches[-1].cause == "re-initialisation after non-convergence"
     assert deg(est.q, q) < 1.0
 
@@ -371,16 +372,16 @@ def test_secondary_operation_gives_the_deterministic_solution_only():
     q = random_q()
     a = attitude_matrix(q)
     b, s = field_and_sun(0)
-    est = sel.step(0.0, 1.0, a @ b, a @ s, b, s, eclipse=False)
+    est = sel.step(0.0, 1.0, Observations(a @ b, b, a @ s, s, eclipse=False))
     assert est.source == "deterministic" and not sel.ekf.initialised
-    est = sel.step(1.0, 1.0, a @ b, None, b, None, eclipse=True)
+    est = sel.step(1.0, 1.0, Observations(a @ b, b, None, None, eclipse=True))
     assert est.source == "held" and est.deterministic_held
 
 
 def test_tertiary_operation_runs_the_ekf_from_the_default_attitude():
     sel = Selector(SelectorConfig(operation=Operation.TERTIARY, default_attitude=(0, 0, 1, 0)))
     b, s = field_and_sun(0)
-    est = sel.step(0.0, 1.0, b, s, b, s, eclipse=False)
+    est = sel.step(0.0, 1.0, Observations(b, b, s, s, eclipse=False))
     assert est.source == "ekf" and sel.switches[0].cause == "tertiary operation"
 
 
@@ -433,15 +434,8 @@ def test_a_default_start_runs_a_bank_of_24_hypotheses_and_keeps_the_right_one():
     w0 = np.array([1 / 7000, 1 / 6000, 1 / 5000])
     for t, (q, _w) in enumerate(simulate_truth(q0, w0, 900)):
         b, _ = field_and_sun(t)
-        est = sel.step(
-            float(t),
-            1.0,
-            attitude_matrix(q) @ b + RNG.normal(0, 0.005, 3),
-            None,
-            b,
-            None,
-            eclipse=True,
-        )  # magnetometer only
+        measured = attitude_matrix(q) @ b + RNG.normal(0, 0.005, 3)
+        est = sel.step(float(t), 1.0, Observations(measured, b, None, None, eclipse=True))
     assert [s.event for s in sel.switches] == ["ekf from default attitude", "acquisition decided"]
     assert deg(est.q, q) < 5.0
 

@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from flightsw import protocol as p
 from flightsw.ads.dynamics import _deriv
 from flightsw.ads.quaternion import from_axis_angle, multiply
 from flightsw.config import AdcsConfig, ConfigError, ControlConfig, dumps, loads
 from flightsw.reference import error_reference, reference_rate
+from hal.icd import protocol as p
 from hal.pic.board import WheelDrivers
 from hal.pic.control import (
     REFERENCE_MAX_AGE_S,
@@ -159,7 +159,9 @@ def test_camera_reference_turns_the_camera_onto_the_target_and_leaves_the_roll()
     from flightsw.reference import CAMERA_AXIS_BODY, Z_BODY, camera_reference, site_eci_m
 
     rng = np.random.default_rng(5)
-    t = 1056199500.0
+    from tools.sim.scenario import START_UNIX
+
+    t = START_UNIX
     site = site_eci_m(57.05, 9.92, t)
     r = site * (1 + 700e3 / np.linalg.norm(site)) + np.array([2e5, -1e5, 3e4])
     los = (site - r) / np.linalg.norm(site - r)
@@ -184,7 +186,10 @@ def test_camera_reference_turns_the_camera_onto_the_target_and_leaves_the_roll()
 def test_magnetorquer_laws_fly_camera_gains_in_cam():
     pd, smc = CrossProductPD(), SlidingMode()
     dq, dw = np.array([0.01, -0.02, 0.005]), np.zeros(3)
-    ratio = (pd.camera_natural_frequency_rad_s / pd.natural_frequency_rad_s) ** 2
+    t = pd.tuning
+    ratio = (
+        t.magnetorquer_camera_natural_frequency_rad_s / t.magnetorquer_natural_frequency_rad_s
+    ) ** 2
     assert np.allclose(pd.torque(dq, dw, p.Mode.CAM), ratio * pd.torque(dq, dw, p.Mode.PS))
     assert np.allclose(
         smc.surface(p.Mode.CAM)[0], pd.gains(p.Mode.CAM)[0] / pd.gains(p.Mode.CAM)[1]
@@ -241,10 +246,10 @@ def test_obc_gives_the_wheel_torque_it_asked_for_to_the_ekf_two_ticks_later():
         if k == 2:
             thread.modes.command(ObcMode.PS)
         w_last = thread.last.ads.estimate.w if thread.last and thread.last.ads else None
-        h_booked = thread.wheel_momentum_nms.copy()
+        h_booked = thread.guidance.wheel_momentum_nms.copy()
         gyroscopic.append(np.zeros(3) if w_last is None else -np.cross(w_last, h_booked))
         thread.tick(Tick(k, float(k), float(k)))
-        asked.append(thread._wheel_torque[-1])
+        asked.append(thread.guidance._asked[-1])
         motor.append(loop.emulator.firmware.wheels.torque_nm.copy())  # second k's command
     assert thread.modes.mode is ObcMode.PS and thread.reference_writes >= 5
     flown = [k for k in range(2, 10) if asked[k - 2] is not None]
@@ -256,7 +261,7 @@ def test_obc_gives_the_wheel_torque_it_asked_for_to_the_ekf_two_ticks_later():
         assert np.array_equal(-motor[k - 1], asked[k - 2])
     # The wheel momentum booked is minus the body torque asked for (eq. 5.13), summed.
     booked = -sum(a for a in asked[:-2] if a is not None)
-    assert np.allclose(thread.wheel_momentum_nms, booked)
+    assert np.allclose(thread.guidance.wheel_momentum_nms, booked)
 
 
 def test_closed_loop_detumble_brings_the_rate_down_and_hands_over_to_ps():
@@ -307,6 +312,7 @@ def test_the_report_sees_the_rotation_about_the_sun_line_that_the_pointing_does_
     from flightsw.modes import ObcMode
     from flightsw.reference import SUN_CORNER_BODY, power_save_reference
     from tools.sim.closed_loop import _Series
+    from tools.sim.scenario import START_UNIX
     from tools.sim.sides import Truth
 
     sun = np.array([0.3, -0.8, 0.5])
@@ -314,10 +320,10 @@ def test_the_report_sees_the_rotation_about_the_sun_line_that_the_pointing_does_
     r, v = np.array([7.0e6, 1.0e5, -2.0e5]), np.array([0.0, 1.0e3, 7.4e3])
     q_ref = power_save_reference(sun, r, v)
     q = multiply(from_axis_angle(SUN_CORNER_BODY, math.radians(-30.0)), q_ref)  # body-frame roll
-    truth = Truth(0.0, 1056199500.0, q, np.zeros(3), sun, r, v, 1.0, np.zeros(3))
+    truth = Truth(0.0, START_UNIX, q, np.zeros(3), sun, r, v, 1.0, np.zeros(3))
     thread = SimpleNamespace(modes=SimpleNamespace(mode=ObcMode.PS))
     series = _Series()
-    series.sample(truth, thread, SimpleNamespace(ads=None))
+    series.sample(thread, SimpleNamespace(ads=None), truth)
     assert series.sun_error[0] == pytest.approx(0.0, abs=1e-6)
     assert series.roll_deg(0) == pytest.approx(30.0, abs=1e-6)
 

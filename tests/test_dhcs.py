@@ -72,7 +72,7 @@ def test_ts1_4_with_all_sun_sensors_blacklisted_the_attitude_comes_from_the_pane
     from flightsw.ads.models.orbit import tle_epoch_unix
     from flightsw.ads.models.sun import sun_distance_au
     from flightsw.ads.processing import PANEL_FACES, full_sun_current_a
-    from flightsw.constants import SUN_SENSOR_NORMALS_SCB
+    from hal.icd.board import SUN_SENSOR_NORMALS_SCB
 
     wait_for(lambda: cmd(running, "status")[1]["q"] is not None)
     # What clean solar panels read in the sim's scene (the +X camera face has none), at

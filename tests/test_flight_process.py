@@ -467,7 +467,7 @@ def test_ticks_go_on_when_the_bus_raises_what_no_back_end_should(tmp_path):
     for k in range(3):
         thread.tick(Tick(k, float(k), float(k)))
     assert thread.last.failure.startswith("housekeeping read: OSError")
-    assert thread.tick_faults == 3
+    assert thread.counters.faults == 3
 
 
 # --- the attack suite against a real adcs run -----------------------------------------------------

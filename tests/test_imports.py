@@ -19,15 +19,8 @@ ALLOWED = {
     "tools": {"hal", "flightsw", "fakes"},
 }
 KNOWN = {
-    # The Appendix G codec and the board's design values still live in flightsw (#22).
-    ("hal/pic/board.py", "flightsw"),
-    ("hal/pic/control.py", "flightsw"),
-    ("hal/pic/control.py", "flightsw.protocol"),
-    ("hal/pic/emulator.py", "flightsw"),
-    ("hal/pic/firmware.py", "flightsw"),
     # The truth world and the front ends borrow the flight software's models and
-    # constants (#28); the fault injector reads the codec (#22).
-    ("fakes/faults.py", "flightsw"),
+    # constants (#28).
     ("fakes/frontends.py", "flightsw"),
     ("fakes/world/albedo.py", "flightsw.ads.models.albedo"),
     ("fakes/world/dynamics.py", "flightsw.ads.dynamics"),
@@ -104,3 +97,68 @@ def test_no_import_circle_between_packages_beyond_the_listed_exceptions():
         )
 
     assert not [p for p in PACKAGES if reaches(p, p)]
+
+
+def _module(file: str) -> str:
+    return file.removesuffix(".py").removesuffix("/__init__").replace("/", ".")
+
+
+def _resolve(name: str, modules: set[str]) -> str | None:
+    """The module of ours that ``import name`` (or ``from name import …``) loads last."""
+    while name and name not in modules:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def test_the_interface_document_stands_on_nothing_of_ours():
+    """``hal.icd`` (codec, board design, pointing laws) is what both computers share: it
+    imports no other module of the project, so either side can take it alone."""
+    assert not [(f, m) for f, m in imports() if f.startswith("hal/icd/")]
+
+
+def test_the_flight_software_knows_the_board_only_through_the_bus_and_the_icd():
+    """The OBC talks to a bus and reads the ICD; it never knows which back end or that the
+    PIC on the other side may be an emulator."""
+    used = {m for f, m in imports() if f.startswith("flightsw/") and m.startswith("hal")}
+    assert {m for m in used if not m.startswith(("hal.icd", "hal.bus"))} == set()
+
+
+def test_no_module_import_circle():
+    """Between modules, not only packages: a circle means two modules are one."""
+    modules = {
+        _module(p.relative_to(ROOT).as_posix())
+        for package in PACKAGES
+        for p in (ROOT / package).rglob("*.py")
+    }
+    graph: dict[str, set[str]] = {m: set() for m in modules}
+    for file, name in imports():
+        target = _resolve(name, modules)
+        source = _module(file)
+        if target and target != source and not source.startswith(target + "."):
+            graph[source].add(target)
+    done: set[str] = set()
+
+    def circle_from(m: str, path: list[str]) -> list[str] | None:
+        if m in path:
+            return path[path.index(m) :] + [m]
+        if m in done:
+            return None
+        for n in sorted(graph[m]):
+            if found := circle_from(n, path + [m]):
+                return found
+        done.add(m)
+        return None
+
+    circles = [c for m in sorted(modules) if (c := circle_from(m, []))]
+    assert not circles, f"import circle: {' -> '.join(circles[0])}"
+
+
+def test_the_emulated_pic_stands_on_the_icd_alone_and_the_bus_layer_knows_no_pic():
+    """``hal.pic`` is the other computer: it shares the ICD with the OBC and nothing else;
+    the bus back ends carry bytes and know neither side's meaning of them."""
+    pic = {m for f, m in imports() if f.startswith("hal/pic/")}
+    assert {m for m in pic if not m.startswith(("hal.icd", "hal.pic"))} == set()
+    bus_files = [f for f, _ in imports() if f.startswith("hal/") and f.count("/") == 1]
+    assert not [
+        (f, m) for f, m in imports() if f in bus_files and m.startswith(("hal.pic", "hal.icd"))
+    ]

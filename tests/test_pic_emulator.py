@@ -17,9 +17,10 @@ from fakes.frontends import (
 )
 from fakes.simbus import SimBus
 from flightsw import constants as k
-from flightsw import protocol as p
 from flightsw.pic_client import PicClient
 from flightsw.scheduler import SimulatedClock
+from hal.icd import board as hw
+from hal.icd import protocol as p
 from hal.pic.board import REPORT_PRINTED_SEQUENCE, Adc, Strap
 from hal.pic.control import POINTED_AXIS, ConstantDipole
 from hal.pic.emulator import PicEmulator
@@ -70,7 +71,7 @@ def test_th2_1_sun_sensor_counts_follow_the_cosine_within_the_modelled_error():
     board.boot()
     full = board.run(1.0).sun[0]
     expected_full = (
-        k.SUN_SHORT_CIRCUIT_A * 1367 / k.SOLAR_FLUX_MAX_W_M2 / k.SUN_FULL_SCALE_A * k.ADC_COUNTS
+        k.SUN_SHORT_CIRCUIT_A * 1367 / k.SOLAR_FLUX_MAX_W_M2 / hw.SUN_FULL_SCALE_A * hw.ADC_COUNTS
     )
     assert abs(full - expected_full) < 15
     errors = []
@@ -133,12 +134,12 @@ def test_set_reset_difference_cancels_the_bridge_offset(bridge_offset_mv):
     diff_clean, mean_clean = readings["clean"]
     assert np.all(np.abs(diff_offset - diff_clean) <= 1)
     residual = MagnetoresistiveBridge(bridge_offset_v=bridge_offset_mv * 1e-3).residual_offset_v
-    shown = residual * k.MAG_AMP_GAIN / (k.ADC_FULL_SCALE_V / k.ADC_COUNTS)
+    shown = residual * hw.MAG_AMP_GAIN / (hw.ADC_FULL_SCALE_V / hw.ADC_COUNTS)
     assert np.all(np.abs((mean_offset - mean_clean) - shown) <= 2)
     assert abs(shown) > 20  # the offset really is there for mean mode to show
     # the field itself: counts = 2048 + B / (488 µG)
-    b_mag = k.MAG_TO_SCB.T @ b_body
-    assert np.all(np.abs(diff_clean - (2048 + b_mag / k.MAG_TESLA_PER_COUNT)) <= 1.5)
+    b_mag = hw.MAG_TO_SCB.T @ b_body
+    assert np.all(np.abs(diff_clean - (2048 + b_mag / hw.MAG_TESLA_PER_COUNT)) <= 1.5)
 
 
 def test_set_reset_timeline_of_one_sample_event_by_event():
@@ -300,9 +301,9 @@ def test_coils_read_zero_in_the_magnetometer_window_and_the_command_otherwise():
     board.boot(p.Mode.PS)
     hk = board.run(1.0)  # currents are sampled mid-drive, half a second into PS
     # Driven a little harder than the dipole asked for: the mean over the second is it.
-    driven_dipole = np.array(COIL_LAW.m) / k.COIL_DRIVEN_FRACTION
-    expected_amps = driven_dipole / k.COIL_MAX_DIPOLE_AM2 * k.COIL_MAX_CURRENT_A
-    expected_counts = 2048 + expected_amps * k.CURRENT_SENSE_V_PER_A / (5 / 4096)
+    driven_dipole = np.array(COIL_LAW.m) / hw.COIL_DRIVEN_FRACTION
+    expected_amps = driven_dipole / hw.COIL_MAX_DIPOLE_AM2 * hw.COIL_MAX_CURRENT_A
+    expected_counts = 2048 + expected_amps * hw.CURRENT_SENSE_V_PER_A / (5 / 4096)
     assert np.all(np.abs(np.array(hk.current) - expected_counts) <= 3)
     assert np.all(np.abs(np.array(board.firmware.current_window_counts) - 2048) <= 3)
     t0 = math.floor(board.clock.now()) + 1.0
@@ -318,7 +319,9 @@ def test_the_mean_dipole_over_a_second_is_the_laws_and_the_obc_books_it():
     """The coils are off in the magnetometer window: the firmware drives them harder so
     that the mean over the second (what turns the body) is the law's dipole, and the OBC's
     torque (eq. 11.18) from the housekeeping current is that mean, not the driven one."""
+    from flightsw.ads.config import ProcessingConfig
     from flightsw.ads.pipeline import coil_torque_body
+    from flightsw.ads.processing import calibrate_frame
 
     board = Board(pointing_law=COIL_LAW)
     board.boot(p.Mode.PS)
@@ -327,7 +330,7 @@ def test_the_mean_dipole_over_a_second_is_the_laws_and_the_obc_books_it():
     mean = board.firmware.mean_coil_dipole(t0, t0 + 1.0)
     assert np.allclose(mean, COIL_LAW.m, rtol=1e-9)
     b = np.array([20e-6, -30e-6, 10e-6])
-    booked = coil_torque_body(hk, b)
+    booked = coil_torque_body(calibrate_frame(hk, ProcessingConfig()), b)
     # Within the current sense's resolution (0.15 % at this current); the window is 2 %.
     assert np.allclose(booked, np.cross(COIL_LAW.m, b), rtol=5e-3, atol=0)
 
@@ -336,19 +339,24 @@ def test_in_the_modes_without_control_the_current_senses_noise_is_not_booked_as_
     """INIT and FS drive no coil: the senses read mid-scale ±1 count (never 0 A: a count is
     0.12 mA, 2e-9 N·m in the field, ten times the gravity gradient), which the OBC must not
     take for current; the satellite's own dipole still turns it. PS books what they read."""
+    from flightsw.ads.config import ProcessingConfig
     from flightsw.ads.pipeline import coil_torque_body
+    from flightsw.ads.processing import calibrate_frame
+
+    def torque(frame, *args):
+        return coil_torque_body(calibrate_frame(frame, ProcessingConfig()), *args)
 
     board = Board()
     board.boot(p.Mode.FS)
     hk = board.run(1.0)
-    assert hk.mode is p.Mode.FS and set(hk.current) <= {k.ADC_MID + i for i in range(-3, 4)}
+    assert hk.mode is p.Mode.FS and set(hk.current) <= {hw.ADC_MID + i for i in range(-3, 4)}
     b = np.array([20e-6, -30e-6, 10e-6])
     noisy = p.Housekeeping(hk.mode, hk.error, hk.mag, hk.sun, (2047, 2048, 2050), hk.temp)
     for mode in (p.Mode.INIT, p.Mode.FS):
-        assert np.all(coil_torque_body(dataclasses.replace(noisy, mode=mode), b) == 0.0)
+        assert np.all(torque(dataclasses.replace(noisy, mode=mode), b) == 0.0)
     own = (1e-3, 0.0, -2e-3)
-    assert np.allclose(coil_torque_body(noisy, b, own), np.cross(own, b), rtol=1e-12, atol=0)
-    driven = coil_torque_body(dataclasses.replace(noisy, mode=p.Mode.PS), b)
+    assert np.allclose(torque(noisy, b, own), np.cross(own, b), rtol=1e-12, atol=0)
+    driven = torque(dataclasses.replace(noisy, mode=p.Mode.PS), b)
     assert np.linalg.norm(driven) > 1e-9
 
 

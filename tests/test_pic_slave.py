@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from fakes.simbus import SimBus, emulated_board
-from flightsw import protocol as p
 from flightsw.pic_client import PicClient, PicUnavailable
 from flightsw.scheduler import SimulatedClock
 from hal.bus import BusNak, BusUrlError, I2CBus, open_bus
+from hal.icd import protocol as p
 
 
 @pytest.fixture

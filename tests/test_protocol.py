@@ -1,4 +1,5 @@
-"""Appendix G codec (flightsw.protocol): round trips, layout, and rejection of bad frames."""
+"""Appendix G codec (hal.icd.protocol, public also as flightsw.protocol): round trips,
+layout, and rejection of bad frames."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from flightsw import protocol as p
+from hal.icd import protocol as p
 
 sample = st.integers(0, 4095)
 valid_error = st.integers(0, 0x3FFF)

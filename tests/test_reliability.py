@@ -10,11 +10,11 @@ import pytest
 
 from fakes.faults import FaultSpec, FaultSpecError, FaultyBus, corrupt
 from fakes.simbus import SimBus, emulated_board
-from flightsw import protocol as p
 from flightsw.ads.config import Blacklist, ProcessingConfig
 from flightsw.ads.pipeline import sensor_family_lost
 from flightsw.pic_client import PicClient, PicUnavailable
 from hal.bus import BusTimeout, I2CBus
+from hal.icd import protocol as p
 from tests import test_pic_slave as pic_slave
 from tools import reliability
 from tools.sim import closed_loop

@@ -21,9 +21,9 @@ from dataclasses import dataclass, field
 import pytest
 import serial
 
-from flightsw import protocol as p
 from flightsw.pic_client import PicClient
 from hal.bridge import BridgeBus, FrameDecoder, LinkCounters, encode_frame
+from hal.icd import protocol as p
 
 FAULT_PROBABILITY = 0.08
 READS = 10_000

@@ -7,9 +7,9 @@ import errno
 import pytest
 from smbus2 import i2c_msg
 
-from flightsw import protocol as p
 from flightsw.pic_client import PicClient, PicUnavailable
 from hal.bus import BusNak, BusTimeout, open_bus
+from hal.icd import protocol as p
 
 I2C_M_RD = 0x0001
 

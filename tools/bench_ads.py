@@ -24,8 +24,7 @@ from flightsw.ads.models.timescales import decimal_year
 from flightsw.ads.quaternion import attitude_matrix
 from flightsw.pic_client import PicClient
 from flightsw.scheduler import SimulatedClock
-
-START = 1056199500.0
+from tools.sim.scenario import START_UNIX as START
 
 
 def one_step(hk, config, orbit, t, a_body):

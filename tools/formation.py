@@ -17,6 +17,7 @@ import numpy as np
 from fakes.world.ephemeris import eclipse_fraction, sun_position_teme
 from fakes.world.orbit import (
     EARTH_EQUATORIAL_RADIUS_M,
+    MU_EARTH,
     NumericalOrbit,
     solar_radiation_acceleration,
 )
@@ -29,7 +30,7 @@ START_UNIX = 1_750_507_200.0  # 2025-06-21 12:00 UTC: where the Sun is when --sr
 
 
 def initial_states(n: int, radius_m: float, start: str, rng) -> np.ndarray:
-    v = math.sqrt(fc.MU_EARTH / radius_m)
+    v = math.sqrt(MU_EARTH / radius_m)
     inc = math.radians(97.8)
     if start == "same":
         phases = np.zeros(n)

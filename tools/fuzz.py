@@ -25,7 +25,6 @@ import serial
 
 from fakes.simbus import SimBus, emulated_board
 from flightsw import config as cfgmod
-from flightsw import protocol as p
 from flightsw.adcs_thread import AdcsThread
 from flightsw.ads.config import ConfigError
 from flightsw.ads.models.orbit import (
@@ -41,6 +40,7 @@ from flightsw.pic_client import PicClient
 from flightsw.scheduler import SimulatedClock, Tick
 from flightsw.telecommands import Telecommands
 from hal.bridge import BridgeServer, FrameDecoder, LinkCounters, SlaveDevice, encode_frame
+from hal.icd import protocol as p
 from hal.pic.emulator import PicEmulator
 
 

@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from flightsw import protocol as p
+from hal.icd import protocol as p
 from tools.cli import emit_json
 
 TRANSACTIONS_PER_TICK = 4.0  # two agreeing housekeeping reads, two reference copies, retries
@@ -329,7 +329,7 @@ def _rms(values: np.ndarray) -> float | None:
 
 
 def _error_names(error: int) -> str:
-    from flightsw.adcs_thread import error_names
+    from flightsw.telemetry import error_names
 
     return "PIC error vector: " + error_names(p.ErrorFlags(error))
 

@@ -107,7 +107,9 @@ def quaternion_from_matrix(a: np.ndarray) -> np.ndarray:
 
 def svd_wahba(bodies: list[np.ndarray], refs: list[np.ndarray], weights: list[float]) -> np.ndarray:
     """Wahba's problem by SVD of ``B = Σ a_i b_i r_iᵀ`` (eq. 10.7): ``A = U diag(1,1,d) Vᵀ``."""
-    b = sum(a * np.outer(_unit(x), _unit(y)) for a, x, y in zip(weights, bodies, refs, strict=True))
+    b: np.ndarray = sum(  # type: ignore[assignment]  # of arrays: an array
+        a * np.outer(_unit(x), _unit(y)) for a, x, y in zip(weights, bodies, refs, strict=True)
+    )
     u, _, vt = np.linalg.svd(b)
     d = np.linalg.det(u) * np.linalg.det(vt)
     return quaternion_from_matrix(u @ np.diag([1.0, 1.0, d]) @ vt)
@@ -117,7 +119,9 @@ def davenport_q(
     bodies: list[np.ndarray], refs: list[np.ndarray], weights: list[float]
 ) -> np.ndarray:
     """Davenport's q-method: the eigenvector of K for its largest eigenvalue (eq. 10.8)."""
-    b = sum(a * np.outer(_unit(x), _unit(y)) for a, x, y in zip(weights, bodies, refs, strict=True))
+    b: np.ndarray = sum(  # type: ignore[assignment]  # of arrays: an array
+        a * np.outer(_unit(x), _unit(y)) for a, x, y in zip(weights, bodies, refs, strict=True)
+    )
     s = b + b.T
     z = np.array([b[1, 2] - b[2, 1], b[2, 0] - b[0, 2], b[0, 1] - b[1, 0]])
     sigma = float(np.trace(b))

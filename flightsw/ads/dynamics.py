@@ -18,11 +18,12 @@ import numpy as np
 
 from flightsw import constants as k
 from flightsw.vec import cross3, floats, norm
+from hal.icd import pointing
 
 MU_EARTH = k.MU_EARTH_M3_S2  # m³/s²
 
 # eq. 6.2
-PRINCIPAL_INERTIA = np.array(k.PRINCIPAL_INERTIA_KG_M2)
+PRINCIPAL_INERTIA = np.array(pointing.PRINCIPAL_INERTIA_KG_M2)
 # eq. 6.3: rotates SCB vectors into SCP
 A_SCB_TO_SCP_PRINTED = np.array(
     [[0.9790, 0.2031, -0.0183], [-0.2031, 0.9791, 0.0001], [0.0179, 0.0037, 0.9998]]

@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flightsw.ads.dynamics import INERTIA_SCB, as_lists, rk4_step
+from flightsw.ads.observations import KnownInputs, Observations
 from flightsw.ads.quaternion import attitude_matrix, multiply
 from flightsw.vec import cross3, floats, norm
 
@@ -139,9 +140,16 @@ class Mekf:
         return np.diag([p0_attitude] * 3 + [c.p0_rate] * 3 + self._parameters_p0)
 
     def initialise(
-        self, q: np.ndarray, w: np.ndarray | None = None, p0_attitude: float | None = None
+        self,
+        q: np.ndarray,
+        w: np.ndarray | None = None,
+        p0_attitude: float | None = None,
+        acquiring: bool = False,
     ) -> None:
+        """Start (or restart) at ``q``; ``acquiring``: as one hypothesis of the selector's
+        acquisition, until :meth:`end_acquisition`."""
         c = self.config
+        self.acquiring = acquiring
         self.q = np.asarray(q, dtype=float) / norm(q)
         self.w = np.zeros(3) if w is None else np.asarray(w, dtype=float)
         learnt = self.p[STATE_SIZE:, STATE_SIZE:].copy() if self.initialised else None
@@ -151,6 +159,27 @@ class Mekf:
         self._innovations.clear()
         self.initialised = True
         self.settled = False
+
+    def end_acquisition(self) -> None:
+        """This hypothesis won: learn the torque parameters from now on."""
+        self.acquiring = False
+
+    def drop(self) -> None:
+        """Stop flying this filter (it diverged); :meth:`initialise` starts it again."""
+        self.initialised = False
+
+    @property
+    def residual_dipole_am2(self) -> np.ndarray | None:
+        """The estimated residual dipole beyond the calibrated one, when estimated."""
+        if not self.initialised or self.dipole_states is None:
+            return None
+        return self.m.copy()
+
+    def step(self, dt: float, observations: Observations, known: KnownInputs) -> None:
+        """:meth:`predict` with the known inputs, then :meth:`update` with the observations."""
+        o = observations
+        self.predict(dt, known.torque_body_nm, o.field_body_t, known.surface_force_n)
+        self.update(o.field_body, o.field_ref, o.sun_body, o.sun_ref, o.sun_partial)
 
     # --- propagation -------------------------------------------------------------------
 

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flightsw import constants as k
 from flightsw.ads import plausibility, processing
 from flightsw.ads.config import AlbedoCorrection, ProcessingConfig
 from flightsw.ads.deterministic import DeterministicEstimator
@@ -30,12 +29,14 @@ from flightsw.ads.ekf import EkfConfig, Mekf
 from flightsw.ads.models import albedo, frames, igrf, sun
 from flightsw.ads.models.orbit import Orbit
 from flightsw.ads.models.timescales import decimal_year
+from flightsw.ads.observations import KnownInputs, Observations
 from flightsw.ads.quaternion import attitude_matrix
 from flightsw.ads.selector import Estimate, Selector, SelectorConfig
-from flightsw.protocol import Housekeeping, Mode
+from flightsw.constants import EARTH_RADIUS_M
 from flightsw.vec import cross3, norm
+from hal.icd import board as hw
+from hal.icd.protocol import Housekeeping, Mode
 
-EARTH_RADIUS_M = 6_378_137.0
 # The PIC drives no coil in these modes (INIT's self-test pulses are momentary, FS turns
 # the coils off). The current senses still read their noise and the half-count offset of
 # the mid-scale code: taken for current, ~1e-4 A·m², ~2e-9 N·m in the field, ten times the
@@ -77,7 +78,9 @@ def reference_vectors(orbit: Orbit, unix_time: float, igrf_degree: int) -> Refer
 
 
 def coil_torque_body(
-    hk: Housekeeping, field_body_t: np.ndarray | None, residual_dipole_am2=(0.0, 0.0, 0.0)
+    readings: processing.Readings,
+    field_body_t: np.ndarray | None,
+    residual_dipole_am2=(0.0, 0.0, 0.0),
 ) -> np.ndarray:
     """Eq. 11.18: ``n = n·A·I × B`` with the measured coil currents and field, plus the
     satellite's own (ground-calibrated) residual dipole in the same field. The currents are
@@ -86,10 +89,9 @@ def coil_torque_body(
     if field_body_t is None:
         return np.zeros(3)
     dipole = np.asarray(residual_dipole_am2, dtype=float)
-    if hk.mode not in COILS_OFF_MODES:
-        volts = k.counts_to_volts(np.array(hk.current))
-        amps = (volts - k.CURRENT_SENSE_ZERO_V) / k.CURRENT_SENSE_V_PER_A
-        dipole = dipole + k.COIL_DRIVEN_FRACTION * k.COIL_TURNS * k.COIL_AREA_M2 * amps
+    if readings.mode not in COILS_OFF_MODES:
+        amps = readings.coil_currents_a
+        dipole = dipole + hw.COIL_DRIVEN_FRACTION * hw.COIL_TURNS * hw.COIL_AREA_M2 * amps
     return cross3(dipole, field_body_t)
 
 
@@ -195,13 +197,12 @@ class AttitudeDetermination:
             refs.r_eci_m, refs.sun_eci, body_from_eci, c.albedo_reflectivity
         )
 
-    def _process(self, hk, refs, panel_readings, predicted_albedo, config=None):
-        """Processing with ``predicted_albedo`` removed (:meth:`_predicted_albedo`)."""
+    def _measure(self, readings, refs, predicted_albedo, config=None):
+        """The measurement vectors with ``predicted_albedo`` removed."""
         c = config or self.config
-        return processing.process(
-            hk,
+        return processing.measure(
+            readings,
             c,
-            panel_readings,
             predicted_albedo,
             sun_distance_au=refs.sun_distance_au,
             model_field_t=float(norm(refs.field_eci_t)),
@@ -217,11 +218,11 @@ class AttitudeDetermination:
         the model field at the believed attitude."""
         expected_sun = None
         if not refs.eclipse:
-            cos = np.clip(k.SUN_SENSOR_NORMALS_SCB @ (a_believed @ refs.sun_eci), 0.0, None)
+            cos = np.clip(hw.SUN_SENSOR_NORMALS_SCB @ (a_believed @ refs.sun_eci), 0.0, None)
             expected_sun = full_sun_a * cos
             if predicted_albedo is not None:
                 expected_sun = expected_sun + predicted_albedo
-        expected_field = k.MAG_TO_SCB.T @ (a_believed @ refs.field_eci_t)
+        expected_field = hw.MAG_TO_SCB.T @ (a_believed @ refs.field_eci_t)
         return plausibility.isolate_single_fault(
             m, expected_sun, expected_field, full_sun_a=full_sun_a
         )
@@ -241,7 +242,8 @@ class AttitudeDetermination:
         a_believed = None if believed is None else attitude_matrix(believed)
         albedo_model = self._predicted_albedo(refs, a_believed)  # at the model's reflectivity
         albedo_now = self.albedo_scale.apply(albedo_model)
-        m = self._process(hk, refs, panel_readings, albedo_now)
+        readings = processing.calibrate_frame(hk, c, panel_readings)  # counts to SI, once
+        m = self._measure(readings, refs, albedo_now)
         if (
             believed is None
             and c.albedo_correction is AlbedoCorrection.MODEL
@@ -257,7 +259,7 @@ class AttitudeDetermination:
                 albedo_first = self.albedo_scale.apply(
                     self._predicted_albedo(refs, attitude_matrix(first))
                 )
-                m = self._process(hk, refs, panel_readings, albedo_first)
+                m = self._measure(readings, refs, albedo_first)
             except ValueError:
                 pass
         dt = 1.0 if self._last_t is None else unix_time - self._last_t
@@ -268,7 +270,7 @@ class AttitudeDetermination:
         if c.plausibility and a_believed is not None and self._converged:
             isolated = self._isolate(m, refs, a_believed, albedo_now, full_sun)
             if isolated:  # leave the named sensors out of this tick, as a blacklist would
-                m = self._process(hk, refs, panel_readings, albedo_now, _with_excluded(c, isolated))
+                m = self._measure(readings, refs, albedo_now, _with_excluded(c, isolated))
         model_angle = math.degrees(math.acos(max(-1.0, min(1.0, float(field_ref @ refs.sun_eci)))))
         verdict = plausibility.screen(
             hk, m, c, model_field, self._last_measurements, dt, isolated, model_angle, full_sun
@@ -299,7 +301,7 @@ class AttitudeDetermination:
         field_for_torque = m.field_body_t
         if field_for_torque is None and a_believed is not None:  # kept out: the model's
             field_for_torque = a_believed @ refs.field_eci_t
-        torque = coil_torque_body(hk, field_for_torque, c.residual_dipole_am2)  # eq. 11.18
+        torque = coil_torque_body(readings, field_for_torque, c.residual_dipole_am2)  # eq. 11.18
         if actuator_torque_body is not None:
             torque = torque + actuator_torque_body
         surface_force = None
@@ -310,18 +312,17 @@ class AttitudeDetermination:
                     a_believed @ refs.sun_eci, SOLAR_PRESSURE_N_M2 / refs.sun_distance_au**2
                 )  # about the centre of mass ground measured; the EKF adds its error's
                 torque = torque + cross3(surface_force, c.centre_of_mass_m)
-        estimate = self.selector.step(
-            unix_time,
-            dt,
+        observations = Observations(
             m.field.vector,
-            m.sun.vector,
             field_ref,
+            m.sun.vector,
             sun_ref if m.sun.valid or m.sun_partial is not None else None,
             m.eclipse,
-            torque,
             m.field_body_t,
             m.sun_partial,
-            surface_force,
+        )
+        estimate = self.selector.step(
+            unix_time, dt, observations, KnownInputs(torque, surface_force)
         )
         self._converged = estimate.ekf_converged
         return AdsOutput(

@@ -19,11 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flightsw import constants as k
 from flightsw.ads.config import ProcessingConfig
 from flightsw.ads.processing import Measurements, VectorMeasurement, full_sun_current_a
-from flightsw.protocol import ErrorFlags, Housekeeping, Mode
 from flightsw.vec import norm
+from hal.icd import board as hw
+from hal.icd.protocol import ErrorFlags, Housekeeping, Mode
 
 E = ErrorFlags
 MAG_AXIS_BITS = (E.MAG_X, E.MAG_Y, E.MAG_Z)  # magnetometer axes A, B, C (table G.3)
@@ -67,7 +67,7 @@ def isolate_single_fault(
         residual[np.isnan(residual)] = 0.0  # a sensor left out has nothing to disagree with
         out += _the_one("sun", residual, sun_tolerance)
     if expected_field_mag_t is not None and m.field_body_t is not None:
-        measured = k.MAG_TO_SCB.T @ m.field_body_t
+        measured = hw.MAG_TO_SCB.T @ m.field_body_t
         strength = float(norm(expected_field_mag_t))
         if strength > 0:
             out += _the_one(
@@ -153,7 +153,7 @@ def screen(
 
     # The angle between the Sun and the field does not depend on the attitude: the body
     # pair must show the angle the models give (a drifted sensor bends its vector).
-    if model_angle_deg is not None and m.sun.valid and m.field.valid:
+    if model_angle_deg is not None and m.sun.vector is not None and m.field.vector is not None:
         measured = _angle_deg(m.sun.vector, m.field.vector)
         off = abs(measured - model_angle_deg)
         if off > config.pair_angle_tolerance_deg + 3 * config.field_sigma():

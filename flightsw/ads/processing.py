@@ -9,7 +9,7 @@ when it is not valid.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -17,8 +17,9 @@ import numpy as np
 from flightsw import constants as k
 from flightsw.ads.config import ProcessingConfig
 from flightsw.ads.models.albedo import albedo_visible
-from flightsw.protocol import Housekeeping
 from flightsw.vec import norm
+from hal.icd import board as hw
+from hal.icd.protocol import Housekeeping, Mode
 
 # Solar panels (S1.4) sit on the five faces other than +X, the camera face: panel i lies
 # on the face of sun sensor PANEL_FACES[i].
@@ -47,7 +48,7 @@ class Measurements:
     field: VectorMeasurement
     eclipse: bool
     albedo_visible: bool
-    notes: tuple[str, ...] = field(default_factory=tuple)
+    notes: tuple[str, ...] = ()
     # With a sun sensor missing: the sun components the sensors do measure (units of full
     # sun, nan where unknown), for a filter to use instead of a rebuilt vector.
     sun_partial: np.ndarray | None = None
@@ -59,10 +60,10 @@ class Measurements:
 def thermistor_resistance_ohm(volts: np.ndarray) -> np.ndarray:
     """Divider of §5.3.3 inverted: ``V = G·1.2·R_f/(R_f + R)`` gives ``R``; nan if the
     reading is outside what the divider can produce (open or shorted thermistor)."""
-    divider = np.asarray(volts, dtype=float) / k.THERMISTOR_AMP_GAIN
-    ok = (divider > 0) & (divider < k.THERMISTOR_DIVIDER_V)
+    divider = np.asarray(volts, dtype=float) / hw.THERMISTOR_AMP_GAIN
+    ok = (divider > 0) & (divider < hw.THERMISTOR_DIVIDER_V)
     with np.errstate(divide="ignore", invalid="ignore"):
-        r = k.THERMISTOR_FIXED_OHM * (k.THERMISTOR_DIVIDER_V / divider - 1.0)
+        r = hw.THERMISTOR_FIXED_OHM * (hw.THERMISTOR_DIVIDER_V / divider - 1.0)
     return np.where(ok, r, np.nan)
 
 
@@ -77,7 +78,7 @@ def steinhart_hart_c(resistance_ohm: np.ndarray) -> np.ndarray:
 
 def temperatures_c(counts: np.ndarray, offset_c: float) -> np.ndarray:
     """S3.1: thermistor counts to °C, with the calibration offset of §5.3.4."""
-    t = steinhart_hart_c(thermistor_resistance_ohm(k.counts_to_volts(counts))) + offset_c
+    t = steinhart_hart_c(thermistor_resistance_ohm(hw.counts_to_volts(counts))) + offset_c
     return np.where((t > -60) & (t < 100), t, np.nan)  # outside: no thermistor answers so
 
 
@@ -91,7 +92,7 @@ def _finite_or_zero(x) -> np.ndarray:
 
 def sun_sensor_currents_a(counts: np.ndarray) -> np.ndarray:
     """Zero-bias amplifier of §5.2.3 inverted: 0-5 V is 0-1.7 mA."""
-    return k.counts_to_volts(counts) / k.ADC_FULL_SCALE_V * k.SUN_FULL_SCALE_A
+    return hw.counts_to_volts(counts) / hw.ADC_FULL_SCALE_V * hw.SUN_FULL_SCALE_A
 
 
 def calibrate(currents_a: np.ndarray, factors: tuple[float, ...]) -> np.ndarray:
@@ -242,16 +243,49 @@ def magnetometer_field_mag_t(
 ) -> np.ndarray:
     """S3.5: ``B = s·(c − 2048)·488 µG − o`` per axis (scale, hard-iron offset), in the
     magnetometer frame A, B, C."""
-    raw = (np.asarray(counts, dtype=float) - k.ADC_MID) * k.MAG_TESLA_PER_COUNT
+    raw = hw.counts_to_tesla(counts)
     return np.asarray(scale) * raw - np.asarray(offset_t)
 
 
 def field_body_t(b_mag_t: np.ndarray) -> np.ndarray:
     """Mounting of §6.3.3 (DESIGN §6: the text, not eq. 6.4): ``B_scb = M B_mag``."""
-    return k.MAG_TO_SCB @ b_mag_t
+    return hw.MAG_TO_SCB @ b_mag_t
 
 
 # --- one frame ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Readings:
+    """One housekeeping frame in SI, calibrated (S3.1-S3.5), before any sensor is left out:
+    the first stage of the ADS, done once per tick."""
+
+    mode: Mode  # the PIC's mode when it sampled (which coils were driven)
+    temperatures_c: np.ndarray  # six sun-sensor temperatures (nan where unusable)
+    sun_currents_a: np.ndarray  # calibrated, temperature-compensated
+    panel_currents_a: np.ndarray | None  # calibrated solar-panel currents from the DHCS
+    field_mag_t: np.ndarray  # calibrated field in the magnetometer frame A, B, C
+    coil_currents_a: np.ndarray  # measured mid-drive, X, Y, Z
+
+
+def calibrate_frame(
+    hk: Housekeeping, config: ProcessingConfig, panel_readings: np.ndarray | None = None
+) -> Readings:
+    """Counts to calibrated SI values. ``panel_readings``: the five solar-panel currents
+    from the DHCS (S1.4, amperes), to stand in for blacklisted sun sensors (TS1.4)."""
+    temps = temperatures_c(np.array(hk.temp), config.thermistor_offset_c)
+    currents = calibrate(sun_sensor_currents_a(np.array(hk.sun)), config.sun_calibration)
+    panels = None
+    if panel_readings is not None:
+        panels = calibrate(np.asarray(panel_readings, dtype=float), config.panel_calibration)
+    return Readings(
+        hk.mode,
+        temps,
+        temperature_compensate(currents, temps),
+        panels,
+        magnetometer_field_mag_t(np.array(hk.mag), config.mag_scale, config.mag_offset_t),
+        hw.counts_to_amps(np.array(hk.current)),
+    )
 
 
 def process(
@@ -259,35 +293,50 @@ def process(
     config: ProcessingConfig,
     panel_readings: np.ndarray | None = None,
     albedo_currents_a: np.ndarray | None = None,
+    **context,
+) -> Measurements:
+    """One housekeeping frame: :func:`calibrate_frame`, then :func:`measure` (``context``:
+    its keyword arguments)."""
+    readings = calibrate_frame(hk, config, panel_readings)
+    return measure(readings, config, albedo_currents_a, **context)
+
+
+def measure(
+    readings: Readings,
+    config: ProcessingConfig,
+    albedo_currents_a: np.ndarray | None = None,
     sun_distance_au: float = 1.0,
     model_field_t: float | None = None,
     previous_field_body_t: np.ndarray | None = None,
     model_eclipse: bool | None = None,
 ) -> Measurements:
-    """Process one housekeeping frame.
+    """The measurement vectors of calibrated ``readings`` under ``config``'s blacklist (S2.2,
+    S3.2-S3.6): cheap, so the ADS redoes it with a new albedo prediction or a sensor left out.
 
-    ``panel_readings``: the five solar-panel currents from the DHCS (S1.4, amperes), used in
-    place of blacklisted sun sensors (TS1.4). ``albedo_currents_a``: predicted albedo
-    current per face, subtracted before the sun vector is formed (the model correction).
-    ``model_field_t``: the modelled field strength, to rebuild a blacklisted magnetometer
-    axis, whose sign follows ``previous_field_body_t``. ``model_eclipse``: the on-board
-    orbit and sun models' verdict, needed when blacklisted faces leave the sensors unable
-    to tell darkness from a Sun shining on a face nobody reads.
+    ``albedo_currents_a``: predicted albedo current per face, subtracted before the sun
+    vector is formed (the model correction). ``model_field_t``: the modelled field strength,
+    to rebuild a blacklisted magnetometer axis, whose sign follows ``previous_field_body_t``.
+    ``model_eclipse``: the on-board orbit and sun models' verdict, needed when blacklisted
+    faces leave the sensors unable to tell darkness from a Sun shining on a face nobody
+    reads.
     """
     bl = config.blacklist
     notes: list[str] = []
-    temps = temperatures_c(np.array(hk.temp), config.thermistor_offset_c)
-    currents = calibrate(sun_sensor_currents_a(np.array(hk.sun)), config.sun_calibration)
-    currents = temperature_compensate(currents, temps)
+    temps = readings.temperatures_c
+    currents = readings.sun_currents_a.copy()
     available = np.array([i not in bl.sun for i in range(6)])
     read_by_sensor = available.copy()
-    if panel_readings is not None:
-        panels = calibrate(np.asarray(panel_readings, dtype=float), config.panel_calibration)
-        for p_index, face in enumerate(PANEL_FACES):
-            if not available[face] and p_index not in bl.panel and np.isfinite(panels[p_index]):
-                currents[face] = panels[p_index]  # TS1.4: the panel stands in
-                available[face] = True
-                notes.append(f"solar panel {p_index + 1} replaces sun sensor {face + 1}")
+    panels = readings.panel_currents_a
+    if panels is not None:
+        for p_index, panel_face in enumerate(PANEL_FACES):
+            if (
+                not available[panel_face]
+                and p_index not in bl.panel
+                and np.isfinite(panels[p_index])
+            ):
+                currents[panel_face] = panels[p_index]  # TS1.4: the panel stands in
+                available[panel_face] = True
+                notes.append(f"solar panel {p_index + 1} replaces sun sensor {panel_face + 1}")
     currents = np.where(available, currents, np.nan)
 
     lit_sum = float(np.nansum(currents))
@@ -322,7 +371,7 @@ def process(
     if not available.all() and not eclipse and not (dark and model_eclipse is None):
         partial = sun_components_partial(face, available, full_sun)
 
-    b_mag = magnetometer_field_mag_t(np.array(hk.mag), config.mag_scale, config.mag_offset_t)
+    b_mag = readings.field_mag_t
     b_body: np.ndarray | None
     if bl.mag:
         b_body, field_meas = _field_without(b_mag, bl.mag, model_field_t, previous_field_body_t)
@@ -357,7 +406,7 @@ def _field_without(
     b = b_mag.copy()
     b[axis] = 0.0
     magnitude = math.sqrt(max(0.0, model_field_t**2 - float(b @ b)))
-    previous_mag = k.MAG_TO_SCB.T @ previous
+    previous_mag = hw.MAG_TO_SCB.T @ previous
     b[axis] = math.copysign(magnitude, previous_mag[axis])
     body = field_body_t(b)
     return body, VectorMeasurement(

@@ -27,12 +27,13 @@ import numpy as np
 from flightsw.ads.config import Operation
 from flightsw.ads.deterministic import DeterministicEstimator, RateEstimator
 from flightsw.ads.ekf import Mekf
+from flightsw.ads.observations import KnownInputs, Observations
 from flightsw.ads.quaternion import from_axis_angle, multiply
 
 
 def _cube_rotations() -> list[np.ndarray]:
     """The 24 proper rotations of a cube (identity first), as quaternions."""
-    out = [np.array([0.0, 0.0, 0.0, 1.0])]
+    out: list[np.ndarray] = [np.array([0.0, 0.0, 0.0, 1.0])]
     axes = [np.array(a, dtype=float) for a in ((1, 0, 0), (0, 1, 0), (0, 0, 1))]
     for a in axes:  # 90°, 180°, 270° about the face axes: 9
         for k in (1, 2, 3):
@@ -41,8 +42,8 @@ def _cube_rotations() -> list[np.ndarray]:
         for sy in (1, -1):
             for k in (1, 2):
                 out.append(from_axis_angle(np.array([1.0, sx, sy]), k * 2 * math.pi / 3))
-    for a in ((1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1), (0, 1, 1), (0, 1, -1)):  # 180°: 6
-        out.append(from_axis_angle(np.array(a, dtype=float), math.pi))
+    for edge in ((1, 1, 0), (1, -1, 0), (1, 0, 1), (1, 0, -1), (0, 1, 1), (0, 1, -1)):  # 180°: 6
+        out.append(from_axis_angle(np.array(edge, dtype=float), math.pi))
     return out
 
 
@@ -69,6 +70,7 @@ class Estimate:
     ekf_converged: bool
     deterministic_held: bool
     reason: str = ""
+    residual_dipole_am2: np.ndarray | None = None  # the EKF's, when it estimates one
 
 
 @dataclass
@@ -100,20 +102,19 @@ class Selector:
 
     def _init_ekf(self, t: float, q, w, p0_deg: float | None, event: str, cause: str) -> None:
         p0 = None if p0_deg is None else (math.radians(p0_deg) / 2) ** 2
-        self.ekf.initialise(np.asarray(q, dtype=float), w, p0)
+        # A default start flies a bank of hypotheses on one torque model (Mekf.acquiring).
+        acquiring = p0_deg is None and self.config.acquisition_hypotheses
+        self.ekf.initialise(np.asarray(q, dtype=float), w, p0, acquiring=acquiring)
         self._last_converged = t
         self._reinit_pending = False
         self._bank = []
-        self.ekf.acquiring = False
-        if p0_deg is None and self.config.acquisition_hypotheses:
+        if acquiring:
             self._bank = [
                 self._copy_filter(multiply(r, np.asarray(q, dtype=float)))
                 for r in CUBE_ROTATIONS[1:]
             ]
             self._bank_until = t + self.config.acquisition_s
             self._bank_score = [0.0] * (len(self._bank) + 1)
-            for f in (self.ekf, *self._bank):
-                f.acquiring = True  # one torque model for all (Mekf.acquiring)
         self._switch(t, event, cause)
 
     def fall_back(self, t: float, lost: str) -> None:
@@ -132,35 +133,24 @@ class Selector:
 
     def _copy_filter(self, q) -> Mekf:
         f = Mekf(self.ekf.config, self.ekf.inertia)
-        f.initialise(q)
+        f.initialise(q, acquiring=True)
         return f
 
     def _run_bank(
-        self,
-        t: float,
-        dt: float,
-        torque,
-        field_body,
-        field_ref,
-        sun_body,
-        sun_ref,
-        field_t=None,
-        sun_partial: np.ndarray | None = None,
-        surface_force_n: np.ndarray | None = None,
+        self, t: float, dt: float, observations: Observations, known: KnownInputs
     ) -> None:
         """Advance every hypothesis; at the end of acquisition keep the most consistent."""
         filters = [self.ekf, *self._bank]
         for i, f in enumerate(filters):
             if i:
-                f.predict(dt, torque, field_t, surface_force_n)
-                f.update(field_body, field_ref, sun_body, sun_ref, sun_partial)
+                f.step(dt, observations, known)
             if f.last_innovation_deg is not None:
                 self._bank_score[i] += f.last_innovation_deg**2
         if t >= self._bank_until:
             best = int(np.argmin(self._bank_score))
             if best:
                 self.ekf = filters[best]
-            self.ekf.acquiring = False
+            self.ekf.end_acquisition()
             self._bank = []
             self._switch(
                 t,
@@ -172,21 +162,13 @@ class Selector:
         self,
         t: float,
         dt: float,
-        field_body,
-        sun_body,
-        field_ref,
-        sun_ref,
-        eclipse: bool,
-        torque_body: np.ndarray | None = None,
-        field_body_t: np.ndarray | None = None,
-        sun_partial: np.ndarray | None = None,
-        surface_force_n: np.ndarray | None = None,
+        observations: Observations,
+        known: KnownInputs | None = None,
     ) -> Estimate:
-        """One tick with unit vectors (None where unavailable); ``field_body_t`` is the
-        measured field in tesla (the residual dipole's torque, when the EKF estimates it),
-        ``surface_force_n`` the solar pressure's force (N, SCB; that of the centre-of-mass
-        error)."""
+        """One tick: the deterministic solution of the observed vectors, and the EKF (and
+        its acquisition bank) propagated with the known inputs and corrected by them."""
         c = self.config
+        o, known = observations, known or KnownInputs()
         self.filter_converged = False
         if self._start is None:
             self._start = t
@@ -199,7 +181,7 @@ class Selector:
                     "ekf from default attitude",
                     "tertiary operation",
                 )
-        det = self.deterministic.update(field_body, sun_body, field_ref, sun_ref)
+        det = self.deterministic.update(o.field_body, o.sun_body, o.field_ref, o.sun_ref)
         w_det = self.rates.update(None if det.held else det.q, dt)
 
         if c.operation is Operation.SECONDARY:
@@ -207,35 +189,23 @@ class Selector:
             return Estimate(det.q, w_det, source, c.operation, False, det.held, det.reason)
 
         if c.operation is Operation.PRIMARY:
-            self._primary_switching(t, det, w_det, eclipse)
+            self._primary_switching(t, det, w_det, o.eclipse)
 
         if not self.ekf.initialised:
             source = "none" if det.q is None else ("held" if det.held else "deterministic")
             return Estimate(det.q, w_det, source, c.operation, False, det.held, det.reason)
 
-        self.ekf.predict(dt, torque_body, field_body_t, surface_force_n)
-        self.ekf.update(field_body, field_ref, sun_body, sun_ref, sun_partial)
+        self.ekf.step(dt, o, known)
         if self.ekf.diverged():
             # Never fly a filter that has left physics: drop it and start again the way
             # the operation starts it (primary: at the next deterministic solution).
-            self.ekf.initialised = False
+            self.ekf.drop()
             self._bank = []
             self._switch(t, "ekf dropped", "filter diverged (non-finite or impossible rate)")
             source = "none" if det.q is None else ("held" if det.held else "deterministic")
             return Estimate(det.q, w_det, source, c.operation, False, det.held, det.reason)
-        if self._bank:
-            self._run_bank(
-                t,
-                dt,
-                torque_body,
-                field_body,
-                field_ref,
-                sun_body,
-                sun_ref,
-                field_body_t,
-                sun_partial,  # the hypotheses see the sun as the filter does
-                surface_force_n,
-            )
+        if self._bank:  # the hypotheses see what the flown filter sees
+            self._run_bank(t, dt, o, known)
         self.filter_converged = self.ekf.settled
         converged = self.filter_converged and not self._bank
         if converged:
@@ -248,6 +218,7 @@ class Selector:
             converged,
             det.held,
             det.reason,
+            self.ekf.residual_dipole_am2,
         )
 
     def _primary_switching(self, t: float, det, w_det, eclipse: bool) -> None:
@@ -262,7 +233,7 @@ class Selector:
                     "ekf from deterministic",
                     "first deterministic solution",
                 )
-            elif t - self._start >= c.default_after_s:
+            elif self._start is not None and t - self._start >= c.default_after_s:
                 self._init_ekf(
                     t,
                     c.default_attitude,

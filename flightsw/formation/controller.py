@@ -30,14 +30,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flightsw.constants import EARTH_RADIUS_M, MU_EARTH_M3_S2
+
 U_MIN = 7.27e-16  # kg/m: ½ ρ C_D A at 100 cm² (ρ = 1.454e-13 kg/m³, C_D = 1)
 U_MAX = 1.888e-15  # kg/m: at the report's 259.8 cm²
-MU_EARTH = 3.986004418e14
 
 
 def drag_sensitivity(radius_m: float, mass_kg: float) -> float:
     """``C = 3 ω₀² R₀ / m`` (eq. 4.25, appendix C.11)."""
-    omega0_sq = MU_EARTH / radius_m**3
+    omega0_sq = MU_EARTH_M3_S2 / radius_m**3
     return 3.0 * omega0_sq * radius_m / mass_kg
 
 
@@ -93,7 +94,7 @@ class FormationConfig:
     spacing_deg: float = 45.0
     u_min: float = U_MIN
     u_max: float = U_MAX
-    radius_m: float = 6_378_137.0 + 600e3  # ρ = 1.454e-13 is the 600 km density
+    radius_m: float = EARTH_RADIUS_M + 600e3  # ρ = 1.454e-13 is the 600 km density
     mass_kg: float = 1.0
     derivative_factor: float = 1.0  # the report's 1.25 for the distributed algorithm
     q_angle: float = (math.pi / 3) ** -2  # eq. 4.27

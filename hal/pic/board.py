@@ -17,7 +17,7 @@ from typing import Protocol
 
 import numpy as np
 
-from flightsw import constants as k
+from hal.icd import board as hw
 
 
 class Strap(enum.IntEnum):
@@ -67,7 +67,7 @@ class Adc:
         self.conversions += volts.size
         if self.stuck_at is not None:
             return np.full(volts.shape, float(self.stuck_at))
-        return k.volts_to_counts(volts)
+        return hw.volts_to_counts(volts)
 
     def oversample_many(self, bursts: list[np.ndarray]) -> list[int]:
         """:meth:`oversample` of several equal-length bursts in one conversion pass."""
@@ -75,7 +75,7 @@ class Adc:
         self.conversions += block.size
         if self.stuck_at is not None:
             return [int(self.stuck_at)] * len(bursts)
-        means = k.volts_to_counts(block).sum(axis=1) / block.shape[1]
+        means = hw.volts_to_counts(block).sum(axis=1) / block.shape[1]
         return [math.floor(m + 0.5) for m in means.tolist()]
 
     def oversample(self, volts: np.ndarray) -> int:
@@ -84,8 +84,8 @@ class Adc:
         if self.stuck_at is not None:
             return int(self.stuck_at)
         if volts.size == 1:  # one conversion (the set/reset samples)
-            return int(k.volts_to_counts(float(volts[0])))
-        return math.floor(float(k.volts_to_counts(volts).sum()) / volts.size + 0.5)
+            return int(hw.volts_to_counts(float(volts[0])))
+        return math.floor(float(hw.volts_to_counts(volts).sum()) / volts.size + 0.5)
 
 
 class AnalogMux:
@@ -98,7 +98,7 @@ class AnalogMux:
         self.channel: int | None = None
 
     def select(self, channel: int) -> None:
-        if not 0 <= channel < k.MUX_CHANNELS:
+        if not 0 <= channel < hw.MUX_CHANNELS:
             raise ValueError(f"{self.name}: channel {channel} outside 0-7")
         self.channel = channel
 
@@ -106,9 +106,9 @@ class AnalogMux:
         ch = self.channel
         if ch is None:
             raise RuntimeError(f"{self.name}: read with no channel selected")
-        if self.dead or ch == k.MUX_GROUND_CHANNEL:
+        if self.dead or ch == hw.MUX_GROUND_CHANNEL:
             return np.zeros(n)
-        if ch == k.MUX_REFERENCE_CHANNEL:
+        if ch == hw.MUX_REFERENCE_CHANNEL:
             return inputs.reference_volts(self.reference, n)
         if self.name == "sun":
             return inputs.sun_sensor_volts(ch, n)
@@ -156,7 +156,7 @@ class SetResetDriver:
             self._pulse(Strap.SET if line == "SET" else Strap.RESET, t_us)
 
     def _pulse(self, polarity: Strap, t_us: float) -> None:
-        recharged = t_us - self.last_pulse_us >= k.SET_RESET_RECHARGE_US
+        recharged = t_us - self.last_pulse_us >= hw.SET_RESET_RECHARGE_US
         self.last_pulse_us = t_us
         if recharged and not self.failed:
             self.strap = polarity
@@ -172,24 +172,24 @@ class SetResetDriver:
 # (SET low, dead time, RESET high), keeping the 10 µs dead time on both edges.
 MAGNETOMETER_SEQUENCE: tuple[tuple[str, object], ...] = (
     ("RESET", False),
-    ("DELAY", k.SET_RESET_DEAD_TIME_US),  # save the HEXFET
+    ("DELAY", hw.SET_RESET_DEAD_TIME_US),  # save the HEXFET
     ("SET", True),  # set pulse
-    ("DELAY", k.SET_RESET_SETTLE_US),
+    ("DELAY", hw.SET_RESET_SETTLE_US),
     ("SAMPLE", Strap.SET),
-    ("DELAY", k.SET_RESET_RECHARGE_US),  # pulse capacitor recharges
+    ("DELAY", hw.SET_RESET_RECHARGE_US),  # pulse capacitor recharges
     ("SET", False),
-    ("DELAY", k.SET_RESET_DEAD_TIME_US),
+    ("DELAY", hw.SET_RESET_DEAD_TIME_US),
     ("RESET", True),  # reset pulse
-    ("DELAY", k.SET_RESET_SETTLE_US),
+    ("DELAY", hw.SET_RESET_SETTLE_US),
     ("SAMPLE", Strap.RESET),
 )
 
 # The second half exactly as printed in the report; the interlock must catch it.
 REPORT_PRINTED_SEQUENCE: tuple[tuple[str, object], ...] = MAGNETOMETER_SEQUENCE[:6] + (
     ("RESET", True),
-    ("DELAY", k.SET_RESET_DEAD_TIME_US),
+    ("DELAY", hw.SET_RESET_DEAD_TIME_US),
     ("SET", False),
-    ("DELAY", k.SET_RESET_SETTLE_US),
+    ("DELAY", hw.SET_RESET_SETTLE_US),
     ("SAMPLE", Strap.RESET),
 )
 
@@ -204,8 +204,8 @@ class CoilDrivers:
     coil carries none. ``window`` forces every coil off while the magnetometer samples.
     """
 
-    supply_v: float = k.COIL_SUPPLY_V
-    resistance_ohm: float = k.COIL_RESISTANCE_OHM
+    supply_v: float = hw.COIL_SUPPLY_V
+    resistance_ohm: float = hw.COIL_RESISTANCE_OHM
     duty: np.ndarray = field(default_factory=lambda: np.zeros(3))
     enabled: np.ndarray = field(default_factory=lambda: np.ones(3, dtype=bool))
     open_coil: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=bool))
@@ -231,7 +231,7 @@ class CoilDrivers:
         """Magnetic dipole of the three coils in SCB, A·m² (coils along SCB X, Y, Z): now,
         or (``driven``) while driven outside the magnetometer window."""
         amps = self.driven_currents() if driven else self.currents()
-        return k.COIL_TURNS * k.COIL_AREA_M2 * amps
+        return hw.COIL_TURNS * hw.COIL_AREA_M2 * amps
 
 
 @dataclass

@@ -29,9 +29,10 @@ from typing import Protocol
 
 import numpy as np
 
-from flightsw import constants as k
-from flightsw import protocol as p
-from flightsw.protocol import Reference
+from hal.icd import board as hw
+from hal.icd import pointing
+from hal.icd import protocol as p
+from hal.icd.protocol import Reference
 
 REFERENCE_MAX_AGE_S = 5.0  # an older reference is not flown: the OBC has stopped steering
 
@@ -48,7 +49,10 @@ class ControlInputs:
 
 
 # The body axis each pointing mode flies onto its target (ADS report §3.2).
-POINTED_AXIS = {p.Mode.PS: k.SUN_CORNER_BODY, p.Mode.CAM: k.CAMERA_AXIS_BODY}
+POINTED_AXIS: dict[p.Mode, np.ndarray] = {
+    p.Mode.PS: pointing.SUN_CORNER_BODY,
+    p.Mode.CAM: pointing.CAMERA_AXIS_BODY,
+}
 
 
 @dataclass(frozen=True)
@@ -129,9 +133,9 @@ class CoilsOff(MagnetorquerLaw):
 
 
 def bdot_gain(
-    orbit_rate_rad_s: float = k.ORBIT_RATE_RAD_S,
+    orbit_rate_rad_s: float = pointing.ORBIT_RATE_RAD_S,
     inclination_rad: float = math.radians(98.2),
-    inertia_min_kg_m2: float = min(k.PRINCIPAL_INERTIA_KG_M2),
+    inertia_min_kg_m2: float = min(pointing.PRINCIPAL_INERTIA_KG_M2),
 ) -> float:
     """The B-dot gain rule used here: ``k = 2 ω₀ (1 + sin ξ) J_min`` (N·m·s).
 
@@ -154,7 +158,7 @@ class BDot(MagnetorquerLaw):
     """
 
     gain: float = field(default_factory=bdot_gain)
-    max_dipole: float = k.COIL_MAX_MEAN_DIPOLE_AM2
+    max_dipole: float = hw.COIL_MAX_MEAN_DIPOLE_AM2
 
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
         if inputs.b_body_t is None or inputs.b_previous_t is None or inputs.dt_s <= 0:
@@ -187,8 +191,8 @@ class CrossProductPD(MagnetorquerLaw):
     the orbit rate; it is stable only with the priority below (plain cross-product loses
     the Sun there, 77° RMS, and is stable up to about 0.002 rad/s).
 
-    ``camera_natural_frequency_rad_s``: CAM's loop. A photo pass lasts minutes, and the
-    OBC's camera reference leaves the roll about the camera axis free
+    ``tuning.magnetorquer_camera_natural_frequency_rad_s``: CAM's loop. A photo pass lasts
+    minutes, and the OBC's camera reference leaves the roll about the camera axis free
     (:func:`flightsw.reference.camera_reference`), so the coils only point. Measured with
     ``adcs sim camera`` on seeds 0–2, photo-window RMS: 2.0° at 0.05 rad/s, 0.3–0.44° at
     0.15 rad/s (the default), 0.2° at 0.4 rad/s (seed 0).
@@ -206,13 +210,10 @@ class CrossProductPD(MagnetorquerLaw):
     tens of degrees off).
     """
 
-    natural_frequency_rad_s: float = k.MAGNETORQUER_NATURAL_FREQUENCY_RAD_S
-    camera_natural_frequency_rad_s: float = k.MAGNETORQUER_CAMERA_NATURAL_FREQUENCY_RAD_S
-    damping: float = k.MAGNETORQUER_DAMPING
-    inertia_kg_m2: float = k.MEAN_INERTIA_KG_M2
-    max_dipole: float = k.COIL_MAX_MEAN_DIPOLE_AM2
+    tuning: pointing.PointingGains = pointing.PointingGains()
+    max_dipole: float = hw.COIL_MAX_MEAN_DIPOLE_AM2
     residual_dipole_am2: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    roll_weight: float = k.MAGNETORQUER_ROLL_WEIGHT
+    roll_weight: float = pointing.MAGNETORQUER_ROLL_WEIGHT
 
     def __post_init__(self) -> None:
         if not 0.0 < self.roll_weight <= 1.0:
@@ -220,15 +221,10 @@ class CrossProductPD(MagnetorquerLaw):
 
     def gains(self, mode: p.Mode | None = None) -> tuple[float, float]:
         """``(k_p, k_d)`` in ``mode``: CAM's stiffer loop, PS's otherwise."""
-        frequency = (
-            self.camera_natural_frequency_rad_s
-            if mode is p.Mode.CAM
-            else self.natural_frequency_rad_s
-        )
-        return k.pd_gains(frequency, self.damping, self.inertia_kg_m2)
+        return self.tuning.magnetorquer(camera=mode is p.Mode.CAM)
 
     def torque(self, dq: np.ndarray, dw: np.ndarray, mode: p.Mode | None = None) -> np.ndarray:
-        return k.pd_torque(dq, dw, self.gains(mode))
+        return pointing.pd_torque(dq, dw, self.gains(mode))
 
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
         ref = _reference_arrays(inputs)
@@ -236,7 +232,9 @@ class CrossProductPD(MagnetorquerLaw):
             return np.zeros(3)
         b = inputs.b_body_t
         wanted = self.torque(*ref, inputs.mode)
-        torque = prioritised_torque(wanted, b, POINTED_AXIS.get(inputs.mode), self.roll_weight)
+        torque = prioritised_torque(
+            wanted, b, POINTED_AXIS.get(inputs.mode) if inputs.mode else None, self.roll_weight
+        )
         m = cross_product_dipole(torque, b, self.max_dipole)
         return saturate_vector(m - np.asarray(self.residual_dipole_am2), self.max_dipole)
 
@@ -286,12 +284,9 @@ class WheelPD:
     along the field: the wheels then absorb that torque and slow down.
     """
 
-    natural_frequency_rad_s: float = k.WHEEL_NATURAL_FREQUENCY_RAD_S
-    damping: float = k.WHEEL_DAMPING
-    inertia_kg_m2: float = k.MEAN_INERTIA_KG_M2
-    max_wheel_torque_nm: float = k.WHEEL_MAX_TORQUE_NM
+    tuning: pointing.PointingGains = pointing.PointingGains()
     dump_gain_per_s: float = 1.0e-3
-    max_dipole: float = k.COIL_MAX_MEAN_DIPOLE_AM2
+    max_dipole: float = hw.COIL_MAX_MEAN_DIPOLE_AM2
 
     def actuate(self, inputs: ControlInputs) -> Actuation:
         h = inputs.wheel_momentum_nms
@@ -301,9 +296,9 @@ class WheelPD:
         ref = _reference_arrays(inputs)
         if ref is None:
             return Actuation(m, np.zeros(3))
-        gains = k.pd_gains(self.natural_frequency_rad_s, self.damping, self.inertia_kg_m2)
-        body_torque = k.pd_torque(ref[0], ref[1], gains)
-        motor = np.clip(-body_torque, -self.max_wheel_torque_nm, self.max_wheel_torque_nm)
+        body_torque = pointing.pd_torque(ref[0], ref[1], self.tuning.wheel())
+        limit = self.tuning.max_wheel_torque_nm
+        motor = np.clip(-body_torque, -limit, limit)
         return Actuation(m, motor)
 
 
@@ -314,4 +309,4 @@ def dipole_to_duty(m: np.ndarray, driven_fraction: float) -> np.ndarray:
     """PWM duty per coil for the mean dipole ``m`` (A·m²) over a firmware second whose
     coils are driven for ``driven_fraction`` of it (off in the magnetometer window):
     ``m = f·n·A·I``, ``I = duty·I_max``."""
-    return np.clip(np.asarray(m) / (k.COIL_MAX_DIPOLE_AM2 * driven_fraction), -1.0, 1.0)
+    return np.clip(np.asarray(m) / (hw.COIL_MAX_DIPOLE_AM2 * driven_fraction), -1.0, 1.0)

@@ -2,7 +2,7 @@
 
 The I²C data array of table G.1 (positions 0–44) is the register map: housekeeping at
 0–29 (refreshed from the firmware before every read), the reference from the OBC at 30–43,
-algONOFF at 44. Frames are checked with :mod:`flightsw.protocol`, the codec the OBC uses.
+algONOFF at 44. Frames are checked with :mod:`hal.icd.protocol`, the codec the OBC uses.
 
 Bad input (DESIGN §3): a frame with a wrong checksum, an unknown module, a wrong length,
 an invalid mode or reserved bits set is rejected whole, changes nothing, and sets error
@@ -26,7 +26,7 @@ each reference once never makes a run of two, so it is served as before.
 
 from __future__ import annotations
 
-from flightsw import protocol as p
+from hal.icd import protocol as p
 from hal.pic.board import AnalogInputs, WheelDrivers
 from hal.pic.control import ControlLaw
 from hal.pic.firmware import Firmware, FirmwareConfig
@@ -61,8 +61,9 @@ class PicEmulator:
         self._i2c_reports_left = 0
         # The run of writes under way: the last module-2 frame accepted in it, "rejected"
         # after a rejected write, None at its start; and what was flown before the run.
-        self._run_last: bytes | str | None = None
-        self._held_before_run: tuple | None = None
+        # None, the raw reference flown, "rejected", or ("candidate", raw) after a rejection.
+        self._run_last: bytes | str | tuple[str, bytes] | None = None
+        self._held_before_run: tuple[p.Reference | None, float, bytes] | None = None
 
     @property
     def mode(self) -> p.Mode:
@@ -110,8 +111,10 @@ class PicEmulator:
 
     def _restore_held_reference(self) -> None:
         self.reference_pairs_rejected += 1
-        self.firmware.restore_reference(*self._held_before_run[:2])
-        self.data[30:44] = self._held_before_run[2]
+        assert self._held_before_run is not None  # held when the run opened
+        reference, since, data = self._held_before_run
+        self.firmware.restore_reference(reference, since)
+        self.data[30:44] = data
 
     def _reference_write(self, command: p.SetReference) -> None:
         last = self._run_last

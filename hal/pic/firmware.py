@@ -40,8 +40,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flightsw import constants as k
-from flightsw import protocol as p
+from hal.icd import board as hw
+from hal.icd import protocol as p
 from hal.pic.board import (
     ADC_CONVERSION_US,
     MAGNETOMETER_SEQUENCE,
@@ -65,7 +65,7 @@ COIL_MASK = E.COIL_X | E.COIL_Y | E.COIL_Z
 @dataclass
 class FirmwareConfig:
     init_self_test_s: float = 1.0
-    magnetometer_window_s: float = k.MAGNETOMETER_WINDOW_S  # coils off around the sampling
+    magnetometer_window_s: float = hw.MAGNETOMETER_WINDOW_S  # coils off around the sampling
     current_sample_s: float = 0.5
     reference_tolerance: float = 0.02
     sun_max_counts: int = 3700  # 1.3 mA sun + albedo, with margin, of 4095 at 1.7 mA
@@ -161,9 +161,9 @@ class Firmware:
         self._mag_history: list[list[tuple[int, int]]] = [[], [], []]
         self.samples: dict[str, int] = {name: 0 for name in p.SAMPLE_NAMES}
         for axis in "xyz":
-            self.samples[f"current_{axis}"] = k.ADC_MID
-            self.samples[f"mag_{axis}"] = k.ADC_MID
-        self.current_window_counts = [k.ADC_MID] * 3
+            self.samples[f"current_{axis}"] = hw.ADC_MID
+            self.samples[f"mag_{axis}"] = hw.ADC_MID
+        self.current_window_counts = [hw.ADC_MID] * 3
 
     @property
     def reference(self) -> p.Reference | None:
@@ -289,10 +289,10 @@ class Firmware:
             error |= E.ADC
         else:
             error |= self._check_mux(
-                sun, refs["1v22"], grounds[0], E.MUX_1, E.REF_1V22, k.SUN_MUX_REFERENCE_V
+                sun, refs["1v22"], grounds[0], E.MUX_1, E.REF_1V22, hw.SUN_MUX_REFERENCE_V
             )
             error |= self._check_mux(
-                temp, refs["2v5"], grounds[1], E.MUX_2, E.REF_2V5, k.TEMP_MUX_REFERENCE_V
+                temp, refs["2v5"], grounds[1], E.MUX_2, E.REF_2V5, hw.TEMP_MUX_REFERENCE_V
             )
         for i in range(6):
             self.samples[f"sun_{i + 1}"] = sun[i]
@@ -308,8 +308,8 @@ class Firmware:
 
         b_body = None
         if not mag_error & (E.MAG_SET_RESET | E.MAG_X | E.MAG_Y | E.MAG_Z | E.ADC):
-            b_mag = (np.array(mag_counts, dtype=float) - k.ADC_MID) * k.MAG_TESLA_PER_COUNT
-            b_body = k.MAG_TO_SCB @ b_mag
+            b_mag = hw.counts_to_tesla(mag_counts)
+            b_body = hw.MAG_TO_SCB @ b_mag
 
         mode = self.mode
         if mode is p.Mode.INIT:
@@ -349,22 +349,22 @@ class Firmware:
 
     def _sample_multiplexers(self, t_us: float):
         """§5.6.1: one select code for both muxes; 16 conversions per channel."""
-        n = k.OVERSAMPLING
+        n = hw.OVERSAMPLING
         bursts = []  # sun 0-5, temp 0-5, then both references, then both grounds
-        for x in range(k.MUX_SENSOR_CHANNELS):
+        for x in range(hw.MUX_SENSOR_CHANNELS):
             self.sun_mux.select(x)
             self.temp_mux.select(x)
             bursts.append(self.sun_mux.read(self.analog, n))
             bursts.append(self.temp_mux.read(self.analog, n))
             t_us += 2 * n * ADC_CONVERSION_US
-        for channel in (k.MUX_REFERENCE_CHANNEL, k.MUX_GROUND_CHANNEL):
+        for channel in (hw.MUX_REFERENCE_CHANNEL, hw.MUX_GROUND_CHANNEL):
             self.sun_mux.select(channel)
             self.temp_mux.select(channel)
             bursts.append(self.sun_mux.read(self.analog, n))
             bursts.append(self.temp_mux.read(self.analog, n))
         t_us += 4 * n * ADC_CONVERSION_US
         counts = self.adc.oversample_many(bursts)
-        m = k.MUX_SENSOR_CHANNELS
+        m = hw.MUX_SENSOR_CHANNELS
         sun, temp = counts[0 : 2 * m : 2], counts[1 : 2 * m : 2]
         refs = {"1v22": counts[2 * m], "2v5": counts[2 * m + 1]}
         grounds = [counts[2 * m + 2], counts[2 * m + 3]]
@@ -377,7 +377,7 @@ class Firmware:
         values = [*sensors, ref, ground]
         if max(values) - min(values) <= c.mux_alike_counts:
             return mux_bit
-        nominal = k.volts_to_counts(nominal_v)
+        nominal = hw.volts_to_counts(nominal_v)
         if abs(ref - nominal) > c.reference_tolerance * nominal:
             return ref_bit
         return E.NONE
@@ -416,7 +416,7 @@ class Firmware:
                 strap = self.set_reset.strap
                 # Mean mode averages 16 conversions in the set phase; difference mode
                 # takes one sample per axis and phase, as §5.6.2 does.
-                n = k.OVERSAMPLING if mean_mode and phase == 0 else 1
+                n = hw.OVERSAMPLING if mean_mode and phase == 0 else 1
                 taken[Strap.SET if phase == 0 else Strap.RESET] = [
                     self.adc.oversample(self.analog.magnetometer_volts(axis, strap, n))
                     for axis in range(3)
@@ -433,7 +433,7 @@ class Firmware:
         else:
             # Eq. 5.4: V_applied = (V_SET − V_RESET)/2, centred on mid-scale.
             counts = [
-                int(np.floor(k.ADC_MID + (s - r) / 2 + 0.5))
+                int(np.floor(hw.ADC_MID + (s - r) / 2 + 0.5))
                 for s, r in zip(set_c, reset_c, strict=True)
             ]
             if all(
@@ -445,7 +445,7 @@ class Firmware:
             history = self._mag_history[axis]
             history.append((s, r))
             del history[: -c.mag_stuck_seconds]
-            rails = (c.mag_rail_margin, k.ADC_MAX - c.mag_rail_margin)
+            rails = (c.mag_rail_margin, hw.ADC_MAX - c.mag_rail_margin)
             at_rail = min(s, r) < rails[0] or max(s, r) > rails[1]
             stuck = (
                 pulses
@@ -456,29 +456,28 @@ class Firmware:
             )
             if at_rail or stuck:
                 error |= MAG_BITS[axis]
-        counts = [int(min(max(v, 0), k.ADC_MAX)) for v in counts]
+        counts = [int(min(max(v, 0), hw.ADC_MAX)) for v in counts]
         return t_us, counts, error
 
     def _read_current_sense(self, axis: int) -> int:
         amps = float(self.coils.currents()[axis])
-        return self.adc.oversample(self.analog.current_sense_volts(axis, amps, k.OVERSAMPLING))
+        return self.adc.oversample(self.analog.current_sense_volts(axis, amps, hw.OVERSAMPLING))
 
     def _read_current_senses(self) -> list[int]:
         """All three current-sense channels, X then Y then Z."""
         amps = self.coils.currents()
         return self.adc.oversample_many(
-            [self.analog.current_sense_volts(a, float(amps[a]), k.OVERSAMPLING) for a in range(3)]
+            [self.analog.current_sense_volts(a, float(amps[a]), hw.OVERSAMPLING) for a in range(3)]
         )
 
     def _measured_amps(self, counts: int) -> float:
-        volts = float(k.counts_to_volts(counts))
-        return (volts - k.CURRENT_SENSE_ZERO_V) / k.CURRENT_SENSE_V_PER_A
+        return float(hw.counts_to_amps(counts))
 
     def _coil_verdict(self, axis: int, measured_counts: int) -> bool | None:
         """True if the coil failed, False if it worked, None if it was not commanded."""
         c = self.config
         expected = float(self.coils.expected_currents()[axis])
-        if abs(expected) < c.coil_min_duty * k.COIL_MAX_CURRENT_A:
+        if abs(expected) < c.coil_min_duty * hw.COIL_MAX_CURRENT_A:
             return None
         measured = self._measured_amps(measured_counts)
         return bool(measured * np.sign(expected) < c.coil_min_current_ratio * abs(expected))

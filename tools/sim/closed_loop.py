@@ -4,12 +4,14 @@
          ▲  housekeeping (the real codec over the in-memory bus)          │ (and wheels)
          └────────────── front ends ◄──────── truth world ◄───────────────┘
 
-The scheduler is the flight one (:class:`flightsw.scheduler.PeriodicScheduler`); its clock
-is the board side (:class:`tools.sim.sides.InProcessSide`), whose ``sleep_until`` steps
-the world, so a tick happens when the world has reached its deadline and the run goes as
-fast as the code allows. Ground acts
-through the DHCS request path (:meth:`AdcsThread.serve`): a mode command, a flight-plan
-entry. The truth is sampled after every tick for the report.
+A run is a :class:`tools.sim.scenario.Setup`, built (:func:`tools.sim.scenario.build`)
+and flown by :func:`fly` with recorders that watch every tick; :func:`run` does the three
+and writes the report. The scheduler is the flight one
+(:class:`flightsw.scheduler.PeriodicScheduler`); its clock is the board side
+(:class:`tools.sim.sides.InProcessSide`), whose ``sleep_until`` steps the world, so a tick
+happens when the world has reached its deadline and the run goes as fast as the code
+allows. Ground acts through the DHCS request path (:class:`flightsw.telecommands.
+Telecommands`): a mode command, a flight-plan entry.
 
 ========== ==================================================================================
 detumble   random rates up to 10°/s per axis; ground commands DT; B-dot until DT→PS fires
@@ -21,23 +23,18 @@ mission    one day: deployment tumble → DT → PS → CAM photo → PS, eclips
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 
-from fakes.simworld import tumbling_config
-from fakes.world import WorldConfig
-from fakes.world.orbit import make_tle
 from flightsw.adcs_thread import AdcsThread
-from flightsw.ads.config import ProcessingConfig
 from flightsw.ads.quaternion import conjugate, multiply
-from flightsw.config import AdcsConfig, ControlConfig
 from flightsw.hkstore import HousekeepingStore, integrity_ok
 from flightsw.pic_client import PicClient
 from flightsw.reference import (
@@ -46,110 +43,121 @@ from flightsw.reference import (
     power_save_reference,
     site_eci_m,
 )
-from flightsw.scheduler import PeriodicScheduler
+from flightsw.scheduler import PeriodicScheduler, SchedulerStats
 from flightsw.telecommands import Telecommands
-from hal.pic.control import POINTING_LAWS, WheelPD
-from tools.sim.harness import Progress, error_stats, sun_plane_raan
+from flightsw.telemetry import TickRecord
+from tools.sim.harness import Progress, error_stats
+from tools.sim.scenario import (
+    AALBORG,
+    ORBIT_S,
+    SCENARIOS,
+    START_UNIX,
+    Built,
+    Scenario,
+    Setup,
+    build,
+    world_config,
+)
 from tools.sim.sides import InProcessSide, Truth
 
-START = 1056199500.0  # 2003-06-21 12:45:00 UTC, the date of table 11.1
-ORBIT_S = 2 * math.pi / math.sqrt(3.986004418e14 / (6_378_137.0 + 700e3) ** 3)
-AALBORG = (57.05, 9.92)
+__all__ = ["ORBIT_S", "START_UNIX", "SCENARIOS", "Setup", "build", "fly", "run", "world_config"]
+
 DETUMBLED_DEG_S = 0.5
-PHOTO_ELEVATION_DEG = 30.0  # the photo window: the target at least this high
+
+
+class Recorder(Protocol):
+    def sample(self, thread: AdcsThread, record: TickRecord, truth: Truth) -> None:
+        """Called after every tick, with the truth at the tick's end."""
+        ...
 
 
 @dataclass
-class Scenario:
-    name: str
-    duration_s: float
-    initial_rate_deg_s: float  # each axis uniform in ±this
-    ground: list[tuple[float, dict]] = field(default_factory=list)  # (elapsed s, request)
-    photo: bool = False  # plan a photo of Aalborg on the first daylit pass
-    photo_after_s: float = 0.0  # ... that starts after this
-    settle_s: float = 0.0  # pointing statistics from this long after PS is first entered
-    lead_s: float | None = None  # start the world this long before the photo window
+class Flight:
+    """What a run leaves: the flight software as it ended, and the run's own counts."""
+
+    thread: AdcsThread
+    side: InProcessSide
+    stats: SchedulerStats
+    world_faults: dict[str, Any]
+    stored_rows: int
+    store_integrity: bool
+    wall_s: float
 
 
-SCENARIOS = {
-    "detumble": Scenario(
-        "detumble", 1.5 * ORBIT_S + 600, 10.0, [(3.0, {"cmd": "mode", "mode": "DT"})]
-    ),
-    "sun-pointing": Scenario(
-        "sun-pointing",
-        5 * ORBIT_S,
-        0.5,
-        [(3.0, {"cmd": "mode", "mode": "PS"})],
-        settle_s=2 * ORBIT_S,  # the magnetorquer loop takes about two orbits
-    ),
-    "camera": Scenario(
-        "camera",
-        0.0,  # set from the pass found
-        0.2,
-        [(3.0, {"cmd": "mode", "mode": "PS"})],
-        photo=True,
-        photo_after_s=0.0,
-        settle_s=ORBIT_S,
-        lead_s=1.5 * ORBIT_S,
-    ),
-    "mission": Scenario(
-        "mission",
-        86400.0,
-        5.0,
-        [(60.0, {"cmd": "mode", "mode": "DT"})],
-        photo=True,
-        photo_after_s=6 * 3600.0,
-        settle_s=ORBIT_S,
-    ),
-}
+def fly(built: Built, recorders: list[Recorder], db_dir: str | None = None) -> Flight:
+    """Fly ``built``: the flight software on the board side, ground's requests at their
+    ticks, every recorder called after every tick."""
+    wall = time.perf_counter()
+    cfg, config = built.world, built.obc
+    side = InProcessSide(cfg, built.setup.seed, built.board_law)
+    if built.setup.faults:
+        from fakes.faults import FaultSpec, faulty_sim_bus
+
+        side.bus = faulty_sim_bus(side.bus, FaultSpec.parse(built.setup.faults))
+    if db_dir is None and os.path.isdir("/dev/shm"):
+        db_dir = "/dev/shm"  # RAM: the store's fsync per tick costs the disk, not the sim
+    with tempfile.TemporaryDirectory(dir=db_dir) as tmp:
+        store = HousekeepingStore(
+            str(Path(tmp) / "hk.sqlite"),
+            config.housekeeping.retention_days,
+            config.housekeeping.commit_every,
+        )
+        thread = AdcsThread(
+            PicClient(side.bus),
+            utc_now=lambda: cfg.start_unix + side.now(),
+            utc_of_tick=lambda t: cfg.start_unix + t.index * 1.0,
+            store=store,
+            config=config,
+        )
+        commands = Telecommands(thread)
+        requests = list(built.requests)
+        progress = Progress(built.setup.scenario.name, built.duration_s)
+
+        def tick(t) -> None:
+            while requests and requests[0][0] <= t.index:
+                _, body = requests.pop(0)
+                reply = commands.handle(dict(body))
+                if not reply.get("ok"):
+                    raise RuntimeError(f"ground request {dict(body)} refused: {reply}")
+            record = thread.tick(t)
+            truth = side.truth()
+            for r in recorders:
+                r.sample(thread, record, truth)
+            progress.update(t.index)
+
+        scheduler = PeriodicScheduler(side, period=1.0)
+        try:
+            stats = scheduler.run(tick, duration=built.duration_s)
+            world_faults = side.faults()
+        finally:
+            side.close()
+        progress.close()
+        stored = store.count()
+        store.close()
+        integrity = integrity_ok(Path(tmp) / "hk.sqlite")
+    return Flight(thread, side, stats, world_faults, stored, integrity, time.perf_counter() - wall)
 
 
-def world_config(
-    seed: int, wheels: bool, rate_deg_s: float, start: float = START, tle_epoch: float = START
-) -> WorldConfig:
-    """The ``sim://`` world (:func:`fakes.simworld.tumbling_config`) on a 10:30
-    sun-synchronous orbit whose TLE has its epoch at ``tle_epoch``."""
-    tle = make_tle(tle_epoch, raan_rad=sun_plane_raan(tle_epoch, -22.5))  # descending node
-    config = tumbling_config(tle, start, rate_deg_s, seed)
-    return dataclasses.replace(config, reaction_wheels=wheels)
+class _Observer:
+    """An ``observer(thread, record, truth)`` function as a recorder."""
+
+    def __init__(self, observer) -> None:
+        self.observer = observer
+
+    def sample(self, thread: AdcsThread, record: TickRecord, truth: Truth) -> None:
+        self.observer(thread, record, truth)
 
 
-def elevation_deg(site_eci: np.ndarray, r_eci: np.ndarray) -> float:
-    up = site_eci / np.linalg.norm(site_eci)
-    los = r_eci - site_eci
-    return math.degrees(math.asin(float(up @ los) / float(np.linalg.norm(los))))
+class _FaultCheck:
+    """Every housekeeping frame the ADS was given, against the frames the PIC really sent
+    (the faulty bus between them keeps those)."""
 
+    def __init__(self) -> None:
+        self.wrong_accepted = 0
 
-def find_photo_pass(
-    config: WorldConfig, after_s: float, within_s: float = 2 * 86400.0
-) -> tuple[float, float, float]:
-    """The first daylit pass of Aalborg above :data:`PHOTO_ELEVATION_DEG` after
-    ``after_s``: ``(window start, window end, culmination elevation)``, elapsed seconds.
-    Planned on the ground from the same TLE the OBC flies."""
-    from fakes.world.ephemeris import sun_position_teme
-    from fakes.world.orbit import Sgp4Orbit
-
-    orbit = Sgp4Orbit(*config.tle)
-    start = config.start_unix
-    t, inside, best = after_s, None, 0.0
-    while t < after_s + within_s:
-        u = start + t
-        r, _ = orbit.position_velocity(u)
-        site = site_eci_m(*AALBORG, u)
-        el = elevation_deg(site, r)
-        daylit = el >= PHOTO_ELEVATION_DEG and float(site @ sun_position_teme(u)[0]) > 0
-        if daylit:
-            inside = t if inside is None else inside
-            best = max(best, el)
-        elif inside is not None:
-            return inside, t, best
-        t += 5.0
-    raise RuntimeError("no daylit pass of the target found in two days")
-
-
-def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
-    c = float(a @ b) / float(np.linalg.norm(a) * np.linalg.norm(b))
-    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+    def sample(self, thread: AdcsThread, record: TickRecord, truth: Truth) -> None:
+        if record.raw is not None:
+            self.wrong_accepted += record.raw not in thread.pic.bus.true_answers
 
 
 def run(
@@ -175,152 +183,74 @@ def run(
     the process holds, sampled once a simulated hour. ``observer(thread, record, truth)``
     is called after every tick (reliability campaigns watch the run through it).
     ``ads_options``: settings of the OBC's ``[ads]`` configuration to change."""
-    spec = SCENARIOS[scenario]
     if wheels:
         law = "wheels"
-    elif law == "wheels":
-        wheels = True
-    wall = time.perf_counter()
-    cfg = world_config(seed, wheels, spec.initial_rate_deg_s)
-    photo_window = None
-    total = spec.duration_s if duration is None else duration
-    plan = None
-    if spec.photo:
-        w0, w1, culmination = find_photo_pass(cfg, spec.photo_after_s)
-        if spec.lead_s is not None:  # start the run this long before the window
-            shift = max(0.0, w0 - spec.lead_s)
-            cfg = world_config(seed, wheels, spec.initial_rate_deg_s, START + shift)
-            w0, w1 = w0 - shift, w1 - shift
-        photo_window = (w0, w1, culmination)
-        # CAM from 10 minutes before the window (the slew) to its end (transition G).
-        plan = {
-            "cmd": "plan_add",
-            "start": cfg.start_unix + w0 - 600.0,
-            "end": cfg.start_unix + w1,
-            "lat": AALBORG[0],
-            "lon": AALBORG[1],
-        }
-        if duration is None and spec.duration_s == 0.0:
-            total = w1 + 1200.0
-    # Ground calibrated the satellite's residual dipole to within ``calibration_error`` of
-    # its magnitude (a seeded error in a random direction): the OBC's EKF and the
-    # magnetorquer law both use the calibrated value.
-    truth_residual = np.asarray(cfg.residual_dipole_am2)
-    direction = np.random.default_rng([seed, 9]).normal(size=3)
-    calibrated = truth_residual + calibration_error * np.linalg.norm(truth_residual) * (
-        direction / np.linalg.norm(direction)
+    setup = Setup(
+        SCENARIOS[scenario], seed, law, duration, calibration_error, faults, ads_options or {}
     )
-    left_nm = max(1e-9, calibration_error * float(np.linalg.norm(truth_residual)) * 5e-5)
-    settings = {
-        "residual_dipole_am2": tuple(calibrated),
-        "unmodelled_torque_nm": left_nm,  # what calibration left, in a field up to 50 µT
-    }
-    ads = dataclasses.replace(ProcessingConfig(), **(settings | (ads_options or {})))
-    config = AdcsConfig(
-        ads=ads, tle=cfg.tle, control=ControlConfig("wheels" if wheels else "magnetorquers")
-    )
-    c = config.control  # the board flies the gains the OBC is configured with (its models)
-    if wheels:
-        pointing_law = WheelPD(
-            natural_frequency_rad_s=c.wheel_natural_frequency_rad_s,
-            damping=c.wheel_damping,
-            max_wheel_torque_nm=c.max_wheel_torque_nm,
-        )
-    else:  # the magnetorquer laws, with the calibrated residual dipole
-        pointing_law = POINTING_LAWS[law](
-            natural_frequency_rad_s=c.magnetorquer_natural_frequency_rad_s,
-            camera_natural_frequency_rad_s=c.magnetorquer_camera_natural_frequency_rad_s,
-            damping=c.magnetorquer_damping,
-            residual_dipole_am2=tuple(calibrated),
-        )
-    side = InProcessSide(cfg, seed, pointing_law)
-    faulty = None
-    if faults:
-        from fakes.faults import FaultSpec, faulty_sim_bus
+    built = build(setup)
+    series, memory = (None, _Memory()) if soak else (_Series(), None)
+    check = _FaultCheck() if faults else None
+    recorders = [r for r in (check, observer and _Observer(observer), memory or series) if r]
+    flight = fly(built, recorders, db_dir)
+    return report(built, flight, series, memory, check, keep_series)
 
-        faulty = faulty_sim_bus(side.bus, FaultSpec.parse(faults))
-        side.bus = faulty
-    memory = _Memory() if soak else None
-    wrong_accepted = 0
-    if db_dir is None and os.path.isdir("/dev/shm"):
-        db_dir = "/dev/shm"  # RAM: the store's fsync per tick costs the disk, not the sim
-    with tempfile.TemporaryDirectory(dir=db_dir) as tmp:
-        store = HousekeepingStore(
-            str(Path(tmp) / "hk.sqlite"),
-            config.housekeeping.retention_days,
-            config.housekeeping.commit_every,
-        )
-        thread = AdcsThread(
-            PicClient(side.bus),
-            utc_now=lambda: cfg.start_unix + side.now(),
-            utc_of_tick=lambda t: cfg.start_unix + t.index * 1.0,
-            store=store,
-            config=config,
-        )
-        commands = Telecommands(thread)
-        requests = sorted(spec.ground + ([(1.0, plan)] if plan else []), key=lambda x: x[0])
-        series = _Series()
-        progress = Progress(scenario, total)
 
-        def tick(t) -> None:
-            nonlocal wrong_accepted
-            while requests and requests[0][0] <= t.index:
-                _, body = requests.pop(0)
-                reply = commands.handle(dict(body))
-                if not reply.get("ok"):
-                    raise RuntimeError(f"ground request {body} refused: {reply}")
-            record = thread.tick(t)
-            if faulty is not None and record.raw is not None:
-                wrong_accepted += record.raw not in faulty.true_answers
-            if observer is not None:
-                observer(thread, record, side.truth())
-            if memory is not None:
-                memory.sample(t.index)
-            else:
-                series.sample(side.truth(), thread, record)
-            progress.update(t.index)
-
-        scheduler = PeriodicScheduler(side, period=1.0)
-        try:
-            stats = scheduler.run(tick, duration=total)
-            faults = side.faults()
-        finally:
-            side.close()
-        progress.close()
-        stored = store.count()
-        store.close()
-        integrity = integrity_ok(Path(tmp) / "hk.sqlite")
-    wall_s = time.perf_counter() - wall
-    if memory is None:
-        result = series.report(scenario, total, wall_s, thread, photo_window, spec, cfg.start_unix)
+def report(
+    built: Built,
+    flight: Flight,
+    series: _Series | None,
+    memory: _Memory | None,
+    check: _FaultCheck | None = None,
+    keep_series: bool = False,
+) -> dict:
+    """The run's report: the series' statistics (or the memory of a soak), the conditions,
+    the scheduler's and the store's counts, and what was injected."""
+    setup, thread, total = built.setup, flight.thread, built.duration_s
+    name = setup.scenario.name
+    if series is not None:
+        result = series.report(
+            name,
+            total,
+            flight.wall_s,
+            thread,
+            built.photo_window,
+            setup.scenario,
+            built.world.start_unix,
+        )
     else:
+        assert memory is not None
         result = {
-            "scenario": scenario,
+            "scenario": name,
             "duration_s": total,
-            "wall_s": wall_s,
-            "speed_x": total / wall_s,
+            "wall_s": flight.wall_s,
+            "speed_x": total / flight.wall_s,
             "memory": memory.report(),
         }
+    cal = built.calibration
     result["conditions"] = {
-        "seed": seed,
-        "law": law,
-        "reaction_wheels": wheels,
-        "initial_rate_deg_s": [math.degrees(x) for x in cfg.w0_rad_s],
-        "tle": list(cfg.tle),
-        "residual_dipole_am2": {"truth": list(truth_residual), "calibrated": list(calibrated)},
-        "unmodelled_torque_nm": left_nm,
+        "seed": setup.seed,
+        "law": setup.law,
+        "reaction_wheels": setup.wheels,
+        "initial_rate_deg_s": [math.degrees(x) for x in built.world.w0_rad_s],
+        "tle": list(built.world.tle),
+        "residual_dipole_am2": {
+            "truth": list(cal.truth_am2),
+            "calibrated": list(cal.calibrated_am2),
+        },
+        "unmodelled_torque_nm": cal.unmodelled_torque_nm,
     }
-    result["scheduler"] = {"ticks": stats.ticks, "missed": stats.missed}
-    result["housekeeping"] = {"stored": stored, "integrity": integrity}
+    result["scheduler"] = {"ticks": flight.stats.ticks, "missed": flight.stats.missed}
+    result["housekeeping"] = {"stored": flight.stored_rows, "integrity": flight.store_integrity}
     result["faults"] = {
-        **faults,
+        **flight.world_faults,
         "bus_failures": thread.pic.counters.failures,
-        "ads_failures": thread.ads_failures,
+        "ads_failures": thread.counters.ads_failures,
         "implausible_ticks": thread.ads.implausible_ticks,
     }
-    if faulty is not None:
-        result["injected"] = _injected(faulty, thread, side, wrong_accepted)
-    if keep_series and memory is None:
+    if check is not None:
+        result["injected"] = _injected(flight.side.bus, thread, flight.side, check.wrong_accepted)
+    if keep_series and series is not None:
         result["series"] = series.as_dict()
     return result
 
@@ -374,9 +304,9 @@ class _Memory:
     def __init__(self) -> None:
         self.samples: list[tuple[int, float]] = []
 
-    def sample(self, tick: int) -> None:
-        if tick % 3600 == 0:
-            self.samples.append((tick, _rss_mb()))
+    def sample(self, thread: AdcsThread, record: TickRecord, truth: Truth) -> None:
+        if record.tick % 3600 == 0:
+            self.samples.append((record.tick, _rss_mb()))
 
     def report(self) -> dict:
         if not self.samples:
@@ -396,6 +326,11 @@ def _rss_mb() -> float:
     with open("/proc/self/statm") as f:
         pages = int(f.read().split()[1])
     return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    c = float(a @ b) / float(np.linalg.norm(a) * np.linalg.norm(b))
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
 
 
 def _body_to_eci(q: np.ndarray, v_body: np.ndarray) -> np.ndarray:
@@ -434,7 +369,7 @@ class _Series:
         self.duty: list[float] = []
         self._done: dict | None = None
 
-    def sample(self, s: Truth, thread: AdcsThread, record) -> None:
+    def sample(self, thread: AdcsThread, record: TickRecord, s: Truth) -> None:
         self.t.append(s.elapsed_s)
         self.mode.append(thread.modes.mode.value)
         self.q.append(s.q)

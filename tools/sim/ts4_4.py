@@ -33,8 +33,8 @@ from flightsw.ads.models import albedo, sun
 from flightsw.ads.models.orbit import Orbit
 from flightsw.ads.quaternion import attitude_matrix, from_axis_angle, multiply, vector_angle
 from tools.sim.harness import Loop, Progress, rms, sun_plane_raan
+from tools.sim.scenario import START_UNIX as START
 
-START = 1056199500.0  # 2003-06-21 12:45:00 UTC (table 11.1)
 ATTITUDES = {
     "cam": from_axis_angle(np.array([0.0, 0.0, 1.0]), math.radians(270.0)),  # eq. 8.6
     "ps": from_axis_angle(np.array([0.0, 0.0, 1.0]), math.radians(225.0)),

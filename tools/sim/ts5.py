@@ -33,8 +33,8 @@ from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_an
 from flightsw.ads.selector import SelectorConfig
 from flightsw.pic_client import PicClient
 from tools.sim.harness import Loop, Progress, error_stats, sun_plane_raan
+from tools.sim.scenario import START_UNIX as START
 
-START = 1056199500.0  # 2003-06-21 12:45:00 UTC
 DURATION = 9000.0
 CONVERGED_DEG = 5.0
 

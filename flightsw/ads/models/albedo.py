@@ -28,8 +28,8 @@ import numpy as np
 
 from flightsw import constants as k
 from flightsw.vec import cross3, norm
+from hal.icd import board as hw
 
-EARTH_RADIUS_M = 6_378_137.0
 SOLAR_FLUX_W_M2 = 1361.0
 
 
@@ -76,15 +76,15 @@ def face_irradiance(
     r_sat = np.asarray(r_sat_m, dtype=float)
     dist = float(norm(r_sat))
     zenith = r_sat / dist
-    sin_cap = math.sqrt(max(0.0, 1.0 - (EARTH_RADIUS_M / dist) ** 2))
+    sin_cap = math.sqrt(max(0.0, 1.0 - (k.EARTH_RADIUS_M / dist) ** 2))
     if float(zenith @ sun_dir) < -sin_cap:
         return np.zeros(len(face_normals))  # the whole visible cap is at night
-    gamma_max = math.acos(EARTH_RADIUS_M / dist)
+    gamma_max = math.acos(k.EARTH_RADIUS_M / dist)
     mids, edges, cos_b, sin_b = _cap_template(rings, sectors)
     gamma = mids * gamma_max
     sg, cg = np.sin(gamma), np.cos(gamma)
     cos_edges = np.cos(edges * gamma_max)
-    area = (2 * math.pi * EARTH_RADIUS_M**2 / sectors) * (cos_edges[:-1] - cos_edges[1:])
+    area = (2 * math.pi * k.EARTH_RADIUS_M**2 / sectors) * (cos_edges[:-1] - cos_edges[1:])
     e1, e2 = _cap_frame(zenith)
     basis = np.array([e1, e2, zenith])
     s1, s2, s3 = basis @ sun_dir
@@ -92,21 +92,21 @@ def face_irradiance(
     np.maximum(cos_sun, 0.0, out=cos_sun)
     if not cos_sun.any():
         return np.zeros(len(face_normals))
-    d = np.sqrt(EARTH_RADIUS_M**2 + dist * dist - 2.0 * EARTH_RADIUS_M * dist * cg)
-    cos_emit = np.maximum((dist * cg - EARTH_RADIUS_M) / d, 0.0)
+    d = np.sqrt(k.EARTH_RADIUS_M**2 + dist * dist - 2.0 * k.EARTH_RADIUS_M * dist * cg)
+    cos_emit = np.maximum((dist * cg - k.EARTH_RADIUS_M) / d, 0.0)
     if callable(reflectivity):
         points = (
             cg[:, None, None] * zenith
             + sg[:, None, None] * (cos_b[:, None] * e1 + sin_b[:, None] * e2)[None, :, :]
         )
-        rho = reflectivity(points.reshape(-1, 3)).reshape(rings, sectors)
+        rho: np.ndarray | float = reflectivity(points.reshape(-1, 3)).reshape(rings, sectors)
     else:
         rho = reflectivity
     per_cell = (solar_flux_w_m2 / math.pi) * rho * cos_sun * (cos_emit * area / (d * d))[:, None]
     f = np.asarray(face_normals, dtype=float) @ basis.T  # (faces, 3) in the cap's frame
     around = f[:, 0, None] * cos_b + f[:, 1, None] * sin_b  # (faces, sectors)
-    cos_face = (EARTH_RADIUS_M * sg / d)[None, :, None] * around[:, None, :] - (
-        f[:, 2, None] * ((dist - EARTH_RADIUS_M * cg) / d)[None, :]
+    cos_face = (k.EARTH_RADIUS_M * sg / d)[None, :, None] * around[:, None, :] - (
+        f[:, 2, None] * ((dist - k.EARTH_RADIUS_M * cg) / d)[None, :]
     )[:, :, None]
     np.maximum(cos_face, 0.0, out=cos_face)
     return cos_face.reshape(len(f), -1) @ per_cell.ravel()
@@ -132,7 +132,7 @@ def predicted_albedo_currents_a(
 
     ``body_from_eci`` is ``A(q)`` of the attitude believed in (the last estimate).
     """
-    normals_eci = (body_from_eci.T @ k.SUN_SENSOR_NORMALS_SCB.T).T
+    normals_eci = (body_from_eci.T @ hw.SUN_SENSOR_NORMALS_SCB.T).T
     e = face_irradiance(r_eci_m, sun_eci, solar_flux_w_m2, normals_eci, reflectivity)
     return k.SUN_SHORT_CIRCUIT_A * e / k.SOLAR_FLUX_MAX_W_M2
 
@@ -192,7 +192,7 @@ class AlbedoScale:
         m = np.asarray(measured_a, dtype=float)
         p = np.asarray(predicted_a, dtype=float)
         use = (
-            (k.SUN_SENSOR_NORMALS_SCB @ sun_body < SCALE_DARK_COSINE)
+            (hw.SUN_SENSOR_NORMALS_SCB @ sun_body < SCALE_DARK_COSINE)
             & np.isfinite(m)
             & (p > SCALE_MIN_FRACTION * full_sun_a)
         )

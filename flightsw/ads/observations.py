@@ -1,0 +1,35 @@
+"""What the estimators are given each tick: what was measured (:class:`Observations`) and
+what else is known to act on the body (:class:`KnownInputs`). The ADS builds them once; the
+selector and every filter of its bank read the same records."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Observations:
+    """Unit vectors measured in SCB (None where unavailable) beside their references in ECI."""
+
+    field_body: np.ndarray | None
+    field_ref: np.ndarray
+    sun_body: np.ndarray | None
+    sun_ref: np.ndarray | None  # None when neither a sun vector nor partial components exist
+    eclipse: bool
+    field_body_t: np.ndarray | None = None  # the measured field, T (the dipole's torque)
+    # With a sun sensor missing: the sun components the sensors do measure (units of full
+    # sun, nan where unknown), for an acquisition hypothesis to use instead of a rebuilt vector.
+    sun_partial: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class KnownInputs:
+    """What acts on the body over the interval and is known: the torque of the coils,
+    wheels, gravity gradient and solar pressure about the centre of mass ground measured
+    (N·m, SCB), and the solar pressure's force (N, SCB) whose torque a centre-of-mass error
+    changes."""
+
+    torque_body_nm: np.ndarray | None = None
+    surface_force_n: np.ndarray | None = None

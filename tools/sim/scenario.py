@@ -1,0 +1,244 @@
+"""Scenarios as data: what a closed-loop run flies, and what it is built from.
+
+A :class:`Scenario` is a row of the table (how long, how fast the tumble, what ground
+sends, whether a photo is planned); a :class:`Setup` is one run of it (the seed, the law,
+what ground knows of the satellite); :func:`build` turns a setup into the parts a run needs
+(:class:`Built`): the truth world's configuration, the OBC's configuration, the board's
+pointing law (its gains from the OBC's ``[control]``, one source) and the ground requests
+on the run's clock. :mod:`tools.sim.closed_loop` flies it.
+
+The epoch and the orbit period every scenario shares are here, once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from fakes.simworld import tumbling_config
+from fakes.world import WorldConfig
+from fakes.world.orbit import EARTH_EQUATORIAL_RADIUS_M, MU_EARTH, make_tle
+from flightsw.ads.config import ProcessingConfig
+from flightsw.config import AdcsConfig, ControlConfig
+from flightsw.reference import site_eci_m
+from hal.pic.control import POINTING_LAWS, WheelPD
+from tools.sim.harness import sun_plane_raan
+
+START_UNIX = 1056199500.0  # 2003-06-21 12:45:00 UTC, the date of table 11.1
+# The truth's 700 km orbit: its period, to size the scenarios.
+ORBIT_S = 2 * math.pi / math.sqrt(MU_EARTH / (EARTH_EQUATORIAL_RADIUS_M + 700e3) ** 3)
+AALBORG = (57.05, 9.92)
+PHOTO_ELEVATION_DEG = 30.0  # the photo window: the target at least this high
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    duration_s: float  # 0: from the photo pass found
+    initial_rate_deg_s: float  # each axis uniform in ±this
+    ground: tuple[tuple[float, Mapping[str, Any]], ...] = ()  # (elapsed s, request)
+    photo: bool = False  # plan a photo of Aalborg on the first daylit pass
+    photo_after_s: float = 0.0  # ... that starts after this
+    settle_s: float = 0.0  # pointing statistics from this long after PS is first entered
+    lead_s: float | None = None  # start the world this long before the photo window
+
+
+def _command(mode: str) -> Mapping[str, Any]:
+    return MappingProxyType({"cmd": "mode", "mode": mode})
+
+
+SCENARIOS = {
+    s.name: s
+    for s in (
+        Scenario("detumble", 1.5 * ORBIT_S + 600, 10.0, ((3.0, _command("DT")),)),
+        Scenario(
+            "sun-pointing",
+            5 * ORBIT_S,
+            0.5,
+            ((3.0, _command("PS")),),
+            settle_s=2 * ORBIT_S,  # the magnetorquer loop takes about two orbits
+        ),
+        Scenario(
+            "camera",
+            0.0,
+            0.2,
+            ((3.0, _command("PS")),),
+            photo=True,
+            settle_s=ORBIT_S,
+            lead_s=1.5 * ORBIT_S,
+        ),
+        Scenario(
+            "mission",
+            86400.0,
+            5.0,
+            ((60.0, _command("DT")),),
+            photo=True,
+            photo_after_s=6 * 3600.0,
+            settle_s=ORBIT_S,
+        ),
+    )
+}
+
+
+@dataclass(frozen=True)
+class Setup:
+    """One run of a scenario. ``seed`` draws the truth (its spacecraft, tumble, noise) and
+    ground's calibration error; ``calibration_error``: how far ground's measurement of the
+    residual dipole is off, as a fraction of its size; ``faults``: a :mod:`fakes.faults`
+    SPEC between the OBC and the board; ``ads_options``: ``[ads]`` settings to change."""
+
+    scenario: Scenario
+    seed: int = 0
+    law: str = "pd"  # "pd", "smc" or "wheels"
+    duration_s: float | None = None  # the scenario's own when None
+    calibration_error: float = 0.1
+    faults: str | None = None
+    ads_options: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def wheels(self) -> bool:
+        return self.law == "wheels"
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """What ground measured of the satellite's residual dipole, beside the truth."""
+
+    truth_am2: np.ndarray
+    calibrated_am2: np.ndarray
+    unmodelled_torque_nm: float  # what the calibration left, in a field up to 50 µT
+
+
+@dataclass(frozen=True)
+class Built:
+    setup: Setup
+    world: WorldConfig
+    obc: AdcsConfig
+    board_law: Any  # a hal.pic.control law, configured from obc.control
+    requests: tuple[tuple[float, Mapping[str, Any]], ...]  # (tick, DHCS request), in order
+    duration_s: float
+    photo_window: tuple[float, float, float] | None  # (start, end, culmination °), elapsed
+    calibration: Calibration
+
+
+def world_config(
+    seed: int,
+    wheels: bool,
+    rate_deg_s: float,
+    start: float = START_UNIX,
+    tle_epoch: float = START_UNIX,
+) -> WorldConfig:
+    """The ``sim://`` world (:func:`fakes.simworld.tumbling_config`) on a 10:30
+    sun-synchronous orbit whose TLE has its epoch at ``tle_epoch``."""
+    tle = make_tle(tle_epoch, raan_rad=sun_plane_raan(tle_epoch, -22.5))  # descending node
+    config = tumbling_config(tle, start, rate_deg_s, seed)
+    return dataclasses.replace(config, reaction_wheels=wheels)
+
+
+def elevation_deg(site_eci: np.ndarray, r_eci: np.ndarray) -> float:
+    up = site_eci / np.linalg.norm(site_eci)
+    los = r_eci - site_eci
+    return math.degrees(math.asin(float(up @ los) / float(np.linalg.norm(los))))
+
+
+def find_photo_pass(
+    config: WorldConfig, after_s: float, within_s: float = 2 * 86400.0
+) -> tuple[float, float, float]:
+    """The first daylit pass of Aalborg above :data:`PHOTO_ELEVATION_DEG` after
+    ``after_s``: ``(window start, window end, culmination elevation)``, elapsed seconds.
+    Planned on the ground from the same TLE the OBC flies."""
+    from fakes.world.ephemeris import sun_position_teme
+    from fakes.world.orbit import Sgp4Orbit
+
+    orbit = Sgp4Orbit(*config.tle)
+    start = config.start_unix
+    t, inside, best = after_s, None, 0.0
+    while t < after_s + within_s:
+        u = start + t
+        r, _ = orbit.position_velocity(u)
+        site = site_eci_m(*AALBORG, u)
+        el = elevation_deg(site, r)
+        daylit = el >= PHOTO_ELEVATION_DEG and float(site @ sun_position_teme(u)[0]) > 0
+        if daylit:
+            inside = t if inside is None else inside
+            best = max(best, el)
+        elif inside is not None:
+            return inside, t, best
+        t += 5.0
+    raise RuntimeError("no daylit pass of the target found in two days")
+
+
+def ground_calibration(world: WorldConfig, seed: int, error: float) -> Calibration:
+    """Ground calibrated the satellite's residual dipole to within ``error`` of its
+    magnitude (a seeded error in a random direction): the OBC's EKF and the magnetorquer
+    law both use the calibrated value."""
+    truth = np.asarray(world.residual_dipole_am2)
+    direction = np.random.default_rng([seed, 9]).normal(size=3)
+    calibrated = truth + error * np.linalg.norm(truth) * (direction / np.linalg.norm(direction))
+    left_nm = max(1e-9, error * float(np.linalg.norm(truth)) * 5e-5)
+    return Calibration(truth, calibrated, left_nm)
+
+
+def board_law(control: ControlConfig, law: str, calibration: Calibration):
+    """The PIC's pointing law, tuned from the OBC's ``[control]`` (the one source)."""
+    if law == "wheels":
+        return WheelPD(tuning=control.gains())
+    return POINTING_LAWS[law](
+        tuning=control.gains(), residual_dipole_am2=tuple(calibration.calibrated_am2)
+    )
+
+
+def build(setup: Setup) -> Built:
+    """Everything a run of ``setup`` flies, before anything runs."""
+    spec = setup.scenario
+    world = world_config(setup.seed, setup.wheels, spec.initial_rate_deg_s)
+    photo_window = None
+    total = spec.duration_s if setup.duration_s is None else setup.duration_s
+    requests = list(spec.ground)
+    if spec.photo:
+        w0, w1, culmination = find_photo_pass(world, spec.photo_after_s)
+        if spec.lead_s is not None:  # start the run this long before the window
+            shift = max(0.0, w0 - spec.lead_s)
+            world = world_config(
+                setup.seed, setup.wheels, spec.initial_rate_deg_s, START_UNIX + shift
+            )
+            w0, w1 = w0 - shift, w1 - shift
+        photo_window = (w0, w1, culmination)
+        # CAM from 10 minutes before the window (the slew) to its end (transition G).
+        plan = {
+            "cmd": "plan_add",
+            "start": world.start_unix + w0 - 600.0,
+            "end": world.start_unix + w1,
+            "lat": AALBORG[0],
+            "lon": AALBORG[1],
+        }
+        requests.append((1.0, MappingProxyType(plan)))
+        if setup.duration_s is None and spec.duration_s == 0.0:
+            total = w1 + 1200.0
+    calibration = ground_calibration(world, setup.seed, setup.calibration_error)
+    settings = {
+        "residual_dipole_am2": tuple(calibration.calibrated_am2),
+        "unmodelled_torque_nm": calibration.unmodelled_torque_nm,
+    }
+    ads = dataclasses.replace(ProcessingConfig(), **(settings | dict(setup.ads_options)))
+    obc = AdcsConfig(
+        ads=ads,
+        tle=world.tle,
+        control=ControlConfig("wheels" if setup.wheels else "magnetorquers"),
+    )
+    return Built(
+        setup,
+        world,
+        obc,
+        board_law(obc.control, setup.law, calibration),
+        tuple(sorted(requests, key=lambda x: x[0])),
+        total,
+        photo_window,
+        calibration,
+    )
