@@ -22,7 +22,7 @@ from flightsw import constants as k
 from hal.icd import board as hw
 from hal.pic.board import Strap
 
-VOLTS_PER_COUNT = hw.ADC_FULL_SCALE_V / hw.ADC_COUNTS
+VOLTS_PER_COUNT = hw.ADC_VOLTS_PER_COUNT
 
 
 class NormalPool:
@@ -121,7 +121,7 @@ class SunSensor:
             return np.full(n, 4.9)
         if self.dead:
             return np.zeros(n)
-        v = self.current_a(env, face) / hw.SUN_FULL_SCALE_A * hw.ADC_FULL_SCALE_V
+        v = hw.sun_amplifier_volts(self.current_a(env, face))
         v = v + rng.normal(0.0, self.noise_counts * VOLTS_PER_COUNT, n)
         return _rails(v)
 
@@ -156,10 +156,7 @@ class Thermistor:
 
     def volts(self, temperature_c: float, n: int, rng: NormalSource) -> np.ndarray:
         r = float(thermistor_resistance(temperature_c + self.bias_c))
-        divider = hw.THERMISTOR_DIVIDER_V * hw.THERMISTOR_FIXED_OHM / (hw.THERMISTOR_FIXED_OHM + r)
-        v = hw.THERMISTOR_AMP_GAIN * divider + rng.normal(
-            0.0, self.noise_counts * VOLTS_PER_COUNT, n
-        )
+        v = hw.thermistor_chain_volts(r) + rng.normal(0.0, self.noise_counts * VOLTS_PER_COUNT, n)
         return _rails(v)
 
 

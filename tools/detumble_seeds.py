@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import sys
 
-from tools.sim.closed_loop import ORBIT_S, run
+from tools.sim.closed_loop import run
+from tools.sim.scenario import ORBIT_S
 
 
 def main(n: int = 10) -> int:

@@ -57,16 +57,6 @@ class Measurements:
 # --- S3.1 temperatures ----------------------------------------------------------------------
 
 
-def thermistor_resistance_ohm(volts: np.ndarray) -> np.ndarray:
-    """Divider of §5.3.3 inverted: ``V = G·1.2·R_f/(R_f + R)`` gives ``R``; nan if the
-    reading is outside what the divider can produce (open or shorted thermistor)."""
-    divider = np.asarray(volts, dtype=float) / hw.THERMISTOR_AMP_GAIN
-    ok = (divider > 0) & (divider < hw.THERMISTOR_DIVIDER_V)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = hw.THERMISTOR_FIXED_OHM * (hw.THERMISTOR_DIVIDER_V / divider - 1.0)
-    return np.where(ok, r, np.nan)
-
-
 def steinhart_hart_c(resistance_ohm: np.ndarray) -> np.ndarray:
     """Eq. 5.3: ``T = 1 / (A + B ln R + C (ln R)³) − 273.15``."""
     ln_r = np.log(resistance_ohm)
@@ -78,7 +68,7 @@ def steinhart_hart_c(resistance_ohm: np.ndarray) -> np.ndarray:
 
 def temperatures_c(counts: np.ndarray, offset_c: float) -> np.ndarray:
     """S3.1: thermistor counts to °C, with the calibration offset of §5.3.4."""
-    t = steinhart_hart_c(thermistor_resistance_ohm(hw.counts_to_volts(counts))) + offset_c
+    t = steinhart_hart_c(hw.thermistor_chain_ohm(hw.counts_to_volts(counts))) + offset_c
     return np.where((t > -60) & (t < 100), t, np.nan)  # outside: no thermistor answers so
 
 
@@ -92,7 +82,7 @@ def _finite_or_zero(x) -> np.ndarray:
 
 def sun_sensor_currents_a(counts: np.ndarray) -> np.ndarray:
     """Zero-bias amplifier of §5.2.3 inverted: 0-5 V is 0-1.7 mA."""
-    return hw.counts_to_volts(counts) / hw.ADC_FULL_SCALE_V * hw.SUN_FULL_SCALE_A
+    return hw.sun_amplifier_amps(hw.counts_to_volts(counts))
 
 
 def calibrate(currents_a: np.ndarray, factors: tuple[float, ...]) -> np.ndarray:

@@ -86,6 +86,7 @@ CURRENT_SENSE_V_PER_A = 10.0
 CURRENT_SENSE_ZERO_V = 2.5
 
 ADC_COUNTS_PER_VOLT = ADC_COUNTS / ADC_FULL_SCALE_V
+ADC_VOLTS_PER_COUNT = ADC_FULL_SCALE_V / ADC_COUNTS
 
 
 @overload
@@ -125,3 +126,29 @@ def amps_to_volts(amps: float | np.ndarray) -> float | np.ndarray:
 def counts_to_tesla(counts) -> np.ndarray:
     """Magnetometer counts (bridge axes A, B, C) as the field along those axes, T."""
     return (np.asarray(counts, dtype=float) - ADC_MID) * MAG_TESLA_PER_COUNT
+
+
+def sun_amplifier_volts(amps: float | np.ndarray) -> float | np.ndarray:
+    """The zero-bias amplifier of §5.2.3: 0-1.7 mA of photocurrent onto 0-5 V."""
+    return amps / SUN_FULL_SCALE_A * ADC_FULL_SCALE_V
+
+
+def sun_amplifier_amps(volts: np.ndarray) -> np.ndarray:
+    """:func:`sun_amplifier_volts` inverted."""
+    return volts / ADC_FULL_SCALE_V * SUN_FULL_SCALE_A
+
+
+def thermistor_chain_volts(resistance_ohm: float) -> float:
+    """The thermistor's divider and amplifier (§5.3.3): ``V = G·1.2·R_f/(R_f + R)``."""
+    divider = THERMISTOR_DIVIDER_V * THERMISTOR_FIXED_OHM / (THERMISTOR_FIXED_OHM + resistance_ohm)
+    return THERMISTOR_AMP_GAIN * divider
+
+
+def thermistor_chain_ohm(volts: np.ndarray) -> np.ndarray:
+    """:func:`thermistor_chain_volts` inverted: the thermistor's resistance, nan where the
+    reading is outside what the divider can produce (an open or shorted thermistor)."""
+    divider = np.asarray(volts, dtype=float) / THERMISTOR_AMP_GAIN
+    ok = (divider > 0) & (divider < THERMISTOR_DIVIDER_V)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = THERMISTOR_FIXED_OHM * (THERMISTOR_DIVIDER_V / divider - 1.0)
+    return np.where(ok, r, np.nan)
