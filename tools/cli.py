@@ -313,6 +313,51 @@ def cmd_formation(args: argparse.Namespace) -> int:
     return emit_json(result, args.json)
 
 
+def cmd_campaign(args: argparse.Namespace) -> int:
+    try:
+        from tools import campaign
+    except ModuleNotFoundError as exc:  # pragma: no cover - the extra is missing
+        print(f"adcs campaign: needs the 'campaign' extra ({exc.name})", file=sys.stderr)
+        return 2
+    try:
+        if args.scenario == "report":
+            if not args.directory:
+                raise campaign.CampaignError("report: which campaign directory?")
+            result = campaign.report(args.directory, args.goal)
+            if args.plot:
+                keys = args.figure or [campaign.parse_goal(g)[0] for g in args.goal]
+                if not keys:
+                    raise campaign.CampaignError("--plot: name a --figure or a --goal")
+                campaign.plot(args.directory, keys, args.plot)
+            code = emit_json(result, args.json)
+            return code or (1 if any(not g["met_at_p95"] for g in result["goals"]) else 0)
+        if args.runs is None or args.out is None:
+            raise campaign.CampaignError("--runs N and --out DIR are needed")
+        settings = []
+        for item in args.set:
+            key, sep, value = item.partition("=")
+            if not sep or not key:
+                raise campaign.CampaignError(f"--set {item!r}: expected KEY=VALUE")
+            settings.append((key.strip(), value.strip()))
+        counts = campaign.run_campaign(
+            args.scenario,
+            args.runs,
+            args.out,
+            args.seed0,
+            settings,
+            args.scheduler,
+            args.workers,
+            args.tries,
+        )
+    except campaign.CampaignError as exc:
+        print(f"adcs campaign: {exc}", file=sys.stderr)
+        return 2
+    import json
+
+    print(json.dumps(counts))
+    return 1 if counts["failed"] else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="adcs",
@@ -544,6 +589,50 @@ def build_parser() -> argparse.ArgumentParser:
     fm.add_argument("--json", metavar="PATH")
     fm.add_argument("--plot", metavar="PATH.png")
     fm.set_defaults(handler=cmd_formation)
+
+    cp = sub.add_parser(
+        "campaign",
+        help="Monte Carlo campaign of an `adcs sim` scenario on Dask; `campaign report DIR`",
+        description="adcs campaign SCENARIO --runs N --out DIR: one run per seed, stored as "
+        "it arrives in DIR/campaign.sqlite (run again to compute only the missing seeds). "
+        "adcs campaign report DIR: percentiles, goals, worst seeds. Needs the 'campaign' "
+        "extra.",
+    )
+    cp.add_argument("scenario", help="an `adcs sim` scenario, or `report`")
+    cp.add_argument("directory", nargs="?", help="with `report`: the campaign's --out")
+    cp.add_argument("--runs", type=int, help="seeds seed0 … seed0+N−1")
+    cp.add_argument("--seed0", type=int, default=0, help="first seed (default: %(default)s)")
+    cp.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an `adcs sim` option for every run, e.g. duration=1200, law=smc, wheels=true",
+    )
+    cp.add_argument(
+        "--scheduler",
+        default="local",
+        help="`local` (a LocalCluster) or a Dask scheduler address tcp://HOST:PORT",
+    )
+    cp.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
+    cp.add_argument(
+        "--tries",
+        type=int,
+        default=3,
+        help="workers a run may kill before it is stored as failed (default: %(default)s)",
+    )
+    cp.add_argument("--out", help="campaign directory")
+    cp.add_argument("--goal", action="append", default=[], metavar="KEY<VALUE")
+    cp.add_argument("--json", metavar="PATH", help="report: also write it to PATH")
+    cp.add_argument("--plot", metavar="PATH.png", help="report: histogram and CDF page")
+    cp.add_argument(
+        "--figure",
+        action="append",
+        default=[],
+        metavar="KEY",
+        help="report: a figure to plot (default: those of the goals)",
+    )
+    cp.set_defaults(handler=cmd_campaign)
     return parser
 
 

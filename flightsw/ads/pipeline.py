@@ -179,11 +179,6 @@ class AttitudeDetermination:
         self._family_lost = sensor_family_lost(config)
         self._box = Box(config.satellite_size_m, config.surface_specular)
 
-    def _believed_attitude(self) -> np.ndarray | None:
-        if self.selector.ekf.initialised:
-            return self.selector.ekf.q
-        return self.selector.deterministic.last
-
     def _predicted_albedo(self, refs: ReferenceVectors, body_from_eci) -> np.ndarray | None:
         """The albedo current on each face at ``body_from_eci`` (A of an attitude), when the
         model correction is on, at the model's reflectivity (:attr:`albedo_scale` applies
@@ -238,7 +233,7 @@ class AttitudeDetermination:
         not report (reaction wheels), over the interval since the last tick, N·m."""
         c = self.config
         refs = reference_vectors(self.orbit, unix_time, c.igrf_degree)
-        believed = self._believed_attitude()
+        believed = self.selector.believed_attitude
         a_believed = None if believed is None else attitude_matrix(believed)
         albedo_model = self._predicted_albedo(refs, a_believed)  # at the model's reflectivity
         albedo_now = self.albedo_scale.apply(albedo_model)

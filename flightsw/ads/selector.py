@@ -97,6 +97,14 @@ class Selector:
         # still runs (the estimate's ekf_converged waits for the bank to be decided).
         self.filter_converged = False
 
+    @property
+    def believed_attitude(self) -> np.ndarray | None:
+        """The one attitude the ADS has now: the filter's once it runs, else the last
+        deterministic solution (None before any)."""
+        if self.ekf.initialised:
+            return self.ekf.q
+        return self.deterministic.last
+
     def _switch(self, t: float, event: str, cause: str) -> None:
         self.switches.append(Switch(t, event, cause))
 

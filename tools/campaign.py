@@ -1,0 +1,449 @@
+"""``adcs campaign``: Monte Carlo campaigns of any ``adcs sim`` scenario on Dask.
+
+One run is one seed (one drawn truth and geometry) of one scenario with one set of options;
+its figures are the scenario's JSON, flattened to columns. The runs are Dask tasks
+(:mod:`dask.distributed`): on a :class:`~distributed.LocalCluster` of worker processes by
+default, or on any scheduler given by address (``dask scheduler``, dask-jobqueue,
+dask-kubernetes), unchanged.
+
+The results are a SQLite file, ``DIR/campaign.sqlite``: one row per run, committed as it
+arrives, readable by pandas or polars with nothing of this project
+(``pandas.read_sql("SELECT * FROM runs", sqlite3.connect(path))``). SQLite rather than
+Parquet because rows arrive one at a time from many workers and each must be durable when
+it is acknowledged: SQLite commits a row atomically and survives a kill of the process
+mid-campaign, where a Parquet file is written whole at the end (or as many small files).
+The table ``campaign`` holds the configuration and its hash: running the same command again
+computes only the seeds not yet stored; a different configuration is refused.
+
+A run that raises is a row with its error (``status = 'failed'``); a worker that dies takes
+its run to another worker, and a run that has killed ``--tries`` workers is a failed row.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import shlex
+import socket
+import sqlite3
+import sys
+import time
+import traceback
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+STORE = "campaign.sqlite"
+SCHEMA = 1
+FIXED_COLUMNS = ("seed", "status", "wall_s", "host", "error", "params", "figures")
+PERCENTILES = (50.0, 95.0, 99.7)
+
+
+class CampaignError(Exception):
+    """A campaign that cannot start or be reported: the message says why."""
+
+
+# --- one run -----------------------------------------------------------------------------
+
+
+def sim_argv(scenario: str, seed: int, settings: Sequence[tuple[str, str]]) -> list[str]:
+    """The ``adcs sim`` command line of one run (``--set duration=1200`` is
+    ``--duration 1200``; ``--set wheels=true`` the flag ``--wheels``)."""
+    argv = ["sim", scenario, "--seed", str(seed)]
+    for key, value in settings:
+        flag = "--" + key.replace("_", "-")
+        if value.lower() in ("true", "yes"):
+            argv.append(flag)
+        elif value.lower() not in ("false", "no"):
+            argv += [flag, value]
+    return argv
+
+
+def sim_args(scenario: str, seed: int, settings: Sequence[tuple[str, str]]) -> argparse.Namespace:
+    """The options ``adcs sim`` would run with; raises :class:`CampaignError` for a setting
+    it does not take."""
+    from tools.cli import build_parser
+
+    parser = build_parser()
+    parser.exit_on_error = False
+    argv = sim_argv(scenario, seed, settings)
+    try:
+        args, extra = parser.parse_known_args(argv)
+    except (argparse.ArgumentError, SystemExit) as exc:
+        raise CampaignError(f"adcs sim {shlex.join(argv[1:])}: {exc}") from None
+    if extra:
+        raise CampaignError(f"adcs sim takes no {' '.join(extra)}")
+    return args
+
+
+def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
+    """A report's JSON as ``{"a.b.c": number or text}``; lists of numbers are left out
+    (time series, vectors) except short ones, which become ``name.0``, ``name.1``…"""
+    out: dict[str, Any] = {}
+    if isinstance(value, dict):
+        for k, v in value.items():
+            out.update(flatten(v, f"{prefix}{k}."))
+    elif isinstance(value, list | tuple):
+        if len(value) <= 6 and all(isinstance(v, int | float | str | None) for v in value):
+            for i, v in enumerate(value):
+                out[f"{prefix}{i}"] = v
+    elif isinstance(value, bool):
+        out[prefix[:-1]] = int(value)
+    elif isinstance(value, int | float | str) or value is None:
+        out[prefix[:-1]] = value
+    return out
+
+
+def run_one(scenario: str, seed: int, settings: tuple[tuple[str, str], ...]) -> dict[str, Any]:
+    """One run on a worker: the scenario's figures, or the error it raised (a failed run
+    is a result, not an exception: it is stored and not retried)."""
+    from tools.sim import SCENARIOS
+
+    start = time.perf_counter()
+    row: dict[str, Any] = {"seed": seed, "host": socket.gethostname()}
+    try:
+        result = SCENARIOS[scenario](sim_args(scenario, seed, settings))
+        result.pop("series", None)
+        row.update(status="ok", figures=flatten(result), error=None)
+    except Exception as exc:  # the run's own failure: a row saying so
+        row.update(status="failed", figures={}, error=f"{type(exc).__name__}: {exc}")
+        row["traceback"] = traceback.format_exc(limit=20)
+    row["wall_s"] = time.perf_counter() - start
+    return row
+
+
+# --- the store ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Plan:
+    scenario: str
+    settings: tuple[tuple[str, str], ...]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"schema": SCHEMA, "scenario": self.scenario, "settings": list(self.settings)}
+
+    @property
+    def digest(self) -> str:
+        text = json.dumps(self.as_dict(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+class Store:
+    """``DIR/campaign.sqlite``: the plan and one row per run."""
+
+    def __init__(self, directory: str | Path, plan: Plan | None = None) -> None:
+        self.path = Path(directory) / STORE
+        if plan is None and not self.path.exists():
+            raise CampaignError(f"{self.path}: no campaign stored here")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.db = sqlite3.connect(self.path)
+        self.db.execute("PRAGMA journal_mode=WAL")
+        self.db.execute(
+            "CREATE TABLE IF NOT EXISTS campaign (key TEXT PRIMARY KEY, value TEXT NOT NULL)"
+        )
+        self.db.execute(
+            "CREATE TABLE IF NOT EXISTS runs (seed INTEGER PRIMARY KEY, status TEXT NOT NULL,"
+            " wall_s REAL, host TEXT, error TEXT, params TEXT, figures TEXT)"
+        )
+        self.db.commit()
+        stored = dict(self.db.execute("SELECT key, value FROM campaign"))
+        if plan is not None:
+            if not stored:
+                with self.db:
+                    self.db.executemany(
+                        "INSERT INTO campaign VALUES (?, ?)",
+                        [("digest", plan.digest), ("plan", json.dumps(plan.as_dict()))],
+                    )
+            elif stored["digest"] != plan.digest:
+                raise CampaignError(
+                    f"{self.path} holds another campaign ({stored['plan']}); "
+                    f"this one is {json.dumps(plan.as_dict())}: use another --out"
+                )
+        stored = dict(self.db.execute("SELECT key, value FROM campaign"))
+        self.plan = json.loads(stored["plan"])
+        self.columns = [r[1] for r in self.db.execute("PRAGMA table_info(runs)")]
+
+    def seeds(self) -> set[int]:
+        return {s for (s,) in self.db.execute("SELECT seed FROM runs")}
+
+    def add(self, row: dict[str, Any]) -> None:
+        """Store one run (its figures also as columns, added as new ones appear)."""
+        figures = row.get("figures") or {}
+        for name in figures:
+            if name not in self.columns:
+                self.db.execute(f'ALTER TABLE runs ADD COLUMN "{name}"')
+                self.columns.append(name)
+        names = [*FIXED_COLUMNS, *figures]
+        values = [
+            row["seed"],
+            row["status"],
+            row.get("wall_s"),
+            row.get("host"),
+            row.get("error"),
+            json.dumps({"seed": row["seed"], "settings": self.plan["settings"]}),
+            json.dumps(figures),
+            *figures.values(),
+        ]
+        quoted = ", ".join(f'"{n}"' for n in names)
+        with self.db:
+            self.db.execute(
+                f"INSERT OR REPLACE INTO runs ({quoted}) VALUES ({', '.join('?' * len(names))})",
+                values,
+            )
+
+    def rows(self) -> list[dict[str, Any]]:
+        cursor = self.db.execute("SELECT * FROM runs ORDER BY seed")
+        names = [d[0] for d in cursor.description]
+        return [dict(zip(names, r, strict=True)) for r in cursor]
+
+    def close(self) -> None:
+        self.db.close()
+
+
+# --- the engine --------------------------------------------------------------------------
+
+
+class _Progress:
+    """Runs done, failures and time left: a bar on a terminal, else a line every
+    ``every_s`` seconds."""
+
+    def __init__(self, total: int, every_s: float = 10.0, out=None) -> None:
+        self.total, self.every_s, self.out = total, every_s, out or sys.stderr
+        self.tty = self.out.isatty()
+        self.start = self._last = time.monotonic()
+        self.done = self.failed = 0
+
+    def update(self, failed: bool) -> None:
+        self.done += 1
+        self.failed += failed
+        now = time.monotonic()
+        if not self.tty and now - self._last < self.every_s and self.done < self.total:
+            return
+        self._last = now
+        rate = self.done / max(now - self.start, 1e-9)
+        left = (self.total - self.done) / rate if rate > 0 else math.inf
+        text = (
+            f"{self.done}/{self.total} runs, {self.failed} failed, "
+            f"{left:.0f} s left at {rate * 60:.1f} runs/min"
+        )
+        if self.tty:
+            filled = int(30 * self.done / max(self.total, 1))
+            print(f"\r[{'#' * filled}{'.' * (30 - filled)}] {text}", end="", file=self.out)
+            if self.done == self.total:
+                print(file=self.out)
+        else:
+            print(text, file=self.out)
+        self.out.flush()
+
+
+def _client(scheduler: str, workers: int, tries: int):
+    """A Dask client on a new LocalCluster (``local``) or on the scheduler at an address.
+    ``tries``: how many workers a run may kill before it is failed (the scheduler's
+    ``allowed-failures``; a separately started scheduler takes its own setting)."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    dask.config.set({"distributed.scheduler.allowed-failures": max(0, tries - 1)})
+    if scheduler == "local":
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0"
+        )
+        return Client(cluster), cluster
+    return Client(scheduler), None
+
+
+def run_campaign(
+    scenario: str,
+    runs: int,
+    out: str | Path,
+    seed0: int = 0,
+    settings: Iterable[tuple[str, str]] = (),
+    scheduler: str = "local",
+    workers: int = 2,
+    tries: int = 3,
+    progress_every_s: float = 10.0,
+    log=None,
+) -> dict[str, int]:
+    """Run the seeds ``seed0 … seed0 + runs − 1`` not yet in ``out``; returns counts."""
+    from distributed import as_completed
+    from distributed.core import CommClosedError
+    from distributed.scheduler import KilledWorker
+
+    from tools.sim import SCENARIOS
+
+    log = log or sys.stderr
+    if scenario not in SCENARIOS:
+        raise CampaignError(f"no scenario {scenario!r}; one of {', '.join(sorted(SCENARIOS))}")
+    plan = Plan(scenario, tuple(settings))
+    sim_args(scenario, seed0, plan.settings)  # a bad setting fails here, not on the workers
+    store = Store(out, plan)
+    try:
+        todo = [s for s in range(seed0, seed0 + runs) if s not in store.seeds()]
+        counts = {"stored_before": runs - len(todo), "ok": 0, "failed": 0}
+        if not todo:
+            return counts
+        client, cluster = _client(scheduler, workers, tries)
+        try:
+            if client.dashboard_link:
+                print(f"dashboard: {client.dashboard_link}", file=log)
+            futures = [
+                client.submit(
+                    run_one, scenario, seed, plan.settings, key=f"{plan.digest}-{seed}", pure=False
+                )
+                for seed in todo
+            ]
+            seed_of = {f.key: seed for f, seed in zip(futures, todo, strict=True)}
+            progress = _Progress(len(todo), progress_every_s, log)
+            for future in as_completed(futures):
+                try:
+                    row = future.result()
+                except (KilledWorker, CommClosedError) as exc:  # it took workers down
+                    row = {
+                        "seed": seed_of[future.key],
+                        "status": "failed",
+                        "error": f"{type(exc).__name__}: killed {tries} workers: {exc}",
+                    }
+                store.add(row)
+                counts[row["status"]] += 1
+                progress.update(row["status"] != "ok")
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        return counts
+    finally:
+        store.close()
+
+
+# --- the report --------------------------------------------------------------------------
+
+
+def _percentile(values: list[float], q: float) -> float:
+    """Linear interpolation between closest ranks (numpy's default)."""
+    import numpy as np
+
+    return float(np.percentile(values, q))
+
+
+def _summary(values: list[Any]) -> dict[str, float] | None:
+    """p50, p95, p99.7, worst (the largest), best and count of the finite numbers."""
+    numbers = [v for v in values if isinstance(v, int | float) and math.isfinite(v)]
+    if not numbers:
+        return None
+    stats = {f"p{q:g}": _percentile(numbers, q) for q in PERCENTILES}
+    stats.update(worst=max(numbers), best=min(numbers), runs=len(numbers))
+    return stats
+
+
+def parse_goal(text: str) -> tuple[str, str, float]:
+    for op in ("<=", ">=", "<", ">"):
+        if op in text:
+            key, value = text.split(op, 1)
+            try:
+                return key.strip(), op, float(value)
+            except ValueError:
+                break
+    raise CampaignError(f"--goal {text!r}: expected KEY<VALUE (or <=, >, >=)")
+
+
+def _meets(value: float, op: str, bound: float) -> bool:
+    return {"<": value < bound, "<=": value <= bound, ">": value > bound, ">=": value >= bound}[op]
+
+
+def report(
+    directory: str | Path, goals: Sequence[str] = (), worst_of: str | None = None
+) -> dict[str, Any]:
+    """Percentiles (p50, p95, p99.7, worst) of every numeric figure over the stored runs,
+    the goals' verdicts, the worst seeds and the command that re-runs one alone."""
+    store = Store(directory)
+    try:
+        rows, plan = store.rows(), store.plan
+    finally:
+        store.close()
+    ok = [r for r in rows if r["status"] == "ok"]
+    figures: dict[str, dict[str, float]] = {}
+    for name in [c for c in (rows[0] if rows else {}) if c not in FIXED_COLUMNS]:
+        stats = _summary([r[name] for r in ok])
+        if stats is not None:
+            figures[name] = stats
+    verdicts = []
+    for text in goals:
+        key, op, bound = parse_goal(text)
+        if key not in figures:
+            raise CampaignError(f"--goal {text!r}: no figure {key!r} in the runs")
+        judged = [(r["seed"], r[key]) for r in ok if isinstance(r[key], int | float)]
+        # The failing seeds, the farthest from the goal first.
+        failing = [
+            s
+            for s, v in sorted(judged, key=lambda sv: sv[1], reverse=op.startswith("<"))
+            if not _meets(v, op, bound)
+        ]
+        verdicts.append(
+            {
+                "goal": text,
+                "runs": len(judged),
+                "passed": len(judged) - len(failing),
+                "fraction_passed": (len(judged) - len(failing)) / len(judged) if judged else None,
+                "p95": figures[key]["p95"],
+                "met_at_p95": _meets(figures[key]["p95"], op, bound),
+                "failing_seeds": failing[:10],
+            }
+        )
+    worst_key = worst_of or (parse_goal(goals[0])[0] if goals else None)
+    worst = []
+    if worst_key in figures:
+        ranked = sorted(
+            (r for r in ok if isinstance(r[worst_key], int | float)),
+            key=lambda r: -r[worst_key],
+        )
+        worst = [{"seed": r["seed"], worst_key: r[worst_key]} for r in ranked[:5]]
+    settings = [tuple(s) for s in plan["settings"]]
+    rerun_seed = worst[0]["seed"] if worst else (ok[0]["seed"] if ok else 0)
+    return {
+        "scenario": plan["scenario"],
+        "settings": dict(settings),
+        "runs": len(rows),
+        "ok": len(ok),
+        "failed": [{"seed": r["seed"], "error": r["error"]} for r in rows if r["status"] != "ok"],
+        "wall_s_per_run": _summary([r["wall_s"] for r in ok if r["wall_s"] is not None]),
+        "figures": figures,
+        "goals": verdicts,
+        "worst_seeds": {"by": worst_key, "seeds": worst},
+        "rerun": "adcs " + shlex.join(sim_argv(plan["scenario"], rerun_seed, settings)),
+    }
+
+
+def plot(directory: str | Path, keys: Sequence[str], path: str) -> None:
+    """A histogram and the empirical CDF of each figure in ``keys``, one row each."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    store = Store(directory)
+    try:
+        rows = [r for r in store.rows() if r["status"] == "ok"]
+    finally:
+        store.close()
+    fig, axes = plt.subplots(len(keys), 2, figsize=(10, 3 * len(keys)), squeeze=False)
+    for (hist, cdf), key in zip(axes, keys, strict=True):
+        values = np.sort([r[key] for r in rows if isinstance(r.get(key), int | float)])
+        if not len(values):
+            raise CampaignError(f"--plot: no figure {key!r} in the runs")
+        hist.hist(values, bins=min(30, max(5, len(values) // 3)))
+        hist.set_xlabel(key)
+        hist.set_ylabel("runs")
+        cdf.step(values, np.arange(1, len(values) + 1) / len(values), where="post")
+        cdf.axhline(0.95, linestyle=":", color="grey")
+        cdf.set_xlabel(key)
+        cdf.set_ylabel("fraction of runs ≤")
+        cdf.grid(alpha=0.3)
+    fig.suptitle(f"{Path(directory).name}: {len(rows)} runs")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
