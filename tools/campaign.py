@@ -267,8 +267,10 @@ def run_campaign(
     tries: int = 3,
     progress_every_s: float = 10.0,
     log=None,
+    run=run_one,
 ) -> dict[str, int]:
-    """Run the seeds ``seed0 … seed0 + runs − 1`` not yet in ``out``; returns counts."""
+    """Run the seeds ``seed0 … seed0 + runs − 1`` not yet in ``out``; returns counts.
+    ``run(scenario, seed, settings) -> row``: the run function (:func:`run_one`)."""
     from distributed import as_completed
     from distributed.core import CommClosedError
     from distributed.scheduler import KilledWorker
@@ -288,11 +290,11 @@ def run_campaign(
             return counts
         client, cluster = _client(scheduler, workers, tries)
         try:
-            if client.dashboard_link:
+            if "dashboard" in client.scheduler_info().get("services", {}):
                 print(f"dashboard: {client.dashboard_link}", file=log)
             futures = [
                 client.submit(
-                    run_one, scenario, seed, plan.settings, key=f"{plan.digest}-{seed}", pure=False
+                    run, scenario, seed, plan.settings, key=f"{plan.digest}-{seed}", pure=False
                 )
                 for seed in todo
             ]

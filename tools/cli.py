@@ -352,6 +352,13 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     except campaign.CampaignError as exc:
         print(f"adcs campaign: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(
+            f"adcs campaign: interrupted; the runs stored in {args.out} are kept, "
+            "the same command again computes the rest",
+            file=sys.stderr,
+        )
+        return 130
     import json
 
     print(json.dumps(counts))

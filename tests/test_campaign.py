@@ -1,0 +1,199 @@
+"""``adcs campaign``: every run stored once, resumable, resilient to killed workers,
+deterministic against the serial loop, and reported (a real Dask LocalCluster)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import threading
+import time
+
+import pytest
+
+distributed = pytest.importorskip("distributed")
+
+from tools import campaign  # noqa: E402
+from tools.cli import main  # noqa: E402
+
+SCENARIO = "ts5.3c"
+SHORT = (("duration", "60"),)
+
+
+def physics(figures: dict) -> dict:
+    """The figures without the run's timing (wall time, speed), which depend on the host."""
+    return {k: v for k, v in figures.items() if not k.endswith(("wall_s", "speed_x"))}
+
+
+def serial(seed: int, settings=SHORT) -> dict:
+    row = campaign.run_one(SCENARIO, seed, tuple(settings))
+    assert row["status"] == "ok", row.get("traceback")
+    return physics(row["figures"])
+
+
+def stored(out) -> dict[int, tuple[str, dict]]:
+    with sqlite3.connect(out / campaign.STORE) as db:
+        rows = db.execute("SELECT seed, status, figures FROM runs").fetchall()
+    return {seed: (status, physics(json.loads(f))) for seed, status, f in rows}
+
+
+def test_a_campaign_stores_each_seed_once_resumes_only_the_missing_and_matches_serial(tmp_path):
+    out = tmp_path / "c"
+    first = campaign.run_campaign(SCENARIO, 3, out, settings=SHORT, workers=2)
+    assert first == {"stored_before": 0, "ok": 3, "failed": 0}
+    again = campaign.run_campaign(SCENARIO, 5, out, settings=SHORT, workers=2)
+    assert again == {"stored_before": 3, "ok": 2, "failed": 0}
+    rows = stored(out)
+    assert sorted(rows) == [0, 1, 2, 3, 4]
+    for seed in (0, 4):  # on the cluster as in one process: the seed alone decides
+        assert rows[seed] == ("ok", serial(seed))
+    # The store is plain SQLite: every figure is also a column of its own.
+    with sqlite3.connect(out / campaign.STORE) as db:
+        columns = [r[1] for r in db.execute("PRAGMA table_info(runs)")]
+    assert "attitude_error_deg.sunlit.rms" in columns
+
+
+def test_another_configuration_is_refused_rather_than_mixed_in(tmp_path):
+    out = tmp_path / "c"
+    campaign.run_campaign(SCENARIO, 1, out, settings=SHORT, workers=1)
+    with pytest.raises(campaign.CampaignError, match="another campaign"):
+        campaign.run_campaign(SCENARIO, 2, out, settings=(("duration", "90"),), workers=1)
+    with pytest.raises(campaign.CampaignError, match="adcs sim"):
+        campaign.run_campaign(SCENARIO, 1, tmp_path / "d", settings=(("no_such", "1"),))
+
+
+def test_a_run_that_raises_is_a_failed_row_with_its_error(tmp_path, monkeypatch):
+    from tools import sim
+
+    def broken(args):
+        raise ValueError("the world fell over")
+
+    monkeypatch.setitem(sim.SCENARIOS, SCENARIO, broken)
+    row = campaign.run_one(SCENARIO, 7, SHORT)
+    assert row["status"] == "failed" and "the world fell over" in row["error"]
+    store = campaign.Store(tmp_path, campaign.Plan(SCENARIO, SHORT))
+    store.add(row)
+    store.close()
+    assert stored(tmp_path)[7][0] == "failed"
+
+
+def test_workers_killed_mid_campaign_lose_no_run_and_change_no_figure(tmp_path):
+    """Three SIGKILLs of busy workers: their runs go to another worker (the nanny brings the
+    killed one back); every seed is stored once, with the figures of the serial run."""
+    from distributed import Client, LocalCluster
+
+    settings = (("duration", "900"),)  # long enough to be killed in the middle
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True)
+    kills = []
+    try:
+        with Client(cluster) as client:
+            stop = threading.Event()
+
+            def killer():
+                while len(kills) < 3 and not stop.is_set():
+                    busy = [a for a, keys in client.processing().items() if keys]
+                    if busy and time.monotonic() - (kills[-1][0] if kills else 0) > 2.0:
+                        pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+                        time.sleep(0.5)  # into the run
+                        os.kill(pid, signal.SIGKILL)
+                        kills.append((time.monotonic(), pid))
+                    time.sleep(0.2)
+
+            thread = threading.Thread(target=killer, daemon=True)
+            thread.start()
+            counts = campaign.run_campaign(
+                SCENARIO,
+                8,
+                tmp_path,
+                settings=settings,
+                scheduler=cluster.scheduler_address,
+                tries=5,
+            )
+            stop.set()
+            thread.join()
+    finally:
+        cluster.close()
+    assert len(kills) == 3
+    assert counts == {"stored_before": 0, "ok": 8, "failed": 0}
+    rows = stored(tmp_path)
+    assert sorted(rows) == list(range(8))
+    for seed in (0, 5):
+        assert rows[seed] == ("ok", serial(seed, settings))
+
+
+def test_the_report_gives_percentiles_goals_worst_seeds_and_the_rerun_command(tmp_path, capsys):
+    campaign.run_campaign(SCENARIO, 4, tmp_path, settings=SHORT, workers=2)
+    report = campaign.report(tmp_path, ["attitude_error_deg.all.rms<1e9", "duration_s<10"])
+    rms = report["figures"]["attitude_error_deg.all.rms"]
+    values = [f["attitude_error_deg.all.rms"] for _, f in stored(tmp_path).values()]
+    assert rms["worst"] == max(values) and rms["best"] == min(values) and rms["runs"] == 4
+    assert rms["p50"] <= rms["p95"] <= rms["p99.7"] <= rms["worst"]
+    always, never = report["goals"]
+    assert always["passed"] == 4 and always["met_at_p95"]
+    assert never["passed"] == 0 and not never["met_at_p95"] and len(never["failing_seeds"]) == 4
+    worst = report["worst_seeds"]["seeds"][0]
+    assert worst["attitude_error_deg.all.rms"] == max(values)
+    assert report["rerun"] == f"adcs sim {SCENARIO} --seed {worst['seed']} --duration 60"
+    # Through the command line: a goal missed at p95 is exit status 1.
+    assert main(["campaign", "report", str(tmp_path), "--goal", "duration_s<10"]) == 1
+    assert json.loads(capsys.readouterr().out)["goals"][0]["passed"] == 0
+
+
+def crash_on_seed_one(scenario: str, seed: int, settings) -> dict:
+    """A run function whose seed 1 kills the worker it runs on, every time."""
+    if seed == 1:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return campaign.run_one(scenario, seed, settings)
+
+
+def test_a_run_that_keeps_killing_its_worker_is_failed_after_its_tries(tmp_path):
+    import sys
+
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import tests
+    try:
+        counts = campaign.run_campaign(
+            SCENARIO, 3, tmp_path, settings=SHORT, workers=2, tries=2, run=crash_on_seed_one
+        )
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    assert counts == {"stored_before": 0, "ok": 2, "failed": 1}
+    rows = stored(tmp_path)
+    assert rows[1][0] == "failed" and rows[0][0] == rows[2][0] == "ok"
+    with sqlite3.connect(tmp_path / campaign.STORE) as db:
+        (error,) = db.execute("SELECT error FROM runs WHERE seed = 1").fetchone()
+    assert "KilledWorker" in error
+
+
+def test_ctrl_c_keeps_the_stored_runs_and_the_same_command_computes_only_the_rest(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "c"
+    argv = ["campaign", SCENARIO, "--runs", "8", "--set", "duration=600", "--out", str(out)]
+    # As from a terminal: SIGINT raises KeyboardInterrupt (a background shell ignores it).
+    code = (
+        "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        f"from tools.cli import main; sys.exit(main({argv!r}))"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        try:
+            if len(stored(out)) >= 2:
+                break
+        except sqlite3.Error:  # not created yet
+            pass
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "interrupted" in err
+    kept = stored(out)
+    assert 2 <= len(kept) < 8
+    counts = campaign.run_campaign(SCENARIO, 8, out, settings=(("duration", "600"),))
+    assert counts["stored_before"] == len(kept) and counts["ok"] == 8 - len(kept)
+    assert sorted(stored(out)) == list(range(8))
