@@ -135,6 +135,9 @@ def test_the_report_gives_percentiles_goals_worst_seeds_and_the_rerun_command(tm
     worst = report["worst_seeds"]["seeds"][0]
     assert worst["attitude_error_deg.all.rms"] == max(values)
     assert report["rerun"] == f"adcs sim {SCENARIO} --seed {worst['seed']} --duration 60"
+    page = tmp_path / "cdf.png"
+    campaign.plot(tmp_path, ["attitude_error_deg.all.rms", "convergence_time_s"], str(page))
+    assert page.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and page.stat().st_size > 10_000
     # Through the command line: a goal missed at p95 is exit status 1.
     assert main(["campaign", "report", str(tmp_path), "--goal", "duration_s<10"]) == 1
     assert json.loads(capsys.readouterr().out)["goals"][0]["passed"] == 0
