@@ -52,24 +52,67 @@ def _compare(serial: dict[int, dict], stored: dict[int, dict]) -> dict:
     }
 
 
+def _gaps(out: Path) -> list[float]:
+    """Seconds between one run's end and the next run's start on the same worker: what the
+    engine costs a run once the cluster is up (scheduling, transfer, the store)."""
+    with sqlite3.connect(out / campaign.STORE) as db:
+        rows = db.execute("SELECT worker, started_unix, wall_s FROM runs").fetchall()
+    gaps = []
+    for worker in {w for w, *_ in rows}:
+        mine = sorted((s, w) for k, s, w in rows if k == worker)
+        gaps += [b[0] - (a[0] + a[1]) for a, b in zip(mine, mine[1:], strict=False)]
+    return gaps
+
+
+def _side_by_side(scenario: str, settings, runs_each: int) -> float:
+    """Two serial loops in two processes at once against one alone: the speed-up this
+    machine allows two processes, whatever runs them."""
+    code = (
+        "import sys, time; from tools import campaign; t = time.perf_counter(); "
+        f"[campaign.run_one({scenario!r}, s, {tuple(settings)!r}) "
+        f"for s in range(int(sys.argv[1]), int(sys.argv[1]) + {runs_each})]; "
+        "print(time.perf_counter() - t)"
+    )
+
+    def start(seed0: int) -> subprocess.Popen:
+        return subprocess.Popen(
+            [sys.executable, "-c", code, str(seed0)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
+
+    alone = float(start(0).communicate()[0])
+    pair = [start(0), start(runs_each)]
+    together = [float(p.communicate()[0]) for p in pair]
+    return 2 * alone / max(together)
+
+
 def speed(scenario: str, runs: int, settings, workers: int) -> dict:
+    ceiling = _side_by_side(scenario, settings, max(2, runs // 4))
     serial, serial_s = _serial(scenario, range(runs), settings)
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
         campaign.run_campaign(scenario, runs, tmp, settings=settings, workers=workers)
         cluster_s = time.perf_counter() - start
         stored, run_s = _stored(Path(tmp))
-    # What the engine adds: the cluster's worker-seconds beyond the runs' own seconds.
+        gaps = _gaps(Path(tmp))
+    # What the engine adds: the cluster's worker-seconds beyond the runs' own seconds
+    # (its start-up included), and between two runs of one worker (start-up excluded).
     overhead = (cluster_s * workers - run_s) / runs
+    gap = sorted(gaps)[len(gaps) // 2] if gaps else None
     return {
         "runs": runs,
         "serial_s": serial_s,
         "cluster_s": cluster_s,
         "speed_up": serial_s / cluster_s,
+        "two_processes_side_by_side_speed_up": ceiling,
         "mean_run_s_serial": serial_s / runs,
         "mean_run_s_on_workers": run_s / runs,
-        "engine_overhead_s_per_run": overhead,
-        "engine_overhead_fraction_of_a_run": overhead / (serial_s / runs),
+        "engine_s_per_run_with_start_up": overhead,
+        "engine_fraction_of_a_run_with_start_up": overhead / (serial_s / runs),
+        "engine_s_between_runs_median": gap,
+        "engine_fraction_of_a_run_between_runs": None if gap is None else gap / (serial_s / runs),
         **_compare(serial, stored),
     }
 

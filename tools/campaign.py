@@ -25,6 +25,7 @@ import argparse
 import hashlib
 import json
 import math
+import os
 import shlex
 import socket
 import sqlite3
@@ -38,7 +39,17 @@ from typing import Any
 
 STORE = "campaign.sqlite"
 SCHEMA = 1
-FIXED_COLUMNS = ("seed", "status", "wall_s", "host", "error", "params", "figures")
+FIXED_COLUMNS = (
+    "seed",
+    "status",
+    "wall_s",
+    "host",
+    "worker",
+    "started_unix",
+    "error",
+    "params",
+    "figures",
+)
 PERCENTILES = (50.0, 95.0, 99.7)
 
 
@@ -103,7 +114,12 @@ def run_one(scenario: str, seed: int, settings: tuple[tuple[str, str], ...]) -> 
     from tools.sim import SCENARIOS
 
     start = time.perf_counter()
-    row: dict[str, Any] = {"seed": seed, "host": socket.gethostname()}
+    row: dict[str, Any] = {
+        "seed": seed,
+        "host": socket.gethostname(),
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
+        "started_unix": time.time(),
+    }
     try:
         result = SCENARIOS[scenario](sim_args(scenario, seed, settings))
         result.pop("series", None)
@@ -147,7 +163,8 @@ class Store:
         )
         self.db.execute(
             "CREATE TABLE IF NOT EXISTS runs (seed INTEGER PRIMARY KEY, status TEXT NOT NULL,"
-            " wall_s REAL, host TEXT, error TEXT, params TEXT, figures TEXT)"
+            " wall_s REAL, host TEXT, worker TEXT, started_unix REAL, error TEXT, params TEXT,"
+            " figures TEXT)"
         )
         self.db.commit()
         stored = dict(self.db.execute("SELECT key, value FROM campaign"))
@@ -183,6 +200,8 @@ class Store:
             row["status"],
             row.get("wall_s"),
             row.get("host"),
+            row.get("worker"),
+            row.get("started_unix"),
             row.get("error"),
             json.dumps({"seed": row["seed"], "settings": self.plan["settings"]}),
             json.dumps(figures),
@@ -247,7 +266,24 @@ def _client(scheduler: str, workers: int, tries: int):
     import dask
     from distributed import Client, LocalCluster
 
-    dask.config.set({"distributed.scheduler.allowed-failures": max(0, tries - 1)})
+    dask.config.set(
+        {
+            "distributed.scheduler.allowed-failures": max(0, tries - 1),
+            # A run is seconds of pure Python on one thread beside the worker's own event
+            # loop: its statistical profiler, its 20 ms ticks and its memory manager (for
+            # results of a few kB) made each run 20-30 % slower than in a plain process
+            # (one worker, 10 runs of ts5.3c --duration 1200: 2.88 s against 2.23 s; with
+            # these settings 2.19 s against 2.14 s). The OS still ends a runaway worker,
+            # whose run then counts as a try.
+            "distributed.worker.profile.enabled": False,
+            "distributed.admin.tick.interval": "1s",
+            "distributed.admin.system-monitor.interval": "1s",
+            "distributed.worker.memory.target": False,
+            "distributed.worker.memory.spill": False,
+            "distributed.worker.memory.pause": False,
+            "distributed.worker.memory.terminate": False,
+        }
+    )
     if scheduler == "local":
         cluster = LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0"
@@ -441,9 +477,10 @@ def plot(directory: str | Path, keys: Sequence[str], path: str) -> None:
         hist.set_xlabel(key)
         hist.set_ylabel("runs")
         cdf.step(values, np.arange(1, len(values) + 1) / len(values), where="post")
-        cdf.axhline(0.95, linestyle=":", color="grey")
+        cdf.axhline(0.95, linestyle=":", color="grey", label="95 % of the runs")
         cdf.set_xlabel(key)
-        cdf.set_ylabel("fraction of runs ≤")
+        cdf.set_ylabel("fraction of runs ≤ x")
+        cdf.legend(loc="lower right")
         cdf.grid(alpha=0.3)
     fig.suptitle(f"{Path(directory).name}: {len(rows)} runs")
     fig.tight_layout()
