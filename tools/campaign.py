@@ -336,7 +336,9 @@ def run_campaign(
             ]
             seed_of = {f.key: seed for f, seed in zip(futures, todo, strict=True)}
             progress = _Progress(len(todo), progress_every_s, log)
-            for future in as_completed(futures):
+            pending = as_completed(futures)
+            del futures  # a stored result is released, not recomputed when its worker dies
+            for future in pending:
                 try:
                     row = future.result()
                 except (KilledWorker, CommClosedError) as exc:  # it took workers down
@@ -346,6 +348,7 @@ def run_campaign(
                         "error": f"{type(exc).__name__}: killed {tries} workers: {exc}",
                     }
                 store.add(row)
+                future.release()
                 counts[row["status"]] += 1
                 progress.update(row["status"] != "ok")
         finally:
