@@ -420,6 +420,8 @@ def test_adcs_sim_ts5_3c_writes_the_documented_json(tmp_path):
     ):
         assert key in data
     assert set(data["attitude_error_deg"]) == {"all", "sunlit", "eclipse"}
+    assert data["window"]["from_s"] == 600.0
+    assert set(data["after_convergence"]["attitude_error_deg"]) == {"all", "sunlit", "eclipse"}
     assert data["operation_switches"][0][1] == "ekf from deterministic"
     assert data["convergence_time_s"] is not None and data["convergence_time_s"] < 300
 
@@ -464,3 +466,22 @@ def test_the_albedo_scale_learns_only_at_a_converged_attitude_and_finds_the_brig
     assert settled.any() and first > 100  # converging from 180° takes a while
     assert np.all(scales[: first + 1] == 1.0)
     assert 1.05 < scales[-1] < 1.25  # 0.35 / 0.30 = 1.17, seen through the cosine error
+
+
+def test_the_figures_are_over_a_fixed_window_that_a_late_excursion_cannot_move():
+    """A 7° excursion at 3000 s of a run that converged at once: the fixed window (from
+    600 s) reports it in its maximum and its share of samples above 5°; the old window,
+    after the last sample at or above 5°, starts after it and could not."""
+    from tools.sim import ts5
+
+    t = ts5.START + np.arange(0.0, 4000.0)
+    err = np.full(len(t), 1.0)
+    err[3000:3010] = 7.0
+    out = ts5.summarise(
+        "x", 4000.0, 0.0, t, err, np.ones(len(t), bool), np.zeros(len(t)), [], 0.0, None
+    )
+    fixed = out["attitude_error_deg"]["all"]
+    assert fixed["max"] == 7.0 and fixed["fraction_above_5_deg"] == pytest.approx(10 / 3400)
+    assert out["window"]["samples"] == 3400
+    assert out["convergence_time_s"] == 3010.0  # reported apart, not the window's start
+    assert out["after_convergence"]["attitude_error_deg"]["all"]["max"] == 1.0

@@ -18,7 +18,7 @@ from tools import campaign  # noqa: E402
 from tools.cli import main  # noqa: E402
 
 SCENARIO = "ts5.3c"
-SHORT = (("duration", "60"),)
+SHORT = (("duration", "660"),)  # the figures' window starts at 600 s
 
 
 def physics(figures: dict) -> dict:
@@ -134,7 +134,7 @@ def test_the_report_gives_percentiles_goals_worst_seeds_and_the_rerun_command(tm
     assert never["passed"] == 0 and not never["met_at_p95"] and len(never["failing_seeds"]) == 4
     worst = report["worst_seeds"]["seeds"][0]
     assert worst["attitude_error_deg.all.rms"] == max(values)
-    assert report["rerun"] == f"adcs sim {SCENARIO} --seed {worst['seed']} --duration 60"
+    assert report["rerun"] == f"adcs sim {SCENARIO} --seed {worst['seed']} --duration 660"
     page = tmp_path / "cdf.png"
     campaign.plot(tmp_path, ["attitude_error_deg.all.rms", "convergence_time_s"], str(page))
     assert page.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and page.stat().st_size > 10_000

@@ -2,7 +2,9 @@
 
     python -m tools.ad_seeds [--seeds 10] [--scenarios ts5.1b,ts5.3c] [--jobs 2]
 
-Prints, per scenario, the worst (over the seeds) of each figure the goals speak of.
+Prints, per scenario, the worst (over the seeds) of each figure the goals speak of: over the
+fixed window of :data:`tools.sim.ts5.WINDOW_FROM_S` onwards, and (``old window``) over the
+samples after the convergence time, as the figures were reported before.
 """
 
 from __future__ import annotations
@@ -52,25 +54,34 @@ def main() -> None:
                 for k in ("clean", "albedo")
             }
         else:
+            fixed = ("attitude_error_deg",)
+            old = ("after_convergence", "attitude_error_deg")
             row = {
                 "convergence_time_s (worst)": worst(
                     float("inf") if r["convergence_time_s"] is None else r["convergence_time_s"]
                     for r in rs
                 ),
                 "converged runs": sum(r["convergence_time_s"] is not None for r in rs),
-                "sunlit rms (worst)": worst(
-                    field(r, "attitude_error_deg", "sunlit", "rms") for r in rs
+                "sunlit rms (worst)": worst(field(r, *fixed, "sunlit", "rms") for r in rs),
+                "sunlit max (worst)": worst(field(r, *fixed, "sunlit", "max") for r in rs),
+                "sunlit >5° share (worst)": worst(
+                    field(r, *fixed, "sunlit", "fraction_above_5_deg") for r in rs
                 ),
-                "sunlit max (worst)": worst(
-                    field(r, "attitude_error_deg", "sunlit", "max") for r in rs
-                ),
-                "eclipse rms (worst)": worst(
-                    field(r, "attitude_error_deg", "eclipse", "rms") for r in rs
-                ),
-                "all rms (worst)": worst(field(r, "attitude_error_deg", "all", "rms") for r in rs),
+                "eclipse rms (worst)": worst(field(r, *fixed, "eclipse", "rms") for r in rs),
+                "eclipse max (worst)": worst(field(r, *fixed, "eclipse", "max") for r in rs),
+                "all rms (worst)": worst(field(r, *fixed, "all", "rms") for r in rs),
                 "rate rms °/s (worst)": worst(field(r, "rate_error_deg_s", "rms") for r in rs),
                 "max after first fix (worst)": worst(
                     r.get("max_error_after_first_fix_deg") for r in rs
+                ),
+                "old window: sunlit rms (worst)": worst(
+                    field(r, *old, "sunlit", "rms") for r in rs
+                ),
+                "old window: sunlit max (worst)": worst(
+                    field(r, *old, "sunlit", "max") for r in rs
+                ),
+                "old window: eclipse rms (worst)": worst(
+                    field(r, *old, "eclipse", "rms") for r in rs
                 ),
             }
         table[name] = row

@@ -97,8 +97,12 @@ def rms(values: list[float]) -> float | None:
     return float(np.sqrt(np.mean(np.square(values)))) if values else None
 
 
+THRESHOLDS_DEG = (2.0, 5.0, 8.0)
+
+
 def error_stats(values) -> dict | None:
-    """``{rms, p95, max}`` of a series of errors, None when empty."""
+    """``{rms, p95, max}`` of a series of errors and the fraction of its samples above each
+    of :data:`THRESHOLDS_DEG` (``fraction_above_5_deg``), None when empty."""
     v = np.asarray(values, dtype=float)
     if v.size == 0:
         return None
@@ -106,4 +110,5 @@ def error_stats(values) -> dict | None:
         "rms": float(np.sqrt(np.mean(v**2))),
         "p95": float(np.percentile(v, 95)),
         "max": float(v.max()),
+        **{f"fraction_above_{x:g}_deg": float(np.mean(v > x)) for x in THRESHOLDS_DEG},
     }

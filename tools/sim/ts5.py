@@ -37,6 +37,11 @@ from tools.sim.scenario import START_UNIX as START
 
 DURATION = 9000.0
 CONVERGED_DEG = 5.0
+# The accuracy figures are over a fixed, declared window: every sample from this long after
+# the start to the end (the same for every seed, whatever the filter does). The old figures,
+# over the samples after the convergence time, are kept beside them: that window started
+# after the last sample at or above 5°, so its maximum could never reach 5°.
+WINDOW_FROM_S = 600.0
 
 
 def initial_attitude() -> np.ndarray:
@@ -103,24 +108,37 @@ def summarise(
         conv_index = int(bad[-1] + 1)
     else:
         conv_index = None
-    after = slice(conv_index, None) if conv_index is not None else slice(0, 0)
-    e_after, s_after = err[after], sunlit[after]
-    if not judged.all():  # deterministic: statistics of the fresh solutions
-        keep = judged[after]
-        e_after, s_after = e_after[keep], s_after[keep]
-    r_after = rate_err[after]
-    r_after = r_after[np.isfinite(r_after)]
+    after = np.zeros(len(err), dtype=bool)
+    if conv_index is not None:
+        after[conv_index:] = True
+    window = (t - START >= WINDOW_FROM_S) if len(t) else after
+    # Deterministic scenarios: statistics of the fresh solutions.
+    fixed, converged = window & judged, after & judged
+    r_window = rate_err[window & np.isfinite(rate_err)]
+    r_after = rate_err[after & np.isfinite(rate_err)]
+
+    def by_light(mask: np.ndarray) -> dict:
+        return {
+            "all": error_stats(list(err[mask])),
+            "sunlit": error_stats(list(err[mask & sunlit])),
+            "eclipse": error_stats(list(err[mask & ~sunlit])),
+        }
+
+    def rms(x: np.ndarray) -> float | None:
+        return float(np.sqrt(np.mean(x**2))) if len(x) else None
+
     result = {
         "scenario": name,
         "duration_s": duration,
         "wall_s": wall,
+        "window": {"from_s": WINDOW_FROM_S, "to_s": duration, "samples": int(fixed.sum())},
         "convergence_time_s": (float(t[conv_index] - START) if conv_index is not None else None),
-        "attitude_error_deg": {
-            "all": error_stats(list(e_after)),
-            "sunlit": error_stats(list(e_after[s_after])),
-            "eclipse": error_stats(list(e_after[~s_after])),
+        "attitude_error_deg": by_light(fixed),
+        "rate_error_deg_s": {"rms": rms(r_window)},
+        "after_convergence": {  # the old window, for comparison
+            "attitude_error_deg": by_light(converged),
+            "rate_error_deg_s": {"rms": rms(r_after)},
         },
-        "rate_error_deg_s": {"rms": float(np.sqrt(np.mean(r_after**2))) if len(r_after) else None},
         "collinear_s": collinear_s,
         "operation_switches": switches,
     }
