@@ -7,7 +7,6 @@ import json
 import os
 import signal
 import sqlite3
-import threading
 import time
 
 import pytest
@@ -78,48 +77,15 @@ def test_a_run_that_raises_is_a_failed_row_with_its_error(tmp_path, monkeypatch)
     assert stored(tmp_path)[7][0] == "failed"
 
 
-def test_workers_killed_mid_campaign_lose_no_run_and_change_no_figure(tmp_path):
+def test_workers_killed_mid_campaign_lose_no_run_and_change_no_figure():
     """Three SIGKILLs of busy workers: their runs go to another worker (the nanny brings the
     killed one back); every seed is stored once, with the figures of the serial run."""
-    from distributed import Client, LocalCluster
+    from tools.bench_campaign import kill
 
-    settings = (("duration", "900"),)  # long enough to be killed in the middle
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True)
-    kills = []
-    try:
-        with Client(cluster) as client:
-            stop = threading.Event()
-
-            def killer():
-                while len(kills) < 3 and not stop.is_set():
-                    busy = [a for a, keys in client.processing().items() if keys]
-                    if busy and time.monotonic() - (kills[-1][0] if kills else 0) > 2.0:
-                        pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
-                        time.sleep(0.5)  # into the run
-                        os.kill(pid, signal.SIGKILL)
-                        kills.append((time.monotonic(), pid))
-                    time.sleep(0.2)
-
-            thread = threading.Thread(target=killer, daemon=True)
-            thread.start()
-            counts = campaign.run_campaign(
-                SCENARIO,
-                8,
-                tmp_path,
-                settings=settings,
-                scheduler=cluster.scheduler_address,
-                tries=5,
-            )
-            stop.set()
-            thread.join()
-    finally:
-        cluster.close()
-    assert len(kills) == 3
-    assert counts == {"stored_before": 0, "ok": 8, "failed": 0}
-    rows = stored(tmp_path)
-    assert sorted(rows) == list(range(8))
-    for seed in (0, 5):
-        assert rows[seed] == ("ok", serial(seed, settings))
+    result = kill(SCENARIO, 8, (("duration", "900"),), kills=3, into_run_s=0.5, between_s=1.5)
+    assert result["kills"] == 3
+    assert result["counts"] == {"stored_before": 0, "ok": 8, "failed": 0}
+    assert result["stored"] == result["identical"] == result["seeds"] == 8
 
 
 def test_the_report_gives_percentiles_goals_worst_seeds_and_the_rerun_command(tmp_path, capsys):

@@ -151,7 +151,16 @@ def external(scenario: str, runs: int, settings) -> dict:
     return {"scheduler": f"tcp://127.0.0.1:{port}", "workers": 2, **_compare(serial, stored)}
 
 
-def kill(scenario: str, runs: int, settings, kills: int) -> dict:
+def kill(
+    scenario: str,
+    runs: int,
+    settings,
+    kills: int,
+    into_run_s: float = 1.0,
+    between_s: float = 3.0,
+) -> dict:
+    """``kills`` SIGKILLs of a busy worker, each ``into_run_s`` into a run and
+    ``between_s`` apart; the stored figures against the serial ones."""
     from distributed import Client, LocalCluster
 
     serial, _ = _serial(scenario, range(runs), settings)
@@ -166,10 +175,10 @@ def kill(scenario: str, runs: int, settings, kills: int) -> dict:
                         busy = [a for a, keys in client.processing().items() if keys]
                         if busy:
                             pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
-                            time.sleep(1.0)  # into its run
+                            time.sleep(into_run_s)
                             os.kill(pid, signal.SIGKILL)
                             done.append(pid)
-                            time.sleep(3.0)
+                            time.sleep(between_s)
                         time.sleep(0.2)
 
                 thread = threading.Thread(target=killer, daemon=True)
