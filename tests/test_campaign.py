@@ -60,6 +60,21 @@ def test_another_configuration_is_refused_rather_than_mixed_in(tmp_path):
         campaign.run_campaign(SCENARIO, 2, out, settings=(("duration", "90"),), workers=1)
     with pytest.raises(campaign.CampaignError, match="adcs sim"):
         campaign.run_campaign(SCENARIO, 1, tmp_path / "d", settings=(("no_such", "1"),))
+    with pytest.raises(campaign.CampaignError, match="--workers 0"):
+        campaign.run_campaign(SCENARIO, 1, tmp_path / "e", workers=0)
+    with pytest.raises(campaign.CampaignError, match="no scenario"):
+        campaign.run_campaign("ts9", 1, tmp_path / "f")
+
+
+def test_a_figure_of_any_name_is_a_column_of_its_own(tmp_path):
+    store = campaign.Store(tmp_path, campaign.Plan(SCENARIO, SHORT))
+    odd = 'a "quoted" name; DROP TABLE runs'
+    store.add({"seed": 0, "status": "ok", "figures": {odd: 1.5}})
+    store.close()
+    with sqlite3.connect(tmp_path / campaign.STORE) as db:
+        assert db.execute(f'SELECT "{odd.replace(chr(34), chr(34) * 2)}" FROM runs').fetchone() == (
+            1.5,
+        )
 
 
 def test_a_run_that_raises_is_a_failed_row_with_its_error(tmp_path, monkeypatch):

@@ -148,6 +148,11 @@ class Plan:
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def _identifier(name: str) -> str:
+    """``name`` as an SQL identifier, whatever it holds (a figure's name is data)."""
+    return '"' + name.replace('"', '""') + '"'
+
+
 class Store:
     """``DIR/campaign.sqlite``: the plan and one row per run."""
 
@@ -192,7 +197,7 @@ class Store:
         figures = row.get("figures") or {}
         for name in figures:
             if name not in self.columns:
-                self.db.execute(f'ALTER TABLE runs ADD COLUMN "{name}"')
+                self.db.execute(f"ALTER TABLE runs ADD COLUMN {_identifier(name)}")
                 self.columns.append(name)
         names = [*FIXED_COLUMNS, *figures]
         values = [
@@ -207,7 +212,7 @@ class Store:
             json.dumps(figures),
             *figures.values(),
         ]
-        quoted = ", ".join(f'"{n}"' for n in names)
+        quoted = ", ".join(_identifier(n) for n in names)
         with self.db:
             self.db.execute(
                 f"INSERT OR REPLACE INTO runs ({quoted}) VALUES ({', '.join('?' * len(names))})",
@@ -314,6 +319,9 @@ def run_campaign(
     from tools.sim import SCENARIOS
 
     log = log or sys.stderr
+    for name, value in (("--runs", runs), ("--workers", workers), ("--tries", tries)):
+        if value < 1:
+            raise CampaignError(f"{name} {value}: expected at least 1")
     if scenario not in SCENARIOS:
         raise CampaignError(f"no scenario {scenario!r}; one of {', '.join(sorted(SCENARIOS))}")
     plan = Plan(scenario, tuple(settings))
