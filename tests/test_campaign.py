@@ -181,3 +181,31 @@ def test_ctrl_c_keeps_the_stored_runs_and_the_same_command_computes_only_the_res
     counts = campaign.run_campaign(SCENARIO, 8, out, settings=(("duration", "600"),))
     assert counts["stored_before"] == len(kept) and counts["ok"] == 8 - len(kept)
     assert sorted(stored(out)) == list(range(8))
+
+
+def test_dispersed_options_are_drawn_per_seed_stored_and_in_the_rerun_command(tmp_path):
+    """``--dispersions``: each seed draws its own orbit plane; the draw depends on the seed
+    alone, is stored as a column, is part of the configuration, and the re-run command
+    carries it."""
+    spec = tmp_path / "d.toml"
+    spec.write_text('[raan_deg]\ndistribution = "uniform"\nlow = -60.0\nhigh = 60.0\n')
+    dispersions = campaign.load_dispersions(spec)
+    out = tmp_path / "c"
+    campaign.run_campaign(SCENARIO, 3, out, settings=SHORT, workers=2, dispersions=dispersions)
+    with sqlite3.connect(out / campaign.STORE) as db:
+        drawn = dict(db.execute('SELECT seed, "param.raan_deg" FROM runs').fetchall())
+    plan = campaign.Plan(SCENARIO, SHORT, dispersions)
+    assert len(set(drawn.values())) == 3 and all(-60 <= v <= 60 for v in drawn.values())
+    for seed in (0, 2):
+        settings = plan.settings_for(seed)
+        assert dict(settings)["raan_deg"] == repr(drawn[seed])
+        assert stored(out)[seed] == ("ok", serial(seed, settings))
+    with pytest.raises(campaign.CampaignError, match="another campaign"):
+        campaign.run_campaign(SCENARIO, 3, out, settings=SHORT, workers=1)  # without them
+    report = campaign.report(out, ["attitude_error_deg.all.rms<1e9"])
+    worst = report["worst_seeds"]["seeds"][0]["seed"]
+    assert f"--raan-deg {drawn[worst]!r}" in report["rerun"]
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[raan_deg]\ndistribution = "lognormal"\n')
+    with pytest.raises(campaign.CampaignError, match="distribution"):
+        campaign.load_dispersions(bad)

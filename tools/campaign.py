@@ -120,6 +120,7 @@ def run_one(scenario: str, seed: int, settings: tuple[tuple[str, str], ...]) -> 
         "worker": f"{socket.gethostname()}:{os.getpid()}",
         "started_unix": time.time(),
     }
+    row["settings"] = [list(s) for s in settings]
     try:
         result = SCENARIOS[scenario](sim_args(scenario, seed, settings))
         result.pop("series", None)
@@ -134,18 +135,91 @@ def run_one(scenario: str, seed: int, settings: tuple[tuple[str, str], ...]) -> 
 # --- the store ---------------------------------------------------------------------------
 
 
+DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "sigma"), "choice": ("values",)}
+
+Dispersion = tuple[str, tuple[tuple[str, Any], ...]]  # (option, sorted (field, value) pairs)
+
+
+def load_dispersions(path: str | Path) -> tuple[Dispersion, ...]:
+    """A TOML table per ``adcs sim`` option drawn per seed, e.g.::
+
+    [raan_deg]
+    distribution = "uniform"   # low, high; or "normal": mean, sigma; "choice": values
+    low = -60.0
+    high = 60.0
+    """
+    import tomllib
+
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise CampaignError(f"--dispersions {path}: {exc}") from None
+    out = []
+    for option, spec in sorted(data.items()):
+        kind = spec.get("distribution") if isinstance(spec, dict) else None
+        if kind not in DISTRIBUTIONS:
+            raise CampaignError(
+                f"--dispersions {path}: [{option}] needs distribution = one of "
+                f"{', '.join(DISTRIBUTIONS)}"
+            )
+        fields = DISTRIBUTIONS[kind]
+        if set(spec) != {"distribution", *fields}:
+            raise CampaignError(
+                f"--dispersions {path}: [{option}] {kind} takes {', '.join(fields)}"
+            )
+        numbers = spec["values"] if kind == "choice" else [spec[k] for k in fields]
+        if not numbers or not all(isinstance(x, int | float | str) for x in numbers):
+            raise CampaignError(f"--dispersions {path}: [{option}]: expected numbers")
+        pairs = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in spec.items()))
+        out.append((option, pairs))
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class Plan:
     scenario: str
     settings: tuple[tuple[str, str], ...]
+    dispersions: tuple[Dispersion, ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
-        return {"schema": SCHEMA, "scenario": self.scenario, "settings": list(self.settings)}
+        return {
+            "schema": SCHEMA,
+            "scenario": self.scenario,
+            "settings": list(self.settings),
+            "dispersions": {o: dict(p) for o, p in self.dispersions},
+        }
+
+    def settings_for(self, seed: int) -> tuple[tuple[str, str], ...]:
+        """The fixed settings and this seed's draw of each dispersed option (a stream of
+        its own per seed and option: the same seed draws the same values anywhere)."""
+        import numpy as np
+
+        drawn = []
+        for index, (option, pairs) in enumerate(self.dispersions):
+            spec = dict(pairs)
+            rng = np.random.default_rng([seed, 0xD15, index])
+            kind = spec["distribution"]
+            if kind == "uniform":
+                value: Any = float(rng.uniform(spec["low"], spec["high"]))
+            elif kind == "normal":
+                value = float(rng.normal(spec["mean"], spec["sigma"]))
+            else:
+                value = spec["values"][int(rng.integers(len(spec["values"])))]
+            drawn.append((option, repr(value) if isinstance(value, float) else str(value)))
+        return self.settings + tuple(drawn)
 
     @property
     def digest(self) -> str:
         text = json.dumps(self.as_dict(), sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _number(text: str) -> float | str:
+    try:
+        return float(text)
+    except ValueError:
+        return text
 
 
 def _identifier(name: str) -> str:
@@ -194,7 +268,12 @@ class Store:
 
     def add(self, row: dict[str, Any]) -> None:
         """Store one run (its figures also as columns, added as new ones appear)."""
-        figures = row.get("figures") or {}
+        drawn = {
+            f"param.{k}": _number(v)
+            for k, v in (row.get("settings") or [])
+            if k in self.plan.get("dispersions", {})
+        }
+        figures = {**drawn, **(row.get("figures") or {})}
         for name in figures:
             if name not in self.columns:
                 self.db.execute(f"ALTER TABLE runs ADD COLUMN {_identifier(name)}")
@@ -208,8 +287,8 @@ class Store:
             row.get("worker"),
             row.get("started_unix"),
             row.get("error"),
-            json.dumps({"seed": row["seed"], "settings": self.plan["settings"]}),
-            json.dumps(figures),
+            json.dumps({"seed": row["seed"], "settings": row.get("settings")}),
+            json.dumps(row.get("figures") or {}),
             *figures.values(),
         ]
         quoted = ", ".join(_identifier(n) for n in names)
@@ -309,6 +388,7 @@ def run_campaign(
     progress_every_s: float = 10.0,
     log=None,
     run=run_one,
+    dispersions: tuple[Dispersion, ...] = (),
 ) -> dict[str, int]:
     """Run the seeds ``seed0 … seed0 + runs − 1`` not yet in ``out``; returns counts.
     ``run(scenario, seed, settings) -> row``: the run function (:func:`run_one`)."""
@@ -324,8 +404,8 @@ def run_campaign(
             raise CampaignError(f"{name} {value}: expected at least 1")
     if scenario not in SCENARIOS:
         raise CampaignError(f"no scenario {scenario!r}; one of {', '.join(sorted(SCENARIOS))}")
-    plan = Plan(scenario, tuple(settings))
-    sim_args(scenario, seed0, plan.settings)  # a bad setting fails here, not on the workers
+    plan = Plan(scenario, tuple(settings), dispersions)
+    sim_args(scenario, seed0, plan.settings_for(seed0))  # a bad one fails here, not on workers
     store = Store(out, plan)
     try:
         todo = [s for s in range(seed0, seed0 + runs) if s not in store.seeds()]
@@ -338,7 +418,12 @@ def run_campaign(
                 print(f"dashboard: {client.dashboard_link}", file=log)
             futures = [
                 client.submit(
-                    run, scenario, seed, plan.settings, key=f"{plan.digest}-{seed}", pure=False
+                    run,
+                    scenario,
+                    seed,
+                    plan.settings_for(seed),
+                    key=f"{plan.digest}-{seed}",
+                    pure=False,
                 )
                 for seed in todo
             ]
@@ -352,6 +437,7 @@ def run_campaign(
                 except (KilledWorker, CommClosedError) as exc:  # it took workers down
                     row = {
                         "seed": seed_of[future.key],
+                        "settings": [list(s) for s in plan.settings_for(seed_of[future.key])],
                         "status": "failed",
                         "error": f"{type(exc).__name__}: killed {tries} workers: {exc}",
                     }
@@ -452,9 +538,15 @@ def report(
         worst = [{"seed": r["seed"], worst_key: r[worst_key]} for r in ranked[:5]]
     settings = [tuple(s) for s in plan["settings"]]
     rerun_seed = worst[0]["seed"] if worst else (ok[0]["seed"] if ok else 0)
+    rerun_settings = settings
+    for r in rows:  # with the values this seed drew
+        params = json.loads(r["params"] or "{}")
+        if r["seed"] == rerun_seed and params.get("settings") is not None:
+            rerun_settings = [tuple(s) for s in params["settings"]]
     return {
         "scenario": plan["scenario"],
         "settings": dict(settings),
+        "dispersions": plan.get("dispersions", {}),
         "runs": len(rows),
         "ok": len(ok),
         "failed": [{"seed": r["seed"], "error": r["error"]} for r in rows if r["status"] != "ok"],
@@ -462,7 +554,7 @@ def report(
         "figures": figures,
         "goals": verdicts,
         "worst_seeds": {"by": worst_key, "seeds": worst},
-        "rerun": "adcs " + shlex.join(sim_argv(plan["scenario"], rerun_seed, settings)),
+        "rerun": "adcs " + shlex.join(sim_argv(plan["scenario"], rerun_seed, rerun_settings)),
     }
 
 

@@ -348,6 +348,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             args.scheduler,
             args.workers,
             args.tries,
+            dispersions=campaign.load_dispersions(args.dispersions) if args.dispersions else (),
         )
     except campaign.CampaignError as exc:
         print(f"adcs campaign: {exc}", file=sys.stderr)
@@ -615,6 +616,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="KEY=VALUE",
         help="an `adcs sim` option for every run, e.g. duration=1200, law=smc, wheels=true",
+    )
+    cp.add_argument(
+        "--dispersions",
+        metavar="FILE.toml",
+        help="options drawn per seed: a table per `adcs sim` option with distribution = "
+        "uniform (low, high), normal (mean, sigma) or choice (values)",
     )
     cp.add_argument(
         "--scheduler",
