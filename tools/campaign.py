@@ -310,37 +310,28 @@ class Store:
 # --- the engine --------------------------------------------------------------------------
 
 
-class _Progress:
-    """Runs done, failures and time left: a bar on a terminal, else a line every
-    ``every_s`` seconds."""
+class _RunCounter:
+    """Runs done, failures and time left, for :class:`tools.sim.harness.Progress`."""
 
-    def __init__(self, total: int, every_s: float = 10.0, out=None) -> None:
-        self.total, self.every_s, self.out = total, every_s, out or sys.stderr
-        self.tty = self.out.isatty()
-        self.start = self._last = time.monotonic()
+    def __init__(self, total: int, every_s: float, out) -> None:
+        from tools.sim.harness import Progress
+
+        self.bar = Progress("campaign", total, every_s, out)
+        self.total, self.start = total, time.monotonic()
         self.done = self.failed = 0
 
     def update(self, failed: bool) -> None:
         self.done += 1
         self.failed += failed
-        now = time.monotonic()
-        if not self.tty and now - self._last < self.every_s and self.done < self.total:
-            return
-        self._last = now
-        rate = self.done / max(now - self.start, 1e-9)
-        left = (self.total - self.done) / rate if rate > 0 else math.inf
-        text = (
+        rate = self.done / max(time.monotonic() - self.start, 1e-9)
+        left = (self.total - self.done) / rate
+        self.bar.update(
+            self.done,
             f"{self.done}/{self.total} runs, {self.failed} failed, "
-            f"{left:.0f} s left at {rate * 60:.1f} runs/min"
+            f"{left:.0f} s left at {rate * 60:.1f} runs/min",
         )
-        if self.tty:
-            filled = int(30 * self.done / max(self.total, 1))
-            print(f"\r[{'#' * filled}{'.' * (30 - filled)}] {text}", end="", file=self.out)
-            if self.done == self.total:
-                print(file=self.out)
-        else:
-            print(text, file=self.out)
-        self.out.flush()
+        if self.done == self.total:
+            self.bar.close()
 
 
 def _client(scheduler: str, workers: int, tries: int):
@@ -428,7 +419,7 @@ def run_campaign(
                 for seed in todo
             ]
             seed_of = {f.key: seed for f, seed in zip(futures, todo, strict=True)}
-            progress = _Progress(len(todo), progress_every_s, log)
+            progress = _RunCounter(len(todo), progress_every_s, log)
             pending = as_completed(futures)
             del futures  # a stored result is released, not recomputed when its worker dies
             for future in pending:

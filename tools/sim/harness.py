@@ -58,30 +58,36 @@ class Loop:
 
 
 class Progress:
-    """A one-line progress bar on a terminal (silent when stderr is not one)."""
+    """A one-line progress bar on a terminal; elsewhere silent, or a line every
+    ``every_s`` seconds when given (and at the end)."""
 
-    def __init__(self, label: str, total: float) -> None:
-        self.label, self.total = label, total
-        self.enabled = sys.stderr.isatty()
-        self._last = 0.0
+    def __init__(self, label: str, total: float, every_s: float | None = None, out=None) -> None:
+        self.label, self.total, self.every_s = label, total, every_s
+        self.out = out or sys.stderr
+        self.tty = self.out.isatty()
+        self.enabled = self.tty or every_s is not None
+        self._last = 0.0 if self.tty else time.monotonic()
 
-    def update(self, done: float) -> None:
-        if not self.enabled or time.monotonic() - self._last < 0.2:
+    def update(self, done: float, text: str = "") -> None:
+        """``done`` of ``total``; ``text``: what else to show (failures, time left)."""
+        if not self.enabled:
+            return
+        interval = 0.2 if self.tty else self.every_s
+        if time.monotonic() - self._last < interval and done < self.total:
             return
         self._last = time.monotonic()
-        width = 30
-        filled = int(width * min(1.0, done / self.total))
-        bar = "#" * filled + "." * (width - filled)
-        print(
-            f"\r{self.label} [{bar}] {100 * done / self.total:5.1f}%",
-            end="",
-            file=sys.stderr,
-            flush=True,
-        )
+        share = min(1.0, done / self.total) if self.total else 1.0
+        if self.tty:
+            filled = int(30 * share)
+            bar = "#" * filled + "." * (30 - filled)
+            line = f"\r{self.label} [{bar}] {100 * share:5.1f}% {text}"
+            print(line, end="", file=self.out, flush=True)
+        else:
+            print(f"{self.label} {100 * share:5.1f}% {text}", file=self.out, flush=True)
 
     def close(self) -> None:
-        if self.enabled:
-            print(file=sys.stderr)
+        if self.tty:
+            print(file=self.out)
 
 
 def sun_plane_raan(unix_time: float, offset_deg: float = 0.0) -> float:
