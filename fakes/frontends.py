@@ -15,12 +15,41 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from flightsw import constants as k
 from hal.icd import board as hw
 from hal.pic.board import Strap
+
+if TYPE_CHECKING:
+    from fakes.world.spacecraft import SensorTruth
+
+# The parts' data sheets, as the truth's own: what a unit does before any calibration.
+SILONEX_SHORT_CIRCUIT_A = 1.3e-3  # SLCD-61N8 at the flux below (ADS §5.2.2)
+SILONEX_REFERENCE_FLUX_W_M2 = 1428.0
+SILONEX_TEMPERATURE_COEFFICIENT = -0.00233  # per °C, from 25 °C
+SILONEX_REFERENCE_TEMPERATURE_C = 25.0
+BETATHERM_10K3A1A = (1.129241e-3, 2.341077e-4, 8.775468e-8)  # Steinhart-Hart A, B, C
+
+# Angular response of a cosine photodiode behind its window, relative to cos θ: the
+# shape of a measured curve (Fresnel loss of the glass, the package's rim shading the die
+# at grazing light), 0° to 90° in 10° steps. Each unit's own table multiplies it by a
+# smooth random ripple (:func:`unit_angular_response`).
+ANGULAR_RESPONSE_DEG = np.arange(0.0, 91.0, 10.0)
+ANGULAR_RESPONSE_REL = np.array(
+    [1.000, 1.000, 0.998, 0.995, 0.990, 0.980, 0.965, 0.930, 0.860, 0.500]
+)
+
+
+def unit_angular_response(rng: np.random.Generator, ripple: float = 0.02) -> np.ndarray:
+    """One unit's measured-style table: the typical curve times ``1 + ripple·ε(θ)``, ε a
+    smooth random curve (two seeded harmonics), 1 at normal incidence."""
+    theta = np.radians(ANGULAR_RESPONSE_DEG)
+    a, b = rng.normal(size=2)
+    eps = a * np.sin(2 * theta) + b * (1 - np.cos(4 * theta)) / 2
+    return ANGULAR_RESPONSE_REL * (1 + ripple * eps)
+
 
 VOLTS_PER_COUNT = hw.ADC_VOLTS_PER_COUNT
 
@@ -83,36 +112,36 @@ def constant_environment() -> Environment:
 class SunSensor:
     """Silonex cosine photodiode with its zero-bias amplifier (0-1.7 mA -> 0-5 V).
 
-    Short-circuit current ``I = I_sc · (E_sun·cos' θ + E_albedo)/1428 · (1 + TC·(T − 25))``
-    with TC = −0.233 %/°C. The cosine error is modelled as an angle error
-    ``δ(θ) = a·sin 2θ`` (RMS over 0-90° is ``a/√2``; the default ``a`` = 2.6° gives the
-    measured RMS of 1.84°, peak 2.6° < the measured 3.5° maximum). White noise of
-    ``noise_counts`` σ per conversion (the report's ±100 bit peak-to-peak ~ 6σ).
+    Short-circuit current ``I = g · I_sc · (E_sun cos θ · R(θ) + E_albedo)/1428 ·
+    (1 + TC·(T − 25))`` with TC = −0.233 %/°C, ``R(θ)`` the unit's angular response table
+    (interpolated; not the form the flight software inverts), ``g`` the unit's gain against
+    the data sheet. White noise of ``noise_counts`` σ per conversion (the report's ±100 bit
+    peak-to-peak ~ 6σ).
     """
 
     normal: np.ndarray
-    cosine_error_deg: float = 2.6
-    short_circuit_a: float = k.SUN_SHORT_CIRCUIT_A
-    temperature_coefficient: float = k.SUN_TEMPERATURE_COEFFICIENT
+    response: np.ndarray = field(default_factory=lambda: ANGULAR_RESPONSE_REL.copy())
+    short_circuit_a: float = SILONEX_SHORT_CIRCUIT_A
+    temperature_coefficient: float = SILONEX_TEMPERATURE_COEFFICIENT
     noise_counts: float = 100.0 / 6.0
     shorted: bool = False  # fault: output at the positive rail
     dead: bool = False  # fault: no output
-    gain: float = 1.0  # 1 when calibrated; a drift out of calibration moves it
+    gain: float = 1.0  # against the data sheet; a drift out of calibration moves it
 
     def current_a(self, env: Environment, face: int) -> float:
         cos_theta = float(np.dot(self.normal, env.sun_body))
         direct = 0.0
         if cos_theta > 0 and env.solar_irradiance_w_m2 > 0:
-            theta = math.acos(min(1.0, cos_theta))
-            theta_eff = theta + math.radians(self.cosine_error_deg) * math.sin(2 * theta)
-            direct = env.solar_irradiance_w_m2 * max(0.0, math.cos(theta_eff))
+            theta_deg = math.degrees(math.acos(min(1.0, cos_theta)))
+            relative = float(np.interp(theta_deg, ANGULAR_RESPONSE_DEG, self.response))
+            direct = env.solar_irradiance_w_m2 * cos_theta * relative
         flux = direct + float(env.albedo_w_m2[face])
-        temp = float(env.face_temperature_c[face]) - k.SUN_REFERENCE_TEMPERATURE_C
+        temp = float(env.face_temperature_c[face]) - SILONEX_REFERENCE_TEMPERATURE_C
         return (
             self.gain
             * self.short_circuit_a
             * flux
-            / k.SOLAR_FLUX_MAX_W_M2
+            / SILONEX_REFERENCE_FLUX_W_M2
             * (1 + self.temperature_coefficient * temp)
         )
 
@@ -137,8 +166,9 @@ def thermistor_resistance(temperature_c: float | np.ndarray) -> float | np.ndarr
     one = isinstance(temperature_c, float | int)
     xp = math if one else np  # one sensor: math is ten times cheaper than 0-d numpy
     t = temperature_c if one else np.asarray(temperature_c, dtype=float)
-    p = k.STEINHART_HART_B / k.STEINHART_HART_C
-    q = (k.STEINHART_HART_A - 1.0 / (t + 273.15)) / k.STEINHART_HART_C
+    sh_a, sh_b, sh_c = BETATHERM_10K3A1A
+    p = sh_b / sh_c
+    q = (sh_a - 1.0 / (t + 273.15)) / sh_c
     root = xp.sqrt(q * q / 4 + p**3 / 27)
     return xp.exp(xp.cbrt(-q / 2 + root) + xp.cbrt(-q / 2 - root))
 
@@ -237,8 +267,11 @@ class SensorFrontEnds:
     """All analog inputs of the attitude board, driven by an environment over time.
 
     ``environment(t)`` gives the physical inputs at time ``t``; the firmware calls
-    :meth:`update` at the start of each of its seconds. Per-unit variations (cosine error,
-    bridge offsets, linearity) are drawn from ``seed`` unless given.
+    :meth:`update` at the start of each of its seconds. ``truth`` is the sensors as built
+    (gains, mounting, magnetometer scale, misalignment and hard-iron bias, thermistor
+    biases; :class:`fakes.world.spacecraft.SensorTruth`, None: the data sheet's); the
+    per-unit variations no one calibrates (angular response, bridge offsets, linearity) are
+    drawn from ``seed`` unless given.
     """
 
     environment: Callable[[float], Environment] = field(default=lambda t: constant_environment())
@@ -248,20 +281,28 @@ class SensorFrontEnds:
     magnetometer: list[MagnetoresistiveBridge] = field(default_factory=list)
     current_sense: list[CurrentSense] = field(default_factory=list)
     references: dict[str, VoltageReference] = field(default_factory=dict)
+    truth: SensorTruth | None = None
 
     def __post_init__(self) -> None:
         self.rng = NormalPool(np.random.default_rng(self.seed))
         unit = np.random.default_rng([self.seed, 1])  # per-unit build variation
+        t = self.truth
         if not self.sun:
             self.sun = [
                 SunSensor(
-                    normal=hw.SUN_SENSOR_NORMALS_SCB[i],
-                    cosine_error_deg=2.6 * (1 + 0.1 * unit.standard_normal()),
+                    normal=(
+                        hw.SUN_SENSOR_NORMALS_SCB[i]
+                        if t is None
+                        else t.sun_normal(i, hw.SUN_SENSOR_NORMALS_SCB[i])
+                    ),
+                    response=unit_angular_response(unit),
+                    gain=1.0 if t is None else float(t.sun_gain[i]),
                 )
                 for i in range(6)
             ]
         if not self.thermistors:
-            self.thermistors = [Thermistor() for _ in range(6)]
+            bias = (1.0,) * 6 if t is None else t.thermistor_bias_c
+            self.thermistors = [Thermistor(bias_c=float(b)) for b in bias]
         if not self.magnetometer:
             self.magnetometer = [
                 MagnetoresistiveBridge(
@@ -277,14 +318,20 @@ class SensorFrontEnds:
                 "1v22": VoltageReference(hw.SUN_MUX_REFERENCE_V),
                 "2v5": VoltageReference(hw.TEMP_MUX_REFERENCE_V),
             }
+        # SCB -> what the bridges A, B, C sense: the mounting, then the unit's own axes
+        self._mag_matrix = hw.MAG_TO_SCB.T
+        self._mag_bias = np.zeros(3)
+        if t is not None:
+            self._mag_matrix = t.mag_matrix() @ hw.MAG_TO_SCB.T
+            self._mag_bias = np.asarray(t.mag_bias_t, dtype=float)
         self.t = 0.0
         self.env = self.environment(0.0)
-        self._b_mag = hw.MAG_TO_SCB.T @ self.env.b_body_t
+        self._b_mag = self._mag_matrix @ self.env.b_body_t + self._mag_bias
 
     def update(self, t: float) -> None:
         self.t = t
         self.env = self.environment(t)
-        self._b_mag = hw.MAG_TO_SCB.T @ self.env.b_body_t  # SCB -> magnetometer A, B, C
+        self._b_mag = self._mag_matrix @ self.env.b_body_t + self._mag_bias
 
     def sun_sensor_volts(self, index: int, n: int) -> np.ndarray:
         return self.sun[index].volts(self.env, index, n, self.rng)

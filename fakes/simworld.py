@@ -52,7 +52,11 @@ def world_board(
     """A truth world and the emulated board whose sensors it drives (with wheels when the
     world has them)."""
     world = World(config)
-    front_ends = SensorFrontEnds(environment=lambda t: world.state().environment(), seed=seed)
+    front_ends = SensorFrontEnds(
+        environment=lambda t: world.state().environment(),
+        seed=seed,
+        truth=config.spacecraft.sensors,
+    )
     wheels = None
     if config.reaction_wheels:
         wheels = WheelDrivers(tachometer=lambda: world.wheel_momentum)

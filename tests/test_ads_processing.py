@@ -105,8 +105,12 @@ def test_ts3_6_sun_direction_within_the_cosine_error():
 
 
 def test_the_calibrated_angular_response_is_inverted_before_the_sun_vector():
-    """The board's sensors read the incidence θ as θ + a·sin 2θ (a ≈ 2.6°, ±10 % a unit);
-    inverting the calibrated response takes most of that error out of the direction."""
+    """The flight software models the response as θ + a·sin 2θ (a = 2.6°, the report's fit
+    to TH2.1); the board's sensors follow their own measured-style tables
+    (:data:`fakes.frontends.ANGULAR_RESPONSE_REL` with a per-unit ripple), not that form.
+    Inverting the model still takes a third of the error out of the direction (RMS and
+    worst case each by a quarter at least); it cannot take all of it (that was only so
+    while the truth was the model)."""
     rng = np.random.default_rng(5)
     errors = {2.6: [], 0.0: []}
     for _ in range(40):
@@ -120,8 +124,8 @@ def test_the_calibrated_angular_response_is_inverted_before_the_sun_vector():
         f"\nsun direction RMS, 40 directions: inverted {rms[2.6]:.2f}°, "
         f"ideal cosine {rms[0.0]:.2f}°"
     )
-    assert rms[2.6] < 0.5 < 1.0 < rms[0.0]
-    assert max(errors[2.6]) < 0.5 * max(errors[0.0])
+    assert rms[2.6] < 0.75 * rms[0.0] and 1.0 < rms[0.0]
+    assert max(errors[2.6]) < 0.75 * max(errors[0.0])
 
 
 def test_the_response_is_inverted_on_a_full_set_of_faces_only():

@@ -18,26 +18,7 @@ ALLOWED = {
     "fakes": {"hal"},
     "tools": {"hal", "flightsw", "fakes"},
 }
-KNOWN = {
-    # The truth world and the front ends borrow the flight software's models and
-    # constants (#28).
-    ("fakes/frontends.py", "flightsw"),
-    ("fakes/world/albedo.py", "flightsw.ads.models.albedo"),
-    ("fakes/world/dynamics.py", "flightsw.ads.dynamics"),
-    ("fakes/world/dynamics.py", "flightsw.ads.quaternion"),
-    ("fakes/world/dynamics.py", "flightsw.vec"),
-    ("fakes/world/ephemeris.py", "flightsw.ads.models.frames"),
-    ("fakes/world/ephemeris.py", "flightsw.ads.models.timescales"),
-    ("fakes/world/ephemeris.py", "flightsw.vec"),
-    ("fakes/world/orbit.py", "flightsw.ads.dynamics"),
-    ("fakes/world/orbit.py", "flightsw.ads.models.timescales"),
-    ("fakes/world/vec.py", "flightsw.vec"),
-    ("fakes/world/world.py", "flightsw.ads.models"),
-    ("fakes/world/world.py", "flightsw.ads.models.frames"),
-    ("fakes/world/world.py", "flightsw.ads.models.timescales"),
-    ("fakes/world/world.py", "flightsw.ads.quaternion"),
-    ("fakes/world/world.py", "flightsw.vec"),
-}
+KNOWN: set[tuple[str, str]] = set()  # none left: the truth world is its own (#28)
 
 
 def imports() -> set[tuple[str, str]]:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from fakes.frontends import (
+    ANGULAR_RESPONSE_DEG,
     Environment,
     MagnetoresistiveBridge,
     SensorFrontEnds,
@@ -81,7 +82,10 @@ def test_th2_1_sun_sensor_counts_follow_the_cosine_within_the_modelled_error():
         measured = math.degrees(math.acos(min(1.0, counts / expected_full)))
         errors.append(measured - abs(deg))
     errors = np.array(errors)
-    amplitude = board.front_ends.sun[0].cosine_error_deg
+    sensor = board.front_ends.sun[0]  # its own angular response table, as measured
+    theta = np.radians(np.arange(0.0, 86.0, 1.0))
+    relative = np.interp(np.degrees(theta), ANGULAR_RESPONSE_DEG, sensor.response)
+    amplitude = float(np.max(np.degrees(np.arccos(np.cos(theta) * relative) - theta)))
     rms = math.sqrt(np.mean(errors**2))
     assert np.max(np.abs(errors)) <= amplitude + 0.5  # model error plus averaged noise
     assert np.max(np.abs(errors)) <= 3.5  # the measured maximum of TH2.1

@@ -10,14 +10,7 @@ import pytest
 
 from fakes.world import World, WorldConfig
 from fakes.world.albedo import AlbedoModel
-from fakes.world.dynamics import (
-    A_SCB_TO_SCP,
-    INERTIA_SCB,
-    MU_EARTH,
-    PRINCIPAL_INERTIA,
-    RigidBody,
-    gravity_gradient_torque,
-)
+from fakes.world.dynamics import MU_EARTH, RigidBody, gravity_gradient_torque
 from fakes.world.ephemeris import (
     EARTH_RADIUS_M,
     SUN_RADIUS_M,
@@ -25,9 +18,21 @@ from fakes.world.ephemeris import (
     sun_position_teme,
 )
 from fakes.world.orbit import J2, NumericalOrbit, Sgp4Orbit, make_tle
+from fakes.world.spacecraft import (
+    DESIGN_BODY_TO_PRINCIPAL_PRINTED,
+    DESIGN_PRINCIPAL_INERTIA_KG_M2,
+    Spacecraft,
+    design_inertia_body,
+    orthonormalised,
+)
+from fakes.world.vec import body_from_inertial
 from flightsw.ads.models import igrf
 from flightsw.ads.models.timescales import decimal_year, unix_time
 from flightsw.ads.quaternion import attitude_matrix
+
+A_SCB_TO_SCP = orthonormalised(DESIGN_BODY_TO_PRINCIPAL_PRINTED)
+PRINCIPAL_INERTIA = np.array(DESIGN_PRINCIPAL_INERTIA_KG_M2)
+INERTIA_SCB = design_inertia_body()
 
 RNG = np.random.default_rng(2003)
 
@@ -47,17 +52,20 @@ def test_inertia_is_the_principal_inertia_rotated_by_eq_6_3():
     assert np.allclose(A_SCB_TO_SCP[0], [0.979, 0.204, -0.018], atol=2e-3)
 
 
-def test_attitude_matrix_is_the_rotation_of_the_quaternion():
+def test_the_worlds_attitude_matrix_is_the_rotation_of_the_quaternion():
     # A 90° rotation about z (scalar last): the ECI x axis appears as -y in the body frame.
     q = np.array([0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)])
-    assert np.allclose(attitude_matrix(q) @ [1, 0, 0], [0, -1, 0])
+    assert np.allclose(body_from_inertial(q) @ [1, 0, 0], [0, -1, 0])
     for _ in range(20):
-        a = attitude_matrix(random_quaternion())
+        q = random_quaternion()
+        a = body_from_inertial(q)
         assert np.allclose(a @ a.T, np.eye(3)) and np.isclose(np.linalg.det(a), 1.0)
+        # written apart from the flight software's, the two agree (DESIGN §4)
+        assert np.allclose(a, attitude_matrix(q), atol=1e-15)
 
 
 def test_torque_free_motion_conserves_momentum_and_energy_for_a_day():
-    body = RigidBody(q=random_quaternion(), w=np.radians([2.0, -3.0, 1.5]))
+    body = RigidBody(q=random_quaternion(), w=np.radians([2.0, -3.0, 1.5]), inertia=INERTIA_SCB)
     h0, e0 = body.angular_momentum_eci(), body.kinetic_energy()
     worst_norm = 0.0
     for i in range(864_000):  # one day at 0.1 s
@@ -88,7 +96,7 @@ def test_gravity_gradient_matches_a_point_mass_model_for_random_attitudes():
         q = random_quaternion()
         r_eci = RNG.normal(size=3)
         r_eci *= (EARTH_RADIUS_M + RNG.uniform(300e3, 900e3)) / np.linalg.norm(r_eci)
-        a = attitude_matrix(q)
+        a = body_from_inertial(q)
         rho_eci = offsets @ a  # body offsets in ECI (rows): Aᵀ ρ
         pos = r_eci + rho_eci
         force = -MU_EARTH * masses[:, None] * pos / np.linalg.norm(pos, axis=1)[:, None] ** 3
@@ -219,12 +227,10 @@ def test_eclipse_entry_and_exit_match_an_independent_conical_shadow_within_2_s()
 # --- albedo ------------------------------------------------------------------------------
 
 
-def lambertian_sphere_nadir(reflectivity, flux, r):
+def lambertian_sphere_nadir(reflectivity, flux, r, big_r=EARTH_RADIUS_M):
     """Exact irradiance on a nadir face from a Lambertian sphere lit from behind the
     satellite, by 1-D quadrature over the polar angle of the visible cap."""
     from scipy.integrate import quad
-
-    big_r = EARTH_RADIUS_M
 
     def integrand(g):
         d2 = big_r**2 + r**2 - 2 * big_r * r * math.cos(g)
@@ -239,13 +245,13 @@ def lambertian_sphere_nadir(reflectivity, flux, r):
 
 @pytest.mark.parametrize("altitude_km", [400, 700, 900])
 def test_albedo_on_a_nadir_face_under_a_fully_lit_earth_is_the_lambertian_value(altitude_km):
-    model = AlbedoModel(reflectivity=0.30)
+    model = AlbedoModel(reflectivity=0.30, map=None)
     r = EARTH_RADIUS_M + altitude_km * 1e3
     direction = random_quaternion()[:3]
     direction /= np.linalg.norm(direction)
     faces = np.array([-direction, direction])  # nadir and zenith
     e = model.irradiance(r * direction, direction, 1361.0, faces)
-    expected = lambertian_sphere_nadir(0.30, 1361.0, r)
+    expected = lambertian_sphere_nadir(0.30, 1361.0, r, big_r=6_371_000.0)
     assert abs(e[0] / expected - 1) < 0.02
     assert e[1] == 0.0  # a face pointing away from the Earth
 
@@ -277,12 +283,31 @@ def test_world_albedo_is_zero_in_umbra_and_present_in_sunlight():
     assert seen_dark and seen_lit
 
 
-def test_cloud_variation_changes_the_reflectivity_around_its_mean():
-    model = AlbedoModel(reflectivity=0.3, cloud_variation=0.15, seed=4)
+def test_weather_changes_the_reflectivity_around_its_mean_and_from_day_to_day():
+    model = AlbedoModel(reflectivity=0.3, weather=0.15, seed=4, map=None)
     pts = RNG.normal(size=(5000, 3))
     pts /= np.linalg.norm(pts, axis=1)[:, None]
     rho = model.reflectivity_at(pts)
     assert 0.25 < rho.mean() < 0.35 and rho.std() > 0.03 and rho.min() >= 0.0
+    tomorrow = model.reflectivity_at(pts, 86400.0)
+    assert np.corrcoef(rho, tomorrow)[0, 1] < 0.5  # a different day's clouds
+    assert np.corrcoef(rho, model.reflectivity_at(pts, 600.0))[0, 1] > 0.95  # not in minutes
+
+
+def test_the_ceres_map_is_bright_at_the_poles_and_over_the_sahara_and_dark_over_the_ocean():
+    model = AlbedoModel(weather=0.0)
+
+    def at(lat, lon):
+        la, lo = math.radians(lat), math.radians(lon)
+        u = np.array([[math.cos(la) * math.cos(lo), math.cos(la) * math.sin(lo), math.sin(la)]])
+        return float(model.reflectivity_at(u)[0])
+
+    assert at(-88, 0) > 0.6 and at(88, 0) > 0.5  # the ice caps
+    assert at(24, 22) > at(24, -160) + 0.1  # the Libyan desert against the Pacific
+    lat = np.radians(np.arange(-89.5, 90.0, 1.0))
+    w = np.cos(lat)[:, None] * np.ones(360)
+    grid = np.array([[at(la, lo) for lo in np.arange(-179.5, 180, 1.0)] for la in np.degrees(lat)])
+    assert 0.29 < float((grid * w).sum() / w.sum()) < 0.34  # the Earth's mean, ~0.30
 
 
 # --- orbits and the world as a whole ----------------------------------------------------------
@@ -354,7 +379,7 @@ def test_the_default_orbit_is_a_700_km_sun_synchronous_one():
 def test_the_world_is_deterministic_for_a_seed():
     def run(seed):
         cfg = WorldConfig(
-            w0_rad_s=(0.05, -0.02, 0.03), field_error_nt=50.0, seed=seed, albedo_cloud_variation=0.1
+            w0_rad_s=(0.05, -0.02, 0.03), field_error_nt=50.0, seed=seed, albedo_weather=0.1
         )
         w = World(cfg)
         for _ in range(50):
@@ -370,7 +395,7 @@ def test_coil_dipole_torque_is_m_cross_b():
         gravity_gradient=False,
         solar_radiation=False,
         aerodynamic=False,
-        residual_dipole_am2=(0.0, 0.0, 0.0),
+        spacecraft=Spacecraft(residual_dipole_am2=(0.0, 0.0, 0.0)),
     )
     world = World(cfg)
     m = np.array([0.05, -0.02, 0.03])

@@ -474,6 +474,21 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--raan-deg", type=float, help="right ascension of the node (default: the scenario's)"
     )
+    sim.add_argument(
+        "--truth",
+        choices=("table", "dispersed"),
+        default="table",
+        help="ts5: table 11.1's satellite and conditions with the report's flight settings, or "
+        "a truth drawn per seed (satellite as built, season, orbit plane, TLE age, attitude; "
+        "CERES albedo with weather) with the flight software at its defaults "
+        "(default: %(default)s)",
+    )
+    sim.add_argument(
+        "--truth-dispersions",
+        metavar="FILE.toml",
+        help="the dispersions a --truth dispersed draws from (default: the shipped "
+        "fakes/world/dispersions.toml)",
+    )
     for model, default in (("onboard", 4), ("truth", 10)):  # table 11.1's degrees
         sim.add_argument(
             f"--{model}-igrf-degree",

@@ -11,15 +11,14 @@ an hour: they move less than 0.01″ in it). Error well below 0.01°.
 from __future__ import annotations
 
 import math
-import warnings
 from functools import lru_cache
 
 import erfa
 import numpy as np
 
-from flightsw.ads.models.frames import rotation_z
-from flightsw.ads.models.timescales import julian_date_split
-from flightsw.vec import norm
+from fakes.world.frames import rotation_about_z as rotation_z
+from fakes.world.frames import terrestrial_time as _tt
+from fakes.world.vec import norm
 
 AU_M = 149_597_870_700.0
 SPEED_OF_LIGHT_M_S = 299_792_458.0
@@ -27,16 +26,6 @@ SUN_RADIUS_M = 695_700e3
 EARTH_RADIUS_M = 6_378_137.0
 SOLAR_FLUX_1AU_W_M2 = 1361.0
 DAY_S = 86400.0
-
-
-def _tt(unix_time: float) -> tuple[float, float]:
-    utc1, utc2 = julian_date_split(unix_time)
-    with warnings.catch_warnings():
-        # Beyond ERFA's leap-second table the UTC-TAI offset is extrapolated ("dubious
-        # year"): a second at most, far below what moves the Sun by 0.01°.
-        warnings.simplefilter("ignore", erfa.ErfaWarning)
-        tai1, tai2 = erfa.utctai(utc1, utc2)
-    return erfa.taitt(tai1, tai2)
 
 
 _FRAME_CACHE_S = 3600.0  # precession-nutation moves < 0.01″ in an hour of the cache

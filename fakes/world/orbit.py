@@ -1,5 +1,8 @@
-"""Orbits for the truth world: SGP4 from a TLE, and a numerical propagator.
+"""Orbits for the truth world: a numerical propagator from a TLE's state, SGP4, and TLEs.
 
+* :class:`PropagatedOrbit` is the truth's orbit: the TLE's state at its epoch (SGP4 there),
+  integrated numerically with J2 and drag, so the on-board SGP4 of the same TLE has the
+  real, growing error of an aging TLE.
 * :class:`Sgp4Orbit` wraps the ``sgp4`` package (TEME, km -> m).
 * :func:`make_tle` builds a TLE from orbital elements through ``sgp4init`` and the
   package's exporter (so checksums and column layout are the library's, not ours).
@@ -20,8 +23,9 @@ import numpy as np
 from sgp4.api import WGS72, Satrec
 from sgp4.exporter import export_tle
 
-from flightsw.ads.dynamics import SOLAR_PRESSURE_N_M2  # P = F_s / c at 1 AU (eq. 4.5)
-from flightsw.ads.models.timescales import julian_date_split
+from fakes.world.frames import julian_date as julian_date_split
+
+SOLAR_PRESSURE_N_M2 = 4.56e-6  # P = F_s / c at 1 AU (formation report eq. 4.5)
 
 MU_EARTH = 3.986004418e14
 J2 = 1.08262668e-3
@@ -176,3 +180,68 @@ class NumericalOrbit:
         k4 = self.derivative(t + dt, s + dt * k3)
         self.states = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         self.t = t + dt
+
+
+class PropagatedOrbit:
+    """The truth's orbit: from the TLE's epoch state, J2 + drag (eq. 4.1, 4.4, 4.12–4.14),
+    RK4 every ``step_s`` in TEME (taken as inertial: it turns with the precession of the
+    equator, < 0.02″ in a day), cubic Hermite between the nodes (< 1 mm at 10 s).
+
+    ``drag_area_m2`` / ``mass_kg`` with ``drag_coefficient`` and the exponential atmosphere
+    of :func:`fakes.world.dynamics.exponential_density`; the air turns with the Earth.
+    """
+
+    def __init__(
+        self, line1: str, line2: str, drag_area_m2: float = 0.015, mass_kg: float = 1.0,
+        drag_coefficient: float = 2.2, step_s: float = 10.0,
+    ) -> None:  # fmt: skip
+        from fakes.world.dynamics import exponential_density
+
+        self.line1, self.line2 = line1, line2
+        sgp4 = Sgp4Orbit(line1, line2)
+        sat = sgp4.satrec
+        self.epoch_unix = (sat.jdsatepoch - 2440587.5 + sat.jdsatepochF) * 86400.0
+        r, v = sgp4.position_velocity(self.epoch_unix)
+        u = 0.5 * drag_coefficient * drag_area_m2
+
+        def drag(_t: float, states: np.ndarray) -> np.ndarray:
+            height = np.linalg.norm(states[:, :3], axis=1) - EARTH_EQUATORIAL_RADIUS_M
+            return np.array([u * exponential_density(float(h)) for h in height])
+
+        self._integrator = NumericalOrbit(
+            np.hstack([r, v]), mass_kg=mass_kg, drag_u=drag, corotate=True, t=self.epoch_unix
+        )
+        self.step_s = step_s
+        self._nodes: list[np.ndarray] = [self._integrator.states[0].copy()]
+        self._first = 0  # node index of _nodes[0]
+
+    def _node(self, index: int) -> np.ndarray:
+        if index < self._first:
+            raise ValueError("the truth's orbit runs forward only (from the start it was asked)")
+        while self._first + len(self._nodes) <= index:
+            self._integrator.step(self.step_s)
+            self._nodes.append(self._integrator.states[0].copy())
+            if len(self._nodes) > 4096:  # keep the last hours only
+                del self._nodes[:2048]
+                self._first += 2048
+        return self._nodes[index - self._first]
+
+    def position_velocity(self, unix_time: float) -> tuple[np.ndarray, np.ndarray]:
+        x = (unix_time - self.epoch_unix) / self.step_s
+        if x < 0:
+            raise ValueError(f"unix time {unix_time} is before the TLE's epoch {self.epoch_unix}")
+        i = int(math.floor(x))
+        s0, s1 = self._node(i), self._node(i + 1)
+        h = self.step_s
+        f = x - i
+        p0, v0, p1, v1 = s0[:3], s0[3:], s1[:3], s1[3:]
+        f2, f3 = f * f, f * f * f
+        pos = (
+            (2 * f3 - 3 * f2 + 1) * p0 + (f3 - 2 * f2 + f) * h * v0
+            + (-2 * f3 + 3 * f2) * p1 + (f3 - f2) * h * v1
+        )  # fmt: skip
+        vel = (
+            (6 * f2 - 6 * f) * p0 / h + (3 * f2 - 4 * f + 1) * v0
+            + (-6 * f2 + 6 * f) * p1 / h + (3 * f2 - 2 * f) * v1
+        )  # fmt: skip
+        return pos, vel

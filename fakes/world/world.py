@@ -1,25 +1,30 @@
 """The truth world: one ``World.step(dt, coil_dipole)`` returns what the front ends need.
 
-Per sub-step (``substep_s``, default 0.1 s): SGP4 position, the geomagnetic field
-(interpolated between evaluations every ``environment_interval_s``), eclipse, the torques
-(coil and residual dipole × field, gravity gradient, solar radiation, aerodynamic drag),
-one RK4 step of the attitude, one step of the face thermal model. The Sun and the albedo
-are evaluated every ``environment_interval_s`` (the sensors sample once a second).
-Everything random is drawn from ``seed``: the same configuration gives the same world.
+Per sub-step (``substep_s``, default 0.1 s): the orbit's position, the geomagnetic field
+(interpolated between knots), eclipse, the torques (coil and residual dipole × field,
+gravity gradient, solar radiation, aerodynamic drag), one RK4 step of the attitude, one
+step of the face thermal model. The Sun and the albedo are evaluated every
+``environment_interval_s`` (the sensors sample once a second). Everything random is drawn
+from ``seed``: the same configuration gives the same world.
+
+The world is its own: its orbit, field, albedo, frames and dynamics share no code or
+model constant with the flight software (``tests/test_imports.py`` fails if it imports
+one), and the satellite it flies is :class:`fakes.world.spacecraft.Spacecraft`, the one
+as built.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from fakes.frontends import Environment
-from fakes.world.albedo import AlbedoModel
+from fakes.world.albedo import CERES_1DEG, AlbedoModel
 from fakes.world.dynamics import (
-    FACE_NORMALS,
-    SOLAR_PRESSURE_N_M2,
+    SOLAR_PRESSURE_1AU_N_M2,
     RigidBody,
     SurfaceModel,
     exponential_density,
@@ -32,16 +37,16 @@ from fakes.world.ephemeris import (
     solar_flux,
     sun_position_teme,
 )
-from fakes.world.orbit import EARTH_ROTATION_RAD_S, Sgp4Orbit, make_tle
+from fakes.world.field import MAX_DEGREE, FieldAlongOrbit, FieldDisturbance
+from fakes.world.frames import calendar_unix, teme_to_earth_fixed
+from fakes.world.orbit import EARTH_ROTATION_RAD_S, PropagatedOrbit, Sgp4Orbit, make_tle
+from fakes.world.spacecraft import FACE_NORMALS, Spacecraft
 from fakes.world.thermal import FaceThermalModel
-from fakes.world.vec import cross
-from flightsw.ads.models import igrf
-from flightsw.ads.models.frames import teme_to_ecef
-from flightsw.ads.models.timescales import decimal_year, unix_time
-from flightsw.ads.quaternion import attitude_matrix
-from flightsw.vec import norm
+from fakes.world.vec import body_from_inertial, cross, norm
 
-TABLE_11_1_START = unix_time(2003, 6, 21, 12, 45)  # ADS report table 11.1
+ORBIT_MODELS = ("propagated", "sgp4")
+
+TABLE_11_1_START = calendar_unix(2003, 6, 21, 12, 45)  # ADS report table 11.1
 
 
 @dataclass
@@ -54,25 +59,34 @@ class WorldConfig:
     environment_interval_s: float = 1.0
     field_interval_s: float | None = None  # field knots (None: the environment interval)
     sun_interval_s: float | None = None  # Sun knots, interpolated (None: at every refresh)
+    orbit_model: str = "propagated"  # J2 + drag from the TLE's state; "sgp4": the TLE itself
     igrf_degree: int = 13
-    field_error_nt: float = 0.0  # RMS of the crustal/external stand-in (0: pure IGRF)
-    albedo_reflectivity: float = 0.30
-    albedo_cloud_variation: float = 0.0
+    field_error_nt: float = 150.0  # RMS of the crustal and external part IGRF leaves out
+    albedo_map: Path | None = CERES_1DEG  # reflectivity grid (None: uniform Earth)
+    albedo_reflectivity: float = 0.30  # the uniform Earth's (with no map)
+    albedo_weather: float = 0.12  # ± amplitude of the day's clouds on the map
     albedo_enabled: bool = True
     albedo_grid: tuple[int, int] = (40, 72)  # rings × sectors of the visible cap
     gravity_gradient: bool = True
     solar_radiation: bool = True
     aerodynamic: bool = True
-    residual_dipole_am2: tuple[float, float, float] = (1e-3, -5e-4, 8e-4)
+    spacecraft: Spacecraft = field(default_factory=Spacecraft)
     reaction_wheels: bool = False  # three wheels along SCB X, Y, Z (formation report §5.1)
-    surface: SurfaceModel = field(default_factory=SurfaceModel)
     seed: int = 0
 
     def __post_init__(self) -> None:
         if not self.substep_s > 0 or not self.environment_interval_s > 0:
             raise ValueError("substep_s and environment_interval_s must be positive")
-        if not 1 <= self.igrf_degree <= igrf.MAX_DEGREE:
-            raise ValueError(f"igrf_degree must be 1-13, got {self.igrf_degree}")
+        if not 1 <= self.igrf_degree <= MAX_DEGREE:
+            raise ValueError(f"igrf_degree must be 1-{MAX_DEGREE}, got {self.igrf_degree}")
+        if self.orbit_model not in ORBIT_MODELS:
+            raise ValueError(f"orbit_model must be one of {ORBIT_MODELS}, got {self.orbit_model!r}")
+        if self.field_error_nt < 0:
+            raise ValueError("field_error_nt must not be negative")
+
+    @property
+    def residual_dipole_am2(self) -> tuple[float, float, float]:
+        return self.spacecraft.residual_dipole_am2
 
 
 @dataclass
@@ -104,26 +118,6 @@ class WorldState:
         )
 
 
-class FieldError:
-    """Stand-in for crustal and external fields: a uniform external part plus a smooth,
-    position-dependent part, each of RMS ``rms_nt`` (seeded)."""
-
-    def __init__(self, rms_nt: float, seed: int) -> None:
-        rng = np.random.default_rng([seed, 77])
-        self.rms = rms_nt
-        d = rng.normal(size=3)
-        self.external = rms_nt * d / norm(d)
-        self.k = rng.normal(size=(8, 3)) * 6.0
-        self.phase = rng.uniform(0, 2 * math.pi, 8)
-        self.amp = rng.normal(size=(8, 3)) * rms_nt / 2.0
-
-    def at(self, r_ecef_m: np.ndarray) -> np.ndarray:
-        if self.rms == 0:
-            return np.zeros(3)
-        u = r_ecef_m / norm(r_ecef_m)
-        return self.external + np.sin(self.k @ u + self.phase) @ self.amp
-
-
 class LinearKnots:
     """``evaluate(t)`` on a grid ``step`` apart from ``start``, linearly in between; each
     knot evaluated once (the end of one interval starts the next)."""
@@ -151,18 +145,33 @@ class World:
     def __init__(self, config: WorldConfig | None = None) -> None:
         self.config = c = config or WorldConfig()
         tle = c.tle or make_tle(c.start_unix)
-        self.orbit = Sgp4Orbit(*tle)
-        self.body = RigidBody(q=np.array(c.q0), w=np.array(c.w0_rad_s))
+        craft = c.spacecraft
+        if c.orbit_model == "sgp4":
+            self.orbit: PropagatedOrbit | Sgp4Orbit = Sgp4Orbit(*tle)
+        else:
+            mean_area = float(sum(f.area_m2 for f in craft.faces)) / 4  # tumbling average
+            self.orbit = PropagatedOrbit(
+                *tle, drag_area_m2=mean_area, mass_kg=craft.mass_kg,
+                drag_coefficient=craft.drag_coefficient,
+            )  # fmt: skip
+        self.spacecraft = craft
+        self.surface = SurfaceModel(craft)
+        self._coil_gain = np.asarray(craft.sensors.coil_gain, dtype=float)
+        self._residual = np.asarray(craft.residual_dipole_am2, dtype=float)
+        self.body = RigidBody(q=np.array(c.q0), w=np.array(c.w0_rad_s), inertia=craft.inertia)
         self.thermal = FaceThermalModel()
         self.albedo_model = AlbedoModel(
-            c.albedo_reflectivity, c.albedo_cloud_variation, c.seed, *c.albedo_grid
-        )
-        self.field_error = FieldError(c.field_error_nt, c.seed)
+            reflectivity=c.albedo_reflectivity, weather=c.albedo_weather, seed=c.seed,
+            rings=c.albedo_grid[0], sectors=c.albedo_grid[1], map=c.albedo_map,
+        )  # fmt: skip
         self.wheel_momentum = np.zeros(3)  # N·m·s, SCB (stays 0 without wheels)
         self.t = c.start_unix
         self._env_t: float | None = None
         field_step = c.field_interval_s or c.environment_interval_s
-        self._field_knots = LinearKnots(self._field_knot, c.start_unix, field_step)
+        self.field_model = FieldAlongOrbit(
+            lambda t: self.orbit.position_velocity(t)[0], c.start_unix, field_step,
+            c.igrf_degree, FieldDisturbance(c.field_error_nt, c.seed),
+        )  # fmt: skip
         self._sun_knots = (
             None
             if c.sun_interval_s is None
@@ -175,18 +184,10 @@ class World:
 
     def field_eci_t(self, t: float, r_eci_m: np.ndarray) -> np.ndarray:
         """Truth geomagnetic field at ``r_eci_m`` (TEME, m) and time ``t``, tesla, TEME."""
-        m = teme_to_ecef(t)
-        r_ecef = m @ r_eci_m
-        b_ecef = igrf.field_ecef(r_ecef, decimal_year(t), self.config.igrf_degree)
-        b_ecef = b_ecef + self.field_error.at(r_ecef)
-        return m.T @ (b_ecef * 1e-9)
-
-    def _field_knot(self, t: float) -> np.ndarray:
-        r, _ = self.orbit.position_velocity(t)
-        return self.field_eci_t(t, r)
+        return self.field_model.field_teme_t(np.array([t]), np.atleast_2d(r_eci_m))[0]
 
     def _interpolated_field(self, t: float) -> np.ndarray:
-        return self._field_knots.at(t)
+        return self.field_model.at(t)
 
     def _sun_knot(self, t: float) -> np.ndarray:
         _, v = self.orbit.position_velocity(t)
@@ -211,11 +212,12 @@ class World:
         self._flux = solar_flux(self._sun_distance)
         self._albedo = np.zeros(6)
         if self.config.albedo_enabled:
-            m = teme_to_ecef(self.t)
-            normals_ecef = (m @ attitude_matrix(self.body.q).T @ FACE_NORMALS.T).T
+            m = teme_to_earth_fixed(self.t)
+            normals_ecef = (m @ body_from_inertial(self.body.q).T @ FACE_NORMALS.T).T
             self._albedo = self.albedo_model.irradiance(
-                m @ r, m @ self._sun_eci, self._flux, normals_ecef
-            )
+                m @ r, m @ self._sun_eci, self._flux, normals_ecef,
+                self.t - self.config.start_unix,
+            )  # fmt: skip
 
     # --- stepping ---------------------------------------------------------------------------
 
@@ -243,7 +245,7 @@ class World:
         torques: dict[str, np.ndarray] = {}
         for _ in range(n):
             r, v = self.orbit.position_velocity(self.t)
-            a = attitude_matrix(self.body.q)
+            a = body_from_inertial(self.body.q)
             fraction = eclipse_fraction(r, self._sun_eci, self._sun_distance)
             torque, torques = self._torques(coil, r, v, a, fraction)
             hw = None
@@ -269,17 +271,17 @@ class World:
         c = self.config
         b_body = a @ self._interpolated_field(self.t)
         t: dict[str, np.ndarray] = {
-            "magnetic": cross(coil + np.asarray(c.residual_dipole_am2), b_body)
+            "magnetic": cross(self._coil_gain * coil + self._residual, b_body)
         }
         if c.gravity_gradient:
             t["gravity_gradient"] = gravity_gradient_torque(a @ r, self.body.inertia)
         if c.solar_radiation and fraction > 0:
-            pressure = SOLAR_PRESSURE_N_M2 * (AU_M / self._sun_distance) ** 2 * fraction
-            t["solar_radiation"] = c.surface.solar_radiation_torque(a @ self._sun_eci, pressure)
+            pressure = SOLAR_PRESSURE_1AU_N_M2 * (AU_M / self._sun_distance) ** 2 * fraction
+            t["solar_radiation"] = self.surface.solar_radiation_torque(a @ self._sun_eci, pressure)
         if c.aerodynamic:
             v_rel = v - cross(np.array([0.0, 0.0, EARTH_ROTATION_RAD_S]), r)
             density = exponential_density(float(norm(r)) - EARTH_RADIUS_M)
-            t["aerodynamic"] = c.surface.aerodynamic_torque(a @ v_rel, density)
+            t["aerodynamic"] = self.surface.aerodynamic_torque(a @ v_rel, density)
         return sum(t.values()), t
 
     def _thermal_step(self, h: float, r: np.ndarray, a: np.ndarray, fraction: float) -> None:
@@ -291,7 +293,7 @@ class World:
 
     def _snapshot(self, coil: np.ndarray, torques: dict[str, np.ndarray]) -> WorldState:
         r, v = self.orbit.position_velocity(self.t)
-        a = attitude_matrix(self.body.q)
+        a = body_from_inertial(self.body.q)
         b_eci = self._interpolated_field(self.t)
         fraction = eclipse_fraction(r, self._sun_eci, self._sun_distance)
         return WorldState(

@@ -104,7 +104,10 @@ class ProcessingConfig:
     # model correction predicts each face's albedo, zero where none is seen, and always runs.
     albedo_auto_off: bool = True
     albedo_fraction: float = 0.30  # the report correction's nadir weight (§8.2.2)
-    albedo_reflectivity: float = 0.30  # the model correction's Earth reflectivity
+    albedo_reflectivity: float = 0.30  # the model correction's Earth reflectivity (no map)
+    # The model over the on-board 5° reflectivity map (CERES annual mean) instead of a
+    # uniform Earth of albedo_reflectivity (flightsw.ads.models.albedo.REFLECTIVITY_MAP).
+    albedo_map: bool = True
     # The sun sensors' angular response as measured on ground: the angle of incidence
     # reads as θ + a·sin 2θ (the report's cosine error, RMS 1.84° = a/√2 over 0-90°),
     # inverted before the sun vector is formed when all six faces are read; 0: taken as an
@@ -240,6 +243,7 @@ class ProcessingConfig:
         for name in (
             "set_reset",
             "albedo_auto_off",
+            "albedo_map",
             "estimate_residual_dipole",
             "estimate_centre_of_mass",
             "plausibility",

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +53,7 @@ class ReferenceVectors:
     sun_eci: np.ndarray
     eclipse: bool
     sun_distance_au: float = 1.0
+    ecef_from_eci: np.ndarray | None = None  # the Earth's rotation at the instant
 
 
 @dataclass(frozen=True)
@@ -74,7 +76,9 @@ def reference_vectors(orbit: Orbit, unix_time: float, igrf_degree: int) -> Refer
     s = sun.sun_direction(unix_time)
     along = float(r @ s)
     eclipse = along < 0 and float(norm(r - along * s)) < EARTH_RADIUS_M
-    return ReferenceVectors(r, v_km * 1e3, m.T @ b_ecef, s, eclipse, sun.sun_distance_au(unix_time))
+    return ReferenceVectors(
+        r, v_km * 1e3, m.T @ b_ecef, s, eclipse, sun.sun_distance_au(unix_time), m
+    )
 
 
 def coil_torque_body(
@@ -188,8 +192,11 @@ class AttitudeDetermination:
             return None
         if refs.eclipse:
             return None
+        reflectivity: float | Callable[[np.ndarray], np.ndarray] = c.albedo_reflectivity
+        if c.albedo_map and refs.ecef_from_eci is not None:
+            reflectivity = albedo.map_reflectivity(refs.ecef_from_eci)
         return albedo.predicted_albedo_currents_a(
-            refs.r_eci_m, refs.sun_eci, body_from_eci, c.albedo_reflectivity
+            refs.r_eci_m, refs.sun_eci, body_from_eci, reflectivity
         )
 
     def _measure(self, readings, refs, predicted_albedo, config=None):

@@ -26,6 +26,8 @@ def _ts5(name: str) -> Callable[[argparse.Namespace], dict]:
                 raan_deg=args.raan_deg,
                 clouds=args.clouds,
                 keep_series=bool(args.plot),
+                truth=args.truth,
+                dispersions=args.truth_dispersions,
             )
         return function(seed=args.seed, duration=args.duration, **kwargs)
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from fakes.world import WorldConfig
 from fakes.world.orbit import make_tle
+from fakes.world.spacecraft import Spacecraft
 from flightsw.ads import processing
 from flightsw.ads.config import AlbedoCorrection, ProcessingConfig
 from flightsw.ads.models import albedo, sun
@@ -75,9 +76,10 @@ def run(
             gravity_gradient=False,
             solar_radiation=False,
             aerodynamic=False,
-            residual_dipole_am2=(0.0, 0.0, 0.0),
+            spacecraft=Spacecraft(residual_dipole_am2=(0.0, 0.0, 0.0)),
+            albedo_map=None,  # a uniform Earth (TS4.4 as the report ran it)
             albedo_reflectivity=reflectivity,
-            albedo_cloud_variation=clouds,
+            albedo_weather=clouds,
             seed=seed,
         )
         loop = Loop.build(config, seed=seed)

@@ -18,6 +18,7 @@ ts5.3c    primary operation (deterministic initialises the EKF)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -25,6 +26,7 @@ import numpy as np
 
 from fakes.world import WorldConfig
 from fakes.world.orbit import make_tle
+from fakes.world.spacecraft import Spacecraft
 from flightsw.ads.config import AlbedoCorrection, Blacklist, Operation, ProcessingConfig
 from flightsw.ads.deterministic import DegenerateGeometry, DeterministicEstimator
 from flightsw.ads.models.orbit import Orbit
@@ -60,6 +62,7 @@ INITIAL_RATE = (1 / 7000, 1 / 6000, 1 / 5000)  # eq. 11.35, rad/s
 def world_config(
     seed: int, albedo: bool, truth_degree: int, raan_deg: float | None, clouds: float = 0.0
 ) -> WorldConfig:
+    """Table 11.1's truth (the report's conditions, in the world's own physics)."""
     if raan_deg is None:
         raan = sun_plane_raan(START, 30.0)  # a 2 pm orbit: eclipses every orbit
     else:
@@ -71,12 +74,46 @@ def world_config(
         w0_rad_s=INITIAL_RATE,
         substep_s=0.5,
         igrf_degree=truth_degree,
+        albedo_map=None,  # table 11.1: a uniform Earth of 0.35
         albedo_reflectivity=0.35,
         albedo_enabled=albedo,
-        albedo_cloud_variation=clouds,
+        albedo_weather=clouds,
+        field_error_nt=0.0,  # table 11.1: the truth is IGRF of degree 10
         aerodynamic=False,
-        residual_dipole_am2=(0.0, 0.0, 0.0),
+        spacecraft=Spacecraft(residual_dipole_am2=(0.0, 0.0, 0.0)),
         seed=seed,
+    )
+
+
+def dispersed_world_config(
+    seed: int, albedo: bool, raan_deg: float | None, clouds: float, dispersions: str | None
+) -> tuple[WorldConfig, dict]:
+    """A truth drawn for ``seed`` (:mod:`fakes.world.dispersions`): the satellite as built,
+    the season, orbit plane, TLE age, initial attitude and rates; the CERES 1° albedo with
+    a day's weather (``clouds``, ± reflectivity), IGRF-13 with a crustal and external part,
+    drag and the numerically propagated orbit. Returns the configuration and what was
+    drawn (for the JSON)."""
+    from fakes.world import dispersions as dispersion_tables
+
+    tables = dispersion_tables.load(dispersions) if dispersions else None
+    d = dispersion_tables.draw(seed, tables)
+    start = START + d.start_offset_s
+    raan = sun_plane_raan(start, 30.0) if raan_deg is None else math.radians(raan_deg)
+    epoch = start - d.tle_age_s
+    # the node at the TLE's epoch, so that the plane is the drawn one at the start
+    return (
+        WorldConfig(
+            start_unix=start,
+            tle=make_tle(epoch, raan_rad=raan + d.orbit_plane_rad),
+            q0=d.q0,
+            w0_rad_s=d.w0_rad_s,
+            substep_s=0.5,
+            albedo_enabled=albedo,
+            albedo_weather=clouds,
+            spacecraft=d.spacecraft,
+            seed=seed,
+        ),
+        d.as_dict() | {"start_unix": start, "tle_epoch_unix": epoch},
     )
 
 
@@ -92,6 +129,7 @@ def summarise(
     collinear_s: float,
     first_fix: float | None,
     judged: np.ndarray | None = None,
+    start: float = START,
 ) -> dict:
     """``judged``: the samples convergence is judged on (deterministic scenarios: the
     sunlit, freshly solved ones; the held attitude in eclipse is S5.2's fallback)."""
@@ -111,7 +149,7 @@ def summarise(
     after = np.zeros(len(err), dtype=bool)
     if conv_index is not None:
         after[conv_index:] = True
-    window = (t - START >= WINDOW_FROM_S) if len(t) else after
+    window = (t - start >= WINDOW_FROM_S) if len(t) else after
     # Deterministic scenarios: statistics of the fresh solutions.
     fixed, converged = window & judged, after & judged
     r_window = rate_err[window & np.isfinite(rate_err)]
@@ -132,7 +170,7 @@ def summarise(
         "duration_s": duration,
         "wall_s": wall,
         "window": {"from_s": WINDOW_FROM_S, "to_s": duration, "samples": int(fixed.sum())},
-        "convergence_time_s": (float(t[conv_index] - START) if conv_index is not None else None),
+        "convergence_time_s": (float(t[conv_index] - start) if conv_index is not None else None),
         "attitude_error_deg": by_light(fixed),
         "rate_error_deg_s": {"rms": rms(r_window)},
         "after_convergence": {  # the old window, for comparison
@@ -164,12 +202,27 @@ def run_pipeline(
     keep_series: bool = False,
     faults: str | None = None,
     blacklist: Blacklist | None = None,
+    truth: str = "table",
+    dispersions: str | None = None,
 ) -> dict:
     """``faults``: a :mod:`fakes.faults` SPEC between the board and the OBC;
-    ``blacklist``: sensors ground has blacklisted (S2.2)."""
+    ``blacklist``: sensors ground has blacklisted (S2.2).
+
+    ``truth``: ``table`` flies table 11.1's conditions with the flight software set as the
+    report set it (on-board IGRF of ``onboard_degree``, no residual dipole or unmodelled
+    torque: the report's satellite has none); ``dispersed`` a truth drawn for the seed
+    from ``dispersions`` (a TOML file, None: the shipped defaults) with the flight
+    software at its own defaults: nothing is set from the truth."""
     wall = time.perf_counter()
     duration = DURATION if duration is None else duration
-    cfg = world_config(seed, albedo, truth_degree, raan_deg, clouds)
+    drawn = None
+    if truth == "dispersed":
+        cfg, drawn = dispersed_world_config(seed, albedo, raan_deg, clouds, dispersions)
+    elif truth == "table":
+        cfg = world_config(seed, albedo, truth_degree, raan_deg, clouds)
+    else:
+        raise ValueError(f"truth must be 'table' or 'dispersed', got {truth!r}")
+    start = cfg.start_unix
     loop = Loop.build(cfg, seed=seed)
     if faults:
         from fakes.faults import FaultSpec, faulty_sim_bus
@@ -178,13 +231,24 @@ def run_pipeline(
     # Without sun sensors (TS5.3b) all six are blacklisted, as ground would do (S2.2).
     if blacklist is None:
         blacklist = Blacklist() if use_sun else Blacklist(sun=frozenset(range(6)))
-    processing = ProcessingConfig(
+    by_hand: dict = {  # what the scenario sets in the flight software beyond its defaults
+        "albedo_correction": correction.value,
+        "operation": operation.value,
+        "blacklist_sun": sorted(blacklist.sun),
+    }
+    if truth == "table":
+        by_hand |= {  # the report's settings for table 11.1's satellite
+            "igrf_degree": onboard_degree,
+            "unmodelled_torque_nm": 0.0,
+            "estimate_residual_dipole": False,
+        }
+    set_apart = ("blacklist_sun", "albedo_correction", "operation")
+    processing = dataclasses.replace(
+        ProcessingConfig(),
+        **{k: v for k, v in by_hand.items() if k not in set_apart},
         albedo_correction=correction,
-        igrf_degree=onboard_degree,
         operation=operation,
         blacklist=blacklist,
-        unmodelled_torque_nm=0.0,  # table 11.1's satellite has no residual dipole
-        estimate_residual_dipole=False,
     )
     selector_cfg = SelectorConfig(operation=operation)
     if default_attitude is not None:
@@ -217,7 +281,7 @@ def run_pipeline(
             else np.nan
         )
     progress.close()
-    switches = [[s.t - START, s.event, s.cause] for s in ads.selector.switches]
+    switches = [[s.t - start, s.event, s.cause] for s in ads.selector.switches]
     judged = None if operation is not Operation.SECONDARY else np.array(fresh)
     result = summarise(
         name,
@@ -231,15 +295,20 @@ def run_pipeline(
         collinear,
         first_fix,
         judged,
+        start,
     )
     result["conditions"] = {
-        "onboard_igrf_degree": onboard_degree,
-        "truth_igrf_degree": truth_degree,
+        "truth": truth,
+        "onboard_igrf_degree": processing.igrf_degree,
+        "truth_igrf_degree": cfg.igrf_degree,
         "seed": seed,
+        "flight_settings": by_hand,
     }
+    if drawn is not None:
+        result["conditions"]["drawn"] = drawn
     if keep_series:
         result["series"] = {
-            "t": [x - START for x in times],
+            "t": [x - start for x in times],
             "attitude_error_deg": errors,
             "rate_error_deg_s": rate_errors,
             "sunlit": sunlit,
@@ -307,7 +376,9 @@ def _far_attitude(seed: int) -> np.ndarray:
 
 
 def _ekf_alone(name: str, seed: int, duration: float | None, use_sun: bool, **kw) -> dict:
-    """Tertiary operation from a default attitude 180° off the truth."""
+    """Tertiary operation from a default attitude 180° off the truth (table 11.1), or from
+    the flight software's own default against a drawn, uniformly random attitude."""
+    far = _far_attitude(seed) if kw.get("truth", "table") == "table" else None
     return run_pipeline(
         name,
         seed,
@@ -316,7 +387,7 @@ def _ekf_alone(name: str, seed: int, duration: float | None, use_sun: bool, **kw
         True,
         AlbedoCorrection.MODEL,
         use_sun,
-        default_attitude=_far_attitude(seed),
+        default_attitude=far,
         **kw,
     )
 

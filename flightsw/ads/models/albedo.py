@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -31,6 +32,38 @@ from flightsw.vec import cross3, norm
 from hal.icd import board as hw
 
 SOLAR_FLUX_W_M2 = 1361.0
+# The Earth's reflectivity on a 5° grid (36 × 72 numbers, rows from 90° S, columns from
+# 180° W): NASA CERES EBAF 2018 annual all-sky mean, public domain (data/README.md).
+REFLECTIVITY_MAP = Path(__file__).parent / "data" / "Earth_ALB_2018_CERES_All_5x5.csv"
+
+
+@lru_cache(maxsize=2)
+def reflectivity_grid(path: Path = REFLECTIVITY_MAP) -> np.ndarray:
+    grid = np.loadtxt(path, delimiter=",")
+    if (
+        grid.ndim != 2
+        or grid.shape[1] != 2 * grid.shape[0]
+        or not np.all((grid >= 0) & (grid <= 1))
+    ):
+        raise ValueError(f"{path}: not a latitude × longitude reflectivity grid")
+    grid.flags.writeable = False
+    return grid
+
+
+def map_reflectivity(ecef_from_eci: np.ndarray, grid: np.ndarray | None = None):
+    """The map's reflectivity as a function of cells' unit vectors in ECI (nearest cell)."""
+    g = reflectivity_grid() if grid is None else grid
+    rows, cols = g.shape
+
+    def at(points_eci: np.ndarray) -> np.ndarray:
+        p = points_eci @ ecef_from_eci.T
+        lat = np.arcsin(np.clip(p[:, 2], -1.0, 1.0))
+        lon = np.arctan2(p[:, 1], p[:, 0])
+        i = np.minimum(((lat + math.pi / 2) * (rows / math.pi)).astype(int), rows - 1)
+        j = np.minimum(((lon + math.pi) * (cols / (2 * math.pi))).astype(int), cols - 1)
+        return g[i, j]
+
+    return at
 
 
 @lru_cache(maxsize=8)
@@ -125,12 +158,13 @@ def predicted_albedo_currents_a(
     r_eci_m: np.ndarray,
     sun_eci: np.ndarray,
     body_from_eci: np.ndarray,
-    reflectivity: float,
+    reflectivity: float | Callable[[np.ndarray], np.ndarray],
     solar_flux_w_m2: float = SOLAR_FLUX_W_M2,
 ) -> np.ndarray:
     """Predicted albedo short-circuit current on each of the six sun sensors, A.
 
-    ``body_from_eci`` is ``A(q)`` of the attitude believed in (the last estimate).
+    ``body_from_eci`` is ``A(q)`` of the attitude believed in (the last estimate);
+    ``reflectivity`` a number or :func:`map_reflectivity`.
     """
     normals_eci = (body_from_eci.T @ hw.SUN_SENSOR_NORMALS_SCB.T).T
     e = face_irradiance(r_eci_m, sun_eci, solar_flux_w_m2, normals_eci, reflectivity)
