@@ -468,8 +468,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--clouds",
         type=float,
-        default=0.0,
-        help="± cloud variation of the truth albedo (default: %(default)s)",
+        help="± the day's weather on the truth albedo's reflectivity (default: 0 for table "
+        "11.1's uniform Earth, 0.12 over the CERES map of --truth dispersed)",
     )
     sim.add_argument(
         "--raan-deg", type=float, help="right ascension of the node (default: the scenario's)"

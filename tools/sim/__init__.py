@@ -10,7 +10,7 @@ from collections.abc import Callable
 def _ts4_4(args: argparse.Namespace) -> dict:
     from tools.sim import ts4_4
 
-    return ts4_4.run(args.duration, args.seed, args.raan_deg, args.clouds)
+    return ts4_4.run(args.duration, args.seed, args.raan_deg, args.clouds, truth=args.truth)
 
 
 def _ts5(name: str) -> Callable[[argparse.Namespace], dict]:

@@ -16,6 +16,11 @@ ECI with the known attitude and compared with the Sun:
 RMS over the seconds in full sunlight while albedo reaches the sensors (the report's
 "interval when the sun sensors are exposed to albedo"). The orbit is noon-midnight
 (β ≈ 0), the case with the most albedo; ``--raan-deg`` moves it.
+
+``--truth table`` flies the report's uniform Earth (reflectivity 0.30) against the model at
+the same uniform 0.30: the model tested against itself. ``--truth dispersed`` flies the
+CERES 1° map with a day's weather (``--clouds``, default ±0.12) against the on-board model
+over its 5° map (``albedo_map``): the honest case.
 """
 
 from __future__ import annotations
@@ -26,15 +31,17 @@ import time
 import numpy as np
 
 from fakes.world import WorldConfig
+from fakes.world.albedo import CERES_1DEG
 from fakes.world.orbit import make_tle
 from fakes.world.spacecraft import Spacecraft
 from flightsw.ads import processing
 from flightsw.ads.config import AlbedoCorrection, ProcessingConfig
-from flightsw.ads.models import albedo, sun
+from flightsw.ads.models import albedo, frames, sun
 from flightsw.ads.models.orbit import Orbit
 from flightsw.ads.quaternion import attitude_matrix, from_axis_angle, multiply, vector_angle
 from tools.sim.harness import Loop, Progress, rms, sun_plane_raan
 from tools.sim.scenario import START_UNIX as START
+from tools.sim.ts5 import DISPERSED_WEATHER
 
 ATTITUDES = {
     "cam": from_axis_angle(np.array([0.0, 0.0, 1.0]), math.radians(270.0)),  # eq. 8.6
@@ -46,10 +53,16 @@ def run(
     duration_s: float | None = None,
     seed: int = 0,
     raan_deg: float | None = None,
-    clouds: float = 0.0,
+    clouds: float | None = None,
     reflectivity: float = 0.30,
+    truth: str = "table",
 ) -> dict:
     wall = time.perf_counter()
+    if truth not in ("table", "dispersed"):
+        raise ValueError(f"truth must be 'table' or 'dispersed', got {truth!r}")
+    honest = truth == "dispersed"
+    if clouds is None:
+        clouds = DISPERSED_WEATHER if honest else 0.0
     if raan_deg is None:
         raan = sun_plane_raan(START)  # noon-midnight
     else:
@@ -77,7 +90,7 @@ def run(
             solar_radiation=False,
             aerodynamic=False,
             spacecraft=Spacecraft(residual_dipole_am2=(0.0, 0.0, 0.0)),
-            albedo_map=None,  # a uniform Earth (TS4.4 as the report ran it)
+            albedo_map=CERES_1DEG if honest else None,  # None: the report's uniform Earth
             albedo_reflectivity=reflectivity,
             albedo_weather=clouds,
             seed=seed,
@@ -107,9 +120,12 @@ def run(
             reference = albedo.report_correction(s_model, r_m, 0.30)
             errors["report"].append(math.degrees(vector_angle(measured_eci, reference)))
             for key, a_believed in (("model", a_true), ("model_5deg", a_wrong)):
-                predicted = albedo.predicted_albedo_currents_a(
-                    r_m, s_model, a_believed, cfg_model.albedo_reflectivity
+                rho = (
+                    albedo.map_reflectivity(frames.teme_to_ecef(t))
+                    if honest
+                    else cfg_model.albedo_reflectivity
                 )
+                predicted = albedo.predicted_albedo_currents_a(r_m, s_model, a_believed, rho)
                 corrected = processing.process(hk, cfg_model, albedo_currents_a=predicted)
                 if corrected.sun.valid:
                     v = a_true.T @ corrected.sun.vector
@@ -119,6 +135,9 @@ def run(
             k: rms(errors[k]) for k in ("none", "report", "model")
         }
         result["samples"][name] = len(errors["none"])
+        result["extras"].setdefault("p95_deg", {})[name] = {
+            k: (float(np.percentile(v, 95)) if v else None) for k, v in errors.items()
+        }
         result["extras"].setdefault("model_attitude_error_5deg", {})[name] = rms(
             errors["model_5deg"]
         )
@@ -127,5 +146,12 @@ def run(
         }
     result["extras"]["truth_reflectivity"] = reflectivity
     result["extras"]["truth_cloud_variation"] = clouds
+    result["conditions"] = {
+        "truth": truth,
+        "truth_albedo": "CERES 2018 1° map + weather" if honest else f"uniform {reflectivity}",
+        "onboard_albedo": "CERES 2018 5° map" if honest else f"uniform {reflectivity}",
+        "weather": clouds,
+        "seed": seed,
+    }
     result["wall_s"] = time.perf_counter() - wall
     return result

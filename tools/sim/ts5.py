@@ -44,6 +44,7 @@ CONVERGED_DEG = 5.0
 # over the samples after the convergence time, are kept beside them: that window started
 # after the last sample at or above 5°, so its maximum could never reach 5°.
 WINDOW_FROM_S = 600.0
+DISPERSED_WEATHER = 0.12  # ± reflectivity of a day's clouds over the CERES annual mean
 
 
 def initial_attitude() -> np.ndarray:
@@ -60,9 +61,10 @@ INITIAL_RATE = (1 / 7000, 1 / 6000, 1 / 5000)  # eq. 11.35, rad/s
 
 
 def world_config(
-    seed: int, albedo: bool, truth_degree: int, raan_deg: float | None, clouds: float = 0.0
+    seed: int, albedo: bool, truth_degree: int, raan_deg: float | None, clouds: float | None = 0.0
 ) -> WorldConfig:
     """Table 11.1's truth (the report's conditions, in the world's own physics)."""
+    clouds = 0.0 if clouds is None else clouds
     if raan_deg is None:
         raan = sun_plane_raan(START, 30.0)  # a 2 pm orbit: eclipses every orbit
     else:
@@ -86,7 +88,11 @@ def world_config(
 
 
 def dispersed_world_config(
-    seed: int, albedo: bool, raan_deg: float | None, clouds: float, dispersions: str | None
+    seed: int,
+    albedo: bool,
+    raan_deg: float | None,
+    clouds: float | None,
+    dispersions: str | None,
 ) -> tuple[WorldConfig, dict]:
     """A truth drawn for ``seed`` (:mod:`fakes.world.dispersions`): the satellite as built,
     the season, orbit plane, TLE age, initial attitude and rates; the CERES 1° albedo with
@@ -95,6 +101,7 @@ def dispersed_world_config(
     drawn (for the JSON)."""
     from fakes.world import dispersions as dispersion_tables
 
+    clouds = DISPERSED_WEATHER if clouds is None else clouds
     tables = dispersion_tables.load(dispersions) if dispersions else None
     d = dispersion_tables.draw(seed, tables)
     start = START + d.start_offset_s
@@ -198,7 +205,7 @@ def run_pipeline(
     onboard_degree: int = 4,
     truth_degree: int = 10,
     raan_deg: float | None = None,
-    clouds: float = 0.0,
+    clouds: float | None = None,
     keep_series: bool = False,
     faults: str | None = None,
     blacklist: Blacklist | None = None,
