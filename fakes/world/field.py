@@ -56,7 +56,9 @@ class FieldDisturbance:
         self.turn_rate = 2 * math.pi / rng.uniform(6 * 3600, 24 * 3600)  # rad/s
         self.k = rng.normal(size=(8, 3)) * 6.0
         self.phase = rng.uniform(0, 2 * math.pi, 8)
-        self.amp = rng.normal(size=(8, 3)) * rms_nt / 2.0
+        # 8 waves of 3 components, sin² averaging ½: the position part has RMS rms/√2,
+        # the external one the same, together rms
+        self.amp = rng.normal(size=(8, 3)) * rms_nt / math.sqrt(24.0)
 
     def at(self, r_ecef_m: np.ndarray, t_s: float) -> np.ndarray:
         """Rows of ``r_ecef_m`` (N, 3) at ``t_s`` seconds after the world's start."""

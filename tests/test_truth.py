@@ -1,0 +1,153 @@
+"""The honest truth (#28): a satellite as built and drawn per seed, physics of the world's
+own, and the flight software flying it at its defaults."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fakes.frontends import SensorFrontEnds, constant_environment
+from fakes.world import World, WorldConfig
+from fakes.world import dispersions as disp
+from fakes.world.albedo import CERES_1DEG, AlbedoModel
+from fakes.world.orbit import PropagatedOrbit, Sgp4Orbit, make_tle
+from fakes.world.spacecraft import SensorTruth, Spacecraft, design_inertia_body
+from flightsw.ads.models import albedo as onboard_albedo
+from flightsw.ads.models import igrf
+from flightsw.ads.models.frames import teme_to_ecef
+from flightsw.ads.models.timescales import decimal_year
+from hal.icd import board as hw
+from tools.sim.scenario import START_UNIX
+
+
+def test_a_seed_draws_the_same_truth_and_another_seed_another():
+    a, b, c = disp.draw(7), disp.draw(7), disp.draw(8)
+    assert a == b
+    assert a.spacecraft.inertia_kg_m2 != c.spacecraft.inertia_kg_m2
+    assert a.q0 != c.q0 and a.start_offset_s != c.start_offset_s
+
+
+def test_draws_stay_inside_the_declared_ranges_and_are_rigid_bodies():
+    tables = disp.load()
+    for seed in range(40):
+        d = disp.draw(seed, tables)
+        for name, values in d.values.items():
+            spec = tables[name]
+            assert all(spec["low"] <= v <= spec["high"] for v in values), name
+        j = np.asarray(d.spacecraft.inertia_kg_m2)
+        m = np.linalg.eigvalsh(j)
+        assert m.min() > 0 and 2 * m.max() < m.sum()
+        nominal = np.diag(design_inertia_body())
+        assert np.all(np.abs(np.diag(j) / nominal - 1) < 0.16)  # ±10 % and the products
+        assert 0 <= d.tle_age_s <= 3 * 86400
+        assert max(abs(x) for x in d.spacecraft.residual_dipole_am2) <= 5e-3
+
+
+def test_an_undispersed_parameter_stays_nominal_and_bad_tables_are_refused(tmp_path):
+    only = tmp_path / "only.toml"
+    only.write_text('[sun_gain]\ndistribution = "normal"\nmean = 0.0\nsigma = 0.05\n')
+    d = disp.draw(3, disp.load(only))
+    assert set(d.values) == {"sun_gain"}
+    assert d.spacecraft.sensors.mag_scale == (1.0, 1.0, 1.0)
+    assert np.allclose(d.spacecraft.inertia_kg_m2, Spacecraft().inertia_kg_m2, rtol=1e-12)
+    for text, words in (
+        ('[wing_span]\ndistribution = "uniform"\nlow = 0\nhigh = 1\n', "unknown parameter"),
+        ('[sun_gain]\ndistribution = "beta"\n', "needs distribution"),
+        ('[sun_gain]\ndistribution = "uniform"\nlow = 0\n', "takes"),
+        ("[sun_gain\n", "bad.toml"),
+    ):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(text)
+        with pytest.raises(disp.DispersionError, match=words):
+            disp.load(bad)
+    with pytest.raises(disp.DispersionError):
+        disp.load(tmp_path / "missing.toml")
+
+
+def test_an_impossible_inertia_is_refused():
+    with pytest.raises(ValueError, match="rigid body"):
+        Spacecraft(inertia_kg_m2=((1.0, 0, 0), (0, 1.0, 0), (0, 0, 3.0)))
+
+
+def test_the_sensors_as_built_reach_the_bridges():
+    truth = SensorTruth(mag_scale=(1.02, 1.0, 1.0), mag_bias_t=(1e-6, 0.0, 0.0))
+    plain = SensorFrontEnds(seed=1)
+    built = SensorFrontEnds(seed=1, truth=truth)
+    b_mag = hw.MAG_TO_SCB.T @ constant_environment().b_body_t
+    assert np.allclose(plain._b_mag, b_mag)
+    assert math.isclose(built._b_mag[0], 1.02 * b_mag[0] + 1e-6, rel_tol=1e-12)
+    tilted = SensorFrontEnds(seed=1, truth=SensorTruth(sun_mounting_rad=((0, 0, 0.02),) * 6))
+    assert math.isclose(
+        math.degrees(math.acos(tilted.sun[0].normal @ plain.sun[0].normal)),
+        math.degrees(0.02),
+        rel_tol=1e-9,
+    )
+
+
+def test_the_truths_orbit_leaves_the_tles_with_the_tles_age():
+    """The OBC propagates SGP4 from the TLE; the truth integrates J2 and drag from its epoch
+    state: they agree at the epoch and part by kilometres a day later."""
+    errors = []
+    for age_days in (0.0, 1.0):
+        tle = make_tle(START_UNIX - age_days * 86400)
+        truth, onboard = PropagatedOrbit(*tle), Sgp4Orbit(*tle)
+        r_t, _ = truth.position_velocity(START_UNIX)
+        r_o, _ = onboard.position_velocity(START_UNIX)
+        errors.append(float(np.linalg.norm(r_t - r_o)))
+    print(f"\ntruth against SGP4: at the epoch {errors[0]:.1f} m, a day on {errors[1]:.0f} m")
+    assert errors[0] < 1.0 and 1000 < errors[1] < 20_000
+
+
+def test_the_truths_field_is_igrf_plus_what_igrf_leaves_out():
+    """Written apart (ppigrf), the truth's IGRF agrees with the on-board degree-13 model to
+    a few nT; the crustal and external part puts ~150 nT between them."""
+    base = dict(albedo_enabled=False, start_unix=START_UNIX)
+    plain = World(WorldConfig(field_error_nt=0.0, **base))
+    disturbed = World(WorldConfig(**base))
+    gaps_plain, gaps_disturbed = [], []
+    for _ in range(60):
+        for world, gaps in ((plain, gaps_plain), (disturbed, gaps_disturbed)):
+            s = world.step(60.0)
+            m = teme_to_ecef(s.t)
+            onboard = m.T @ igrf.field_ecef(m @ s.r_eci_m, decimal_year(s.t), 13) * 1e-9
+            gaps.append(float(np.linalg.norm(s.b_eci_t - onboard)) * 1e9)
+    rms = [math.sqrt(np.mean(np.square(g))) for g in (gaps_plain, gaps_disturbed)]
+    print(f"\ntruth against the on-board IGRF-13: {rms[0]:.1f} nT RMS, disturbed {rms[1]:.0f} nT")
+    assert rms[0] < 15 and 80 < rms[1] < 250
+
+
+def test_the_onboard_map_model_predicts_the_truths_albedo_better_than_a_uniform_earth():
+    """Over the 1° truth without weather, the 5° on-board map predicts a nadir face's albedo
+    to a few per cent where a uniform 0.30 Earth is tens of per cent off (polar passes)."""
+    truth = AlbedoModel(weather=0.0, map=CERES_1DEG)
+    rng = np.random.default_rng(4)
+    gaps = {"map": [], "uniform": []}
+    for _ in range(30):
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        r = (6_378_137.0 + 700e3) * u
+        nadir = -u[None, :]
+        true = float(truth.irradiance(r, u, 1361.0, nadir)[0])
+        eye = np.eye(3)  # Earth-fixed = inertial for this comparison
+        for key, rho in (("map", onboard_albedo.map_reflectivity(eye)), ("uniform", 0.30)):
+            predicted = onboard_albedo.face_irradiance(r, u, 1361.0, nadir, rho)[0]
+            gaps[key].append(abs(predicted / true - 1))
+    worst = {k: max(v) for k, v in gaps.items()}
+    print(
+        f"\nnadir albedo against the 1° truth: map worst {worst['map']:.1%}, uniform {worst['uniform']:.1%}"
+    )
+    assert worst["map"] < 0.08 < 0.25 < worst["uniform"]
+
+
+def test_a_dispersed_ts5_run_sets_nothing_in_the_flight_software_from_the_truth():
+    from tools.sim import ts5
+
+    r = ts5.ts5_3c(seed=2, duration=30.0, truth="dispersed")
+    c = r["conditions"]
+    assert c["truth"] == "dispersed" and c["drawn"]["drawn"]["inertia_scale"]
+    assert set(c["flight_settings"]) == {"albedo_correction", "operation", "blacklist_sun"}
+    assert c["onboard_igrf_degree"] == 13  # the flight default, not table 11.1's 4
+    table = ts5.ts5_3c(seed=2, duration=30.0)["conditions"]
+    assert table["flight_settings"]["estimate_residual_dipole"] is False  # named where set
