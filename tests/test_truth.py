@@ -136,7 +136,8 @@ def test_the_onboard_map_model_predicts_the_truths_albedo_better_than_a_uniform_
             gaps[key].append(abs(predicted / true - 1))
     worst = {k: max(v) for k, v in gaps.items()}
     print(
-        f"\nnadir albedo against the 1° truth: map worst {worst['map']:.1%}, uniform {worst['uniform']:.1%}"
+        f"\nnadir albedo against the 1° truth: map worst {worst['map']:.1%}, "
+        f"uniform {worst['uniform']:.1%}"
     )
     assert worst["map"] < 0.08 < 0.25 < worst["uniform"]
 
