@@ -143,6 +143,15 @@ class ProcessingConfig:
     unmodelled_torque_nm: float = 3e-8
     # The EKF estimates what calibration left of the residual dipole (three more states).
     estimate_residual_dipole: bool = True
+    # How far that may be at the start, 1σ per axis (A·m²): an uncalibrated CubeSat's is up
+    # to 5e-3 per axis (uniform: σ 2.9e-3).
+    residual_dipole_sigma_am2: float = 3e-3
+    # The inertia as built against the design's, 1σ relative (CAD mass properties: ±10 %
+    # per axis and products up to 5 % of the trace): the EKF's rate process noise grows
+    # with the model's angular acceleration times this (flightsw.ads.ekf.EkfConfig).
+    inertia_uncertainty: float = 0.10
+    # The EKF estimates the inertia's error as three states (flightsw.ads.ekf.EkfConfig).
+    estimate_inertia: bool = True
     # Solar radiation pressure: the satellite is a box of this size (m, SCB axes) whose
     # faces reflect this fraction of the light specularly (the rest absorbed); its torque
     # about the centre of mass ground measured (m from the box's centre, SCB) is known to
@@ -224,6 +233,8 @@ class ProcessingConfig:
             ("lit_threshold_a", 0.0, 1.7e-3),
             ("thermistor_offset_c", -10.0, 10.0),
             ("unmodelled_torque_nm", 0.0, 1e-5),
+            ("residual_dipole_sigma_am2", 1e-6, 0.1),
+            ("inertia_uncertainty", 0.0, 0.5),
             ("surface_specular", 0.0, 1.0),
             ("field_strength_tolerance", 0.01, 10.0),
             ("max_body_rate_deg_s", 0.1, 360.0),
@@ -246,6 +257,7 @@ class ProcessingConfig:
             "albedo_map",
             "estimate_residual_dipole",
             "estimate_centre_of_mass",
+            "estimate_inertia",
             "plausibility",
             "auto_exclude",
         ):

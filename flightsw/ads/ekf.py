@@ -87,12 +87,37 @@ class EkfConfig:
     # ... and while the innovations of the last window are consistently larger than a
     # right attitude can give (a false solution, e.g. magnetometer-only from far off).
     reinflate_window_deg: float = 6.0
+    # The inertia as built differs from the design's by this fraction (1σ, of J⁻¹): the
+    # model's angular acceleration is wrong by as much, an error that turns with the torque
+    # over ``torque_correlation_s``; it widens the rate process noise by
+    # ``(ε |ω̇_model|)² τ_c`` per second (0: the inertia is known).
+    inertia_uncertainty: float = 0.0
+    torque_correlation_s: float = 300.0
     estimate_residual_dipole: bool = False
     p0_residual_dipole: float = 1e-6  # initial variance of the dipole error, (A·m²)²
     q_residual_dipole: float = 1e-16  # its random walk, (A·m²)² per second
     estimate_centre_of_mass: bool = False
     p0_centre_of_mass: float = 2.5e-5  # initial variance of its error, m² (5 mm)
     q_centre_of_mass: float = 1e-13  # its random walk, m² per second (0.1 mm a day)
+    # The inertia's error as six states: ``J = J₀ + J̄ Σ x_k E_k`` over the six symmetric
+    # unit matrices E_k (three moments, three products), x in units of the mean moment J̄;
+    # learnt through the gyroscopic and torque terms of Euler's equation.
+    estimate_inertia: bool = False
+    p0_inertia: float = 0.01  # initial variance of each x (10 % of the mean moment)
+    q_inertia: float = 1e-14  # its random walk per second
+
+
+_SYMMETRIC_UNITS = np.array(
+    [
+        [[1, 0, 0], [0, 0, 0], [0, 0, 0]],
+        [[0, 0, 0], [0, 1, 0], [0, 0, 0]],
+        [[0, 0, 0], [0, 0, 0], [0, 0, 1]],
+        [[0, 1, 0], [1, 0, 0], [0, 0, 0]],
+        [[0, 0, 1], [0, 0, 0], [1, 0, 0]],
+        [[0, 0, 0], [0, 0, 1], [0, 1, 0]],
+    ],
+    dtype=float,
+)
 
 
 class Mekf:
@@ -117,11 +142,18 @@ class Mekf:
             self.mass_states, n = slice(n, n + 3), n + 3
             self._parameters_p0 += [c.p0_centre_of_mass] * 3
             parameters_q += [c.q_centre_of_mass] * 3
+        self.inertia_states = None
+        self._design_inertia = self.inertia.copy()
+        if c.estimate_inertia:
+            self.inertia_states, n = slice(n, n + 6), n + 6
+            self._parameters_p0 += [c.p0_inertia] * 6
+            parameters_q += [c.q_inertia] * 6
         self.n = n
         self.q = np.array([0.0, 0.0, 0.0, 1.0])
         self.w = np.zeros(3)
         self.m = np.zeros(3)  # residual dipole estimate (with estimate_residual_dipole)
         self.d = np.zeros(3)  # centre-of-mass error estimate (with estimate_centre_of_mass)
+        self.delta = np.zeros(6)  # inertia error estimate (with estimate_inertia)
         self.p = self._p0(c.p0_attitude)
         self.q_noise = np.diag([c.q_attitude] * 3 + [c.q_rate] * 3 + parameters_q)
         self.initialised = False
@@ -200,6 +232,12 @@ class Mekf:
                 f[3:6, self.dipole_states] = -self.inertia_inv @ skew(field_body_t)  # ∂(m×B)/∂m
             if self.mass_states is not None and surface_force_n is not None:
                 f[3:6, self.mass_states] = self.inertia_inv @ skew(surface_force_n)  # ∂(F×d)/∂d
+        if self.inertia_states is not None and not self.acquiring:
+            # ∂ω̇/∂x_k = −J⁻¹ (E_k ω̇ + ω × E_k ω) J̄
+            scale = float(np.trace(self._design_inertia)) / 3.0
+            for k, e in enumerate(_SYMMETRIC_UNITS):
+                column = -self.inertia_inv @ (e @ self._acceleration + cross3(w, e @ w)) * scale
+                f[3:6, self.inertia_states.start + k] = column
         return np.eye(self.n) + f * dt
 
     def predict(
@@ -213,14 +251,24 @@ class Mekf:
         T) carries the estimated residual dipole's torque and ``surface_force_n`` (SCB, N:
         the solar pressure's) that of the estimated centre-of-mass error, when estimated."""
         tau = np.zeros(3) if torque_body is None else torque_body
-        phi = self.transition(dt, field_body_t, surface_force_n)
         if self.dipole_states is not None and field_body_t is not None:
             tau = tau + cross3(self.m, field_body_t)
         if self.mass_states is not None and surface_force_n is not None:
             tau = tau + cross3(surface_force_n, self.d)
+        if self.inertia_states is not None:
+            self._set_inertia()
+            w_ = self.w
+            self._acceleration = self.inertia_inv @ (tau - cross3(w_, self.inertia @ w_))
+        phi = self.transition(dt, field_body_t, surface_force_n)
+        w0 = self.w
         q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
         self.q, self.w = np.array(q), np.array(w)
         self.p = phi @ self.p @ phi.T + self.q_noise * dt
+        c = self.config
+        if c.inertia_uncertainty > 0 and dt > 0:
+            accel = float(norm(self.w - w0)) / dt  # |ω̇| of the model over the step
+            extra = (c.inertia_uncertainty * accel) ** 2 * c.torque_correlation_s * dt
+            self.p[3:6, 3:6] += extra * np.eye(3)
         self.p = 0.5 * (self.p + self.p.T)
 
     # --- measurement update ------------------------------------------------------------
@@ -326,6 +374,19 @@ class Mekf:
             self.m = self.m + dx[self.dipole_states]
         if self.mass_states is not None:
             self.d = self.d + dx[self.mass_states]
+        if self.inertia_states is not None:
+            self.delta = np.clip(self.delta + dx[self.inertia_states], -0.5, 0.5)
+
+    def _set_inertia(self) -> None:
+        """The inertia the states say (kept a rigid body's: a step that is not is undone)."""
+        scale = float(np.trace(self._design_inertia)) / 3.0
+        j = self._design_inertia + scale * np.einsum("k,kij->ij", self.delta, _SYMMETRIC_UNITS)
+        moments = np.linalg.eigvalsh(j)
+        if moments.min() <= 0 or 2 * moments.max() >= moments.sum():
+            return
+        self.inertia = j
+        self.inertia_inv = np.linalg.inv(j)
+        self._j, self._ji = as_lists(j), as_lists(self.inertia_inv)
 
     # --- health ------------------------------------------------------------------------
 
@@ -334,7 +395,10 @@ class Mekf:
     def diverged(self) -> bool:
         """The state or covariance is non-finite, or the rate is beyond physics."""
         # One sum: any NaN or infinity in the parts makes it non-finite.
-        total = float(self.q.sum() + self.w.sum() + self.p.sum() + self.m.sum() + self.d.sum())
+        total = float(
+            self.q.sum() + self.w.sum() + self.p.sum() + self.m.sum() + self.d.sum()
+            + self.delta.sum()
+        )  # fmt: skip
         return not (math.isfinite(total) and norm(self.w) < self.MAX_RATE_RAD_S)
 
     @property

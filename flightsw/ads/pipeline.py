@@ -145,6 +145,11 @@ def build_selector(
             "q_rate": q_rate,
             "estimate_residual_dipole": config.estimate_residual_dipole,
             "estimate_centre_of_mass": config.estimate_centre_of_mass,
+            "estimate_inertia": config.estimate_inertia,
+            "p0_inertia": config.inertia_uncertainty**2,
+            # not estimated, its error widens the rate process noise instead
+            "inertia_uncertainty": 0.0 if config.estimate_inertia else config.inertia_uncertainty,
+            "p0_residual_dipole": config.residual_dipole_sigma_am2**2,
         }
     )
     return Selector(

@@ -260,10 +260,14 @@ class Selector:
                     f"EKF not converged for {c.reinitialise_after_s:.0f} s",
                 )
         if self._reinit_pending and not eclipse and not det.held:
+            # The attitude afresh from the deterministic solution; the rate the filter has
+            # tracked (its dynamics and the field's turning), not the solutions' difference,
+            # which is noisy by the deterministic error over a second.
+            w_kept = self.ekf.w.copy() if self.ekf.initialised and not self.ekf.diverged() else w_det
             self._init_ekf(
                 t,
                 det.q,
-                w_det,
+                w_kept,
                 c.deterministic_p0_deg,
                 "ekf from deterministic",
                 "re-initialisation after non-convergence",
