@@ -97,6 +97,9 @@ class ProcessingConfig:
     panel_calibration: tuple[float, ...] = (1.0,) * 5  # S2.5
     mag_scale: tuple[float, ...] = (1.0, 1.0, 1.0)  # S2.6
     mag_offset_t: tuple[float, ...] = (0.0, 0.0, 0.0)  # S2.6, hard-iron field, tesla
+    # On top of ground's: the bias, scales and non-orthogonality estimated on board from
+    # the field strength alone (flightsw.ads.magcal, TWOSTEP), once an orbit of samples is in.
+    mag_calibration: bool = True
     blacklist: Blacklist = field(default_factory=Blacklist)  # S2.2
     set_reset: bool = True  # S2.3
     albedo_correction: AlbedoCorrection = AlbedoCorrection.MODEL  # S2.7
@@ -255,6 +258,7 @@ class ProcessingConfig:
             "set_reset",
             "albedo_auto_off",
             "albedo_map",
+            "mag_calibration",
             "estimate_residual_dipole",
             "estimate_centre_of_mass",
             "estimate_inertia",

@@ -19,6 +19,7 @@ import numpy as np
 from flightsw.ads import plausibility, processing
 from flightsw.ads.config import AlbedoCorrection, ProcessingConfig
 from flightsw.ads.deterministic import DeterministicEstimator
+from flightsw.ads.magcal import MagnetometerCalibration
 from flightsw.ads.dynamics import (
     INERTIA_SCB,
     PRINCIPAL_INERTIA,
@@ -166,6 +167,7 @@ class AttitudeDetermination:
         self, config: ProcessingConfig, orbit: Orbit, selector: Selector | None = None
     ) -> None:
         self.albedo_scale = albedo.AlbedoScale(config.albedo_scale_time_s)
+        self.mag_calibration = MagnetometerCalibration()
         self.config = config
         self.orbit = orbit
         self.selector = selector or build_selector(config)
@@ -250,6 +252,12 @@ class AttitudeDetermination:
         albedo_model = self._predicted_albedo(refs, a_believed)  # at the model's reflectivity
         albedo_now = self.albedo_scale.apply(albedo_model)
         readings = processing.calibrate_frame(hk, c, panel_readings)  # counts to SI, once
+        if c.mag_calibration:  # on-board, attitude-independent (flightsw.ads.magcal)
+            if not c.blacklist.mag:
+                self.mag_calibration.add(readings.field_mag_t, float(norm(refs.field_eci_t)))
+            readings = dataclasses.replace(
+                readings, field_mag_t=self.mag_calibration.apply(readings.field_mag_t)
+            )
         m = self._measure(readings, refs, albedo_now)
         if (
             believed is None

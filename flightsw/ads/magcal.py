@@ -1,0 +1,150 @@
+"""On-board magnetometer calibration, attitude-independent (Alonso and Shuster, "TWOSTEP:
+a fast robust algorithm for attitude-independent magnetometer-bias determination", 2002,
+and its extension to scale and non-orthogonality, "Complete linear attitude-independent
+magnetometer calibration", 2002).
+
+The sensor reads ``B_k = (I + D) H_k + b + ε`` with ``H_k`` the true field in the sensor's
+axes, ``b`` a bias (the satellite's own field, what set/reset cannot remove) and ``D``
+symmetric (scale factors and non-orthogonality; the antisymmetric part is a rotation no
+attitude-independent method can see). Whatever the attitude, ``|H_k|`` is the model's field
+strength, so the nine parameters solve ``|(I + D)⁻¹ (B_k − b)|² = |H_model,k|²`` over an
+orbit of samples. The linear centred estimate (TWOSTEP's first step) starts a few
+Gauss-Newton iterations on the full problem; the solution is taken only when the fit is
+well conditioned, better than no calibration, and within ``bounds``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+# the six symmetric unit matrices of D
+_UNITS = np.array(
+    [
+        [[1, 0, 0], [0, 0, 0], [0, 0, 0]],
+        [[0, 0, 0], [0, 1, 0], [0, 0, 0]],
+        [[0, 0, 0], [0, 0, 0], [0, 0, 1]],
+        [[0, 1, 0], [1, 0, 0], [0, 0, 0]],
+        [[0, 0, 1], [0, 0, 0], [1, 0, 0]],
+        [[0, 0, 0], [0, 0, 1], [0, 1, 0]],
+    ],
+    dtype=float,
+)
+
+
+@dataclass(frozen=True)
+class MagCalSolution:
+    bias_t: np.ndarray  # b, sensor axes, tesla
+    d: np.ndarray  # D, symmetric 3×3
+    residual_rms_t: float  # of |corrected| − |model| over the samples
+    uncorrected_rms_t: float  # the same without the calibration
+    samples: int
+
+    def apply(self, b_t: np.ndarray) -> np.ndarray:
+        """The corrected field of one reading (3,) or of rows (N, 3)."""
+        b = np.asarray(b_t, dtype=float) - self.bias_t
+        return np.linalg.solve(np.eye(3) + self.d, b.T).T
+
+
+def _matrix(x: np.ndarray) -> np.ndarray:
+    return np.einsum("k,kij->ij", x[3:], _UNITS)
+
+
+def _residuals(x: np.ndarray, b: np.ndarray, h2: np.ndarray) -> np.ndarray:
+    corrected = np.linalg.solve(np.eye(3) + _matrix(x), (b - x[:3]).T).T
+    return np.einsum("ij,ij->i", corrected, corrected) - h2
+
+
+def solve(
+    b_t: np.ndarray, model_strength_t: np.ndarray, iterations: int = 6
+) -> tuple[np.ndarray, float]:
+    """The nine parameters ``(b, D's six)`` in tesla and the fit's condition number."""
+    b = np.asarray(b_t, dtype=float)
+    h2 = np.asarray(model_strength_t, dtype=float) ** 2
+    scale = float(np.sqrt(np.mean(h2)))
+    bn, h2n = b / scale, h2 / scale**2  # work in units of the mean field
+    # TWOSTEP's linear start (bias only, centred): |B|² − |H|² = 2 B·b − |b|²
+    z = np.einsum("ij,ij->i", bn, bn) - h2n
+    centred = bn - bn.mean(axis=0)
+    bias, *_ = np.linalg.lstsq(2 * centred, z - z.mean(), rcond=None)
+    x = np.concatenate([bias, np.zeros(6)])
+    condition = np.inf
+    for _ in range(iterations):
+        r = _residuals(x, bn, h2n)
+        jac = np.empty((len(bn), 9))
+        for k in range(9):
+            step = np.zeros(9)
+            step[k] = 1e-6
+            jac[:, k] = (_residuals(x + step, bn, h2n) - r) / 1e-6
+        condition = float(np.linalg.cond(jac))
+        dx, *_ = np.linalg.lstsq(jac, -r, rcond=None)
+        x = x + dx
+        if float(np.max(np.abs(dx))) < 1e-10:
+            break
+    out = x.copy()
+    out[:3] *= scale
+    return out, condition
+
+
+class MagnetometerCalibration:
+    """Collects ``(B measured, |B| model)`` pairs and solves every ``solve_every`` of them
+    over the last ``window``; :attr:`solution` is the latest accepted one (None: none yet,
+    the readings go through as they are)."""
+
+    def __init__(
+        self,
+        window: int = 6000,
+        solve_every: int = 600,
+        min_samples: int = 3000,
+        max_bias_t: float = 10e-6,
+        max_d: float = 0.15,
+        max_condition: float = 1e4,
+    ) -> None:
+        self.window, self.solve_every, self.min_samples = window, solve_every, min_samples
+        self.max_bias_t, self.max_d, self.max_condition = max_bias_t, max_d, max_condition
+        self._b: deque[np.ndarray] = deque(maxlen=window)
+        self._h: deque[float] = deque(maxlen=window)
+        self._since = 0
+        self.solution: MagCalSolution | None = None
+        self.rejected = 0  # solutions refused (ill conditioned, out of bounds, no better)
+
+    def add(self, field_t: np.ndarray, model_strength_t: float) -> None:
+        field_t = np.asarray(field_t, dtype=float)
+        if not (np.all(np.isfinite(field_t)) and np.isfinite(model_strength_t)):
+            return
+        self._b.append(field_t)
+        self._h.append(float(model_strength_t))
+        self._since += 1
+        if self._since >= self.solve_every and len(self._b) >= self.min_samples:
+            self._since = 0
+            self._solve()
+
+    def _solve(self) -> None:
+        b, h = np.array(self._b), np.array(self._h)
+        try:
+            x, condition = solve(b, h)
+        except np.linalg.LinAlgError:
+            self.rejected += 1
+            return
+        d = _matrix(x)
+        before = float(np.sqrt(np.mean((np.linalg.norm(b, axis=1) - h) ** 2)))
+        candidate = MagCalSolution(x[:3].copy(), d, 0.0, before, len(b))
+        after = float(
+            np.sqrt(np.mean((np.linalg.norm(candidate.apply(b), axis=1) - h) ** 2))
+        )
+        ok = (
+            np.isfinite(condition)
+            and condition < self.max_condition
+            and float(np.linalg.norm(x[:3])) < self.max_bias_t
+            and float(np.max(np.abs(d))) < self.max_d
+            and after < before
+        )
+        if not ok:
+            self.rejected += 1
+            return
+        self.solution = MagCalSolution(x[:3].copy(), d, after, before, len(b))
+
+    def apply(self, field_t: np.ndarray) -> np.ndarray:
+        return field_t if self.solution is None else self.solution.apply(field_t)
