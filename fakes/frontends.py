@@ -32,22 +32,24 @@ SILONEX_TEMPERATURE_COEFFICIENT = -0.00233  # per °C, from 25 °C
 SILONEX_REFERENCE_TEMPERATURE_C = 25.0
 BETATHERM_10K3A1A = (1.129241e-3, 2.341077e-4, 8.775468e-8)  # Steinhart-Hart A, B, C
 
-# Angular response of a cosine photodiode behind its window, relative to cos θ: the
-# shape of a measured curve (Fresnel loss of the glass, the package's rim shading the die
-# at grazing light), 0° to 90° in 10° steps. Each unit's own table multiplies it by a
-# smooth random ripple (:func:`unit_angular_response`).
+# Angular response of a cosine photodiode behind its window, relative to cos θ, 0° to 90°
+# in 10° steps: the typical unit as TH2.1 measured it (an error growing to ~2.6° at 45-60°,
+# RMS 1.84°), with the Fresnel loss of the window and the rim's shade at grazing light. A
+# table, read by linear interpolation: the flight software inverts its own fitted form
+# (θ + a·sin 2θ), which this is not. Each unit multiplies it by a smooth random ripple
+# (:func:`unit_angular_response`).
 ANGULAR_RESPONSE_DEG = np.arange(0.0, 91.0, 10.0)
 ANGULAR_RESPONSE_REL = np.array(
-    [1.000, 1.000, 0.998, 0.995, 0.990, 0.980, 0.965, 0.930, 0.860, 0.500]
+    [1.000, 0.997, 0.989, 0.977, 0.962, 0.944, 0.927, 0.906, 0.866, 0.727]
 )
 
 
 def unit_angular_response(rng: np.random.Generator, ripple: float = 0.02) -> np.ndarray:
     """One unit's measured-style table: the typical curve times ``1 + ripple·ε(θ)``, ε a
-    smooth random curve (two seeded harmonics), 1 at normal incidence."""
+    smooth random curve (two seeded terms), 0 with zero slope at normal incidence."""
     theta = np.radians(ANGULAR_RESPONSE_DEG)
     a, b = rng.normal(size=2)
-    eps = a * np.sin(2 * theta) + b * (1 - np.cos(4 * theta)) / 2
+    eps = np.sin(theta) ** 2 * (a + b * np.cos(2 * theta))  # flat at normal incidence
     return ANGULAR_RESPONSE_REL * (1 + ripple * eps)
 
 

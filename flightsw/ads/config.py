@@ -100,6 +100,9 @@ class ProcessingConfig:
     # On top of ground's: the bias, scales and non-orthogonality estimated on board from
     # the field strength alone (flightsw.ads.magcal, TWOSTEP), once an orbit of samples is in.
     mag_calibration: bool = True
+    # On top of sun_calibration: each sun sensor's gain learnt on board while the filter
+    # has converged in sunlight (flightsw.ads.models.albedo.SunSensorGains).
+    sun_gain_calibration: bool = True
     blacklist: Blacklist = field(default_factory=Blacklist)  # S2.2
     set_reset: bool = True  # S2.3
     albedo_correction: AlbedoCorrection = AlbedoCorrection.MODEL  # S2.7
@@ -126,6 +129,10 @@ class ProcessingConfig:
     # 20° of antiparallel, which takes the EKF's convergence from ~1000 s to ~200 s
     # (docs/sun_sensor_response.md).
     albedo_scale_time_s: float = 600.0
+    # How well the model knows the albedo it removes, 1σ relative: a monthly or annual map
+    # against a day's clouds (±0.12 reflectivity over a mean of 0.3). The sun vector's
+    # weight in the EKF falls with the albedo's share of it (flightsw.ads.pipeline).
+    albedo_uncertainty: float = 0.4
     sunlight_threshold_a: float = 0.15e-3  # S2.8: summed sun-sensor current below: eclipse
     lit_threshold_a: float = 0.05e-3  # a face "reads light" above this
     thermistor_offset_c: float = -1.0  # §5.3.4 calibration
@@ -232,6 +239,7 @@ class ProcessingConfig:
             ("albedo_reflectivity", 0.0, 1.0),
             ("sun_cosine_error_deg", -10.0, 10.0),
             ("albedo_scale_time_s", 0.0, 86400.0),
+            ("albedo_uncertainty", 0.0, 10.0),
             ("sunlight_threshold_a", 0.0, 10e-3),
             ("lit_threshold_a", 0.0, 1.7e-3),
             ("thermistor_offset_c", -10.0, 10.0),
@@ -259,6 +267,7 @@ class ProcessingConfig:
             "albedo_auto_off",
             "albedo_map",
             "mag_calibration",
+            "sun_gain_calibration",
             "estimate_residual_dipole",
             "estimate_centre_of_mass",
             "estimate_inertia",

@@ -211,7 +211,10 @@ class Mekf:
         """:meth:`predict` with the known inputs, then :meth:`update` with the observations."""
         o = observations
         self.predict(dt, known.torque_body_nm, o.field_body_t, known.surface_force_n)
-        self.update(o.field_body, o.field_ref, o.sun_body, o.sun_ref, o.sun_partial)
+        self.update(
+            o.field_body, o.field_ref, o.sun_body, o.sun_ref, o.sun_partial,
+            o.sun_albedo_sigma_rad,
+        )  # fmt: skip
 
     # --- propagation -------------------------------------------------------------------
 
@@ -280,8 +283,11 @@ class Mekf:
         sun_body: np.ndarray | None = None,
         sun_ref: np.ndarray | None = None,
         sun_partial: np.ndarray | None = None,
+        sun_albedo_sigma_rad: float = 0.0,
     ) -> None:
         """Correct with unit vectors (body measurement, ECI reference); None drops a pair.
+        ``sun_albedo_sigma_rad`` adds (in quadrature) what the albedo may have left in the
+        sun vector.
         ``sun_partial``: in place of ``sun_body``, the body sun components the sensors
         measure (nan where unknown), with a sensor missing: their direction in the plane
         they span is used by a hypothesis of the selector's acquisition only."""
@@ -313,7 +319,7 @@ class Mekf:
             sun_body = None
         for meas, ref, sigma in (
             (field_body, field_ref, c.sigma_field),
-            (sun_body, sun_ref, c.sigma_sun),
+            (sun_body, sun_ref, math.hypot(c.sigma_sun, sun_albedo_sigma_rad)),
         ):
             if meas is None or ref is None:
                 continue

@@ -10,7 +10,7 @@ attitude-independent method can see). Whatever the attitude, ``|H_k|`` is the mo
 strength, so the nine parameters solve ``|(I + D)⁻¹ (B_k − b)|² = |H_model,k|²`` over an
 orbit of samples. The linear centred estimate (TWOSTEP's first step) starts a few
 Gauss-Newton iterations on the full problem; the solution is taken only when the fit is
-well conditioned, better than no calibration, and within ``bounds``.
+well conditioned, clearly better than no calibration, and within bounds.
 """
 
 from __future__ import annotations
@@ -101,16 +101,25 @@ class MagnetometerCalibration:
         max_bias_t: float = 10e-6,
         max_d: float = 0.15,
         max_condition: float = 1e4,
+        min_gain: float = 0.7,
     ) -> None:
         self.window, self.solve_every, self.min_samples = window, solve_every, min_samples
         self.max_bias_t, self.max_d, self.max_condition = max_bias_t, max_d, max_condition
+        # a solution must cut the strength residual to this fraction of the uncalibrated
+        # one: less is the model's own error (crustal and external fields) being fitted
+        self.min_gain = min_gain
         self._b: deque[np.ndarray] = deque(maxlen=window)
         self._h: deque[float] = deque(maxlen=window)
         self._since = 0
+        self.model_error_t = 0.0
         self.solution: MagCalSolution | None = None
         self.rejected = 0  # solutions refused (ill conditioned, out of bounds, no better)
 
-    def add(self, field_t: np.ndarray, model_strength_t: float) -> None:
+    def add(self, field_t: np.ndarray, model_strength_t: float, model_error_t: float = 0.0) -> None:
+        """One reading and the model's field strength; ``model_error_t``: the model's own
+        1σ error of that strength (truncation, crustal and external fields): a solution
+        is looked for only where the readings are clearly worse than the model."""
+        self.model_error_t = model_error_t
         field_t = np.asarray(field_t, dtype=float)
         if not (np.all(np.isfinite(field_t)) and np.isfinite(model_strength_t)):
             return
@@ -131,15 +140,14 @@ class MagnetometerCalibration:
         d = _matrix(x)
         before = float(np.sqrt(np.mean((np.linalg.norm(b, axis=1) - h) ** 2)))
         candidate = MagCalSolution(x[:3].copy(), d, 0.0, before, len(b))
-        after = float(
-            np.sqrt(np.mean((np.linalg.norm(candidate.apply(b), axis=1) - h) ** 2))
-        )
+        after = float(np.sqrt(np.mean((np.linalg.norm(candidate.apply(b), axis=1) - h) ** 2)))
         ok = (
             np.isfinite(condition)
             and condition < self.max_condition
             and float(np.linalg.norm(x[:3])) < self.max_bias_t
             and float(np.max(np.abs(d))) < self.max_d
-            and after < before
+            and after < self.min_gain * before
+            and before > 2.0 * self.model_error_t
         )
         if not ok:
             self.rejected += 1

@@ -22,6 +22,10 @@ class Observations:
     # With a sun sensor missing: the sun components the sensors do measure (units of full
     # sun, nan where unknown), for an acquisition hypothesis to use instead of a rebuilt vector.
     sun_partial: np.ndarray | None = None
+    # What the albedo correction may have left in the sun vector, 1σ rad, beside the sun
+    # pair's own error: the Earth's reflectivity is known to a fraction only (clouds), so
+    # the error is as large as the predicted albedo's share of the vector, and correlated.
+    sun_albedo_sigma_rad: float = 0.0
 
 
 @dataclass(frozen=True)

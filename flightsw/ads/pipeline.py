@@ -19,7 +19,6 @@ import numpy as np
 from flightsw.ads import plausibility, processing
 from flightsw.ads.config import AlbedoCorrection, ProcessingConfig
 from flightsw.ads.deterministic import DeterministicEstimator
-from flightsw.ads.magcal import MagnetometerCalibration
 from flightsw.ads.dynamics import (
     INERTIA_SCB,
     PRINCIPAL_INERTIA,
@@ -28,7 +27,9 @@ from flightsw.ads.dynamics import (
     gravity_gradient_torque,
 )
 from flightsw.ads.ekf import EkfConfig, Mekf
+from flightsw.ads.magcal import MagnetometerCalibration
 from flightsw.ads.models import albedo, frames, igrf, sun
+from flightsw.ads.models.igrf import truncation_error_deg
 from flightsw.ads.models.orbit import Orbit
 from flightsw.ads.models.timescales import decimal_year
 from flightsw.ads.observations import KnownInputs, Observations
@@ -168,6 +169,7 @@ class AttitudeDetermination:
     ) -> None:
         self.albedo_scale = albedo.AlbedoScale(config.albedo_scale_time_s)
         self.mag_calibration = MagnetometerCalibration()
+        self.sun_gains = albedo.SunSensorGains()
         self.config = config
         self.orbit = orbit
         self.selector = selector or build_selector(config)
@@ -205,6 +207,16 @@ class AttitudeDetermination:
         return albedo.predicted_albedo_currents_a(
             refs.r_eci_m, refs.sun_eci, body_from_eci, reflectivity
         )
+
+    def _albedo_sigma(self, predicted_albedo: np.ndarray | None, full_sun_a: float) -> float:
+        """1σ of what the albedo leaves in the sun vector (rad): the predicted albedo's part
+        of the vector (opposite faces' differences, units of full sun) times how well the
+        Earth's reflectivity is known."""
+        if predicted_albedo is None or full_sun_a <= 0:
+            return 0.0
+        p = np.asarray(predicted_albedo, dtype=float)
+        part = np.array([p[0] - p[1], p[2] - p[3], p[4] - p[5]]) / full_sun_a
+        return self.config.albedo_uncertainty * float(norm(part))
 
     def _measure(self, readings, refs, predicted_albedo, config=None):
         """The measurement vectors with ``predicted_albedo`` removed."""
@@ -254,9 +266,20 @@ class AttitudeDetermination:
         readings = processing.calibrate_frame(hk, c, panel_readings)  # counts to SI, once
         if c.mag_calibration:  # on-board, attitude-independent (flightsw.ads.magcal)
             if not c.blacklist.mag:
-                self.mag_calibration.add(readings.field_mag_t, float(norm(refs.field_eci_t)))
+                strength = float(norm(refs.field_eci_t))
+                # the model's own error: truncation of the on-board IGRF, and the crustal
+                # and external fields no model on board has (~150 nT)
+                truncation = strength * math.radians(truncation_error_deg(c.igrf_degree))
+                self.mag_calibration.add(
+                    readings.field_mag_t, strength, math.hypot(truncation, 150e-9)
+                )
             readings = dataclasses.replace(
                 readings, field_mag_t=self.mag_calibration.apply(readings.field_mag_t)
+            )
+        sun_uncalibrated = readings.sun_currents_a  # before the gains learnt on board
+        if c.sun_gain_calibration:
+            readings = dataclasses.replace(
+                readings, sun_currents_a=self.sun_gains.apply(readings.sun_currents_a)
             )
         m = self._measure(readings, refs, albedo_now)
         if (
@@ -301,6 +324,22 @@ class AttitudeDetermination:
                 full_sun,
                 dt,
             )
+        if (
+            c.sun_gain_calibration
+            and a_believed is not None
+            and m.sun.valid
+            and not refs.eclipse
+            and self.selector.filter_converged
+        ):
+            usable = np.isfinite(m.sun_currents_a)  # read, not black-listed or kept out
+            self.sun_gains.update(
+                np.where(usable, sun_uncalibrated, np.nan),
+                a_believed @ refs.sun_eci,
+                albedo_now,
+                full_sun,
+                c.sun_cosine_error_deg,
+                dt,
+            )
         self.implausible_ticks += bool(verdict.flags)
         self._last_measurements = m
         if m.field_body_t is not None:
@@ -335,6 +374,7 @@ class AttitudeDetermination:
             m.eclipse,
             m.field_body_t,
             m.sun_partial,
+            self._albedo_sigma(albedo_now, full_sun) if m.sun.valid else 0.0,
         )
         estimate = self.selector.step(
             unix_time, dt, observations, KnownInputs(torque, surface_force)

@@ -263,7 +263,9 @@ class Selector:
             # The attitude afresh from the deterministic solution; the rate the filter has
             # tracked (its dynamics and the field's turning), not the solutions' difference,
             # which is noisy by the deterministic error over a second.
-            w_kept = self.ekf.w.copy() if self.ekf.initialised and not self.ekf.diverged() else w_det
+            w_kept = (
+                self.ekf.w.copy() if self.ekf.initialised and not self.ekf.diverged() else w_det
+            )
             self._init_ekf(
                 t,
                 det.q,

@@ -44,6 +44,9 @@ CONVERGED_DEG = 5.0
 # over the samples after the convergence time, are kept beside them: that window started
 # after the last sample at or above 5°, so its maximum could never reach 5°.
 WINDOW_FROM_S = 600.0
+# A second fixed window, from one orbit on: what the filter does once it has had an orbit
+# to learn the satellite's own parameters (dipole, inertia, sensor calibrations).
+SECOND_WINDOW_FROM_S = 5940.0
 DISPERSED_WEATHER = 0.12  # ± reflectivity of a day's clouds over the CERES annual mean
 
 
@@ -187,6 +190,14 @@ def summarise(
         "collinear_s": collinear_s,
         "operation_switches": switches,
     }
+    second = (t - start >= SECOND_WINDOW_FROM_S) & judged if len(t) else np.zeros(0, bool)
+    if second.any():
+        r_second = rate_err[(t - start >= SECOND_WINDOW_FROM_S) & np.isfinite(rate_err)]
+        result["after_first_orbit"] = {
+            "window": {"from_s": SECOND_WINDOW_FROM_S, "to_s": duration},
+            "attitude_error_deg": by_light(second),
+            "rate_error_deg_s": {"rms": rms(r_second)},
+        }
     if first_fix is not None:
         after_fix = err[t >= first_fix]
         result["max_error_after_first_fix_deg"] = float(after_fix.max()) if len(after_fix) else None
@@ -248,6 +259,14 @@ def run_pipeline(
             "igrf_degree": onboard_degree,
             "unmodelled_torque_nm": 0.0,
             "estimate_residual_dipole": False,
+            # the report's flight software: a uniform Earth, a known inertia, no on-board
+            # calibration of the sensors
+            "albedo_map": False,
+            "albedo_uncertainty": 0.0,
+            "estimate_inertia": False,
+            "inertia_uncertainty": 0.0,
+            "mag_calibration": False,
+            "sun_gain_calibration": False,
         }
     set_apart = ("blacklist_sun", "albedo_correction", "operation")
     processing = dataclasses.replace(

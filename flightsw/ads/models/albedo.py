@@ -235,3 +235,65 @@ class AlbedoScale:
         a = min(1.0, dt / self.time_constant_s) if self._den > 0 else 1.0
         self._num += a * (float(m[use] @ p[use]) - self._num)
         self._den += a * (float(p[use] @ p[use]) - self._den)
+
+
+# A face's gain is learnt only where the Sun is this close to its normal (cosine): there the
+# direct light dominates and the angular response and the attitude's error matter least.
+GAIN_MIN_COSINE = 0.7
+
+
+class SunSensorGains:
+    """Each sun sensor's gain against ground's calibration, learnt on board while the flown
+    filter has converged in sunlight: ``g_i = Σ m_i p_i / Σ p_i²`` (low-passed over
+    ``time_constant_s``) of the measured current against the one predicted from the Sun's
+    direction at the believed attitude (through the sensors' calibrated angular response)
+    and the predicted albedo. 1 until a face has been seen near its normal for
+    ``min_seen_s``; within ``bounds``."""
+
+    def __init__(
+        self,
+        time_constant_s: float = 3000.0,
+        min_seen_s: float = 300.0,
+        bounds: tuple[float, float] = (0.8, 1.25),
+    ) -> None:
+        self.time_constant_s, self.min_seen_s, self.bounds = time_constant_s, min_seen_s, bounds
+        self._num, self._den = np.zeros(6), np.zeros(6)
+        self._seen = np.zeros(6)
+
+    @property
+    def gains(self) -> np.ndarray:
+        g = np.ones(6)
+        ready = (self._seen >= self.min_seen_s) & (self._den > 0)
+        g[ready] = np.clip(self._num[ready] / self._den[ready], *self.bounds)
+        return g
+
+    def apply(self, currents_a: np.ndarray) -> np.ndarray:
+        return np.asarray(currents_a, dtype=float) / self.gains
+
+    def update(
+        self,
+        measured_a: np.ndarray,
+        sun_body: np.ndarray,
+        albedo_a: np.ndarray | None,
+        full_sun_a: float,
+        cosine_error_deg: float,
+        dt: float,
+    ) -> None:
+        """``measured_a``: the six currents before this calibration (nan where not read)."""
+        cos = hw.SUN_SENSOR_NORMALS_SCB @ np.asarray(sun_body, dtype=float)
+        theta = np.arccos(np.clip(cos, -1.0, 1.0))
+        reading = np.cos(theta + np.radians(cosine_error_deg) * np.sin(2 * theta))
+        predicted = full_sun_a * np.maximum(reading, 0.0)
+        if albedo_a is not None:
+            predicted = predicted + np.asarray(albedo_a, dtype=float)
+        m = np.asarray(measured_a, dtype=float)
+        use = (cos > GAIN_MIN_COSINE) & np.isfinite(m)
+        if not use.any() or self.time_constant_s <= 0:
+            return
+        a = min(1.0, dt / self.time_constant_s)
+        first = use & (self._seen == 0)
+        self._num[first], self._den[first] = m[first] * predicted[first], predicted[first] ** 2
+        rest = use & ~first
+        self._num[rest] += a * (m[rest] * predicted[rest] - self._num[rest])
+        self._den[rest] += a * (predicted[rest] ** 2 - self._den[rest])
+        self._seen[use] += dt

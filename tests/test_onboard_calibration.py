@@ -1,0 +1,138 @@
+"""The on-board calibrations (#28): the magnetometer from the field strength alone, the sun
+sensors' gains against the believed attitude, the inertia as EKF states."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fakes.world.dynamics import RigidBody
+from fakes.world.vec import body_from_inertial
+from flightsw.ads.ekf import EkfConfig, Mekf
+from flightsw.ads.magcal import MagnetometerCalibration, solve
+from flightsw.ads.models.albedo import SunSensorGains
+from flightsw.ads.quaternion import angle_between
+from hal.icd import board as hw
+
+D_TRUE = np.array([[0.02, 0.005, -0.003], [0.005, -0.015, 0.004], [-0.003, 0.004, 0.01]])
+BIAS_TRUE = np.array([8e-7, -5e-7, 3e-7])
+
+
+def readings(n: int, rng, d=D_TRUE, bias=BIAS_TRUE, spread: bool = True):
+    out, strength = [], []
+    for k in range(n):
+        h = rng.normal(size=3) if spread else np.array([1.0, 0.2, 0.1]) + 0.001 * rng.normal(size=3)
+        h *= 30e-6 * (1 + 0.3 * math.sin(k / 900)) / np.linalg.norm(h)
+        out.append((np.eye(3) + d) @ h + bias + rng.normal(0, 50e-9, 3))
+        strength.append(float(np.linalg.norm(h)) + rng.normal(0, 100e-9))
+    return np.array(out), np.array(strength)
+
+
+def test_bias_scale_and_non_orthogonality_are_found_from_the_strength_alone():
+    b, h = readings(6000, np.random.default_rng(1))
+    cal = MagnetometerCalibration()
+    for bk, hk in zip(b, h, strict=True):
+        cal.add(bk, hk, 150e-9)
+    s = cal.solution
+    assert s is not None and cal.rejected == 0
+    assert np.linalg.norm(s.bias_t - BIAS_TRUE) < 30e-9  # of 1 µT
+    assert np.max(np.abs(s.d - D_TRUE)) < 1e-3  # of 2 %
+    assert s.residual_rms_t < 0.2 * s.uncorrected_rms_t
+    corrected = s.apply(b)
+    truth = np.linalg.solve(np.eye(3) + D_TRUE, (b - BIAS_TRUE).T).T
+    assert np.max(np.linalg.norm(corrected - truth, axis=1)) < 60e-9
+
+
+def test_a_sensor_already_good_to_the_models_error_is_left_alone():
+    b, h = readings(6000, np.random.default_rng(2), d=np.zeros((3, 3)), bias=np.zeros(3))
+    cal = MagnetometerCalibration()
+    for bk, hk in zip(b, h, strict=True):
+        cal.add(bk, hk, 150e-9)
+    assert cal.solution is None and cal.rejected > 0
+    assert np.array_equal(cal.apply(b[0]), b[0])  # passes through
+
+
+def test_a_field_seen_from_one_direction_only_is_refused():
+    b, h = readings(6000, np.random.default_rng(3), spread=False)
+    _, condition = solve(b, h)
+    assert condition > 1e4
+    cal = MagnetometerCalibration()
+    for bk, hk in zip(b, h, strict=True):
+        cal.add(bk, hk, 150e-9)
+    assert cal.solution is None
+
+
+def test_non_finite_readings_are_not_learnt_from():
+    cal = MagnetometerCalibration(min_samples=1, solve_every=1)
+    cal.add(np.array([np.nan, 0.0, 1e-5]), 3e-5)
+    cal.add(np.array([1e-5, 0.0, 1e-5]), float("inf"))
+    assert len(cal._b) == 0
+
+
+def test_sun_sensor_gains_are_learnt_near_each_normal():
+    rng = np.random.default_rng(4)
+    truth = np.array([0.96, 1.03, 1.0, 0.98, 1.04, 1.05])
+    gains = SunSensorGains()
+    full = 1.2e-3
+    a = math.radians(2.6)
+    for _ in range(20000):
+        s = rng.normal(size=3)
+        s /= np.linalg.norm(s)
+        cos = hw.SUN_SENSOR_NORMALS_SCB @ s
+        theta = np.arccos(np.clip(cos, -1, 1))
+        measured = truth * full * np.maximum(np.cos(theta + a * np.sin(2 * theta)), 0.0)
+        gains.update(measured * (1 + rng.normal(0, 0.003, 6)), s, None, full, 2.6, 1.0)
+    assert np.max(np.abs(gains.gains - truth)) < 0.005
+    assert np.allclose(gains.apply(truth * full), full, rtol=0.005)
+
+
+def test_fresh_gains_are_one_until_a_face_has_been_seen():
+    gains = SunSensorGains()
+    gains.update(np.full(6, 1e-3), np.array([1.0, 0.0, 0.0]), None, 1.2e-3, 2.6, 1.0)
+    assert np.array_equal(gains.gains, np.ones(6))
+
+
+def test_inertia_states_learn_an_inertia_ten_percent_off_and_keep_the_attitude():
+    """A satellite 10 % off its design inertia, tumbling under a known dipole torque, seen
+    only through two noisy directions: with the inertia states the filter learns the
+    inertia and the attitude error stays well below the filter's without them."""
+    design = np.diag([2.0e-3, 2.1e-3, 1.9e-3])
+    true_j = design @ np.diag([1.10, 0.92, 1.05])
+    true_j[0, 1] = true_j[1, 0] = 1e-4
+    dipole = np.array([4e-3, -3e-3, 2e-3])
+    errors = {}
+    for estimate in (False, True):
+        body = RigidBody([0.1, 0.2, 0.3, 0.9], [0.002, -0.003, 0.001], true_j)
+        ekf = Mekf(
+            EkfConfig(estimate_inertia=estimate, q_rate=1e-14, sigma_field=0.01, sigma_sun=0.01),
+            inertia=design,
+        )
+        ekf.initialise(body.q, body.w, p0_attitude=1e-4)
+        noise = np.random.default_rng(6)
+        worst = 0.0
+        for k in range(4000):
+            t = k * 1.0
+            b_eci = np.array([math.cos(t / 900), math.sin(t / 900), 0.5]) * 3e-5
+            s_eci = np.array([0.3, -0.8, 0.52])
+            s_eci /= np.linalg.norm(s_eci)
+            a = body_from_inertial(body.q)
+            b_body = a @ b_eci
+            body.step(1.0, np.cross(dipole, b_body))
+            ekf.predict(1.0, np.cross(dipole, b_body), b_body)
+            a = body_from_inertial(body.q)
+            meas_b = a @ b_eci / np.linalg.norm(b_eci) + noise.normal(0, 0.01, 3)
+            use_sun = (k // 1500) % 2 == 0  # an "eclipse" every other 1500 s
+            meas_s = a @ s_eci + noise.normal(0, 0.01, 3) if use_sun else None
+            ekf.update(meas_b, b_eci, meas_s, s_eci if use_sun else None)
+            if k > 2000:
+                worst = max(worst, math.degrees(angle_between(ekf.q, body.q)))
+        errors[estimate] = worst
+        if estimate:
+            learnt = np.linalg.norm(ekf.inertia - true_j) / np.linalg.norm(design - true_j)
+    print(
+        f"\nworst error after 2000 s: fixed inertia {errors[False]:.2f}°, "
+        f"states {errors[True]:.2f}°"
+    )
+    assert learnt < 0.5  # at least half of the inertia's error learnt
+    assert errors[True] < 0.5 * errors[False]
