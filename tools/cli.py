@@ -478,10 +478,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--truth",
         choices=("table", "dispersed"),
         default="table",
-        help="ts5: table 11.1's satellite and conditions with the report's flight settings, or "
-        "a truth drawn per seed (satellite as built, season, orbit plane, TLE age, attitude; "
-        "CERES albedo with weather) with the flight software at its defaults "
-        "(default: %(default)s)",
+        help="ts4.4, ts5: table 11.1's satellite and conditions with the report's flight "
+        "settings, or a truth drawn per seed (satellite as built, season, orbit plane, TLE age, "
+        "attitude; CERES albedo with weather) with the flight software at its defaults; closed "
+        "loop: the design's satellite or one drawn as built (default: %(default)s)",
     )
     sim.add_argument(
         "--truth-dispersions",

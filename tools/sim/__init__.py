@@ -47,6 +47,8 @@ def _closed(name: str) -> Callable[[argparse.Namespace], dict]:
             keep_series=bool(args.plot),
             faults=args.faults,
             soak=args.soak,
+            truth="dispersed" if args.truth == "dispersed" else "nominal",
+            dispersions=args.truth_dispersions,
         )
 
     return run

@@ -173,6 +173,8 @@ def run(
     soak: bool = False,
     observer=None,
     ads_options: dict | None = None,
+    truth: str = "nominal",
+    dispersions: str | None = None,
 ) -> dict:
     """Run one closed-loop scenario; returns the report (``--json``).
 
@@ -186,7 +188,15 @@ def run(
     if wheels:
         law = "wheels"
     setup = Setup(
-        SCENARIOS[scenario], seed, law, duration, calibration_error, faults, ads_options or {}
+        SCENARIOS[scenario],
+        seed,
+        law,
+        duration,
+        calibration_error,
+        faults,
+        ads_options or {},
+        truth,
+        dispersions,
     )
     built = build(setup)
     series, memory = (None, _Memory()) if soak else (_Series(), None)
@@ -239,7 +249,22 @@ def report(
             "calibrated": list(cal.calibrated_am2),
         },
         "unmodelled_torque_nm": cal.unmodelled_torque_nm,
+        "truth": setup.truth,
+        # what the scenario sets in the flight software beyond its defaults: ground's
+        # calibration of the dipole, stated with its error
+        "flight_settings": {
+            "residual_dipole_am2": list(cal.calibrated_am2),
+            "unmodelled_torque_nm": cal.unmodelled_torque_nm,
+            "calibration_error": setup.calibration_error,
+            **dict(setup.ads_options),
+        },
     }
+    if setup.truth == "dispersed":
+        from dataclasses import asdict
+
+        craft = asdict(built.world.spacecraft)
+        craft.pop("faces")
+        result["conditions"]["spacecraft"] = craft
     result["scheduler"] = {"ticks": flight.stats.ticks, "missed": flight.stats.missed}
     result["housekeeping"] = {"stored": flight.stored_rows, "integrity": flight.store_integrity}
     result["faults"] = {

@@ -91,7 +91,10 @@ class Setup:
     """One run of a scenario. ``seed`` draws the truth (its spacecraft, tumble, noise) and
     ground's calibration error; ``calibration_error``: how far ground's measurement of the
     residual dipole is off, as a fraction of its size; ``faults``: a :mod:`fakes.faults`
-    SPEC between the OBC and the board; ``ads_options``: ``[ads]`` settings to change."""
+    SPEC between the OBC and the board; ``ads_options``: ``[ads]`` settings to change;
+    ``truth``: ``nominal`` flies the design's satellite, ``dispersed`` one as built, drawn
+    for the seed (:mod:`fakes.world.dispersions`; the scenario keeps its own orbit, season
+    and tumble, which its ground plan depends on)."""
 
     scenario: Scenario
     seed: int = 0
@@ -100,6 +103,8 @@ class Setup:
     calibration_error: float = 0.1
     faults: str | None = None
     ads_options: Mapping[str, Any] = field(default_factory=dict)
+    truth: str = "nominal"
+    dispersions: str | None = None  # a TOML file of them (None: the shipped defaults)
 
     @property
     def wheels(self) -> bool:
@@ -197,7 +202,19 @@ def board_law(control: ControlConfig, law: str, calibration: Calibration):
 def build(setup: Setup) -> Built:
     """Everything a run of ``setup`` flies, before anything runs."""
     spec = setup.scenario
-    world = world_config(setup.seed, setup.wheels, spec.initial_rate_deg_s)
+    if setup.truth not in ("nominal", "dispersed"):
+        raise ValueError(f"truth must be 'nominal' or 'dispersed', got {setup.truth!r}")
+    craft = None
+    if setup.truth == "dispersed":
+        from fakes.world import dispersions
+
+        tables = dispersions.load(setup.dispersions) if setup.dispersions else None
+        craft = dispersions.draw(setup.seed, tables).spacecraft
+
+    def as_built(config: WorldConfig) -> WorldConfig:
+        return config if craft is None else dataclasses.replace(config, spacecraft=craft)
+
+    world = as_built(world_config(setup.seed, setup.wheels, spec.initial_rate_deg_s))
     photo_window = None
     total = spec.duration_s if setup.duration_s is None else setup.duration_s
     requests = list(spec.ground)
@@ -205,8 +222,8 @@ def build(setup: Setup) -> Built:
         w0, w1, culmination = find_photo_pass(world, spec.photo_after_s)
         if spec.lead_s is not None:  # start the run this long before the window
             shift = max(0.0, w0 - spec.lead_s)
-            world = world_config(
-                setup.seed, setup.wheels, spec.initial_rate_deg_s, START_UNIX + shift
+            world = as_built(
+                world_config(setup.seed, setup.wheels, spec.initial_rate_deg_s, START_UNIX + shift)
             )
             w0, w1 = w0 - shift, w1 - shift
         photo_window = (w0, w1, culmination)
