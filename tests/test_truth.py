@@ -152,3 +152,18 @@ def test_a_dispersed_ts5_run_sets_nothing_in_the_flight_software_from_the_truth(
     assert c["onboard_igrf_degree"] == 13  # the flight default, not table 11.1's 4
     table = ts5.ts5_3c(seed=2, duration=30.0)["conditions"]
     assert table["flight_settings"]["estimate_residual_dipole"] is False  # named where set
+
+
+def test_the_honest_tables_are_read_from_the_kept_campaign_stores():
+    """docs/honest_truth.md's tables come from the stores kept beside it."""
+    from pathlib import Path
+
+    from tools.honest_table import table
+
+    root = Path(__file__).parent.parent / "docs" / "campaigns" / "honest"
+    text = table(
+        [("new", str(root / "ts5_3a_dispersed_30")), ("old", str(root / "ts5_3a_shared_model_30"))],
+        ["convergence_time_s:<=900"],
+    )
+    row = text.splitlines()[2]
+    assert "(15/22 <=900; 8 without it)" in row and "(26/30 <=900)" in row

@@ -3,8 +3,9 @@
     python -m tools.honest_table LABEL=DIR [LABEL=DIR ...] --figure KEY[:GOAL] [...]
 
 Each ``DIR`` is an ``adcs campaign`` store; each row of the table is a figure with its
-p50 / p95 / worst in every campaign, and the fraction of runs meeting ``GOAL`` (e.g.
-``<2.0``) where one is given.
+p50 / p95 / worst in every campaign (over the runs that have it), and how many of all the
+runs that have the figure meet ``GOAL`` (e.g. ``<2.0``) where one is given, and how many
+runs are without it (no eclipse in the run; no convergence time: never converged).
 """
 
 from __future__ import annotations
@@ -22,7 +23,11 @@ def _cell(stats: dict | None, fmt: str) -> str:
 
 def table(stores: list[tuple[str, str]], figures: list[str], fmt: str = ".2f") -> str:
     goals = [spec.replace(":", "", 1) for spec in figures if ":" in spec]
-    reports = [(label, campaign.report(path, goals)) for label, path in stores]
+    reports = []
+    for label, path in stores:
+        have = campaign.report(path)["figures"]
+        judged = [g for g in goals if campaign.parse_goal(g)[0] in have]
+        reports.append((label, campaign.report(path, judged)))
     head = "| figure (p50 / p95 / worst) | " + " | ".join(
         f"{label} ({r['ok']} runs)" for label, r in reports
     )
@@ -35,7 +40,9 @@ def table(stores: list[tuple[str, str]], figures: list[str], fmt: str = ".2f") -
             cell = _cell(stats, fmt)
             verdict = next((g for g in r["goals"] if g["goal"] == key + goal), None)
             if goal and verdict is not None:
-                cell += f" ({verdict['passed']}/{verdict['runs']} {goal})"
+                cell += f" ({verdict['passed']}/{verdict['runs']} {goal}"
+                missing = r["ok"] - verdict["runs"]
+                cell += f"; {missing} without it)" if missing else ")"
             cells.append(cell)
         lines.append(f"| `{key}` | " + " | ".join(cells) + " |")
     return "\n".join(lines)
