@@ -30,3 +30,20 @@ def norm(v) -> float:
         return math.hypot(*v.tolist())
     flat = np.asarray(v, dtype=float).ravel()
     return math.sqrt(float(flat @ flat))
+
+
+# The six symmetric unit matrices (three diagonal, three off-diagonal pairs): the basis a
+# symmetric 3×3 matrix is estimated in (the inertia's error, a magnetometer's scale and
+# non-orthogonality).
+SYMMETRIC_UNITS = np.array(
+    [
+        [[1, 0, 0], [0, 0, 0], [0, 0, 0]],
+        [[0, 0, 0], [0, 1, 0], [0, 0, 0]],
+        [[0, 0, 0], [0, 0, 0], [0, 0, 1]],
+        [[0, 1, 0], [1, 0, 0], [0, 0, 0]],
+        [[0, 0, 1], [0, 0, 0], [1, 0, 0]],
+        [[0, 0, 0], [0, 0, 1], [0, 1, 0]],
+    ],
+    dtype=float,
+)
+SYMMETRIC_UNITS.flags.writeable = False

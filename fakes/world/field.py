@@ -20,7 +20,6 @@ import numpy as np
 import ppigrf
 
 from fakes.world.frames import as_datetime, teme_to_earth_fixed
-from fakes.world.vec import norm
 
 MAX_DEGREE = 13
 
@@ -119,7 +118,3 @@ class FieldAlongOrbit:
         i = index - self._first
         f = x - index
         return (1 - f) * self._knots[i] + f * self._knots[i + 1]
-
-
-def field_strength_nt(b_t: np.ndarray) -> float:
-    return norm(b_t) * 1e9

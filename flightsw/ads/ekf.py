@@ -49,7 +49,7 @@ import numpy as np
 from flightsw.ads.dynamics import INERTIA_SCB, as_lists, rk4_step
 from flightsw.ads.observations import KnownInputs, Observations
 from flightsw.ads.quaternion import attitude_matrix, multiply
-from flightsw.vec import cross3, floats, norm
+from flightsw.vec import SYMMETRIC_UNITS, cross3, floats, norm
 
 STATE_SIZE = 6  # [δq, Δω]  (eq. 11.13); then Δm and Δd, each when estimated
 
@@ -105,19 +105,6 @@ class EkfConfig:
     estimate_inertia: bool = False
     p0_inertia: float = 0.01  # initial variance of each x (10 % of the mean moment)
     q_inertia: float = 1e-14  # its random walk per second
-
-
-_SYMMETRIC_UNITS = np.array(
-    [
-        [[1, 0, 0], [0, 0, 0], [0, 0, 0]],
-        [[0, 0, 0], [0, 1, 0], [0, 0, 0]],
-        [[0, 0, 0], [0, 0, 0], [0, 0, 1]],
-        [[0, 1, 0], [1, 0, 0], [0, 0, 0]],
-        [[0, 0, 1], [0, 0, 0], [1, 0, 0]],
-        [[0, 0, 0], [0, 0, 1], [0, 1, 0]],
-    ],
-    dtype=float,
-)
 
 
 class Mekf:
@@ -238,7 +225,7 @@ class Mekf:
         if self.inertia_states is not None and not self.acquiring:
             # ∂ω̇/∂x_k = −J⁻¹ (E_k ω̇ + ω × E_k ω) J̄
             scale = float(np.trace(self._design_inertia)) / 3.0
-            for k, e in enumerate(_SYMMETRIC_UNITS):
+            for k, e in enumerate(SYMMETRIC_UNITS):
                 column = -self.inertia_inv @ (e @ self._acceleration + cross3(w, e @ w)) * scale
                 f[3:6, self.inertia_states.start + k] = column
         return np.eye(self.n) + f * dt
@@ -386,7 +373,7 @@ class Mekf:
     def _set_inertia(self) -> None:
         """The inertia the states say (kept a rigid body's: a step that is not is undone)."""
         scale = float(np.trace(self._design_inertia)) / 3.0
-        j = self._design_inertia + scale * np.einsum("k,kij->ij", self.delta, _SYMMETRIC_UNITS)
+        j = self._design_inertia + scale * np.einsum("k,kij->ij", self.delta, SYMMETRIC_UNITS)
         moments = np.linalg.eigvalsh(j)
         if moments.min() <= 0 or 2 * moments.max() >= moments.sum():
             return

@@ -20,18 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# the six symmetric unit matrices of D
-_UNITS = np.array(
-    [
-        [[1, 0, 0], [0, 0, 0], [0, 0, 0]],
-        [[0, 0, 0], [0, 1, 0], [0, 0, 0]],
-        [[0, 0, 0], [0, 0, 0], [0, 0, 1]],
-        [[0, 1, 0], [1, 0, 0], [0, 0, 0]],
-        [[0, 0, 1], [0, 0, 0], [1, 0, 0]],
-        [[0, 0, 0], [0, 0, 1], [0, 1, 0]],
-    ],
-    dtype=float,
-)
+from flightsw.vec import SYMMETRIC_UNITS
 
 
 @dataclass(frozen=True)
@@ -49,7 +38,7 @@ class MagCalSolution:
 
 
 def _matrix(x: np.ndarray) -> np.ndarray:
-    return np.einsum("k,kij->ij", x[3:], _UNITS)
+    return np.einsum("k,kij->ij", x[3:], SYMMETRIC_UNITS)
 
 
 def _residuals(x: np.ndarray, b: np.ndarray, h2: np.ndarray) -> np.ndarray:
