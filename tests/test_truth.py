@@ -103,7 +103,7 @@ def test_the_truths_orbit_leaves_the_tles_with_the_tles_age():
 def test_the_truths_field_is_igrf_plus_what_igrf_leaves_out():
     """Written apart (ppigrf), the truth's IGRF agrees with the on-board degree-13 model to
     a few nT; the crustal and external part puts ~150 nT between them."""
-    base = dict(albedo_enabled=False, start_unix=START_UNIX)
+    base = dict(albedo_enabled=False, start_unix=START_UNIX, substep_s=5.0)
     plain = World(WorldConfig(field_error_nt=0.0, **base))
     disturbed = World(WorldConfig(**base))
     gaps_plain, gaps_disturbed = [], []
