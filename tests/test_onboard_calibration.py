@@ -33,7 +33,7 @@ def test_bias_scale_and_non_orthogonality_are_found_from_the_strength_alone():
     b, h = readings(6000, np.random.default_rng(1))
     cal = MagnetometerCalibration()
     for bk, hk in zip(b, h, strict=True):
-        cal.add(bk, hk, 150e-9)
+        cal.add(bk, hk)
     s = cal.solution
     assert s is not None and cal.rejected == 0
     assert np.linalg.norm(s.bias_t - BIAS_TRUE) < 30e-9  # of 1 µT
@@ -48,7 +48,7 @@ def test_a_sensor_already_good_to_the_models_error_is_left_alone():
     b, h = readings(6000, np.random.default_rng(2), d=np.zeros((3, 3)), bias=np.zeros(3))
     cal = MagnetometerCalibration()
     for bk, hk in zip(b, h, strict=True):
-        cal.add(bk, hk, 150e-9)
+        cal.add(bk, hk)
     assert cal.solution is None and cal.rejected > 0
     assert np.array_equal(cal.apply(b[0]), b[0])  # passes through
 
@@ -59,7 +59,7 @@ def test_a_field_seen_from_one_direction_only_is_refused():
     assert condition > 1e4
     cal = MagnetometerCalibration()
     for bk, hk in zip(b, h, strict=True):
-        cal.add(bk, hk, 150e-9)
+        cal.add(bk, hk)
     assert cal.solution is None
 
 

@@ -91,15 +91,11 @@ class FieldAlongOrbit:
     def field_teme_t(self, times: np.ndarray, r_teme_m: np.ndarray) -> np.ndarray:
         """The truth field at the rows of ``r_teme_m`` at ``times`` (all within a few
         minutes: one IGRF epoch), tesla, TEME."""
-        out = np.empty((len(times), 3))
-        ecef = np.empty((len(times), 3))
-        for i, (t, r) in enumerate(zip(times, r_teme_m, strict=True)):
-            ecef[i] = teme_to_earth_fixed(float(t)) @ r
+        rotations = [teme_to_earth_fixed(float(t)) for t in times]  # each once
+        ecef = np.array([m @ r for m, r in zip(rotations, r_teme_m, strict=True)])
         b = igrf_ecef_nt(ecef, float(times[0]), self.degree)
         b = b + self.disturbance.at(ecef, float(times[0]) - self.start)
-        for i, t in enumerate(times):
-            out[i] = teme_to_earth_fixed(float(t)).T @ (b[i] * 1e-9)
-        return out
+        return np.array([m.T @ (bk * 1e-9) for m, bk in zip(rotations, b, strict=True)])
 
     def _ensure(self, index: int) -> None:
         have = self._first + len(self._knots)

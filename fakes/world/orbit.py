@@ -23,6 +23,7 @@ import numpy as np
 from sgp4.api import WGS72, Satrec
 from sgp4.exporter import export_tle
 
+from fakes.world.dynamics import exponential_density
 from fakes.world.frames import julian_date as julian_date_split
 
 SOLAR_PRESSURE_N_M2 = 4.56e-6  # P = F_s / c at 1 AU (formation report eq. 4.5)
@@ -195,8 +196,6 @@ class PropagatedOrbit:
         self, line1: str, line2: str, drag_area_m2: float = 0.015, mass_kg: float = 1.0,
         drag_coefficient: float = 2.2, step_s: float = 10.0,
     ) -> None:  # fmt: skip
-        from fakes.world.dynamics import exponential_density
-
         self.line1, self.line2 = line1, line2
         sgp4 = Sgp4Orbit(line1, line2)
         sat = sgp4.satrec

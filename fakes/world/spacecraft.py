@@ -73,15 +73,6 @@ def box_faces(size_m=(0.1, 0.1, 0.1), specular=(0.05,) * 6, diffuse=(0.10,) * 6)
     return tuple(faces)
 
 
-def deployed_panel(normal, area_m2: float, centre_m, specular=0.05, diffuse=0.10) -> tuple:
-    """A deployed panel as two plates back to back (cells on the front, bare on the back)."""
-    n = np.asarray(normal, dtype=float)
-    return (
-        Face(tuple(n), area_m2, tuple(centre_m), specular, diffuse),
-        Face(tuple(-n), area_m2, tuple(centre_m), 0.1, 0.3),
-    )
-
-
 @dataclass(frozen=True)
 class SensorTruth:
     """Each sensor as built (the flight software's calibration sees none of these).

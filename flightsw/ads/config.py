@@ -157,10 +157,9 @@ class ProcessingConfig:
     # to 5e-3 per axis (uniform: σ 2.9e-3).
     residual_dipole_sigma_am2: float = 3e-3
     # The inertia as built against the design's, 1σ relative (CAD mass properties: ±10 %
-    # per axis and products up to 5 % of the trace): the EKF's rate process noise grows
-    # with the model's angular acceleration times this (flightsw.ads.ekf.EkfConfig).
+    # per axis and products up to 5 % of the trace): the prior of the inertia states.
     inertia_uncertainty: float = 0.10
-    # The EKF estimates the inertia's error as three states (flightsw.ads.ekf.EkfConfig).
+    # The EKF estimates the inertia's error as six states (flightsw.ads.ekf.EkfConfig).
     estimate_inertia: bool = True
     # Solar radiation pressure: the satellite is a box of this size (m, SCB axes) whose
     # faces reflect this fraction of the light specularly (the rest absorbed); its torque

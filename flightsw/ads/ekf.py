@@ -87,12 +87,6 @@ class EkfConfig:
     # ... and while the innovations of the last window are consistently larger than a
     # right attitude can give (a false solution, e.g. magnetometer-only from far off).
     reinflate_window_deg: float = 6.0
-    # The inertia as built differs from the design's by this fraction (1σ, of J⁻¹): the
-    # model's angular acceleration is wrong by as much, an error that turns with the torque
-    # over ``torque_correlation_s``; it widens the rate process noise by
-    # ``(ε |ω̇_model|)² τ_c`` per second (0: the inertia is known).
-    inertia_uncertainty: float = 0.0
-    torque_correlation_s: float = 300.0
     estimate_residual_dipole: bool = False
     p0_residual_dipole: float = 1e-6  # initial variance of the dipole error, (A·m²)²
     q_residual_dipole: float = 1e-16  # its random walk, (A·m²)² per second
@@ -141,6 +135,7 @@ class Mekf:
         self.m = np.zeros(3)  # residual dipole estimate (with estimate_residual_dipole)
         self.d = np.zeros(3)  # centre-of-mass error estimate (with estimate_centre_of_mass)
         self.delta = np.zeros(6)  # inertia error estimate (with estimate_inertia)
+        self._inertia_from: np.ndarray | None = None  # the δ the inertia was built from
         self.p = self._p0(c.p0_attitude)
         self.q_noise = np.diag([c.q_attitude] * 3 + [c.q_rate] * 3 + parameters_q)
         self.initialised = False
@@ -250,15 +245,9 @@ class Mekf:
             w_ = self.w
             self._acceleration = self.inertia_inv @ (tau - cross3(w_, self.inertia @ w_))
         phi = self.transition(dt, field_body_t, surface_force_n)
-        w0 = self.w
         q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
         self.q, self.w = np.array(q), np.array(w)
         self.p = phi @ self.p @ phi.T + self.q_noise * dt
-        c = self.config
-        if c.inertia_uncertainty > 0 and dt > 0:
-            accel = float(norm(self.w - w0)) / dt  # |ω̇| of the model over the step
-            extra = (c.inertia_uncertainty * accel) ** 2 * c.torque_correlation_s * dt
-            self.p[3:6, 3:6] += extra * np.eye(3)
         self.p = 0.5 * (self.p + self.p.T)
 
     # --- measurement update ------------------------------------------------------------
@@ -371,7 +360,11 @@ class Mekf:
             self.delta = np.clip(self.delta + dx[self.inertia_states], -0.5, 0.5)
 
     def _set_inertia(self) -> None:
-        """The inertia the states say (kept a rigid body's: a step that is not is undone)."""
+        """The inertia the states say (kept a rigid body's: a step that is not is undone);
+        built again only when the states have moved (not while they are held)."""
+        if self._inertia_from is not None and np.array_equal(self.delta, self._inertia_from):
+            return
+        self._inertia_from = self.delta.copy()
         scale = float(np.trace(self._design_inertia)) / 3.0
         j = self._design_inertia + scale * np.einsum("k,kij->ij", self.delta, SYMMETRIC_UNITS)
         moments = np.linalg.eigvalsh(j)

@@ -15,6 +15,7 @@ well conditioned, clearly better than no calibration, and within bounds.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -91,6 +92,7 @@ class MagnetometerCalibration:
         max_d: float = 0.15,
         max_condition: float = 1e4,
         min_gain: float = 0.7,
+        model_floor_t: float = 150e-9,
     ) -> None:
         self.window, self.solve_every, self.min_samples = window, solve_every, min_samples
         self.max_bias_t, self.max_d, self.max_condition = max_bias_t, max_d, max_condition
@@ -100,15 +102,17 @@ class MagnetometerCalibration:
         self._b: deque[np.ndarray] = deque(maxlen=window)
         self._h: deque[float] = deque(maxlen=window)
         self._since = 0
-        self.model_error_t = 0.0
+        # The model's own 1σ error of the field strength: ``model_fraction`` of it (the
+        # on-board IGRF's truncation, set with the configuration) and ``model_floor_t``
+        # (the crustal and external fields no model on board has). A solution is looked
+        # for only where the readings are clearly worse than the model.
+        self.model_fraction = 0.0
+        self.model_floor_t = model_floor_t
         self.solution: MagCalSolution | None = None
         self.rejected = 0  # solutions refused (ill conditioned, out of bounds, no better)
 
-    def add(self, field_t: np.ndarray, model_strength_t: float, model_error_t: float = 0.0) -> None:
-        """One reading and the model's field strength; ``model_error_t``: the model's own
-        1σ error of that strength (truncation, crustal and external fields): a solution
-        is looked for only where the readings are clearly worse than the model."""
-        self.model_error_t = model_error_t
+    def add(self, field_t: np.ndarray, model_strength_t: float) -> None:
+        """One reading and the model's field strength there."""
         field_t = np.asarray(field_t, dtype=float)
         if not (np.all(np.isfinite(field_t)) and np.isfinite(model_strength_t)):
             return
@@ -136,7 +140,7 @@ class MagnetometerCalibration:
             and float(np.linalg.norm(x[:3])) < self.max_bias_t
             and float(np.max(np.abs(d))) < self.max_d
             and after < self.min_gain * before
-            and before > 2.0 * self.model_error_t
+            and before > 2.0 * math.hypot(self._h[-1] * self.model_fraction, self.model_floor_t)
         )
         if not ok:
             self.rejected += 1

@@ -149,8 +149,6 @@ def build_selector(
             "estimate_centre_of_mass": config.estimate_centre_of_mass,
             "estimate_inertia": config.estimate_inertia,
             "p0_inertia": config.inertia_uncertainty**2,
-            # not estimated, its error widens the rate process noise instead
-            "inertia_uncertainty": 0.0 if config.estimate_inertia else config.inertia_uncertainty,
             "p0_residual_dipole": config.residual_dipole_sigma_am2**2,
         }
     )
@@ -190,6 +188,8 @@ class AttitudeDetermination:
         self._config = config
         self.albedo_scale.time_constant_s = config.albedo_scale_time_s
         self._family_lost = sensor_family_lost(config)
+        # the on-board IGRF's truncation: what of the strength the calibration may not fit
+        self.mag_calibration.model_fraction = math.radians(truncation_error_deg(config.igrf_degree))
         self._box = Box(config.satellite_size_m, config.surface_specular)
 
     def _predicted_albedo(self, refs: ReferenceVectors, body_from_eci) -> np.ndarray | None:
@@ -266,13 +266,7 @@ class AttitudeDetermination:
         readings = processing.calibrate_frame(hk, c, panel_readings)  # counts to SI, once
         if c.mag_calibration:  # on-board, attitude-independent (flightsw.ads.magcal)
             if not c.blacklist.mag:
-                strength = float(norm(refs.field_eci_t))
-                # the model's own error: truncation of the on-board IGRF, and the crustal
-                # and external fields no model on board has (~150 nT)
-                truncation = strength * math.radians(truncation_error_deg(c.igrf_degree))
-                self.mag_calibration.add(
-                    readings.field_mag_t, strength, math.hypot(truncation, 150e-9)
-                )
+                self.mag_calibration.add(readings.field_mag_t, float(norm(refs.field_eci_t)))
             readings = dataclasses.replace(
                 readings, field_mag_t=self.mag_calibration.apply(readings.field_mag_t)
             )

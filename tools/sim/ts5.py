@@ -264,7 +264,6 @@ def run_pipeline(
             "albedo_map": False,
             "albedo_uncertainty": 0.0,
             "estimate_inertia": False,
-            "inertia_uncertainty": 0.0,
             "mag_calibration": False,
             "sun_gain_calibration": False,
         }
