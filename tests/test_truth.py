@@ -148,7 +148,7 @@ def test_a_dispersed_ts5_run_sets_nothing_in_the_flight_software_from_the_truth(
     r = ts5.ts5_3c(seed=2, duration=30.0, truth="dispersed")
     c = r["conditions"]
     assert c["truth"] == "dispersed" and c["drawn"]["drawn"]["inertia_scale"]
-    assert set(c["flight_settings"]) == {"albedo_correction", "operation", "blacklist_sun"}
+    assert set(c["flight_settings"]) == {"albedo_correction", "operation", "blacklist"}
     assert c["onboard_igrf_degree"] == 13  # the flight default, not table 11.1's 4
     table = ts5.ts5_3c(seed=2, duration=30.0)["conditions"]
     assert table["flight_settings"]["estimate_residual_dipole"] is False  # named where set

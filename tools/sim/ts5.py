@@ -204,6 +204,13 @@ def summarise(
     return result
 
 
+def _as_json(value):
+    """A flight setting as the JSON's ``conditions`` show it."""
+    if isinstance(value, Blacklist):
+        return {k: sorted(getattr(value, k)) for k in ("sun", "panel", "mag", "coil")}
+    return getattr(value, "value", value)  # an enum's value
+
+
 def run_pipeline(
     name: str,
     seed: int,
@@ -249,13 +256,13 @@ def run_pipeline(
     # Without sun sensors (TS5.3b) all six are blacklisted, as ground would do (S2.2).
     if blacklist is None:
         blacklist = Blacklist() if use_sun else Blacklist(sun=frozenset(range(6)))
-    by_hand: dict = {  # what the scenario sets in the flight software beyond its defaults
-        "albedo_correction": correction.value,
-        "operation": operation.value,
-        "blacklist_sun": sorted(blacklist.sun),
+    settings: dict = {  # what the scenario sets in the flight software beyond its defaults
+        "albedo_correction": correction,
+        "operation": operation,
+        "blacklist": blacklist,
     }
     if truth == "table":
-        by_hand |= {  # the report's settings for table 11.1's satellite
+        settings |= {  # the report's settings for table 11.1's satellite
             "igrf_degree": onboard_degree,
             "unmodelled_torque_nm": 0.0,
             "estimate_residual_dipole": False,
@@ -267,14 +274,8 @@ def run_pipeline(
             "mag_calibration": False,
             "sun_gain_calibration": False,
         }
-    set_apart = ("blacklist_sun", "albedo_correction", "operation")
-    processing = dataclasses.replace(
-        ProcessingConfig(),
-        **{k: v for k, v in by_hand.items() if k not in set_apart},
-        albedo_correction=correction,
-        operation=operation,
-        blacklist=blacklist,
-    )
+    processing = dataclasses.replace(ProcessingConfig(), **settings)
+    by_hand = {k: _as_json(v) for k, v in settings.items()}
     selector_cfg = SelectorConfig(operation=operation)
     if default_attitude is not None:
         selector_cfg = SelectorConfig(operation=operation, default_attitude=tuple(default_attitude))
