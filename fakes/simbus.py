@@ -74,15 +74,17 @@ def world_bus(
     clock: Callable[[], float] | None = None,
     seed: int = 0,
     rate_deg_s: float = 3.0,
+    engine: str = "own",
 ) -> SimBus:
     """``sim://`` with the truth world on the OBC's orbit, starting at ``start_unix``; the
     board flies the magnetorquer pointing law in PS and CAM."""
+    import dataclasses
+
     from fakes.simworld import tumbling_config, world_board
     from hal.pic.control import CrossProductPD
 
-    world, _, emulator = world_board(
-        tumbling_config(tle, start_unix, rate_deg_s, seed), seed, CrossProductPD()
-    )
+    config = dataclasses.replace(tumbling_config(tle, start_unix, rate_deg_s, seed), engine=engine)
+    world, _, emulator = world_board(config, seed, CrossProductPD())
     return SimBus(emulator, clock=clock, world=world)
 
 
@@ -94,7 +96,8 @@ def open_url(
 ) -> SimBus:
     """``sim://`` (registered with :func:`hal.bus.open_bus` in pyproject.toml): the board
     in the truth world on the OBC's orbit (``orbit``: TLE and UTC start), ``?seed=N``,
-    ``?rate=DEG`` (the initial tumble per axis, default 3 °/s); ``?scene=constant`` for a
+    ``?rate=DEG`` (the initial tumble per axis, default 3 °/s), ``?world=basilisk`` for
+    Basilisk's physics (the ``basilisk`` extra; default ``own``); ``?scene=constant`` for a
     fixed sunlit scene. ``clock`` is the time base the emulated PIC runs on."""
     url = parts.geturl()
     seed = query_int(query, "seed", 0)
@@ -112,4 +115,18 @@ def open_url(
             "sim:// simulates the world with pyerfa: pip install 'aau-adcs[world]' "
             "(or use sim://?scene=constant for a fixed sunlit scene)"
         ) from None
-    return world_bus(orbit[0], orbit[1], clock, seed, query_float(query, "rate", 3.0))
+    engine = query.get("world", ["own"])[-1]
+    if engine not in ("own", "basilisk"):
+        raise BusUrlError(f"{url!r}: world must be own or basilisk, got {engine!r}")
+    if engine == "basilisk":
+        try:
+            import Basilisk  # noqa: F401
+        except ModuleNotFoundError:
+            raise BusUrlError(
+                "sim://?world=basilisk needs Basilisk: pip install 'aau-adcs[basilisk]'"
+            ) from None
+    rate = query_float(query, "rate", 3.0)
+    try:
+        return world_bus(orbit[0], orbit[1], clock, seed, rate, engine)
+    except ValueError as exc:  # e.g. a start outside the Basilisk field model's years
+        raise BusUrlError(f"{url!r}: {exc}") from None

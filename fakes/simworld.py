@@ -3,7 +3,8 @@
 ``step_world(world, firmware, t)`` advances the world to ``t`` seconds after its start,
 cutting the steps at the firmware's seconds (the coil command changes only there) and
 giving each step the coils' mean dipole over it and the wheel torque commanded. Used by
-``sim://`` (``adcs run``) and by the ``adcs sim`` harness.
+``sim://`` (``adcs run``) and by the ``adcs sim`` harness. :func:`make_world` builds the
+world a configuration names (ours or Basilisk's).
 """
 
 from __future__ import annotations
@@ -46,12 +47,23 @@ def step_world(world: World, firmware: Firmware, t: float) -> WorldState:
     return state
 
 
+def make_world(config: WorldConfig) -> World:
+    """The world ``config.engine`` names: this project's (:class:`fakes.world.World`) or
+    Basilisk's (:class:`fakes.basilisk.BasiliskWorld`, the ``basilisk`` extra), behind the
+    same interface."""
+    if config.engine == "basilisk":
+        from fakes.basilisk import BasiliskWorld
+
+        return BasiliskWorld(config)  # type: ignore[return-value]
+    return World(config)
+
+
 def world_board(
     config: WorldConfig, seed: int = 0, pointing_law: ControlLaw | None = None
 ) -> tuple[World, SensorFrontEnds, PicEmulator]:
     """A truth world and the emulated board whose sensors it drives (with wheels when the
     world has them)."""
-    world = World(config)
+    world = make_world(config)
     front_ends = SensorFrontEnds(
         environment=lambda t: world.state().environment(),
         seed=seed,

@@ -489,6 +489,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="the dispersions a --truth dispersed draws from (default: the shipped "
         "fakes/world/dispersions.toml)",
     )
+    sim.add_argument(
+        "--world",
+        choices=("own", "basilisk"),
+        default="own",
+        help="who flies the truth: this project's world or Basilisk's physics (the "
+        "'basilisk' extra; field WMM2025, valid 2025-2030) (default: %(default)s)",
+    )
+    sim.add_argument(
+        "--year",
+        type=int,
+        help="fly table 11.1's 21 June 12:45 UTC in this year (default: 2003, or 2026 with "
+        "--world basilisk); closed loop: the scenario's own start moved to this year",
+    )
     for model, default in (("onboard", 4), ("truth", 10)):  # table 11.1's degrees
         sim.add_argument(
             f"--{model}-igrf-degree",

@@ -45,6 +45,7 @@ from fakes.world.thermal import FaceThermalModel
 from fakes.world.vec import body_from_inertial, cross, norm
 
 ORBIT_MODELS = ("propagated", "sgp4")
+ENGINES = ("own", "basilisk")  # who flies the configuration: this module, or Basilisk
 
 TABLE_11_1_START = calendar_unix(2003, 6, 21, 12, 45)  # ADS report table 11.1
 
@@ -73,6 +74,7 @@ class WorldConfig:
     spacecraft: Spacecraft = field(default_factory=Spacecraft)
     reaction_wheels: bool = False  # three wheels along SCB X, Y, Z (formation report §5.1)
     seed: int = 0
+    engine: str = "own"  # "basilisk": flown by fakes.basilisk (fakes.simworld.make_world)
 
     def __post_init__(self) -> None:
         if not self.substep_s > 0 or not self.environment_interval_s > 0:
@@ -81,6 +83,8 @@ class WorldConfig:
             raise ValueError(f"igrf_degree must be 1-{MAX_DEGREE}, got {self.igrf_degree}")
         if self.orbit_model not in ORBIT_MODELS:
             raise ValueError(f"orbit_model must be one of {ORBIT_MODELS}, got {self.orbit_model!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {self.engine!r}")
         if self.field_error_nt < 0:
             raise ValueError("field_error_nt must not be negative")
 
@@ -142,8 +146,12 @@ class LinearKnots:
 class World:
     """The simulated satellite and its surroundings."""
 
+    engine = "own"
+
     def __init__(self, config: WorldConfig | None = None) -> None:
         self.config = c = config or WorldConfig()
+        if c.engine != "own":
+            raise ValueError(f"a {c.engine} configuration: fly it with fakes.simworld.make_world")
         tle = c.tle or make_tle(c.start_unix)
         craft = c.spacecraft
         if c.orbit_model == "sgp4":

@@ -10,7 +10,15 @@ from collections.abc import Callable
 def _ts4_4(args: argparse.Namespace) -> dict:
     from tools.sim import ts4_4
 
-    return ts4_4.run(args.duration, args.seed, args.raan_deg, args.clouds, truth=args.truth)
+    return ts4_4.run(
+        args.duration,
+        args.seed,
+        args.raan_deg,
+        args.clouds,
+        truth=args.truth,
+        world=args.world,
+        year=args.year,
+    )
 
 
 def _ts5(name: str) -> Callable[[argparse.Namespace], dict]:
@@ -18,9 +26,9 @@ def _ts5(name: str) -> Callable[[argparse.Namespace], dict]:
         from tools.sim import ts5
 
         function = getattr(ts5, name.replace(".", "_"))
-        kwargs = {}
+        kwargs: dict = {"world": args.world, "year": args.year}
         if name != "ts5.1a":
-            kwargs = dict(
+            kwargs |= dict(
                 onboard_degree=args.onboard_igrf_degree,
                 truth_degree=args.truth_igrf_degree,
                 raan_deg=args.raan_deg,
@@ -49,6 +57,8 @@ def _closed(name: str) -> Callable[[argparse.Namespace], dict]:
             soak=args.soak,
             truth="dispersed" if args.truth == "dispersed" else "nominal",
             dispersions=args.truth_dispersions,
+            world=args.world,
+            year=args.year,
         )
 
     return run

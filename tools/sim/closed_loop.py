@@ -28,6 +28,7 @@ import os
 import tempfile
 import time
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -175,6 +176,8 @@ def run(
     ads_options: dict | None = None,
     truth: str = "nominal",
     dispersions: str | None = None,
+    world: str = "own",
+    year: int | None = None,
 ) -> dict:
     """Run one closed-loop scenario; returns the report (``--json``).
 
@@ -184,7 +187,9 @@ def run(
     ``soak``: keep no time series (the report's statistics need them), only the memory
     the process holds, sampled once a simulated hour. ``observer(thread, record, truth)``
     is called after every tick (reliability campaigns watch the run through it).
-    ``ads_options``: settings of the OBC's ``[ads]`` configuration to change."""
+    ``ads_options``: settings of the OBC's ``[ads]`` configuration to change. ``world``:
+    who flies the truth (``own`` or ``basilisk``); ``year``: the scenario's start moved to
+    that year (default: 2003, or 2026 on Basilisk, whose field model spans 2025–2030)."""
     if wheels:
         law = "wheels"
     setup = Setup(
@@ -197,6 +202,8 @@ def run(
         ads_options or {},
         truth,
         dispersions,
+        world,
+        year,
     )
     built = build(setup)
     series, memory = (None, _Memory()) if soak else (_Series(), None)
@@ -250,6 +257,10 @@ def report(
         },
         "unmodelled_torque_nm": cal.unmodelled_torque_nm,
         "truth": setup.truth,
+        "world": setup.world,
+        "start_utc": datetime.fromtimestamp(built.world.start_unix, UTC).strftime(
+            "%Y-%m-%dT%H:%M:%SZ"
+        ),
         # what the scenario sets in the flight software beyond its defaults: ground's
         # calibration of the dipole, stated with its error
         "flight_settings": {

@@ -31,6 +31,24 @@ from hal.pic.control import POINTING_LAWS, WheelPD
 from tools.sim.harness import sun_plane_raan
 
 START_UNIX = 1056199500.0  # 2003-06-21 12:45:00 UTC, the date of table 11.1
+WORLDS = ("own", "basilisk")  # who flies the truth: fakes.world, or Basilisk (fakes.basilisk)
+# Basilisk's field (WMM2025) is valid 2025–2030: its scenarios start in 2026 unless told.
+DEFAULT_YEAR = {"own": 2003, "basilisk": 2026}
+
+
+def start_unix(year: int | None = None, world: str = "own") -> float:
+    """Table 11.1's instant, 21 June 12:45 UTC, in ``year`` (None: the world's default,
+    :data:`DEFAULT_YEAR`): the same season and hour, so the same geometry of Sun and orbit."""
+    from datetime import UTC, datetime
+
+    if world not in WORLDS:
+        raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
+    year = DEFAULT_YEAR[world] if year is None else year
+    if not 1957 <= year <= 2100:
+        raise ValueError(f"year must be 1957-2100, got {year}")
+    return datetime(year, 6, 21, 12, 45, tzinfo=UTC).timestamp()
+
+
 # The truth's 700 km orbit: its period, to size the scenarios.
 ORBIT_S = 2 * math.pi / math.sqrt(MU_EARTH / (EARTH_EQUATORIAL_RADIUS_M + 700e3) ** 3)
 AALBORG = (57.05, 9.92)
@@ -105,6 +123,8 @@ class Setup:
     ads_options: Mapping[str, Any] = field(default_factory=dict)
     truth: str = "nominal"
     dispersions: str | None = None  # a TOML file of them (None: the shipped defaults)
+    world: str = "own"  # who flies the truth: "own" or "basilisk"
+    year: int | None = None  # the scenario's start in this year (None: the world's default)
 
     @property
     def wheels(self) -> bool:
@@ -211,10 +231,15 @@ def build(setup: Setup) -> Built:
         tables = dispersions.load(setup.dispersions) if setup.dispersions else None
         craft = dispersions.draw(setup.seed, tables).spacecraft
 
+    if setup.world not in WORLDS:
+        raise ValueError(f"world must be one of {WORLDS}, got {setup.world!r}")
+    epoch = start_unix(setup.year, setup.world)
+
     def as_built(config: WorldConfig) -> WorldConfig:
+        config = dataclasses.replace(config, engine=setup.world)
         return config if craft is None else dataclasses.replace(config, spacecraft=craft)
 
-    world = as_built(world_config(setup.seed, setup.wheels, spec.initial_rate_deg_s))
+    world = as_built(world_config(setup.seed, setup.wheels, spec.initial_rate_deg_s, epoch, epoch))
     photo_window = None
     total = spec.duration_s if setup.duration_s is None else setup.duration_s
     requests = list(spec.ground)
@@ -223,7 +248,9 @@ def build(setup: Setup) -> Built:
         if spec.lead_s is not None:  # start the run this long before the window
             shift = max(0.0, w0 - spec.lead_s)
             world = as_built(
-                world_config(setup.seed, setup.wheels, spec.initial_rate_deg_s, START_UNIX + shift)
+                world_config(
+                    setup.seed, setup.wheels, spec.initial_rate_deg_s, epoch + shift, epoch
+                )
             )
             w0, w1 = w0 - shift, w1 - shift
         photo_window = (w0, w1, culmination)

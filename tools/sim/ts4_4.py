@@ -40,7 +40,7 @@ from flightsw.ads.models import albedo, frames, sun
 from flightsw.ads.models.orbit import Orbit
 from flightsw.ads.quaternion import attitude_matrix, from_axis_angle, multiply, vector_angle
 from tools.sim.harness import Loop, Progress, rms, sun_plane_raan
-from tools.sim.scenario import START_UNIX as START
+from tools.sim.scenario import start_unix
 from tools.sim.ts5 import DISPERSED_WEATHER
 
 ATTITUDES = {
@@ -56,6 +56,8 @@ def run(
     clouds: float | None = None,
     reflectivity: float = 0.30,
     truth: str = "table",
+    world: str = "own",
+    year: int | None = None,
 ) -> dict:
     wall = time.perf_counter()
     if truth not in ("table", "dispersed"):
@@ -63,11 +65,12 @@ def run(
     honest = truth == "dispersed"
     if clouds is None:
         clouds = DISPERSED_WEATHER if honest else 0.0
+    start = start_unix(year, world)
     if raan_deg is None:
-        raan = sun_plane_raan(START)  # noon-midnight
+        raan = sun_plane_raan(start)  # noon-midnight
     else:
         raan = math.radians(raan_deg)
-    tle = make_tle(START, raan_rad=raan)
+    tle = make_tle(start, raan_rad=raan)
     period = 2 * math.pi / (float(tle[1][52:63]) * 2 * math.pi / 86400.0)
     duration = duration_s if duration_s is not None else period
     onboard = Orbit.from_tle(*tle)
@@ -82,7 +85,7 @@ def run(
     }
     for name, q in ATTITUDES.items():
         config = WorldConfig(
-            start_unix=START,
+            start_unix=start,
             tle=tle,
             q0=tuple(q),
             w0_rad_s=(0.0, 0.0, 0.0),
@@ -94,6 +97,7 @@ def run(
             albedo_reflectivity=reflectivity,
             albedo_weather=clouds,
             seed=seed,
+            engine=world,
         )
         loop = Loop.build(config, seed=seed)
         errors: dict[str, list[float]] = {"none": [], "report": [], "model": [], "model_5deg": []}
@@ -152,6 +156,8 @@ def run(
         "onboard_albedo": "CERES 2018 5° map" if honest else f"uniform {reflectivity}",
         "weather": clouds,
         "seed": seed,
+        "world": world,
+        "start_unix": start,
     }
     result["wall_s"] = time.perf_counter() - wall
     return result

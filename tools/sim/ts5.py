@@ -36,6 +36,7 @@ from flightsw.ads.selector import SelectorConfig
 from flightsw.pic_client import PicClient
 from tools.sim.harness import Loop, Progress, error_stats, sun_plane_raan
 from tools.sim.scenario import START_UNIX as START
+from tools.sim.scenario import start_unix
 
 DURATION = 9000.0
 CONVERGED_DEG = 5.0
@@ -64,17 +65,24 @@ INITIAL_RATE = (1 / 7000, 1 / 6000, 1 / 5000)  # eq. 11.35, rad/s
 
 
 def world_config(
-    seed: int, albedo: bool, truth_degree: int, raan_deg: float | None, clouds: float | None = 0.0
+    seed: int,
+    albedo: bool,
+    truth_degree: int,
+    raan_deg: float | None,
+    clouds: float | None = 0.0,
+    start: float = START,
+    world: str = "own",
 ) -> WorldConfig:
-    """Table 11.1's truth (the report's conditions, in the world's own physics)."""
+    """Table 11.1's truth (the report's conditions, in the world's own physics, or in
+    Basilisk's with ``world="basilisk"``); ``start``: table 11.1's instant in another year."""
     clouds = 0.0 if clouds is None else clouds
     if raan_deg is None:
-        raan = sun_plane_raan(START, 30.0)  # a 2 pm orbit: eclipses every orbit
+        raan = sun_plane_raan(start, 30.0)  # a 2 pm orbit: eclipses every orbit
     else:
         raan = math.radians(raan_deg)
     return WorldConfig(
-        start_unix=START,
-        tle=make_tle(START, raan_rad=raan),
+        start_unix=start,
+        tle=make_tle(start, raan_rad=raan),
         q0=tuple(initial_attitude()),
         w0_rad_s=INITIAL_RATE,
         substep_s=0.5,
@@ -87,6 +95,7 @@ def world_config(
         aerodynamic=False,
         spacecraft=Spacecraft(residual_dipole_am2=(0.0, 0.0, 0.0)),
         seed=seed,
+        engine=world,
     )
 
 
@@ -96,6 +105,8 @@ def dispersed_world_config(
     raan_deg: float | None,
     clouds: float | None,
     dispersions: str | None,
+    start: float = START,
+    world: str = "own",
 ) -> tuple[WorldConfig, dict]:
     """A truth drawn for ``seed`` (:mod:`fakes.world.dispersions`): the satellite as built,
     the season, orbit plane, TLE age, initial attitude and rates; the CERES 1° albedo with
@@ -107,7 +118,7 @@ def dispersed_world_config(
     clouds = DISPERSED_WEATHER if clouds is None else clouds
     tables = dispersion_tables.load(dispersions) if dispersions else None
     d = dispersion_tables.draw(seed, tables)
-    start = START + d.start_offset_s
+    start = start + d.start_offset_s
     raan = sun_plane_raan(start, 30.0) if raan_deg is None else math.radians(raan_deg)
     epoch = start - d.tle_age_s
     # the node at the TLE's epoch, so that the plane is the drawn one at the start
@@ -122,6 +133,7 @@ def dispersed_world_config(
             albedo_weather=clouds,
             spacecraft=d.spacecraft,
             seed=seed,
+            engine=world,
         ),
         d.as_dict() | {"start_unix": start, "tle_epoch_unix": epoch},
     )
@@ -229,6 +241,8 @@ def run_pipeline(
     blacklist: Blacklist | None = None,
     truth: str = "table",
     dispersions: str | None = None,
+    world: str = "own",
+    year: int | None = None,
 ) -> dict:
     """``faults``: a :mod:`fakes.faults` SPEC between the board and the OBC;
     ``blacklist``: sensors ground has blacklisted (S2.2).
@@ -237,14 +251,20 @@ def run_pipeline(
     report set it (on-board IGRF of ``onboard_degree``, no residual dipole or unmodelled
     torque: the report's satellite has none); ``dispersed`` a truth drawn for the seed
     from ``dispersions`` (a TOML file, None: the shipped defaults) with the flight
-    software at its own defaults: nothing is set from the truth."""
+    software at its own defaults: nothing is set from the truth.
+
+    ``world``: who flies the truth, this project's world or Basilisk's; ``year``: table
+    11.1's instant in another year (:func:`tools.sim.scenario.start_unix`)."""
     wall = time.perf_counter()
     duration = DURATION if duration is None else duration
     drawn = None
+    epoch = start_unix(year, world)
     if truth == "dispersed":
-        cfg, drawn = dispersed_world_config(seed, albedo, raan_deg, clouds, dispersions)
+        cfg, drawn = dispersed_world_config(
+            seed, albedo, raan_deg, clouds, dispersions, epoch, world
+        )
     elif truth == "table":
-        cfg = world_config(seed, albedo, truth_degree, raan_deg, clouds)
+        cfg = world_config(seed, albedo, truth_degree, raan_deg, clouds, epoch, world)
     else:
         raise ValueError(f"truth must be 'table' or 'dispersed', got {truth!r}")
     start = cfg.start_unix
@@ -325,6 +345,8 @@ def run_pipeline(
     )
     result["conditions"] = {
         "truth": truth,
+        "world": world,
+        "start_utc": _utc(start),
         "onboard_igrf_degree": processing.igrf_degree,
         "truth_igrf_degree": cfg.igrf_degree,
         "seed": seed,
@@ -342,23 +364,36 @@ def run_pipeline(
     return result
 
 
-def ts5_1a(seed: int = 0, duration: float | None = None, **_) -> dict:
+def _utc(unix_time: float) -> str:
+    from datetime import UTC, datetime
+
+    return datetime.fromtimestamp(unix_time, UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def ts5_1a(
+    seed: int = 0,
+    duration: float | None = None,
+    world: str = "own",
+    year: int | None = None,
+    **_,
+) -> dict:
     """Vector pairs with a known rotation: truth vectors along the orbit, a slowly turning
     attitude, measurement noise of the sensors' size; with and without an albedo-sized
     error (30 % of nadir added to the sun vector, as the report's correction assumes)."""
     wall = time.perf_counter()
     duration = DURATION if duration is None else duration
-    from fakes.world import World
+    from fakes.simworld import make_world
 
-    cfg = world_config(seed, True, 10, None)
+    start = start_unix(year, world)
+    cfg = world_config(seed, True, 10, None, start=start, world=world)
     rng = np.random.default_rng(seed)
     estimator = DeterministicEstimator()
     results = {}
     for label, albedo_error in (("clean", 0.0), ("albedo", 0.30)):
-        world = World(cfg)
+        truth_world = make_world(cfg)
         err = []
-        while world.t - START < duration:
-            s = world.step(1.0)
+        while truth_world.t - start < duration:
+            s = truth_world.step(1.0)
             if s.eclipse_fraction < 1.0:
                 continue
             a = attitude_matrix(s.q)
@@ -381,6 +416,7 @@ def ts5_1a(seed: int = 0, duration: float | None = None, **_) -> dict:
         "rate_error_deg_s": {"rms": None},
         "collinear_s": 0.0,
         "operation_switches": [],
+        "conditions": {"world": world, "start_utc": _utc(start), "seed": seed},
     }
 
 
