@@ -216,6 +216,7 @@ class BasiliskWorld:
             self.atmosphere.swDataInMsgs[k].subscribeTo(weather[-1])
         self._weather = weather
         self.albedo = None
+        self._albedo_t = -math.inf
         if c.albedo_enabled:
             alb = bsk.albedo.Albedo()
             alb.ModelTag = "albedo"

@@ -1,0 +1,182 @@
+"""The Basilisk world against ours: the same satellite at the same position and time.
+
+One orbit of a 2 pm sun-synchronous orbit in June 2026 (WMM2025's span), torque-free so
+that the attitudes can be compared, flown by both worlds side by side: the field (WMM's
+main field against our IGRF-14 of the same degree), the Sun, the eclipse's entry and
+exit, the attitude, and the albedo on each face (both on the CERES 1° map, no weather).
+Skipped, with the reason, where ``bsk`` is not installed (the ``basilisk`` extra).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("Basilisk", reason="the Basilisk world needs bsk (the 'basilisk' extra)")
+
+from fakes.basilisk import BasiliskWorld  # noqa: E402
+from fakes.simworld import make_world  # noqa: E402
+from fakes.world import World, WorldConfig  # noqa: E402
+from fakes.world.frames import calendar_unix  # noqa: E402
+from fakes.world.orbit import make_tle  # noqa: E402
+from fakes.world.spacecraft import Spacecraft  # noqa: E402
+from tools.sim.harness import sun_plane_raan  # noqa: E402
+
+START = calendar_unix(2026, 6, 21, 12, 45)
+ORBIT_S = 5940
+SAMPLE_S = 10  # the environment (Sun, albedo) every 10 s in both worlds, the field sampled
+
+
+def _config(**changes) -> WorldConfig:
+    base = WorldConfig(
+        start_unix=START,
+        tle=make_tle(START, raan_rad=sun_plane_raan(START, 30.0)),  # eclipses every orbit
+        q0=(0.1, 0.2, 0.3, math.sqrt(1 - 0.14)),
+        w0_rad_s=(0.03, -0.02, 0.01),
+        substep_s=1.0,
+        environment_interval_s=float(SAMPLE_S),
+        igrf_degree=12,  # WMM's degree
+        field_error_nt=0.0,  # the main field only
+        albedo_weather=0.0,
+        gravity_gradient=False,
+        solar_radiation=False,
+        aerodynamic=False,
+        spacecraft=Spacecraft(residual_dipole_am2=(0.0, 0.0, 0.0)),  # torque-free
+    )
+    return dataclasses.replace(base, **changes)
+
+
+def _crossings(fraction: np.ndarray, level: float = 0.5) -> list[float]:
+    """Seconds (from the start) at which the sunlit fraction crosses ``level``."""
+    out = []
+    for i in np.nonzero(np.diff((fraction < level).astype(int)))[0]:
+        out.append(i + 1 + (level - fraction[i]) / (fraction[i + 1] - fraction[i]))
+    return out
+
+
+@pytest.fixture(scope="module")
+def orbit():
+    """One orbit of both worlds at 1 s steps: what each saw, second by second."""
+    cfg = _config()
+    ours, theirs = World(cfg), BasiliskWorld(cfg)
+    rows = []
+    for k in range(1, ORBIT_S + 1):
+        a, b = ours.step(1.0), theirs.step(1.0)
+        field_diff = None
+        if k % SAMPLE_S == 0:
+            field_diff = float(np.linalg.norm(b.b_eci_t - ours.field_eci_t(b.t, b.r_eci_m)))
+        rows.append((a, b, field_diff))
+    return rows
+
+
+def test_the_field_is_within_20_nt_of_our_igrf(orbit):
+    diffs = np.array([d for _, _, d in orbit if d is not None]) * 1e9
+    assert len(diffs) == ORBIT_S // SAMPLE_S
+    assert diffs.max() < 20.0, f"WMM against IGRF: worst {diffs.max():.1f} nT"
+
+
+def test_the_sun_is_within_a_hundredth_of_a_degree(orbit):
+    worst = max(
+        math.degrees(math.acos(min(1.0, float(a.sun_eci @ b.sun_eci)))) for a, b, _ in orbit
+    )
+    assert worst < 0.01
+
+
+def test_eclipse_entry_and_exit_within_a_second(orbit):
+    ours = np.array([a.eclipse_fraction for a, _, _ in orbit])
+    theirs = np.array([b.eclipse_fraction for _, b, _ in orbit])
+    entry_exit = _crossings(ours)
+    assert len(entry_exit) == 2, "the orbit has one eclipse"
+    assert np.allclose(_crossings(theirs), entry_exit, atol=1.0)
+
+
+def test_torque_free_attitudes_agree_within_a_hundredth_of_a_degree(orbit):
+    a, b, _ = orbit[-1]
+    assert a.t == pytest.approx(START + ORBIT_S) and b.t == pytest.approx(START + ORBIT_S)
+    angle = math.degrees(2 * math.acos(min(1.0, abs(float(a.q @ b.q)))))
+    assert angle < 0.01
+    # and the tumble really turned the body: the test would see a frozen attitude
+    assert math.degrees(2 * math.acos(min(1.0, abs(float(a.q @ np.array(_config().q0)))))) > 5
+
+
+def test_albedo_on_each_face_agrees_over_the_same_map(orbit):
+    """Both worlds integrate the CERES 1° map under the satellite, ours over a
+    Gauss-Legendre cap, Basilisk cell by cell: the sum over the faces within 3 %, each
+    lit face (> 5 W/m²) within 20 % in 90 % of the samples."""
+    ours = np.array([a.albedo_w_m2 for a, _, _ in orbit])[SAMPLE_S - 1 :: SAMPLE_S]
+    theirs = np.array([b.albedo_w_m2 for _, b, _ in orbit])[SAMPLE_S - 1 :: SAMPLE_S]
+    lit = ours.sum(axis=1) > 10.0
+    assert lit.sum() > 100
+    total = theirs[lit].sum(axis=1) / ours[lit].sum(axis=1)
+    assert np.all(np.abs(total - 1) < 0.03), f"sum ratio {total.min():.3f}–{total.max():.3f}"
+    face = ours > 5.0
+    ratio = theirs[face] / ours[face]
+    assert np.mean(np.abs(ratio - 1) < 0.2) > 0.9
+
+
+def test_wheels_store_the_momentum_the_motors_give():
+    cfg = _config(reaction_wheels=True, albedo_enabled=False)
+    world = make_world(cfg)
+    torque = np.array([1e-5, -2e-5, 0.0])
+    for _ in range(100):
+        world.step(1.0, wheel_torque_nm=torque)
+    assert np.allclose(world.wheel_momentum, 100 * torque, atol=2e-7)
+    with pytest.raises(ValueError, match="without reaction wheels"):
+        make_world(_config(albedo_enabled=False)).step(1.0, wheel_torque_nm=torque)
+
+
+def test_coils_and_residual_dipole_turn_the_satellite_in_the_field():
+    """m × B from Basilisk's MtbEffector: with a coil dipole the spin changes as ours."""
+    craft = Spacecraft(residual_dipole_am2=(2e-3, 0.0, 0.0))
+    cfg = _config(spacecraft=craft, w0_rad_s=(0.0, 0.0, 0.0), albedo_enabled=False)
+    ours, theirs = World(cfg), BasiliskWorld(cfg)
+    coil = np.array([0.0, 0.05, 0.0])
+    for _ in range(60):
+        a, b = ours.step(1.0, coil), theirs.step(1.0, coil)
+    assert np.linalg.norm(b.w_body) > 1e-4  # it turned
+    assert np.linalg.norm(b.w_body - a.w_body) < 0.02 * np.linalg.norm(a.w_body)
+
+
+def test_a_start_outside_the_field_models_years_is_refused():
+    with pytest.raises(ValueError, match="WMM2025"):
+        BasiliskWorld(_config(start_unix=calendar_unix(2003, 6, 21, 12, 45), tle=None))
+
+
+def test_sim_url_selects_the_basilisk_world():
+    from urllib.parse import parse_qs, urlsplit
+
+    from fakes.simbus import open_url
+    from flightsw.pic_client import PicClient
+    from hal.bus import BusUrlError
+
+    tle = make_tle(START)
+    url = urlsplit("sim://?world=basilisk&seed=1")
+    bus = open_url(url, parse_qs(url.query), clock=lambda: 5.0, orbit=(tle, START))
+    assert isinstance(bus.world, BasiliskWorld)
+    hk = PicClient(bus).read_housekeeping()  # a real Appendix G transaction
+    assert bus.world.t == pytest.approx(START + 5.0)  # the world stepped to the clock
+    assert hk is not None
+    bad = urlsplit("sim://?world=stk")
+    with pytest.raises(BusUrlError, match="own or basilisk"):
+        open_url(bad, parse_qs(bad.query), orbit=(tle, START))
+
+
+def test_adcs_sim_flies_ts5_on_basilisk():
+    """The whole chain — Basilisk, the front ends, the emulated PIC, the Appendix G bus,
+    the OBC's ADS — from the command line."""
+    out = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "sim", "ts5.3c", "--world", "basilisk",
+         "--duration", "120"],
+        capture_output=True, text=True, timeout=240, check=True,
+    )  # fmt: skip
+    import json
+
+    result = json.loads(out.stdout)
+    assert result["conditions"]["world"] == "basilisk"
+    assert result["conditions"]["start_utc"].startswith("2026-06-21T12:45")
+    assert result["convergence_time_s"] is not None
