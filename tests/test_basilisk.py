@@ -9,8 +9,6 @@ Skipped, with the reason, where ``bsk`` is not installed (the ``basilisk`` extra
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import subprocess
 import sys
 
@@ -21,102 +19,51 @@ pytest.importorskip("Basilisk", reason="the Basilisk world needs bsk (the 'basil
 
 from fakes.basilisk import BasiliskWorld  # noqa: E402
 from fakes.simworld import make_world  # noqa: E402
-from fakes.world import World, WorldConfig  # noqa: E402
+from fakes.world import World  # noqa: E402
 from fakes.world.frames import calendar_unix  # noqa: E402
 from fakes.world.orbit import make_tle  # noqa: E402
 from fakes.world.spacecraft import Spacecraft  # noqa: E402
-from tools.sim.harness import sun_plane_raan  # noqa: E402
-
-START = calendar_unix(2026, 6, 21, 12, 45)
-ORBIT_S = 5940
-SAMPLE_S = 10  # the environment (Sun, albedo) every 10 s in both worlds, the field sampled
-
-
-def _config(**changes) -> WorldConfig:
-    base = WorldConfig(
-        start_unix=START,
-        tle=make_tle(START, raan_rad=sun_plane_raan(START, 30.0)),  # eclipses every orbit
-        q0=(0.1, 0.2, 0.3, math.sqrt(1 - 0.14)),
-        w0_rad_s=(0.03, -0.02, 0.01),
-        substep_s=1.0,
-        environment_interval_s=float(SAMPLE_S),
-        igrf_degree=12,  # WMM's degree
-        field_error_nt=0.0,  # the main field only
-        albedo_weather=0.0,
-        gravity_gradient=False,
-        solar_radiation=False,
-        aerodynamic=False,
-        spacecraft=Spacecraft(residual_dipole_am2=(0.0, 0.0, 0.0)),  # torque-free
-    )
-    return dataclasses.replace(base, **changes)
-
-
-def _crossings(fraction: np.ndarray, level: float = 0.5) -> list[float]:
-    """Seconds (from the start) at which the sunlit fraction crosses ``level``."""
-    out = []
-    for i in np.nonzero(np.diff((fraction < level).astype(int)))[0]:
-        out.append(i + 1 + (level - fraction[i]) / (fraction[i + 1] - fraction[i]))
-    return out
+from tools import basilisk_check  # noqa: E402
+from tools.basilisk_check import ORBIT_S, START  # noqa: E402
+from tools.basilisk_check import config as _config  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def orbit():
-    """One orbit of both worlds at 1 s steps: what each saw, second by second."""
-    cfg = _config()
-    ours, theirs = World(cfg), BasiliskWorld(cfg)
-    rows = []
-    for k in range(1, ORBIT_S + 1):
-        a, b = ours.step(1.0), theirs.step(1.0)
-        field_diff = None
-        if k % SAMPLE_S == 0:
-            field_diff = float(np.linalg.norm(b.b_eci_t - ours.field_eci_t(b.t, b.r_eci_m)))
-        rows.append((a, b, field_diff))
-    return rows
+def orbit() -> dict:
+    """One orbit of both worlds at 1 s steps, compared (tools/basilisk_check.py)."""
+    return basilisk_check.compare(ORBIT_S)
 
 
 def test_the_field_is_within_20_nt_of_our_igrf(orbit):
-    diffs = np.array([d for _, _, d in orbit if d is not None]) * 1e9
-    assert len(diffs) == ORBIT_S // SAMPLE_S
-    assert diffs.max() < 20.0, f"WMM against IGRF: worst {diffs.max():.1f} nT"
+    field = orbit["field_difference_nt"]
+    assert field["samples"] == ORBIT_S // basilisk_check.SAMPLE_S
+    assert field["max"] < 20.0, f"WMM against IGRF: worst {field['max']:.1f} nT"
 
 
 def test_the_sun_is_within_a_hundredth_of_a_degree(orbit):
-    worst = max(
-        math.degrees(math.acos(min(1.0, float(a.sun_eci @ b.sun_eci)))) for a, b, _ in orbit
-    )
-    assert worst < 0.01
+    assert orbit["sun_difference_deg_max"] < 0.01
 
 
 def test_eclipse_entry_and_exit_within_a_second(orbit):
-    ours = np.array([a.eclipse_fraction for a, _, _ in orbit])
-    theirs = np.array([b.eclipse_fraction for _, b, _ in orbit])
-    entry_exit = _crossings(ours)
-    assert len(entry_exit) == 2, "the orbit has one eclipse"
-    assert np.allclose(_crossings(theirs), entry_exit, atol=1.0)
+    ours, theirs = orbit["eclipse_crossings_s"]["ours"], orbit["eclipse_crossings_s"]["basilisk"]
+    assert len(ours) == 2, "the orbit has one eclipse"
+    assert np.allclose(theirs, ours, atol=1.0)
 
 
 def test_torque_free_attitudes_agree_within_a_hundredth_of_a_degree(orbit):
-    a, b, _ = orbit[-1]
-    assert a.t == pytest.approx(START + ORBIT_S) and b.t == pytest.approx(START + ORBIT_S)
-    angle = math.degrees(2 * math.acos(min(1.0, abs(float(a.q @ b.q)))))
-    assert angle < 0.01
-    # and the tumble really turned the body: the test would see a frozen attitude
-    assert math.degrees(2 * math.acos(min(1.0, abs(float(a.q @ np.array(_config().q0)))))) > 5
+    assert orbit["end_t"] == pytest.approx([ORBIT_S, ORBIT_S])
+    assert orbit["attitude_difference_deg"] < 0.01
+    assert orbit["attitude_turned_deg"] > 5  # the tumble really turned the body
 
 
 def test_albedo_on_each_face_agrees_over_the_same_map(orbit):
     """Both worlds integrate the CERES 1° map under the satellite, ours over a
     Gauss-Legendre cap, Basilisk cell by cell: the sum over the faces within 3 %, each
     lit face (> 5 W/m²) within 20 % in 90 % of the samples."""
-    ours = np.array([a.albedo_w_m2 for a, _, _ in orbit])[SAMPLE_S - 1 :: SAMPLE_S]
-    theirs = np.array([b.albedo_w_m2 for _, b, _ in orbit])[SAMPLE_S - 1 :: SAMPLE_S]
-    lit = ours.sum(axis=1) > 10.0
-    assert lit.sum() > 100
-    total = theirs[lit].sum(axis=1) / ours[lit].sum(axis=1)
-    assert np.all(np.abs(total - 1) < 0.03), f"sum ratio {total.min():.3f}–{total.max():.3f}"
-    face = ours > 5.0
-    ratio = theirs[face] / ours[face]
-    assert np.mean(np.abs(ratio - 1) < 0.2) > 0.9
+    albedo = orbit["albedo"]
+    assert albedo["lit_samples"] > 100
+    assert 0.97 < albedo["sum_ratio_min"] and albedo["sum_ratio_max"] < 1.03
+    assert albedo["face_within_20_percent"] > 0.9
 
 
 def test_wheels_store_the_momentum_the_motors_give():

@@ -41,8 +41,27 @@ def _fly(world, seconds: int) -> float:
     return time.perf_counter() - start
 
 
+_BASILISK_PARTS = {  # the base classes the C++ update runs in, by what they are
+    "PlanetRadiationBase": "albedo",
+    "Spacecraft": "spacecraft: RK4 with the effectors",
+    "MagneticFieldBase": "WMM field",
+    "AtmosphereBase": "NRLMSISE-00",
+}
+
+
 def _part(filename: str, name: str) -> str:
-    """What a profiled function belongs to."""
+    """What a profiled function belongs to (Basilisk's C++ is a built-in method named after
+    its SWIG module and class, e.g. ``Basilisk.simulation._albedo.Albedo_UpdateState``)."""
+    if filename == "~" and "Basilisk" in name:
+        method = name.removeprefix("<built-in method ").removesuffix(">").rsplit(".", 1)[-1]
+        if "messaging" in name:
+            return "Basilisk messages (write/read from Python)"
+        if method.endswith("_UpdateState"):
+            module = method.removesuffix("_UpdateState")
+            return f"Basilisk {_BASILISK_PARTS.get(module, module)} (C++)"
+        return "Basilisk other (C++ calls, attribute access)"
+    if filename == "~" and ("erfa" in name or "ufunc" in name):
+        return "ephemeris (ERFA: Sun, Earth rotation)"
     if "Basilisk" in filename:
         module = filename.rsplit("/", 1)[-1].removesuffix(".py")
         if module == "messaging" or "messaging" in filename:

@@ -6,11 +6,17 @@ Each ``DIR`` is an ``adcs campaign`` store; each row of the table is a figure wi
 p50 / p95 / worst in every campaign (over the runs that have it), and how many of all the
 runs that have the figure meet ``GOAL`` (e.g. ``<2.0``) where one is given, and how many
 runs are without it (no eclipse in the run; no convergence time: never converged).
+
+``--per-seed`` prints each run's own value instead, one column per store and seed (for a
+few seeds flown on two worlds side by side).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import sqlite3
+from pathlib import Path
 
 from tools import campaign
 
@@ -48,14 +54,40 @@ def table(stores: list[tuple[str, str]], figures: list[str], fmt: str = ".2f") -
     return "\n".join(lines)
 
 
+def per_seed(stores: list[tuple[str, str]], figures: list[str], fmt: str = ".2f") -> str:
+    """One column per store and seed: each run's value of each figure ("—": the run has
+    none; "failed": the run did not finish)."""
+    columns: list[tuple[str, int, dict | None]] = []
+    for label, path in stores:
+        with sqlite3.connect(Path(path) / "campaign.sqlite") as db:
+            rows = db.execute("SELECT seed, status, figures FROM runs ORDER BY seed").fetchall()
+        for seed, status, stored in rows:
+            columns.append((label, seed, json.loads(stored) if status == "ok" else None))
+    head = "| figure | " + " | ".join(f"{label} {seed}" for label, seed, _ in columns) + " |"
+    lines = [head, "|---" * (len(columns) + 1) + "|"]
+    for key in figures:
+        cells = []
+        for _, _, values in columns:
+            if values is None:
+                cells.append("failed")
+            elif isinstance(values.get(key), int | float):
+                cells.append(format(values[key], fmt))
+            else:
+                cells.append("—")
+        lines.append(f"| `{key}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("stores", nargs="+", metavar="LABEL=DIR")
     parser.add_argument("--figure", action="append", required=True, metavar="KEY[:GOAL]")
     parser.add_argument("--format", default=".2f")
+    parser.add_argument("--per-seed", action="store_true", help="each run's own value")
     args = parser.parse_args(argv)
     stores = [tuple(s.split("=", 1)) for s in args.stores]
-    print(table(stores, args.figure, args.format))  # type: ignore[arg-type]
+    show = per_seed if args.per_seed else table
+    print(show(stores, args.figure, args.format))  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":
