@@ -59,11 +59,11 @@ def test_torque_free_attitudes_agree_within_a_hundredth_of_a_degree(orbit):
 def test_albedo_on_each_face_agrees_over_the_same_map(orbit):
     """Both worlds integrate the CERES 1° map under the satellite, ours over a
     Gauss-Legendre cap, Basilisk cell by cell: the sum over the faces within 3 %, each
-    lit face (> 5 W/m²) within 20 % in 90 % of the samples."""
+    lit face (> 5 W/m²) within 5 % in 90 % of the samples."""
     albedo = orbit["albedo"]
     assert albedo["lit_samples"] > 100
     assert 0.97 < albedo["sum_ratio_min"] and albedo["sum_ratio_max"] < 1.03
-    assert albedo["face_within_20_percent"] > 0.9
+    assert albedo["face_within_5_percent"] > 0.9
 
 
 def test_wheels_store_the_momentum_the_motors_give():

@@ -113,7 +113,7 @@ def compare(seconds: int = ORBIT_S) -> dict:
             "face_ratio_p5": float(np.percentile(ratio, 5)),
             "face_ratio_median": float(np.median(ratio)),
             "face_ratio_p95": float(np.percentile(ratio, 95)),
-            "face_within_20_percent": float(np.mean(np.abs(ratio - 1) < 0.2)),
+            "face_within_5_percent": float(np.mean(np.abs(ratio - 1) < 0.05)),
         },
     }
 

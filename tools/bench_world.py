@@ -6,15 +6,14 @@
 Steps the world in 1 s calls (each split into sub-steps of ``--substep``), tumbling at a
 few degrees per second with a coil dipole applied, and prints the speed. ``--world both``
 runs ours and Basilisk's side by side in one process (June 2026, WMM2025's span, for
-both). ``--profile`` runs the steps again under cProfile and prints the share of the
-time each part takes (Basilisk's modules by name, the ephemeris, our own code).
+both). ``--profile`` runs the steps again with each part of the world timed (Basilisk's modules,
+the Sun and state written and read through its messages, our own parts) and prints the
+share of the wall time each takes.
 """
 
 from __future__ import annotations
 
 import argparse
-import cProfile
-import pstats
 import time
 from collections import defaultdict
 
@@ -41,53 +40,62 @@ def _fly(world, seconds: int) -> float:
     return time.perf_counter() - start
 
 
-_BASILISK_PARTS = {  # the base classes the C++ update runs in, by what they are
-    "PlanetRadiationBase": "albedo",
-    "Spacecraft": "spacecraft: RK4 with the effectors",
-    "MagneticFieldBase": "WMM field",
-    "AtmosphereBase": "NRLMSISE-00",
+class _Timed:
+    """A stand-in for one part of a world that adds up the wall time of its calls."""
+
+    def __init__(self, part, label: str, clock: dict[str, float]) -> None:
+        self._part, self._label, self._clock = part, label, clock
+
+    def __getattr__(self, name):
+        value = getattr(self._part, name)
+        if not callable(value):
+            return value
+
+        def timed(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return value(*args, **kwargs)
+            finally:
+                self._clock[self._label] += time.perf_counter() - start
+
+        return timed
+
+
+# The parts each world is made of, by attribute: what they are.
+PARTS = {
+    "own": {
+        "albedo_model": "albedo (Gauss-Legendre cap over the CERES map)",
+        "body": "rigid body RK4",
+        "orbit": "orbit (J2 + drag, Hermite between 10 s knots)",
+        "field_model": "field (IGRF-14 knots + disturbance)",
+        "thermal": "face thermal model",
+    },
+    "basilisk": {
+        "albedo": "Basilisk albedo module (C++)",
+        "sc": "Basilisk spacecraft: RK4 with gravity, J2 and the effectors (C++)",
+        "field": "Basilisk WMM (C++)",
+        "atmosphere": "Basilisk NRLMSISE-00 (C++)",
+        "shadow": "Basilisk eclipse (C++)",
+        "thermal": "face thermal model (ours)",
+    },
+}
+PYTHON_PARTS = {  # methods of the Basilisk world itself
+    "_write_bodies": "Sun and Earth written (ERFA, messages)",
+    "_snapshot": "state read back (messages)",
 }
 
 
-def _part(filename: str, name: str) -> str:
-    """What a profiled function belongs to (Basilisk's C++ is a built-in method named after
-    its SWIG module and class, e.g. ``Basilisk.simulation._albedo.Albedo_UpdateState``)."""
-    if filename == "~" and "Basilisk" in name:
-        method = name.removeprefix("<built-in method ").removesuffix(">").rsplit(".", 1)[-1]
-        if "messaging" in name:
-            return "Basilisk messages (write/read from Python)"
-        if method.endswith("_UpdateState"):
-            module = method.removesuffix("_UpdateState")
-            return f"Basilisk {_BASILISK_PARTS.get(module, module)} (C++)"
-        return "Basilisk other (C++ calls, attribute access)"
-    if filename == "~" and ("erfa" in name or "ufunc" in name):
-        return "ephemeris (ERFA: Sun, Earth rotation)"
-    if "Basilisk" in filename:
-        module = filename.rsplit("/", 1)[-1].removesuffix(".py")
-        if module == "messaging" or "messaging" in filename:
-            return "Basilisk messages (write/read from Python)"
-        return f"Basilisk {module}.{name}"
-    if "erfa" in filename or "ephemeris" in filename:
-        return "ephemeris (ERFA: Sun, Earth rotation)"
-    if "fakes/basilisk" in filename:
-        return "fakes.basilisk (messages, snapshot)"
-    if "fakes/world" in filename:
-        return "fakes.world " + filename.rsplit("/", 1)[-1].removesuffix(".py")
-    return "other"
-
-
-def profile(world, seconds: int) -> list[tuple[str, float]]:
-    profiler = cProfile.Profile()
-    profiler.enable()
-    _fly(world, seconds)
-    profiler.disable()
-    stats = pstats.Stats(profiler)
-    parts: dict[str, float] = defaultdict(float)
-    total = 0.0
-    for (filename, _, name), (_, _, tottime, _, _) in stats.stats.items():  # type: ignore[attr-defined]
-        parts[_part(filename, name)] += tottime
-        total += tottime
-    return sorted(((k, v / total) for k, v in parts.items()), key=lambda kv: -kv[1])
+def breakdown(world, engine: str, seconds: int) -> list[tuple[str, float]]:
+    """Fly ``seconds`` more with each part timed: the share of the wall time of each."""
+    clock: dict[str, float] = defaultdict(float)
+    for attribute, label in PARTS[engine].items():
+        setattr(world, attribute, _Timed(getattr(world, attribute), label, clock))
+    if engine == "basilisk":
+        for attribute, label in PYTHON_PARTS.items():
+            setattr(world, attribute, _Timed(world, label, clock).__getattr__(attribute))
+    wall = _fly(world, seconds)
+    clock["the rest (the world's own Python between them)"] = wall - sum(clock.values())
+    return sorted(((k, v / wall) for k, v in clock.items()), key=lambda kv: -kv[1])
 
 
 def main() -> None:
@@ -109,7 +117,7 @@ def main() -> None:
             f"{wall:.1f} s wall = {seconds / wall:.0f} simulated s per wall s"
         )
         if args.profile:
-            for part, share in profile(world, seconds)[:12]:
+            for part, share in breakdown(world, engine, seconds):
                 print(f"    {share:6.1%}  {part}")
     if len(speeds) == 2:
         print(f"Basilisk is {speeds['own'] / speeds['basilisk']:.1f}× slower than ours")
