@@ -138,3 +138,68 @@ def test_sim_with_faults_counts_what_was_injected_against_what_the_obc_counted(t
 def test_sim_refuses_a_bad_fault_spec_in_words():
     result = adcs("sim", "sun-pointing", "--faults", "gremlins=1")
     assert result.returncode == 2 and "unknown fault 'gremlins'" in result.stderr
+
+
+# --- what an operator types and reads -------------------------------------------------------
+
+
+def test_version_is_the_installed_package_version(capsys):
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0
+    assert capsys.readouterr().out.strip() == f"adcs {version('aau-adcs')}"
+
+
+@pytest.mark.parametrize(
+    "text, unix",
+    [
+        ("1782045900", 1782045900.0),
+        ("1782045900.5", 1782045900.5),
+        ("2026-06-21T12:45:00Z", 1782045900.0),
+        ("2026-06-21T12:45:00", 1782045900.0),  # no zone: UTC
+        ("2026-06-21T14:45:00+02:00", 1782045900.0),
+        ("2026-06-21 12:45", 1782045900.0),
+    ],
+)
+def test_time_arguments_take_unix_seconds_or_iso_8601(text, unix):
+    from tools.cli import build_parser
+
+    args = build_parser().parse_args(["hk", "--db", "x", "--since", text, "--until", text])
+    assert args.since == unix and args.until == unix
+    run = build_parser().parse_args(["run", "--utc-start", text])
+    assert run.utc_start == unix
+    plan = build_parser().parse_args(["cmd", "plan", "add", text, text, "57", "10"])
+    assert plan.start == unix and plan.end == unix
+
+
+def test_a_time_that_is_neither_is_refused_in_words(capsys):
+    with pytest.raises(SystemExit):
+        main(["hk", "--db", "x", "--since", "yesterday"])
+    err = capsys.readouterr().err
+    assert "neither Unix seconds nor an ISO 8601 time" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv", [["sim", "ts5.3c", "--plot", "x.png"], ["hk", "--plot", "x.png"]])
+def test_plot_without_matplotlib_is_refused_before_any_work(argv, tmp_path, monkeypatch, capsys):
+    import importlib.util
+
+    import tools.sim
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "matplotlib" else real(name)
+    )
+
+    def no_run(args):  # the scenario must not start
+        raise AssertionError("the scenario ran before --plot was checked")
+
+    monkeypatch.setitem(tools.sim.SCENARIOS, "ts5.3c", no_run)
+    db = tmp_path / "hk.db"
+    db.write_bytes(b"")
+    if argv[0] == "hk":
+        argv = [*argv, "--db", str(db)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "needs matplotlib" in err and "pip install 'aau-adcs[sim]'" in err

@@ -32,6 +32,47 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def utc_time(text: str) -> float:
+    """A time argument: Unix seconds, or ISO 8601 (``2026-06-21T12:45:00Z``; without a zone,
+    UTC), as Unix seconds."""
+    from datetime import UTC, datetime
+
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    try:
+        when = datetime.fromisoformat(text.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is neither Unix seconds nor an ISO 8601 time (e.g. 2026-06-21T12:45:00Z)"
+        ) from None
+    if when.tzinfo is None:
+        when = when.replace(tzinfo=UTC)
+    return when.timestamp()
+
+
+def iso_utc(unix_time: float) -> str:
+    """Unix seconds as ISO 8601 UTC, to the second (what a person reads)."""
+    from datetime import UTC, datetime
+
+    return datetime.fromtimestamp(unix_time, UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def _needs_matplotlib(command: str, path: str | None) -> bool:
+    """``--plot`` asked for without matplotlib: say so before any work (True: refused)."""
+    import importlib.util
+
+    if path and importlib.util.find_spec("matplotlib") is None:
+        print(
+            f"adcs {command}: --plot needs matplotlib (the 'sim' extra): "
+            "pip install 'aau-adcs[sim]'",
+            file=sys.stderr,
+        )
+        return True
+    return False
+
+
 def _fraction(text: str) -> float:
     value = _positive_float(text)
     if value > 1:
@@ -154,6 +195,8 @@ def cmd_hk(args: argparse.Namespace) -> int:
     if not os.path.exists(args.db):
         print(f"adcs hk: no database at {args.db}", file=sys.stderr)
         return 2
+    if _needs_matplotlib("hk", args.plot):
+        return 2
     from flightsw.hkstore import HousekeepingReader, StorageError
 
     try:
@@ -172,7 +215,7 @@ def cmd_hk(args: argparse.Namespace) -> int:
         for r in rows:
             q = "-" if r.q is None else "[" + ", ".join(f"{x:+.3f}" for x in r.q) + "]"
             print(
-                f"{r.t:.0f} tick={r.tick} mode={r.mode} pic={r.pic_mode} "
+                f"{iso_utc(r.t)} tick={r.tick} mode={r.mode} pic={r.pic_mode} "
                 f"error=0x{(r.error or 0):04X} q={q}"
             )
     return 0
@@ -223,6 +266,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
     from tools.sim import SCENARIOS
 
+    if _needs_matplotlib("sim", args.plot):
+        return 2
     scenario = SCENARIOS[args.scenario]
     try:
         result = scenario(args)
@@ -366,12 +411,22 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     return 1 if counts["failed"] else 0
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("aau-adcs")
+    except PackageNotFoundError:  # run from a source tree that is not installed
+        return "unknown (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="adcs",
         description="ADCS flight software for the AAU CubeSat: flight software, PIC emulator "
         "and simulations.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     run = sub.add_parser("run", help="run the flight software (the OBC ADCS thread at 1 Hz)")
@@ -430,9 +485,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no status line per tick")
     run.add_argument(
         "--utc-start",
-        type=float,
-        metavar="UNIX",
-        help="UTC start of the clock (default: the system clock; with sim:// the orbit's epoch)",
+        type=utc_time,
+        metavar="TIME",
+        help="UTC start of the clock, Unix seconds or ISO 8601 (default: the system clock; "
+        "with sim:// the orbit's epoch)",
     )
     run.add_argument(
         "--print-default-config",
@@ -542,8 +598,12 @@ def build_parser() -> argparse.ArgumentParser:
     hk.add_argument("--db", required=True, metavar="PATH")
     hk.add_argument("--json", action="store_true", help="one JSON object per record")
     hk.add_argument("--plot", metavar="PATH.png")
-    hk.add_argument("--since", type=float, metavar="UNIX")
-    hk.add_argument("--until", type=float, metavar="UNIX")
+    hk.add_argument(
+        "--since", type=utc_time, metavar="TIME", help="from this UTC (Unix s or ISO 8601)"
+    )
+    hk.add_argument(
+        "--until", type=utc_time, metavar="TIME", help="to this UTC (Unix s or ISO 8601)"
+    )
     hk.add_argument("--limit", type=int, default=1_000_000)
     hk.set_defaults(handler=cmd_hk)
 
@@ -572,14 +632,14 @@ def build_parser() -> argparse.ArgumentParser:
     pn.add_argument("values", type=float, nargs=5)
     h = actions.add_parser("hk", help="stored housekeeping")
     h.add_argument("op", choices=["latest", "range"])
-    h.add_argument("t0", type=float, nargs="?")
-    h.add_argument("t1", type=float, nargs="?")
+    h.add_argument("t0", type=utc_time, nargs="?", help="from (Unix s or ISO 8601 UTC)")
+    h.add_argument("t1", type=utc_time, nargs="?", help="to (Unix s or ISO 8601 UTC)")
     h.add_argument("--limit", type=int, help="records at most (the server caps a reply)")
     h.add_argument("--after-id", type=int, help="page on: records after this id")
     pl = actions.add_parser("plan", help="flight plan: add START END LAT LON, list, delete ID")
     pl.add_argument("op", choices=["add", "list", "delete"])
-    pl.add_argument("start", type=float, nargs="?")
-    pl.add_argument("end", type=float, nargs="?")
+    pl.add_argument("start", type=utc_time, nargs="?", help="Unix s or ISO 8601 UTC")
+    pl.add_argument("end", type=utc_time, nargs="?", help="Unix s or ISO 8601 UTC")
     pl.add_argument("lat", type=float, nargs="?")
     pl.add_argument("lon", type=float, nargs="?")
     cmd.set_defaults(handler=cmd_cmd)
