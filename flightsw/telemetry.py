@@ -4,13 +4,17 @@ so that the three never disagree."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
 
 from flightsw.ads.pipeline import AdsOutput
+from flightsw.ads.quaternion import attitude_matrix
 from flightsw.hkstore import HkRecord
+from flightsw.vec import cross3, norm
 from hal.icd import protocol as p
 
 
@@ -151,17 +155,65 @@ def status(
     }
 
 
+def utc_iso(unix_time: float) -> str:
+    """Unix seconds as ISO 8601 UTC to the second, as an operator reads time."""
+    return datetime.fromtimestamp(unix_time, UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def roll_pitch_yaw_lvlh_deg(q: np.ndarray, r_eci: np.ndarray, v_eci: np.ndarray) -> np.ndarray:
+    """The body's roll, pitch and yaw (3-2-1, degrees) from the local orbit frame (LVLH:
+    z to nadir, y against the orbit normal, x completing it, along the velocity on a
+    circular orbit): zero when SCB lies along it."""
+    z = -r_eci / norm(r_eci)
+    y = -cross3(r_eci, v_eci)
+    y = y / norm(y)
+    x = cross3(y, z)
+    body_from_lvlh = attitude_matrix(q) @ np.array([x, y, z]).T
+    a = body_from_lvlh
+    yaw = math.atan2(a[0][1], a[0][0])
+    pitch = -math.asin(max(-1.0, min(1.0, a[0][2])))
+    roll = math.atan2(a[1][2], a[2][2])
+    return np.degrees([roll, pitch, yaw])
+
+
+def _vector(v, fmt: str) -> str:
+    return "[" + ", ".join(format(float(x), fmt) for x in v) + "]"
+
+
 def status_line(r: TickRecord, obc_mode: str = "") -> str:
-    """One human-readable line per tick: mode, error flags, raw samples, attitude."""
+    """One line per tick for a person: UTC, the modes, the attitude (quaternion, and roll,
+    pitch, yaw from the orbit frame), the rate in °/s, the field in µT, the sun vector or
+    why there is none, the sun sensors' temperatures in °C, the error flags, what the
+    plausibility checks kept out; the raw counts last."""
     hk = r.housekeeping
+    head = f"{utc_iso(r.utc)} tick={r.tick}"
     if hk is None:
-        return f"tick={r.tick:6d} utc={r.utc:.0f} PIC unavailable: {r.failure}"
-    q = r.ads.estimate.q if r.ads else None
-    attitude = "" if q is None else " q=[" + ", ".join(f"{x:+.3f}" for x in q) + "]"
-    obc = f" obc={obc_mode:<4}" if obc_mode else ""
-    return (
-        f"tick={r.tick:6d} utc={r.utc:.0f}{obc} mode={hk.mode.name:<4} "
-        f"error=0x{int(hk.error):04X}[{error_names(hk.error)}] "
-        f"mag={list(hk.mag)} sun={list(hk.sun)} current={list(hk.current)} "
-        f"temp={list(hk.temp)}{attitude}"
+        return f"{head} PIC unavailable: {r.failure}"
+    obc = f" obc={obc_mode}" if obc_mode else ""
+    parts = [f"{head}{obc} pic={hk.mode.name}"]
+    if r.ads is not None:
+        est, m, refs = r.ads.estimate, r.ads.measurements, r.ads.references
+        parts.append(f"op={est.operation.value} src={est.source}")
+        if est.q is not None:
+            rpy = roll_pitch_yaw_lvlh_deg(est.q, refs.r_eci_m, refs.v_eci_m_s)
+            parts.append(f"q={_vector(est.q, '+.3f')} rpy_lvlh={_vector(rpy, '+.1f')}°")
+        if est.w is not None:
+            w = np.degrees(est.w)
+            parts.append(f"w={_vector(w, '+.3f')}°/s |w|={float(norm(w)):.3f}°/s")
+        if m.field_body_t is not None and m.field.valid:
+            b = np.asarray(m.field_body_t) * 1e6
+            parts.append(f"B={_vector(b, '+.2f')}µT |B|={float(norm(b)):.2f}µT")
+        else:
+            parts.append(f"B=invalid ({m.field.reason or 'no field'})")
+        if m.sun.valid and m.sun.vector is not None:
+            parts.append(f"sun={_vector(m.sun.vector, '+.3f')}")
+        else:
+            parts.append("sun=eclipse" if m.eclipse else f"sun=invalid ({m.sun.reason})")
+        parts.append(f"T={_vector(m.temperatures_c, '.1f')}°C")
+    parts.append(f"error={error_names(hk.error)}")
+    if r.ads is not None and r.ads.implausible:
+        parts.append("IMPLAUSIBLE: " + "; ".join(r.ads.implausible))
+    parts.append(
+        f"raw mag={list(hk.mag)} sun={list(hk.sun)} current={list(hk.current)} temp={list(hk.temp)}"
     )
+    return " ".join(parts)

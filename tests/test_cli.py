@@ -46,11 +46,11 @@ def test_run_against_the_built_in_emulated_board(tmp_path):
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
-    ticks = [line for line in lines if line.startswith("tick=")]
+    ticks = [line for line in lines if " tick=" in line]
     assert len(ticks) == 10
-    assert "mode=INIT" in ticks[0]  # power-up self-test second
-    assert all("mode=FS" in line for line in ticks[1:])  # INIT → FS by itself (B)
-    assert all("error=0x0000" in line and "sun=[" in line for line in ticks)
+    assert "pic=INIT" in ticks[0]  # power-up self-test second
+    assert all("pic=FS" in line for line in ticks[1:])  # INIT → FS by itself (B)
+    assert all("error=-" in line and "raw mag=[" in line for line in ticks)
     assert "10 ticks, 0 overruns, 0 missed" in lines[-1]
     assert "0 failures" in lines[-1]
 
@@ -67,7 +67,7 @@ def test_the_readme_run_at_ten_times_real_time_accounts_for_every_deadline(tmp_p
     summary = re.search(r"(\d+) ticks, (\d+) overruns, (\d+) missed", lines[-1])
     ticks, missed = int(summary[1]), int(summary[3])
     assert ticks + missed == 10
-    assert len([line for line in lines if line.startswith("tick=")]) == ticks
+    assert len([line for line in lines if " tick=" in line]) == ticks
     assert "0 failures" in lines[-1] and "Traceback" not in result.stderr
 
 

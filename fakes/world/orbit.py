@@ -183,6 +183,9 @@ class NumericalOrbit:
         self.t = t + dt
 
 
+MAX_JUMP_S = 60 * 86400.0  # how far ahead of what it has flown the truth's orbit is asked
+
+
 class PropagatedOrbit:
     """The truth's orbit: from the TLE's epoch state, J2 + drag (eq. 4.1, 4.4, 4.12–4.14),
     RK4 every ``step_s`` in TEME (taken as inertial: it turns with the precession of the
@@ -229,6 +232,14 @@ class PropagatedOrbit:
         x = (unix_time - self.epoch_unix) / self.step_s
         if x < 0:
             raise ValueError(f"unix time {unix_time} is before the TLE's epoch {self.epoch_unix}")
+        ahead_s = (x - (self._first + len(self._nodes))) * self.step_s
+        if ahead_s > MAX_JUMP_S:
+            days = (unix_time - self.epoch_unix) / 86400.0
+            raise ValueError(
+                f"the TLE's epoch is {days:.0f} days before {unix_time:.0f}: the truth flies "
+                f"its orbit step by step from that epoch, at most {MAX_JUMP_S / 86400:.0f} "
+                "days at once; give the world a TLE of its start"
+            )
         i = int(math.floor(x))
         s0, s1 = self._node(i), self._node(i + 1)
         h = self.step_s

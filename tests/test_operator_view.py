@@ -1,0 +1,73 @@
+"""What an operator reads: the status line in engineering units and UTC."""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flightsw.ads.quaternion import attitude_matrix, from_axis_angle, multiply
+from flightsw.telemetry import roll_pitch_yaw_lvlh_deg, utc_iso
+
+
+def _q_from_matrix(m: np.ndarray) -> np.ndarray:
+    """A scalar-last quaternion with attitude_matrix(q) == m (Shepperd, q4 large here)."""
+    q4 = 0.5 * math.sqrt(1 + np.trace(m))
+    return np.array(
+        [(m[1, 2] - m[2, 1]) / (4 * q4), (m[2, 0] - m[0, 2]) / (4 * q4),
+         (m[0, 1] - m[1, 0]) / (4 * q4), q4]
+    )  # fmt: skip
+
+
+def test_utc_is_iso_8601():
+    assert utc_iso(1782045900.4) == "2026-06-21T12:45:00Z"
+
+
+@pytest.mark.parametrize("axis, index", [((1, 0, 0), 0), ((0, 1, 0), 1), ((0, 0, 1), 2)])
+def test_roll_pitch_yaw_are_the_turns_from_the_orbit_frame(axis, index):
+    r = np.array([7.0e6, 0.0, 0.0])
+    v = np.array([0.0, 7.5e3, 0.0])
+    # LVLH: z to nadir (-x), y against the orbit normal (-z), x along the velocity (+y)
+    lvlh = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
+    aligned = _q_from_matrix(lvlh)
+    assert np.allclose(attitude_matrix(aligned), lvlh)
+    assert np.allclose(roll_pitch_yaw_lvlh_deg(aligned, r, v), 0.0, atol=1e-9)
+    turn = from_axis_angle(np.array(axis, dtype=float), math.radians(10.0))
+    rpy = roll_pitch_yaw_lvlh_deg(multiply(turn, aligned), r, v)
+    expected = np.zeros(3)
+    expected[index] = 10.0
+    assert np.allclose(rpy, expected, atol=1e-6)
+
+
+def test_the_status_line_is_in_engineering_units_and_utc(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "run", "--bus", "sim://", "--duration", "4",
+         "--simulated-clock", "--db", str(tmp_path / "hk.db"), "--state-dir", str(tmp_path)],
+        capture_output=True, text=True, timeout=120, check=True,
+    )  # fmt: skip
+    lines = [x for x in out.stdout.splitlines() if " tick=" in x]
+    assert lines, out.stdout + out.stderr
+    last = lines[-1]
+    assert re.match(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ tick=", last)  # UTC, ISO 8601
+    for unit in ("°/s", "µT", "°C", "rpy_lvlh=", "op=", "src=", "raw mag="):
+        assert unit in last, last
+    field = re.search(r"\|B\|=([0-9.]+)µT", last)
+    assert field and 10.0 < float(field.group(1)) < 70.0  # an Earth's field, in µT
+
+
+def test_a_start_far_from_the_worlds_tle_is_refused_in_words_not_flown_for_years(tmp_path):
+    """sim:// with a clock 23 years after the TLE's epoch: the truth's orbit would be
+    integrated from that epoch for hours of wall time; it is refused with the reason."""
+    out = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "run", "--bus", "sim://", "--duration", "2",
+         "--simulated-clock", "--utc-start", "2026-06-21T12:45:00Z",
+         "--db", str(tmp_path / "hk.db"), "--state-dir", str(tmp_path)],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert out.returncode != 0
+    assert "days before" in out.stderr and "TLE of its start" in out.stderr
+    assert "Traceback" not in out.stderr
