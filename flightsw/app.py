@@ -27,10 +27,11 @@ import socket
 import sys
 import time
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from flightsw.adcs_thread import AdcsThread
+from flightsw.adcs_thread import TLE_WARN_AGE_DAYS, AdcsThread
 from flightsw.ads.config import ConfigError
 from flightsw.ads.models.orbit import tle_epoch_unix
 from flightsw.config import AdcsConfig, ConfigFile
@@ -197,6 +198,15 @@ class FlightProcess:
             self.utc_origin = tle_epoch_unix(config.tle[0])
         else:
             self.utc_origin = time.time()
+        age_days = (self.utc_origin - tle_epoch_unix(config.tle[0])) / 86400.0
+        if age_days > TLE_WARN_AGE_DAYS or age_days < -1.0:
+            log.warning(
+                "the TLE's epoch is %.1f days %s the clock (%s): the on-board orbit, Sun and "
+                "field will be off until ground uploads a current TLE",
+                abs(age_days),
+                "before" if age_days > 0 else "after",
+                datetime.fromtimestamp(self.utc_origin, UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            )
         bus = open_bus(
             opts.bus, clock=self.elapsed, orbit=(config.tle, self.utc_origin)
         )  # BusUrlError, OSError: the caller says so and exits

@@ -71,3 +71,16 @@ def test_a_start_far_from_the_worlds_tle_is_refused_in_words_not_flown_for_years
     assert out.returncode != 0
     assert "days before" in out.stderr and "TLE of its start" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_the_obc_warns_at_start_up_when_its_tle_and_clock_are_far_apart(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "run", "--bus", "sim://?scene=constant",
+         "--duration", "1", "--simulated-clock", "--quiet", "--utc-start", "2026-06-21T12:45Z",
+         "--db", str(tmp_path / "hk.db"), "--state-dir", str(tmp_path)],
+        capture_output=True, text=True, timeout=60, check=True,
+    )  # fmt: skip
+    warning = [x for x in out.stderr.splitlines() if "TLE's epoch is" in x]
+    assert warning and "days before the clock (2026-06-21T12:45:00Z)" in warning[0]
+    assert "mode OFF -> INIT" in out.stderr  # events are logged under --quiet too
+    assert " tick=" not in out.stdout  # ... and the per-tick line is not
