@@ -84,3 +84,41 @@ def test_the_obc_warns_at_start_up_when_its_tle_and_clock_are_far_apart(tmp_path
     assert warning and "days before the clock (2026-06-21T12:45:00Z)" in warning[0]
     assert "mode OFF -> INIT" in out.stderr  # events are logged under --quiet too
     assert " tick=" not in out.stdout  # ... and the per-tick line is not
+
+
+def test_a_null_figure_comes_with_its_reason_and_the_judging_window():
+    """sun-pointing judges from two orbits after PS: a short run has no pointing figure,
+    and the JSON says why instead of a bare null."""
+    from tools.sim import closed_loop
+    from tools.sim.scenario import ORBIT_S
+
+    settle = f"{2 * ORBIT_S:.0f} s"
+    result = closed_loop.run("sun-pointing", seed=0, duration=300.0)
+    assert result["pointing_error_deg"]["sunlit"] is None
+    why = result["null_reasons"]["pointing_error_deg.sunlit"]
+    assert f"judging starts {settle} after entering PS" in why and "ended at 29" in why
+    assert result["null_reasons"]["pointing_error_deg.photo"] == "no photo planned in this scenario"
+    assert result["null_reasons"]["detumble_time_s"] == "never in DT"
+    assert f"{settle} after each entry into PS" in result["judging"]["pointing_error_deg.sunlit"]
+    for key in result["null_reasons"]:  # every reason is for a figure that is null
+        top, _, light = key.partition(".")
+        value = result[top][light] if light else result[top]
+        assert value is None, key
+
+
+def test_plot_titles_say_not_reached_instead_of_none():
+    from tools.sim.plot import _seconds
+
+    assert _seconds(None) == "not reached" and _seconds(1234.4) == "1234 s"
+
+
+def test_ts5_says_why_a_figure_is_null():
+    from tools.sim import ts5
+
+    result = ts5.ts5_3c(seed=0, duration=700.0)  # no eclipse yet, shorter than an orbit
+    assert result["attitude_error_deg"]["eclipse"] is None
+    assert result["null_reasons"]["attitude_error_deg.eclipse"] == (
+        "no sample in eclipse in the window (600–700 s)"
+    )
+    assert result["null_reasons"]["after_first_orbit"] == "the run ends before 5940 s"
+    assert "attitude_error_deg.sunlit" not in result["null_reasons"]

@@ -494,6 +494,48 @@ class _Series:
             pointing["photo"] = error_stats(cam_err[in_photo])
         knowledge = np.array(self.knowledge)
         judged_k = np.isfinite(knowledge) & np.isin(mode, ["PS", "CAM"])
+        end = float(t[-1]) if len(t) else 0.0
+        judging = {
+            "detumble_time_s": f"from entering DT to the body rate staying below "
+            f"{DETUMBLED_DEG_S} °/s for the rest of DT",
+            "pointing_error_deg.sunlit": f"PS samples in sunlight from {spec.settle_s:.0f} s "
+            "after each entry into PS (the first, and the return from CAM)",
+            "pointing_error_deg.eclipse": f"PS samples in eclipse from {spec.settle_s:.0f} s "
+            "after each entry into PS",
+            "pointing_error_deg.photo": "CAM samples inside the photo window",
+            "ps_roll_deg": "the PS samples judged for pointing",
+            "knowledge_error_deg": "every PS and CAM sample with an estimate",
+        }
+        reasons: dict[str, str] = {}
+        if detumble_time is None:
+            reasons["detumble_time_s"] = (
+                "never in DT"
+                if not len(in_dt)
+                else f"the rate was still at or above {DETUMBLED_DEG_S} °/s when DT ended"
+            )
+        for light in ("sunlit", "eclipse"):
+            if pointing[light] is None:
+                if not len(ps_entries):
+                    why = "never in PS"
+                elif not np.any((mode == "PS") & (t >= ps_entries[0] + spec.settle_s)):
+                    why = (
+                        f"judging starts {spec.settle_s:.0f} s after entering PS "
+                        f"(at {ps_entries[0] + spec.settle_s:.0f} s); the run ended at "
+                        f"{end:.0f} s"
+                    )
+                else:
+                    why = f"no settled PS sample in {'sunlight' if light == 'sunlit' else light}"
+                reasons[f"pointing_error_deg.{light}"] = why
+        if pointing["photo"] is None:
+            reasons["pointing_error_deg.photo"] = (
+                "no photo planned in this scenario"
+                if photo_window is None
+                else "no CAM sample inside the photo window"
+            )
+        if roll is None:
+            reasons["ps_roll_deg"] = reasons.get("pointing_error_deg.sunlit", "no PS samples")
+        if not judged_k.any():
+            reasons["knowledge_error_deg"] = "never in PS or CAM with an estimate"
         return {
             "scenario": name,
             "duration_s": duration,
@@ -509,4 +551,6 @@ class _Series:
             "coil_duty_mean": float(np.mean(self.duty)) if self.duty else None,
             "photo_window_s": None if photo_window is None else list(photo_window),
             "final_rate_deg_s": float(rate[-1]) if len(rate) else None,
+            "judging": judging,
+            "null_reasons": reasons,
         }

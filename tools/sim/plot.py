@@ -5,6 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 
+def _seconds(value) -> str:
+    """A time in a title: ``1234 s``, or what it means when there is none."""
+    return "not reached" if value is None else f"{value:.0f} s"
+
+
 def _shade_eclipses(ax, t: np.ndarray, sunlit: np.ndarray) -> None:
     dark = ~sunlit
     start = None
@@ -37,7 +42,7 @@ def plot_attitude(series: dict, result: dict, path: str) -> None:
     ax2.set_yscale("log")
     ax2.set_xlabel("time [s] (grey: eclipse)")
     conv = result.get("convergence_time_s")
-    ax1.set_title(f"{result['scenario']}: convergence {conv if conv is None else round(conv)} s")
+    ax1.set_title(f"{result['scenario']}: convergence {_seconds(conv)}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -81,7 +86,8 @@ def plot_mission(series: dict, result: dict, path: str) -> None:
     cond = result.get("conditions", {})
     ax1.set_title(
         f"{result['scenario']} (law {cond.get('law')}, seed {cond.get('seed')}): "
-        f"detumble {result.get('detumble_time_s')} s, {result.get('speed_x', 0):.0f}× real time"
+        f"detumble {_seconds(result.get('detumble_time_s'))}, "
+        f"{result.get('speed_x', 0):.0f}× real time"
     )
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -213,7 +213,36 @@ def summarise(
     if first_fix is not None:
         after_fix = err[t >= first_fix]
         result["max_error_after_first_fix_deg"] = float(after_fix.max()) if len(after_fix) else None
+    result["null_reasons"] = _null_reasons(result, duration)
     return result
+
+
+def _null_reasons(result: dict, duration: float) -> dict[str, str]:
+    """Why each null figure is null (a bare null tells a reader nothing)."""
+    reasons = {}
+    if result["convergence_time_s"] is None:
+        reasons["convergence_time_s"] = (
+            f"the error did not stay below {CONVERGED_DEG}° to the end of the run"
+        )
+    for light, stats in result["attitude_error_deg"].items():
+        if stats is None:
+            where = {"all": "", "sunlit": " in sunlight", "eclipse": " in eclipse"}[light]
+            reasons[f"attitude_error_deg.{light}"] = (
+                f"no sample{where} in the window ({WINDOW_FROM_S:.0f}–{duration:.0f} s)"
+            )
+    if result["rate_error_deg_s"]["rms"] is None:
+        reasons["rate_error_deg_s.rms"] = "no rate estimate in the window"
+    if "after_first_orbit" not in result:
+        reasons["after_first_orbit"] = (
+            f"the run ends before {SECOND_WINDOW_FROM_S:.0f} s"
+            if duration <= SECOND_WINDOW_FROM_S
+            else "no sample after the first orbit"
+        )
+    if result.get("max_error_after_first_fix_deg", 0) is None or (
+        "max_error_after_first_fix_deg" not in result
+    ):
+        reasons["max_error_after_first_fix_deg"] = "no deterministic or EKF fix in the run"
+    return reasons
 
 
 def _as_json(value):
