@@ -82,8 +82,8 @@ def test_ts1_4_with_all_sun_sensors_blacklisted_the_attitude_comes_from_the_pane
     full = full_sun_current_a(sun_distance_au(tle_epoch_unix(cfgmod.DEFAULT_TLE[0])))
     panels = [f"{full * cos[face]:.6e}" for face in PANEL_FACES]
     assert cmd(running, "panels", *panels)[0] == 0
-    for index in range(6):
-        assert cmd(running, "blacklist", "sun", str(index))[0] == 0
+    for number in range(1, 7):  # sun1 … sun6, as housekeeping names them
+        assert cmd(running, "blacklist", "sun", str(number))[0] == 0
     status = wait_for(
         lambda: (lambda s: s if len(s["notes"]) == 5 else None)(cmd(running, "status")[1])
     )
@@ -104,7 +104,7 @@ def test_ts2_1_uploads_are_persisted_in_effect_after_restart_and_invalid_ones_re
         assert cmd(tmp_path, "config", "set", "ads.sunlight_threshold_a", "2e-4")[0] == 0
         rc, reply = cmd(tmp_path, "config", "set", "ads.igrf_degree", "99")
         assert rc == 1 and not reply["ok"] and "ads.igrf_degree" in reply["error"]
-        rc, reply = cmd(tmp_path, "blacklist", "mag", "5")
+        rc, reply = cmd(tmp_path, "config", "set", "ads.blacklist.mag", "[5]")
         assert rc == 1 and "blacklist" in reply["error"]
         tle = tmp_path / "new.tle"
         line1, line2 = cfgmod.DEFAULT_TLE

@@ -122,3 +122,21 @@ def test_ts5_says_why_a_figure_is_null():
     )
     assert result["null_reasons"]["after_first_orbit"] == "the run ends before 5940 s"
     assert "attitude_error_deg.sunlit" not in result["null_reasons"]
+
+
+def test_blacklist_takes_the_sensor_numbers_housekeeping_uses(tmp_path, capsys, monkeypatch):
+    """sun1 … sun6 in housekeeping and events: `blacklist sun 6` is sun6 (index 5 in the
+    request), `blacklist sun 0` and `sun 7` are refused before anything is sent."""
+    import flightsw.dhcs
+    from tools.cli import main
+
+    sent = []
+    monkeypatch.setattr(flightsw.dhcs, "send", lambda path, body: sent.append(body) or {"ok": 1})
+    socket = str(tmp_path / "none.sock")
+    assert main(["cmd", "--socket", socket, "blacklist", "sun", "6"]) == 0
+    assert sent == [{"cmd": "blacklist", "kind": "sun", "index": 5, "off": False}]
+    for bad in ("0", "7"):
+        assert main(["cmd", "--socket", socket, "blacklist", "sun", bad]) == 2
+        assert "numbered 1-6" in capsys.readouterr().err
+    assert main(["cmd", "--socket", socket, "blacklist", "mag", "4"]) == 2
+    assert len(sent) == 1

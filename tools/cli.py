@@ -14,6 +14,10 @@ import time
 from collections.abc import Sequence
 
 
+# Sensors by kind and how many (numbered from 1, as the reports name them: sun1 … sun6).
+SENSOR_COUNTS = {"sun": 6, "panel": 5, "mag": 3, "coil": 3}
+
+
 def _default_socket() -> str:
     import os
 
@@ -145,14 +149,22 @@ def cmd_cmd(args: argparse.Namespace) -> int:
             return 2
         body = {"cmd": "tle_upload", "line1": lines[0], "line2": lines[1]}
     elif a == "blacklist":
-        body.update(kind=args.kind, index=args.index, off=args.off)
+        count = SENSOR_COUNTS[args.kind]
+        if not 1 <= args.number <= count:
+            print(
+                f"adcs cmd blacklist: {args.kind} sensors are numbered 1-{count} "
+                f"(as housekeeping names them, {args.kind}1…{args.kind}{count}), got {args.number}",
+                file=sys.stderr,
+            )
+            return 2
+        body.update(kind=args.kind, index=args.number - 1, off=args.off)  # the request: 0-based
     elif a == "panels":
         body["values"] = args.values
     elif a == "hk":
         if args.op == "latest":
             body = {"cmd": "hk_latest"}
         elif args.t0 is None or args.t1 is None:
-            print("adcs cmd hk range: T0 and T1 (UTC unix seconds) needed", file=sys.stderr)
+            print("adcs cmd hk range: T0 and T1 (UTC: Unix s or ISO 8601) needed", file=sys.stderr)
             return 2
         else:
             body = {"cmd": "hk_range", "t0": args.t0, "t1": args.t1}
@@ -625,8 +637,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("op", choices=["upload"])
     t.add_argument("file")
     b = actions.add_parser("blacklist", help="exclude a sensor (or take it back with --off)")
-    b.add_argument("kind", choices=["sun", "panel", "mag", "coil"])
-    b.add_argument("index", type=int)
+    b.add_argument("kind", choices=list(SENSOR_COUNTS))
+    b.add_argument(
+        "number",
+        type=int,
+        help="the sensor as housekeeping and the events name it: sun 1-6, panel 1-5, "
+        "mag 1-3 (axes A, B, C), coil 1-3",
+    )
     b.add_argument("--off", action="store_true")
     pn = actions.add_parser("panels", help="solar-panel readings (S1.4)")
     pn.add_argument("values", type=float, nargs=5)
