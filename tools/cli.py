@@ -13,7 +13,6 @@ import sys
 import time
 from collections.abc import Sequence
 
-
 # Sensors by kind and how many (numbered from 1, as the reports name them: sun1 … sun6).
 SENSOR_COUNTS = {"sun": 6, "panel": 5, "mag": 3, "coil": 3}
 
