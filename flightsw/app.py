@@ -180,6 +180,13 @@ class FlightProcess:
         self.config_file = ConfigFile(config_path)
         config, note = load_config(self.config_file)
         self._note(note)
+        if not config_path.exists():  # as --config says: created with the defaults
+            try:
+                self.config_file.save(config)
+                log.info("configuration: %s created with the defaults", config_path)
+            except OSError as exc:
+                self._note(f"configuration: {config_path} could not be created ({exc})")
+                log.error("configuration: %s could not be created: %s", config_path, exc)
         self.state_file = StateFile(state_dir / "ground.json")
         ground, note = load_ground(self.state_file)
         self._note(note)

@@ -140,3 +140,41 @@ def test_blacklist_takes_the_sensor_numbers_housekeeping_uses(tmp_path, capsys, 
         assert "numbered 1-6" in capsys.readouterr().err
     assert main(["cmd", "--socket", socket, "blacklist", "mag", "4"]) == 2
     assert len(sent) == 1
+
+
+def test_a_missing_config_file_is_created_with_the_defaults(tmp_path):
+    from flightsw.config import AdcsConfig, ConfigFile
+
+    path = tmp_path / "etc" / "adcs.toml"
+    path.parent.mkdir()
+    out = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "run", "--bus", "sim://?scene=constant",
+         "--config", str(path), "--duration", "1", "--simulated-clock", "--quiet",
+         "--state-dir", str(tmp_path / "state")],
+        capture_output=True, text=True, timeout=60, check=True,
+    )  # fmt: skip
+    assert path.exists(), out.stderr
+    assert ConfigFile(path).load() == AdcsConfig()
+    assert f"{path} created with the defaults" in out.stderr
+
+
+def test_adcs_hk_says_when_it_stopped_at_its_limit(tmp_path):
+    db = tmp_path / "hk.db"
+    subprocess.run(
+        [sys.executable, "-m", "tools.cli", "run", "--bus", "sim://?scene=constant",
+         "--db", str(db), "--duration", "5", "--simulated-clock", "--quiet",
+         "--state-dir", str(tmp_path / "state")],
+        capture_output=True, text=True, timeout=60, check=True,
+    )  # fmt: skip
+    some = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "hk", "--db", str(db), "--limit", "3"],
+        capture_output=True, text=True, timeout=60, check=True,
+    )  # fmt: skip
+    assert len(some.stdout.splitlines()) == 3
+    assert "stopped at --limit 3 records" in some.stderr
+    every = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "hk", "--db", str(db)],
+        capture_output=True, text=True, timeout=60, check=True,
+    )  # fmt: skip
+    assert len(every.stdout.splitlines()) == 5 and "stopped" not in every.stderr
+    assert re.match(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ tick=0 ", every.stdout)  # UTC, ISO 8601

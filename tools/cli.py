@@ -215,6 +215,12 @@ def cmd_hk(args: argparse.Namespace) -> int:
     except StorageError as exc:
         print(f"adcs hk: {exc}", file=sys.stderr)
         return 2
+    if len(rows) >= args.limit:
+        print(
+            f"adcs hk: stopped at --limit {args.limit} records; there may be more "
+            f"(from {iso_utc(rows[-1].t)}: --since {rows[-1].t + 1e-3:.3f})",
+            file=sys.stderr,
+        )
     if args.plot:
         from tools.hkplot import plot_housekeeping
 
@@ -615,7 +621,9 @@ def build_parser() -> argparse.ArgumentParser:
     hk.add_argument(
         "--until", type=utc_time, metavar="TIME", help="to this UTC (Unix s or ISO 8601)"
     )
-    hk.add_argument("--limit", type=int, default=1_000_000)
+    hk.add_argument(
+        "--limit", type=int, default=1_000_000, help="records at most (said when reached)"
+    )
     hk.set_defaults(handler=cmd_hk)
 
     cmd = sub.add_parser("cmd", help="send DHCS commands to a running 'adcs run'")
