@@ -172,13 +172,13 @@ def test_eight_satellites_from_one_place_converge_global_at_u_min_distributed_sl
     glob = run(algorithm="global", days=700, **common)
     assert all(s is not None for s in glob["settling_time_days"])
     assert glob["final_error_deg"]["max"] < 0.5
-    assert np.allclose(glob["u_final"], fc.U_MIN, rtol=0.02)
+    assert np.allclose(glob["u_final_kg_m"], fc.U_MIN, rtol=0.02)
     plain = run(algorithm="distributed", days=1200, **common)
     damped = run(algorithm="distributed", days=1200, derivative_factor=1.25, **common)
     assert damped["overshoot_deg"] < plain["overshoot_deg"]
     assert all(s is not None for s in damped["settling_time_days"])
     assert max(damped["settling_time_days"]) > max(glob["settling_time_days"])
-    assert np.allclose(damped["u_final"], CFG.u_medium, rtol=0.05)
+    assert np.allclose(damped["u_final_kg_m"], CFG.u_medium, rtol=0.05)
 
 
 def test_radiation_pressure_pushes_from_the_sun_and_stops_in_the_shadow():
@@ -212,3 +212,14 @@ def test_the_formation_plot_is_drawn_where_it_is_asked_for(tmp_path, monkeypatch
     plot(result.pop("series"), result, str(png))
     assert png.stat().st_size > 10_000
     assert [p.name for p in tmp_path.iterdir()] == ["out"]  # nothing written anywhere else
+
+
+def test_overshoot_is_how_far_past_the_reference_never_negative():
+    from tools.formation import overshoot_deg
+
+    from_below = np.array([[50.0], [58.0], [61.5], [60.2], [60.0]])
+    assert overshoot_deg(from_below, 60.0) == pytest.approx(1.5)
+    from_above = np.array([[70.0], [62.0], [59.0], [60.0]])
+    assert overshoot_deg(from_above, 60.0) == pytest.approx(1.0)
+    never_crossed = np.array([[50.0], [55.0], [59.9]])
+    assert overshoot_deg(never_crossed, 60.0) == 0.0  # the old max(angle − ref) was −0.1

@@ -205,14 +205,22 @@ def run(
             "max": float(np.max(np.abs(final))),
             "rms": float(np.sqrt(np.mean(final**2))),
         },
-        "overshoot_deg": float(np.max(angles - spacing_deg)),
+        "overshoot_deg": overshoot_deg(angles, spacing_deg),
         "saturated_fraction": saturated / max(1, controls),
-        "u_final": [float(x) for x in commands[-1]],
+        "u_final_kg_m": [float(x) for x in commands[-1]],  # ½ ρ C_D A of each satellite
         "wall_s": time.perf_counter() - wall,
     }
     if keep_series:
         result["series"] = {"t": t, "angles": angles, "u": commands}
     return result
+
+
+def overshoot_deg(angles: np.ndarray, reference_deg: float) -> float:
+    """How far an angle went past its reference, on the far side from where it started
+    (0 when none crossed it): the overshoot of a step response, never negative."""
+    start = angles[0] - reference_deg
+    past = -np.sign(start)[None, :] * (angles - reference_deg)  # > 0: beyond the reference
+    return float(max(0.0, np.max(past)))
 
 
 def plot(series: dict, result: dict, path: str) -> None:
