@@ -45,6 +45,11 @@ class SimBus(I2CBus):
             clock = lambda: time.monotonic() - start  # noqa: E731
         self.clock = clock
 
+    def device(self, addr7: int) -> PicEmulator:
+        """The board at ``addr7``, its firmware (and the world, when there is one) run up to
+        the clock first."""
+        return self._device(addr7)
+
     def _device(self, addr7: int) -> PicEmulator:
         check_address(addr7)
         if addr7 != self.emulator.address:

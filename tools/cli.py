@@ -238,31 +238,108 @@ def cmd_hk(args: argparse.Namespace) -> int:
     return 0
 
 
+class _WorldBoard:
+    """The emulated board in the truth world, served over the bridge: each request steps
+    the world to the board's clock first (as ``sim://`` does in one process); the clock
+    starts at the first request, so the OBC on the far side and the world start together.
+    ``truth_log``: a JSON line per simulated second of the truth (UTC, attitude, rate)."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        from fakes.simbus import world_bus
+        from flightsw.ads.models.orbit import tle_epoch_unix
+        from flightsw.config import DEFAULT_TLE
+
+        tle = DEFAULT_TLE if args.tle is None else _read_tle(args.tle)
+        self.start = tle_epoch_unix(tle[0]) if args.utc_start is None else args.utc_start
+        self.speed = args.speed
+        self.origin: float | None = None
+        self.bus = world_bus(tle, self.start, self.clock, args.seed, args.rate, args.world)
+        self.address = self.bus.emulator.address
+        self.truth_log = open(args.truth_log, "a", buffering=1) if args.truth_log else None  # noqa: SIM115
+        self._logged = -1
+
+    def clock(self) -> float:
+        if self.origin is None:
+            return 0.0
+        return (time.monotonic() - self.origin) * self.speed
+
+    def _board(self):
+        if self.origin is None:
+            self.origin = time.monotonic()
+        board = self.bus.device(self.address)
+        world = self.bus.world
+        if self.truth_log is not None and world is not None:
+            second = int(world.t - self.start)
+            if second > self._logged:
+                import json
+
+                s = world.state()
+                self.truth_log.write(
+                    json.dumps({"utc": s.t, "q": list(s.q), "w": list(s.w_body)}) + "\n"
+                )
+                self._logged = second
+        return board
+
+    def i2c_write(self, data: bytes) -> bool:
+        return self._board().i2c_write(data)
+
+    def i2c_write_read(self, data: bytes, n: int) -> bytes | None:
+        return self._board().i2c_write_read(data, n)
+
+
+def _read_tle(path: str) -> tuple[str, str]:
+    lines = [x.rstrip() for x in open(path).read().splitlines() if x[:2] in ("1 ", "2 ")]
+    if len(lines) != 2:
+        raise ValueError(f"{path}: expected lines 1 and 2 of a TLE")
+    return lines[0], lines[1]
+
+
 def cmd_pic_emulator(args: argparse.Namespace) -> int:
     import serial
 
     from fakes.simbus import emulated_board
     from hal.bridge import BridgeServer
 
+    world = None
+    if args.world:
+        try:
+            world = _WorldBoard(args)
+        except (OSError, ValueError, ModuleNotFoundError) as exc:
+            print(f"adcs pic-emulator: cannot build the world: {exc}", file=sys.stderr)
+            return 2
     try:
         port = serial.Serial(args.serial, baudrate=args.baud, timeout=0.01)
     except (serial.SerialException, OSError) as exc:
         print(f"adcs pic-emulator: cannot open {args.serial}: {exc}", file=sys.stderr)
         return 2
-    emulator = emulated_board(args.seed)
-    origin = time.monotonic()
-    device = emulator if args.log_frames is None else _FrameLog(emulator, args.log_frames)
     from flightsw.app import setup_logging
 
     setup_logging()
+    if world is not None:
+        emulator = world.bus.emulator
+        board = world
+        idle = None  # the world runs the firmware up to each request
+    else:
+        emulator = emulated_board(args.seed)
+        origin = time.monotonic()
+        board = emulator
+        idle = lambda: emulator.advance_to(time.monotonic() - origin)  # noqa: E731
+    device = board if args.log_frames is None else _FrameLog(board, args.log_frames)
     server = BridgeServer(
         port,
         {emulator.address: device},
-        on_idle=lambda: emulator.advance_to(time.monotonic() - origin),
+        on_idle=idle,
         # A pulled adapter is waited for; the emulated board runs on meanwhile.
         reopen=lambda: serial.Serial(args.serial, baudrate=args.baud, timeout=0.01),
     )
     signal.signal(signal.SIGTERM, lambda *_: server.stop())
+    if world is not None:
+        print(
+            f"adcs pic-emulator: the truth world ({args.world}) from {iso_utc(world.start)} "
+            f"at {args.speed:g}× real time, from the first request; fly the OBC with "
+            f"--utc-start {iso_utc(world.start)} --speed {args.speed:g} and the same TLE",
+            flush=True,
+        )
     print(f"adcs pic-emulator: serving the emulated PIC on {args.serial}", flush=True)
     try:
         server.serve_forever()
@@ -520,6 +597,39 @@ def build_parser() -> argparse.ArgumentParser:
     emu.add_argument("--serial", required=True, metavar="PORT", help="serial port to serve on")
     emu.add_argument("--baud", type=int, default=115200, help="baud rate (default: %(default)s)")
     emu.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default: %(default)s)")
+    emu.add_argument(
+        "--world",
+        nargs="?",
+        const="own",
+        choices=("own", "basilisk"),
+        help="serve the board inside the truth world (an orbit, the Sun, the field, the "
+        "attitude the coils turn), as sim:// does; 'basilisk' for Basilisk's physics",
+    )
+    emu.add_argument(
+        "--tle", metavar="FILE", help="--world: the orbit (default: the OBC's default TLE)"
+    )
+    emu.add_argument(
+        "--utc-start",
+        type=utc_time,
+        metavar="TIME",
+        help="--world: its UTC at the first request, Unix s or ISO 8601 (default: the TLE's epoch)",
+    )
+    emu.add_argument(
+        "--speed",
+        type=_positive_float,
+        default=1.0,
+        help="--world: simulated seconds per wall second (default: %(default)s)",
+    )
+    emu.add_argument(
+        "--rate",
+        type=float,
+        default=3.0,
+        metavar="DEG_S",
+        help="--world: initial tumble per axis, °/s (default: %(default)s)",
+    )
+    emu.add_argument(
+        "--truth-log", metavar="PATH", help="--world: the truth each simulated second (JSON)"
+    )
     emu.add_argument(
         "--log-frames", metavar="PATH", help="append every answer sent to the OBC to PATH, as hex"
     )
