@@ -11,10 +11,12 @@ from typing import Any
 
 import numpy as np
 
+from flightsw.ads import processing
 from flightsw.ads.pipeline import AdsOutput
 from flightsw.ads.quaternion import attitude_matrix
 from flightsw.hkstore import HkRecord
 from flightsw.vec import cross3, norm
+from hal.icd import board
 from hal.icd import protocol as p
 
 
@@ -217,3 +219,32 @@ def status_line(r: TickRecord, obc_mode: str = "") -> str:
         f"raw mag={list(hk.mag)} sun={list(hk.sun)} current={list(hk.current)} temp={list(hk.temp)}"
     )
     return " ".join(parts)
+
+
+def engineering(samples: dict[str, int] | None, thermistor_offset_c: float | None = None) -> dict:
+    """A housekeeping record's raw samples in engineering units, the unit in each key: the
+    field in SCB (µT, ground's calibration not applied), the sun sensors' photocurrents
+    (mA, before calibration and temperature compensation), the coil currents (mA) and the
+    sun sensors' temperatures (°C; None where no thermistor answers)."""
+    if samples is None:
+        return {}
+    if thermistor_offset_c is None:
+        from flightsw.ads.config import ProcessingConfig
+
+        thermistor_offset_c = ProcessingConfig().thermistor_offset_c
+    names = p.SAMPLE_NAMES
+    counts = np.array([samples[n] for n in names], dtype=float)
+    mag, sun_c, coil, temp = counts[0:3], counts[3:9], counts[9:12], counts[12:18]
+    field_mag = processing.magnetometer_field_mag_t(mag, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0))
+    field = processing.field_body_t(field_mag) * 1e6
+    temps = processing.temperatures_c(temp, thermistor_offset_c)
+
+    def rounded(values, digits: int) -> list:
+        return [None if not np.isfinite(x) else round(float(x), digits) for x in values]
+
+    return {
+        "field_body_ut": rounded(field, 3),
+        "sun_current_ma": rounded(processing.sun_sensor_currents_a(sun_c) * 1e3, 4),
+        "coil_current_ma": rounded(board.counts_to_amps(coil) * 1e3, 2),
+        "temperature_c": rounded(temps, 2),
+    }

@@ -178,3 +178,42 @@ def test_adcs_hk_says_when_it_stopped_at_its_limit(tmp_path):
     )  # fmt: skip
     assert len(every.stdout.splitlines()) == 5 and "stopped" not in every.stderr
     assert re.match(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ tick=0 ", every.stdout)  # UTC, ISO 8601
+
+
+def test_hk_json_and_plot_are_in_engineering_units(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    from flightsw.hkstore import HousekeepingReader
+    from tools.hkplot import plot_housekeeping
+
+    db = tmp_path / "hk.db"
+    subprocess.run(
+        [sys.executable, "-m", "tools.cli", "run", "--bus", "sim://", "--db", str(db),
+         "--duration", "20", "--simulated-clock", "--quiet", "--state-dir", str(tmp_path)],
+        capture_output=True, text=True, timeout=60, check=True,
+    )  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "hk", "--db", str(db), "--json"],
+        capture_output=True, text=True, timeout=60, check=True,
+    )  # fmt: skip
+    import json
+
+    last = json.loads(out.stdout.splitlines()[-1])
+    eng = last["engineering"]
+    assert set(eng) == {"field_body_ut", "sun_current_ma", "coil_current_ma", "temperature_c"}
+    assert 10 < float(np.linalg.norm(eng["field_body_ut"])) < 70  # µT, an Earth's field
+    assert all(0 <= x < 2.0 for x in eng["sun_current_ma"])  # 0-1.7 mA amplifier range
+    assert all(-40 < x < 80 for x in eng["temperature_c"])
+    assert last["utc"].endswith("Z") and last["samples"]  # raw beside engineering
+
+    figures = []
+    monkeypatch.setattr(plt, "close", lambda fig=None: figures.append(fig))
+    rows = HousekeepingReader(str(db)).query()
+    plot_housekeeping(rows, str(tmp_path / "hk.png"), str(db))
+    (fig,) = figures
+    assert str(db) in fig._suptitle.get_text() and "UTC" in fig._suptitle.get_text()
+    for ax in fig.axes:
+        label = ax.get_ylabel()
+        assert "[" in label or label in ("mode", "flags"), label  # a unit on every axis
+        for line in ax.get_lines():
+            assert not line.get_label().startswith("_"), label  # every line in a legend

@@ -224,10 +224,13 @@ def cmd_hk(args: argparse.Namespace) -> int:
     if args.plot:
         from tools.hkplot import plot_housekeeping
 
-        plot_housekeeping(rows, args.plot)
+        plot_housekeeping(rows, args.plot, args.db)
     if args.json:
+        from flightsw.telemetry import engineering
+
         for r in rows:
-            print(json.dumps(r.to_json()))
+            record = r.to_json() | {"utc": iso_utc(r.t), "engineering": engineering(r.samples)}
+            print(json.dumps(record))
     else:
         for r in rows:
             q = "-" if r.q is None else "[" + ", ".join(f"{x:+.3f}" for x in r.q) + "]"
