@@ -217,3 +217,21 @@ def test_hk_json_and_plot_are_in_engineering_units(tmp_path, monkeypatch):
         assert "[" in label or label in ("mode", "flags"), label  # a unit on every axis
         for line in ax.get_lines():
             assert not line.get_label().startswith("_"), label  # every line in a legend
+
+
+def test_adcs_sim_says_how_far_it_is_and_the_time_left_when_stderr_is_a_pipe():
+    out = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "sim", "ts5.3c", "--duration", "300",
+         "--progress-every", "0.01"],
+        capture_output=True, text=True, timeout=120, check=True,
+    )  # fmt: skip
+    lines = [x for x in out.stderr.splitlines() if x.startswith("ts5.3c ")]
+    assert len(lines) >= 2, out.stderr
+    assert any(re.search(r"ts5.3c +\d+\.\d% ~\d+ s left", x) for x in lines)
+    assert lines[-1].startswith("ts5.3c 100.0%")
+    quiet = subprocess.run(
+        [sys.executable, "-m", "tools.cli", "sim", "ts5.3c", "--duration", "30",
+         "--progress-every", "0"],
+        capture_output=True, text=True, timeout=120, check=True,
+    )  # fmt: skip
+    assert not [x for x in quiet.stderr.splitlines() if x.startswith("ts5.3c ")]

@@ -365,6 +365,12 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
     if _needs_matplotlib("sim", args.plot):
         return 2
+    from tools.sim.harness import Progress
+
+    every = args.progress_every
+    if every is None:  # a line a minute where nobody watches a bar (a log, a pipe)
+        every = None if sys.stderr.isatty() else 60.0
+    Progress.default_every_s = every or None
     scenario = SCENARIOS[args.scenario]
     try:
         result = scenario(args)
@@ -698,6 +704,13 @@ def build_parser() -> argparse.ArgumentParser:
             help=f"{model} IGRF degree of the ts5 scenarios (default: %(default)s, table 11.1)",
         )
     sim.add_argument("--plot", metavar="PATH.png", help="draw the errors against time")
+    sim.add_argument(
+        "--progress-every",
+        type=float,
+        metavar="S",
+        help="a progress line with the time left every S wall seconds (default: a bar on a "
+        "terminal, else every 60 s; 0: none)",
+    )
     sim.add_argument(
         "--law",
         choices=("pd", "smc", "wheels"),

@@ -59,13 +59,19 @@ class Loop:
 
 class Progress:
     """A one-line progress bar on a terminal; elsewhere silent, or a line every
-    ``every_s`` seconds when given (and at the end)."""
+    ``every_s`` seconds when given (and at the end). Without a ``text`` of its own, each
+    update shows the time left at the rate so far. ``default_every_s`` is what ``every_s``
+    is when not given (``adcs sim --progress-every``)."""
+
+    default_every_s: float | None = None
 
     def __init__(self, label: str, total: float, every_s: float | None = None, out=None) -> None:
+        every_s = self.default_every_s if every_s is None else every_s
         self.label, self.total, self.every_s = label, total, every_s
         self.out = out or sys.stderr
         self.tty = self.out.isatty()
-        self.enabled = self.tty or every_s is not None
+        self.enabled = self.tty or bool(every_s)
+        self._began = time.monotonic()
         self._last = 0.0 if self.tty else time.monotonic()
 
     def update(self, done: float, text: str = "") -> None:
@@ -77,6 +83,9 @@ class Progress:
             return
         self._last = time.monotonic()
         share = min(1.0, done / self.total) if self.total else 1.0
+        if not text and 0 < share < 1:
+            left = (self._last - self._began) * (1 - share) / share
+            text = f"~{left:.0f} s left"
         if self.tty:
             filled = int(30 * share)
             bar = "#" * filled + "." * (30 - filled)
