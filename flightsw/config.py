@@ -55,19 +55,19 @@ class ControlConfig:
     the same gains from here (:meth:`gains`).
     """
 
-    actuator: str = "magnetorquers"  # or "wheels"
+    actuator: str = "magnetorquers"  # what points the satellite: "magnetorquers" or "wheels"
     # The PIC's magnetorquer PD (hal.pic.control.CrossProductPD) and the known disturbance
     # torque fed forward through module 2: the residual dipole the EKF estimates beyond the
     # calibrated one, and gravity gradient, as the equivalent attitude error δq += τ/k_p.
     magnetorquer_natural_frequency_rad_s: float = pointing.MAGNETORQUER_NATURAL_FREQUENCY_RAD_S
-    magnetorquer_camera_natural_frequency_rad_s: float = (
+    magnetorquer_camera_natural_frequency_rad_s: float = (  # the same law's, stiffer, in CAM
         pointing.MAGNETORQUER_CAMERA_NATURAL_FREQUENCY_RAD_S
     )
-    magnetorquer_damping: float = pointing.MAGNETORQUER_DAMPING
-    disturbance_feed_forward: bool = True
-    wheel_natural_frequency_rad_s: float = pointing.WHEEL_NATURAL_FREQUENCY_RAD_S
-    wheel_damping: float = pointing.WHEEL_DAMPING
-    max_wheel_torque_nm: float = pointing.WHEEL_MAX_TORQUE_NM
+    magnetorquer_damping: float = pointing.MAGNETORQUER_DAMPING  # its damping ratio
+    disturbance_feed_forward: bool = True  # the known disturbance fed forward (above)
+    wheel_natural_frequency_rad_s: float = pointing.WHEEL_NATURAL_FREQUENCY_RAD_S  # wheel PD
+    wheel_damping: float = pointing.WHEEL_DAMPING  # its damping ratio
+    max_wheel_torque_nm: float = pointing.WHEEL_MAX_TORQUE_NM  # the motors' limit
 
     def __post_init__(self) -> None:
         if self.actuator not in ("magnetorquers", "wheels"):
@@ -132,7 +132,7 @@ class ModeConfig:
 
 @dataclass(frozen=True)
 class HousekeepingConfig:
-    retention_days: float = 14.0
+    retention_days: float = 14.0  # stored housekeeping older than this is deleted
     commit_every: int = 1  # records per transaction (1: every tick is durable at once)
 
     def __post_init__(self) -> None:

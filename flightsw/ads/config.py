@@ -93,9 +93,9 @@ class Blacklist:
 class ProcessingConfig:
     """Everything measurement processing and the on-board models need (S2.2–S2.8)."""
 
-    sun_calibration: tuple[float, ...] = (1.0,) * 6  # S2.4
-    panel_calibration: tuple[float, ...] = (1.0,) * 5  # S2.5
-    mag_scale: tuple[float, ...] = (1.0, 1.0, 1.0)  # S2.6
+    sun_calibration: tuple[float, ...] = (1.0,) * 6  # S2.4: each sun sensor's gain factor
+    panel_calibration: tuple[float, ...] = (1.0,) * 5  # S2.5: each solar panel's factor
+    mag_scale: tuple[float, ...] = (1.0, 1.0, 1.0)  # S2.6: magnetometer scale per axis
     mag_offset_t: tuple[float, ...] = (0.0, 0.0, 0.0)  # S2.6, hard-iron field, tesla
     # On top of ground's: the bias, scales and non-orthogonality estimated on board from
     # the field strength alone (flightsw.ads.magcal, TWOSTEP), once an orbit of samples is in.
@@ -103,9 +103,9 @@ class ProcessingConfig:
     # On top of sun_calibration: each sun sensor's gain learnt on board while the filter
     # has converged in sunlight (flightsw.ads.models.albedo.SunSensorGains).
     sun_gain_calibration: bool = True
-    blacklist: Blacklist = field(default_factory=Blacklist)  # S2.2
-    set_reset: bool = True  # S2.3
-    albedo_correction: AlbedoCorrection = AlbedoCorrection.MODEL  # S2.7
+    blacklist: Blacklist = field(default_factory=Blacklist)  # S2.2: sensors left out
+    set_reset: bool = True  # S2.3: the magnetometer's set/reset offset removal
+    albedo_correction: AlbedoCorrection = AlbedoCorrection.MODEL  # S2.7: how albedo is removed
     # The report correction only where the sensors show albedo (§8.2.2's advice); the
     # model correction predicts each face's albedo, zero where none is seen, and always runs.
     albedo_auto_off: bool = True
@@ -136,8 +136,8 @@ class ProcessingConfig:
     sunlight_threshold_a: float = 0.15e-3  # S2.8: summed sun-sensor current below: eclipse
     lit_threshold_a: float = 0.05e-3  # a face "reads light" above this
     thermistor_offset_c: float = -1.0  # §5.3.4 calibration
-    igrf_degree: int = 13
-    operation: Operation = Operation.PRIMARY
+    igrf_degree: int = 13  # degree of the on-board IGRF field model
+    operation: Operation = Operation.PRIMARY  # the selector's operation (§10.4)
     # Direction errors of the two vector pairs (measurement and model together), which set
     # the deterministic weights and the EKF's R. None: the field's is the magnetometer's
     # 0.2° with the truncation error of the on-board IGRF degree (its own spectrum).
@@ -167,8 +167,8 @@ class ProcessingConfig:
     # the EKF's propagation, as the gravity gradient is. A few millimetres off centre are
     # as much torque as the gravity gradient.
     satellite_size_m: tuple[float, ...] = (0.1, 0.1, 0.1)
-    surface_specular: float = 0.0
-    centre_of_mass_m: tuple[float, ...] = (0.0, 0.0, 0.0)
+    surface_specular: float = 0.0  # the faces' specular fraction (the rest absorbed)
+    centre_of_mass_m: tuple[float, ...] = (0.0, 0.0, 0.0)  # as ground measured it
     # The EKF estimates what the measurement left of the centre of mass (three more states).
     estimate_centre_of_mass: bool = True
     # Plausibility checks (flightsw.ads.plausibility): a measurement that fails is kept out
@@ -183,7 +183,7 @@ class ProcessingConfig:
     # Automatic exclusion: a sensor the checks point at in this many consecutive ticks is
     # blacklisted (persisted, reported). Off: the report's low autonomy leaves it to ground.
     auto_exclude: bool = False
-    auto_exclude_after_ticks: int = 10
+    auto_exclude_after_ticks: int = 10  # ticks a sensor is pointed at before exclusion
 
     def field_sigma(self) -> float:
         """1σ direction error of the field pair, degrees."""
