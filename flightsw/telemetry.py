@@ -144,6 +144,17 @@ def status(
         "sun_valid": bool(m.sun.valid) if m else None,
         "sun_body": _listed(m.sun.vector) if m else None,
         "field_body": _listed(m.field.vector) if m else None,
+        # the same in engineering units, for a person
+        "utc_iso": utc_iso(f["utc"]) if f["utc"] is not None else None,
+        "rate_deg_s": None if f["w"] is None else [math.degrees(x) for x in f["w"]],
+        "field_body_ut": (
+            None
+            if m is None or m.field_body_t is None
+            else [float(x) * 1e6 for x in m.field_body_t]
+        ),
+        "temperatures_c": (
+            None if m is None else [float(x) if np.isfinite(x) else None for x in m.temperatures_c]
+        ),
         "notes": list(m.notes) if m else [],
         "panels": _listed(panels),
         "implausible": f["implausible"],

@@ -6,6 +6,7 @@ import math
 import re
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -235,3 +236,69 @@ def test_adcs_sim_says_how_far_it_is_and_the_time_left_when_stderr_is_a_pipe():
         capture_output=True, text=True, timeout=120, check=True,
     )  # fmt: skip
     assert not [x for x in quiet.stderr.splitlines() if x.startswith("ts5.3c ")]
+
+
+def test_events_reach_the_log_with_their_cause_under_quiet(tmp_path):
+    """Mode changes with their cause, uploads accepted and refused with the reason, the
+    TLE's age: on stderr (journald under systemd), with --quiet too."""
+    from tools.power_cut import cmd, start_run
+
+    proc = start_run(tmp_path)
+    try:
+        assert cmd(tmp_path, "config", "set", "ads.igrf_degree", "8")[0] == 0
+        assert cmd(tmp_path, "config", "set", "ads.igrf_degree", "99")[0] == 1
+        assert cmd(tmp_path, "mode", "DT")[0] == 0
+        time.sleep(1.0)
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=30)
+    assert "mode OFF -> INIT (A): power on" in err
+    assert re.search(r"INFO adcs\S*: accepted config_set key='ads.igrf_degree' value='8'", err)
+    assert re.search(r"WARNING adcs\S*: refused config_set key='ads.igrf_degree'.*1-13", err), err
+    assert re.search(r"mode \w+ -> DT \(\w+\): ", err), err
+
+
+@pytest.mark.parametrize(
+    "argv, module, extra",
+    [
+        (["sim", "ts5.3c", "--world", "basilisk"], "Basilisk", "basilisk"),
+        (["sim", "detumble"], "erfa", "sim"),
+        (["campaign", "ts5.3c", "--runs", "1", "--out", "x"], "distributed", "campaign"),
+    ],
+)
+def test_a_missing_extra_is_named_before_any_work(argv, module, extra, monkeypatch, capsys):
+    import importlib.util
+
+    import tools.sim
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == module else real(name)
+    )
+    monkeypatch.setitem(tools.sim.SCENARIOS, argv[1], lambda args: 1 / 0)  # must not run
+    from tools.cli import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"needs the '{extra}' extra ({module} is missing)" in err
+    assert f"pip install 'aau-adcs[{extra}]'" in err
+
+
+def test_status_gives_engineering_units_and_utc(tmp_path):
+    from tools.power_cut import cmd, start_run
+
+    proc = start_run(tmp_path)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            rc, status = cmd(tmp_path, "status")
+            if status.get("rate_deg_s") is not None:
+                break
+            time.sleep(0.2)
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=30)
+    assert re.match(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ$", status["utc_iso"])
+    assert len(status["rate_deg_s"]) == 3
+    assert 10 < float(np.linalg.norm(status["field_body_ut"])) < 70  # µT
+    assert all(t is None or -40 < t < 80 for t in status["temperatures_c"])

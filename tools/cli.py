@@ -62,6 +62,22 @@ def iso_utc(unix_time: float) -> str:
     return datetime.fromtimestamp(unix_time, UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
+def _missing_extra(command: str, modules: dict[str, str]) -> bool:
+    """Say which extra to install, before any work, when one of ``modules`` (module ->
+    extra) is missing (True: refused)."""
+    import importlib.util
+
+    for module, extra in modules.items():
+        if importlib.util.find_spec(module) is None:
+            print(
+                f"adcs {command}: needs the '{extra}' extra ({module} is missing): "
+                f"pip install 'aau-adcs[{extra}]'",
+                file=sys.stderr,
+            )
+            return True
+    return False
+
+
 def _needs_matplotlib(command: str, path: str | None) -> bool:
     """``--plot`` asked for without matplotlib: say so before any work (True: refused)."""
     import importlib.util
@@ -365,6 +381,11 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
     if _needs_matplotlib("sim", args.plot):
         return 2
+    extras = {"erfa": "sim", "ppigrf": "sim"}
+    if args.world == "basilisk":
+        extras["Basilisk"] = "basilisk"
+    if _missing_extra("sim", extras):
+        return 2
     from tools.sim.harness import Progress
 
     every = args.progress_every
@@ -462,6 +483,8 @@ def cmd_formation(args: argparse.Namespace) -> int:
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
+    if _missing_extra("campaign", {"distributed": "campaign", "erfa": "campaign"}):
+        return 2
     try:
         from tools import campaign
     except ModuleNotFoundError as exc:  # pragma: no cover - the extra is missing
