@@ -302,3 +302,24 @@ def test_status_gives_engineering_units_and_utc(tmp_path):
     assert len(status["rate_deg_s"]) == 3
     assert 10 < float(np.linalg.norm(status["field_body_ut"])) < 70  # µT
     assert all(t is None or -40 < t < 80 for t in status["temperatures_c"])
+
+
+@pytest.mark.parametrize("scenario", ["ts5.3c", "detumble"])
+def test_sim_plots_name_every_line_and_threshold_and_every_axis_has_a_unit(
+    scenario, tmp_path, monkeypatch
+):
+    import matplotlib.pyplot as plt
+
+    from tools.cli import main
+
+    figures = []
+    monkeypatch.setattr(plt, "close", lambda fig=None: figures.append(fig))
+    assert main(["sim", scenario, "--duration", "700", "--plot", str(tmp_path / "p.png"),
+                 "--progress-every", "0"]) == 0  # fmt: skip
+    (fig,) = figures
+    for ax in fig.axes:
+        label = ax.get_ylabel()
+        assert "[" in label or label == "OBC mode", label
+        for line in ax.get_lines():
+            assert not line.get_label().startswith("_"), (label, line)
+    assert "None" not in fig.axes[0].get_title()
