@@ -323,3 +323,22 @@ def test_sim_plots_name_every_line_and_threshold_and_every_axis_has_a_unit(
         for line in ax.get_lines():
             assert not line.get_label().startswith("_"), (label, line)
     assert "None" not in fig.axes[0].get_title()
+
+
+def test_every_argument_of_every_command_has_help():
+    import argparse
+
+    from tools.cli import build_parser
+
+    bare = []
+
+    def walk(parser, prefix):
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    walk(sub, [*prefix, name])
+            elif not action.help:
+                bare.append(" ".join([*prefix, *(action.option_strings or [action.dest])]))
+
+    walk(build_parser(), ["adcs"])
+    assert not bare, bare

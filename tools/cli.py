@@ -761,9 +761,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(handler=cmd_sim)
 
     hk = sub.add_parser("hk", help="read and plot stored housekeeping")
-    hk.add_argument("--db", required=True, metavar="PATH")
+    hk.add_argument("--db", required=True, metavar="PATH", help="the housekeeping database")
     hk.add_argument("--json", action="store_true", help="one JSON object per record")
-    hk.add_argument("--plot", metavar="PATH.png")
+    hk.add_argument("--plot", metavar="PATH.png", help="draw a page in engineering units")
     hk.add_argument(
         "--since", type=utc_time, metavar="TIME", help="from this UTC (Unix s or ISO 8601)"
     )
@@ -784,45 +784,62 @@ def build_parser() -> argparse.ArgumentParser:
     actions = cmd.add_subparsers(dest="action", metavar="ACTION", required=True)
     actions.add_parser("status", help="mode, attitude, counters")
     m = actions.add_parser("mode", help="command a mode")
-    m.add_argument("mode", choices=["FS", "DT", "PS", "CAM"])
+    m.add_argument("mode", choices=["FS", "DT", "PS", "CAM"], help="the mode to command")
     c = actions.add_parser("config", help="read or upload configuration")
-    c.add_argument("op", choices=["get", "set"])
-    c.add_argument("key", nargs="?")
-    c.add_argument("value", nargs="?")
+    c.add_argument("op", choices=["get", "set"], help="read, or upload one setting")
+    c.add_argument("key", nargs="?", help="section.name (docs/configuration.md)")
+    c.add_argument("value", nargs="?", help="a TOML value, in the unit the key names")
     t = actions.add_parser("tle", help="upload a TLE")
-    t.add_argument("op", choices=["upload"])
-    t.add_argument("file")
+    t.add_argument("op", choices=["upload"], help="send a new element set")
+    t.add_argument("file", help="a file holding lines 1 and 2 of the TLE")
     b = actions.add_parser("blacklist", help="exclude a sensor (or take it back with --off)")
-    b.add_argument("kind", choices=list(SENSOR_COUNTS))
+    b.add_argument("kind", choices=list(SENSOR_COUNTS), help="the kind of sensor")
     b.add_argument(
         "number",
         type=int,
         help="the sensor as housekeeping and the events name it: sun 1-6, panel 1-5, "
         "mag 1-3 (axes A, B, C), coil 1-3",
     )
-    b.add_argument("--off", action="store_true")
+    b.add_argument("--off", action="store_true", help="take the sensor back")
     pn = actions.add_parser("panels", help="solar-panel readings (S1.4)")
-    pn.add_argument("values", type=float, nargs=5)
+    pn.add_argument("values", type=float, nargs=5, help="the five panels' currents, A (S1.4)")
     h = actions.add_parser("hk", help="stored housekeeping")
-    h.add_argument("op", choices=["latest", "range"])
+    h.add_argument("op", choices=["latest", "range"], help="the last record, or a span")
     h.add_argument("t0", type=utc_time, nargs="?", help="from (Unix s or ISO 8601 UTC)")
     h.add_argument("t1", type=utc_time, nargs="?", help="to (Unix s or ISO 8601 UTC)")
     h.add_argument("--limit", type=int, help="records at most (the server caps a reply)")
     h.add_argument("--after-id", type=int, help="page on: records after this id")
     pl = actions.add_parser("plan", help="flight plan: add START END LAT LON, list, delete ID")
-    pl.add_argument("op", choices=["add", "list", "delete"])
+    pl.add_argument("op", choices=["add", "list", "delete"], help="the flight plan")
     pl.add_argument("start", type=utc_time, nargs="?", help="Unix s or ISO 8601 UTC")
     pl.add_argument("end", type=utc_time, nargs="?", help="Unix s or ISO 8601 UTC")
-    pl.add_argument("lat", type=float, nargs="?")
-    pl.add_argument("lon", type=float, nargs="?")
+    pl.add_argument("lat", type=float, nargs="?", help="target latitude, ° north")
+    pl.add_argument("lon", type=float, nargs="?", help="target longitude, ° east")
     cmd.set_defaults(handler=cmd_cmd)
 
     fm = sub.add_parser("formation", help="formation-flying simulation (differential drag)")
     fm.add_argument("--sats", type=int, default=2, help="satellites (default: %(default)s)")
-    fm.add_argument("--spacing-deg", type=float, default=60.0)
-    fm.add_argument("--algorithm", choices=["global", "distributed"], default="global")
-    fm.add_argument("--days", type=_positive_float, default=230.0)
-    fm.add_argument("--start", choices=["same", "random"], default="same")
+    fm.add_argument(
+        "--spacing-deg",
+        type=float,
+        default=60.0,
+        help="the angle to keep, ° (default: %(default)s)",
+    )
+    fm.add_argument(
+        "--algorithm",
+        choices=["global", "distributed"],
+        default="global",
+        help="the formation report's two controllers (default: %(default)s)",
+    )
+    fm.add_argument(
+        "--days", type=_positive_float, default=230.0, help="simulated days (default: %(default)s)"
+    )
+    fm.add_argument(
+        "--start",
+        choices=["same", "random"],
+        default="same",
+        help="all satellites released together, or spread at random (default: %(default)s)",
+    )
     fm.add_argument("--j2", action="store_true", help="add the J2 perturbation")
     fm.add_argument(
         "--srp",
@@ -836,7 +853,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="true density / modelled density - 1 (e.g. 0.3)",
     )
-    fm.add_argument("--exponential-atmosphere", action="store_true")
+    fm.add_argument(
+        "--exponential-atmosphere", action="store_true", help="the density falls with height"
+    )
     fm.add_argument(
         "--derivative-factor",
         type=float,
@@ -854,9 +873,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fm.add_argument("--step", type=_positive_float, default=60.0, help="RK4 step, s")
     fm.add_argument("--period", type=_positive_float, default=600.0, help="control period, s")
-    fm.add_argument("--seed", type=int, default=0)
-    fm.add_argument("--json", metavar="PATH")
-    fm.add_argument("--plot", metavar="PATH.png")
+    fm.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
+    fm.add_argument("--json", metavar="PATH", help="also write the result to PATH")
+    fm.add_argument("--plot", metavar="PATH.png", help="draw the angles and commands")
     fm.set_defaults(handler=cmd_formation)
 
     cp = sub.add_parser(
@@ -897,7 +916,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="workers a run may kill before it is stored as failed (default: %(default)s)",
     )
     cp.add_argument("--out", help="campaign directory")
-    cp.add_argument("--goal", action="append", default=[], metavar="KEY<VALUE")
+    cp.add_argument(
+        "--goal",
+        action="append",
+        default=[],
+        metavar="KEY<VALUE",
+        help="report: a figure's goal, e.g. 'attitude_error_deg.sunlit.rms<2'",
+    )
     cp.add_argument("--json", metavar="PATH", help="report: also write it to PATH")
     cp.add_argument("--plot", metavar="PATH.png", help="report: histogram and CDF page")
     cp.add_argument(
