@@ -83,3 +83,16 @@ def test_systemd_analyze_rates_the_unit_safe():
     match = re.search(r"Overall exposure level for \S+: ([\d.]+)", out.stdout)
     assert match, out.stdout + out.stderr
     assert float(match[1]) <= 2.5
+
+
+def test_adcs_cmd_finds_the_units_socket_by_default(monkeypatch):
+    """One socket path: what the unit gives `adcs run --socket` is where `adcs cmd` looks
+    without being told."""
+    from tools.cli import _default_socket
+
+    monkeypatch.delenv("ADCS_SOCKET", raising=False)
+    exec_start = shlex.split(directives()["ExecStart"][0])
+    unit_socket = exec_start[exec_start.index("--socket") + 1]
+    assert _default_socket() == unit_socket
+    args = build_parser().parse_args(["cmd", "status"])
+    assert args.socket == unit_socket
