@@ -223,7 +223,7 @@ class AdcsThread:
         except Exception as exc:
             failure = self._fault("reference", exc)
         self.guidance.flown(received)
-        record = TickRecord(tick.index, utc, hk, raw, failure, ads_out)
+        record = TickRecord(tick.index, utc, hk, raw, failure, ads_out, received)
         if self.store is not None:
             self.store.append(
                 telemetry.housekeeping_record(

@@ -30,6 +30,7 @@ class TickRecord:
     raw: bytes | None
     failure: str | None
     ads: AdsOutput | None = None
+    reference: p.Reference | None = None  # module 2's error, as the PIC decoded it (PS, CAM)
 
 
 @dataclass
@@ -181,12 +182,21 @@ def roll_pitch_yaw_lvlh_deg(q: np.ndarray, r_eci: np.ndarray, v_eci: np.ndarray)
     y = -cross3(r_eci, v_eci)
     y = y / norm(y)
     x = cross3(y, z)
-    body_from_lvlh = attitude_matrix(q) @ np.array([x, y, z]).T
-    a = body_from_lvlh
+    return _euler_321_deg(attitude_matrix(q) @ np.array([x, y, z]).T)
+
+
+def _euler_321_deg(a: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw (3-2-1, degrees) of the rotation matrix ``a`` (frame -> body)."""
     yaw = math.atan2(a[0][1], a[0][0])
     pitch = -math.asin(max(-1.0, min(1.0, a[0][2])))
     roll = math.atan2(a[1][2], a[2][2])
     return np.degrees([roll, pitch, yaw])
+
+
+def error_roll_pitch_yaw_deg(q_error) -> np.ndarray:
+    """Roll, pitch and yaw (3-2-1, degrees) of the body from the mode's reference attitude,
+    from module 2's error quaternion."""
+    return _euler_321_deg(attitude_matrix(np.asarray(q_error, dtype=float)))
 
 
 def _vector(v, fmt: str) -> str:
@@ -210,6 +220,8 @@ def status_line(r: TickRecord, obc_mode: str = "") -> str:
         if est.q is not None:
             rpy = roll_pitch_yaw_lvlh_deg(est.q, refs.r_eci_m, refs.v_eci_m_s)
             parts.append(f"q={_vector(est.q, '+.3f')} rpy_lvlh={_vector(rpy, '+.1f')}°")
+        if r.reference is not None:  # PS, CAM: the body against the mode's reference
+            parts.append(f"rpy_ref={_vector(error_roll_pitch_yaw_deg(r.reference.q), '+.1f')}°")
         if est.w is not None:
             w = np.degrees(est.w)
             parts.append(f"w={_vector(w, '+.3f')}°/s |w|={float(norm(w)):.3f}°/s")

@@ -342,3 +342,11 @@ def test_every_argument_of_every_command_has_help():
 
     walk(build_parser(), ["adcs"])
     assert not bare, bare
+
+
+def test_the_status_line_gives_the_attitude_against_the_modes_reference():
+    from flightsw.telemetry import error_roll_pitch_yaw_deg
+
+    pitch = from_axis_angle(np.array([0.0, 1.0, 0.0]), math.radians(7.0))
+    assert np.allclose(error_roll_pitch_yaw_deg(pitch), [0.0, 7.0, 0.0], atol=1e-9)
+    assert np.allclose(error_roll_pitch_yaw_deg(np.array([0, 0, 0, 1.0])), 0.0)
