@@ -58,6 +58,7 @@ def test_the_status_line_is_in_engineering_units_and_utc(tmp_path):
         assert unit in last, last
     field = re.search(r"\|B\|=([0-9.]+)µT", last)
     assert field and 10.0 < float(field.group(1)) < 70.0  # an Earth's field, in µT
+    assert "IMPLAUSIBLE: sun: PIC in INIT" in lines[0]  # the self-test second, in words
 
 
 def test_a_start_far_from_the_worlds_tle_is_refused_in_words_not_flown_for_years(tmp_path):
