@@ -46,7 +46,7 @@ from fakes.basilisk import ephemeris
 from fakes.world.spacecraft import FACE_NORMALS
 from fakes.world.thermal import FaceThermalModel
 from fakes.world.vec import body_from_inertial
-from fakes.world.world import WorldConfig, WorldState
+from fakes.world.world import WorldConfig, WorldState, step_inputs
 
 DATA = Path(__file__).with_name("data")
 WMM_FILE = DATA / "WMM2025.COF"
@@ -383,14 +383,7 @@ class BasiliskWorld:
         """Advance ``dt`` seconds with the coil dipole (SCB, A·m²) and the wheel motor
         torque (N·m) held; return the state."""
         c = self.config
-        coil = np.zeros(3) if coil_dipole_am2 is None else np.asarray(coil_dipole_am2, float)
-        motor = np.zeros(3)
-        if wheel_torque_nm is not None:
-            if not c.reaction_wheels:
-                raise ValueError("wheel torque given to a world without reaction wheels")
-            motor = np.asarray(wheel_torque_nm, dtype=float)
-        n = max(1, round(dt / c.substep_s))
-        h = dt / n
+        coil, motor, n, h = step_inputs(c, dt, coil_dipole_am2, wheel_torque_nm)
         self._write_commands(coil, motor)
         if self.wheels is not None:
             self.wheels.UpdateState(self._ns)

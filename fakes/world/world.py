@@ -122,6 +122,25 @@ class WorldState:
         )
 
 
+def step_inputs(
+    config: WorldConfig,
+    dt: float,
+    coil_dipole_am2: np.ndarray | None,
+    wheel_torque_nm: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """A step's inputs as every world takes them: the coil dipole and the wheels' motor
+    torque (zero when not given; a torque without wheels refused), and the number and
+    length of its sub-steps."""
+    coil = np.zeros(3) if coil_dipole_am2 is None else np.asarray(coil_dipole_am2, float)
+    motor = np.zeros(3)
+    if wheel_torque_nm is not None:
+        if not config.reaction_wheels:
+            raise ValueError("wheel torque given to a world without reaction wheels")
+        motor = np.asarray(wheel_torque_nm, dtype=float)
+    n = max(1, round(dt / config.substep_s))
+    return coil, motor, n, dt / n
+
+
 class LinearKnots:
     """``evaluate(t)`` on a grid ``step`` apart from ``start``, linearly in between; each
     knot evaluated once (the end of one interval starts the next)."""
@@ -242,14 +261,7 @@ class World:
         acts on the body as ``N_c = −τ_motor``; the wheels' momentum adds the gyroscopic
         coupling ``−ω × h`` of eq. 5.12, integrated with the body in the RK4 step."""
         c = self.config
-        coil = np.zeros(3) if coil_dipole_am2 is None else np.asarray(coil_dipole_am2, float)
-        motor = np.zeros(3)
-        if wheel_torque_nm is not None:
-            if not c.reaction_wheels:
-                raise ValueError("wheel torque given to a world without reaction wheels")
-            motor = np.asarray(wheel_torque_nm, dtype=float)
-        n = max(1, round(dt / c.substep_s))
-        h = dt / n
+        coil, motor, n, h = step_inputs(c, dt, coil_dipole_am2, wheel_torque_nm)
         torques: dict[str, np.ndarray] = {}
         for _ in range(n):
             r, v = self.orbit.position_velocity(self.t)
