@@ -104,6 +104,7 @@ def linear_settling_days(r_weight: float, spacing_deg: float = 60.0) -> float:
 TWO_SATS = dict(sats=2, spacing_deg=60, step_s=120, period_s=1200, progress=False)
 
 
+@pytest.mark.slow  # a long simulation (20-55 s): pytest -m slow
 def test_two_satellites_settle_at_60_degrees_as_the_linear_design_predicts():
     result = run(days=420, **TWO_SATS)
     predicted = linear_settling_days(fc.U_MAX**-2)
@@ -123,6 +124,7 @@ def test_two_satellites_settle_at_60_degrees_as_the_linear_design_predicts():
 REPORT_SETTLING_DAYS = 2e7 / 86400  # §4.7: "2×10^7 [s], equivalent to 230 days"
 
 
+@pytest.mark.slow  # a long simulation (20-55 s): pytest -m slow
 def test_two_satellites_on_a_planned_path_settle_as_the_report_says_without_saturation():
     result = run(days=300, plan_share=0.5, **TWO_SATS)
     settling = result["settling_time_days"][0]
@@ -191,6 +193,7 @@ def test_radiation_pressure_pushes_from_the_sun_and_stops_in_the_shadow():
     assert math.isclose(-a[0, 0], 4.56e-6 * 0.01)
 
 
+@pytest.mark.slow  # a long simulation (20-55 s): pytest -m slow
 def test_radiation_pressure_is_felt_by_the_formation_and_stays_a_perturbation():
     """The pressure on the areas the drag commands show (comparable to drag at 600 km,
     but along the Sun line, so it mostly cancels over an orbit)."""

@@ -181,6 +181,7 @@ def test_pic_resets_and_upsets_are_seen_within_2_ticks_and_ps_is_back_within_3()
 # --- sensor faults ----------------------------------------------------------------------------
 
 
+@pytest.mark.slow  # a long simulation (20-55 s): pytest -m slow
 def test_each_sensor_fault_is_visible_in_housekeeping_within_5_ticks():
     out = reliability.sensor_campaign(seed=4, at_s=300.0, watch_s=1200.0)
     for spec, figures in out.items():
@@ -235,6 +236,7 @@ def test_a_short_soak_keeps_every_tick_and_reports_memory():
     assert memory["samples"] == 3 and np.isfinite(memory["growth_mb_after_1h"])
 
 
+@pytest.mark.slow  # a long simulation (20-55 s): pytest -m slow
 def test_ts5_3c_with_a_dead_sun_sensor_black_listed_loses_less_than_1_deg_rms():
     """Sun sensor 3 (+Y), the worst of the six in ``tools.reliability blacklisted``."""
     import math

@@ -6,7 +6,10 @@ import json
 import subprocess
 import sys
 
+import pytest
 
+
+@pytest.mark.slow  # a long simulation (20-55 s): pytest -m slow
 def test_ts4_4_model_correction_is_below_3_degrees_rms_in_both_attitudes(tmp_path):
     out = tmp_path / "ts44.json"
     result = subprocess.run(

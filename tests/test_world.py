@@ -64,6 +64,7 @@ def test_the_worlds_attitude_matrix_is_the_rotation_of_the_quaternion():
         assert np.allclose(a, attitude_matrix(q), atol=1e-15)
 
 
+@pytest.mark.slow  # a long simulation (20-55 s): pytest -m slow
 def test_torque_free_motion_conserves_momentum_and_energy_for_a_day():
     body = RigidBody(q=random_quaternion(), w=np.radians([2.0, -3.0, 1.5]), inertia=INERTIA_SCB)
     h0, e0 = body.angular_momentum_eci(), body.kinetic_energy()
