@@ -94,6 +94,12 @@ def test_a_start_outside_the_field_models_years_is_refused():
         BasiliskWorld(_config(start_unix=calendar_unix(2003, 6, 21, 12, 45), tle=None))
 
 
+def test_a_tle_years_before_the_start_is_refused_not_flown_for_years():
+    old = make_tle(calendar_unix(2003, 6, 21, 12, 45))
+    with pytest.raises(ValueError, match="days before the start"):
+        BasiliskWorld(_config(tle=old, albedo_enabled=False))
+
+
 def test_sim_url_selects_the_basilisk_world():
     from urllib.parse import parse_qs, urlsplit
 

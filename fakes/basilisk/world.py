@@ -43,6 +43,7 @@ import numpy as np
 from sgp4.api import Satrec
 
 from fakes.basilisk import ephemeris
+from fakes.world.orbit import MAX_JUMP_S
 from fakes.world.spacecraft import FACE_NORMALS
 from fakes.world.thermal import FaceThermalModel
 from fakes.world.vec import body_from_inertial
@@ -326,6 +327,12 @@ class BasiliskWorld:
             return r, v
         if gap < 0:
             raise ValueError("the Basilisk world starts after its TLE's epoch only")
+        if gap > MAX_JUMP_S:
+            raise ValueError(
+                f"the TLE's epoch is {gap / 86400:.0f} days before the start: the Basilisk "
+                f"world flies its orbit from that epoch, at most {MAX_JUMP_S / 86400:.0f} "
+                "days; give it a TLE of its start"
+            )
         return _fly_orbit(r, v, epoch_unix, gap)
 
     # --- messages ------------------------------------------------------------------------
