@@ -48,9 +48,6 @@ class SimBus(I2CBus):
     def device(self, addr7: int) -> PicEmulator:
         """The board at ``addr7``, its firmware (and the world, when there is one) run up to
         the clock first."""
-        return self._device(addr7)
-
-    def _device(self, addr7: int) -> PicEmulator:
         check_address(addr7)
         if addr7 != self.emulator.address:
             raise BusNak(f"no device at 0x{addr7:02X}")
@@ -63,11 +60,11 @@ class SimBus(I2CBus):
         return self.emulator
 
     def write(self, addr7: int, data: bytes) -> None:
-        if not self._device(addr7).i2c_write(bytes(data)):
+        if not self.device(addr7).i2c_write(bytes(data)):
             raise BusNak(f"0x{addr7:02X} did not acknowledge the write")
 
     def write_read(self, addr7: int, data: bytes, n: int) -> bytes:
-        answer = self._device(addr7).i2c_write_read(bytes(data), n)
+        answer = self.device(addr7).i2c_write_read(bytes(data), n)
         if answer is None:
             raise BusNak(f"0x{addr7:02X} did not acknowledge the read request")
         return answer
@@ -123,15 +120,8 @@ def open_url(
     engine = query.get("world", ["own"])[-1]
     if engine not in ("own", "basilisk"):
         raise BusUrlError(f"{url!r}: world must be own or basilisk, got {engine!r}")
-    if engine == "basilisk":
-        try:
-            import Basilisk  # noqa: F401
-        except ModuleNotFoundError:
-            raise BusUrlError(
-                "sim://?world=basilisk needs Basilisk: pip install 'aau-adcs[basilisk]'"
-            ) from None
     rate = query_float(query, "rate", 3.0)
     try:
         return world_bus(orbit[0], orbit[1], clock, seed, rate, engine)
-    except ValueError as exc:  # e.g. a start outside the Basilisk field model's years
+    except (ValueError, ImportError) as exc:  # a start outside WMM's years; no bsk installed
         raise BusUrlError(f"{url!r}: {exc}") from None

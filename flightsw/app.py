@@ -27,10 +27,10 @@ import socket
 import sys
 import time
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from flightsw import telemetry
 from flightsw.adcs_thread import TLE_WARN_AGE_DAYS, AdcsThread
 from flightsw.ads.config import ConfigError
 from flightsw.ads.models.orbit import tle_epoch_unix
@@ -212,7 +212,7 @@ class FlightProcess:
                 "field will be off until ground uploads a current TLE",
                 abs(age_days),
                 "before" if age_days > 0 else "after",
-                datetime.fromtimestamp(self.utc_origin, UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+                telemetry.utc_iso(self.utc_origin),
             )
         bus = open_bus(
             opts.bus, clock=self.elapsed, orbit=(config.tle, self.utc_origin)

@@ -40,25 +40,28 @@ def _fly(world, seconds: int) -> float:
     return time.perf_counter() - start
 
 
+def _timed(function, label: str, clock: dict[str, float]):
+    """``function``, adding up the wall time of its calls in ``clock[label]``."""
+
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            clock[label] += time.perf_counter() - start
+
+    return timed
+
+
 class _Timed:
-    """A stand-in for one part of a world that adds up the wall time of its calls."""
+    """A stand-in for one part of a world whose method calls are timed."""
 
     def __init__(self, part, label: str, clock: dict[str, float]) -> None:
         self._part, self._label, self._clock = part, label, clock
 
     def __getattr__(self, name):
         value = getattr(self._part, name)
-        if not callable(value):
-            return value
-
-        def timed(*args, **kwargs):
-            start = time.perf_counter()
-            try:
-                return value(*args, **kwargs)
-            finally:
-                self._clock[self._label] += time.perf_counter() - start
-
-        return timed
+        return _timed(value, self._label, self._clock) if callable(value) else value
 
 
 # The parts each world is made of, by attribute: what they are.
@@ -92,7 +95,7 @@ def breakdown(world, engine: str, seconds: int) -> list[tuple[str, float]]:
         setattr(world, attribute, _Timed(getattr(world, attribute), label, clock))
     if engine == "basilisk":
         for attribute, label in PYTHON_PARTS.items():
-            setattr(world, attribute, _Timed(world, label, clock).__getattr__(attribute))
+            setattr(world, attribute, _timed(getattr(world, attribute), label, clock))
     wall = _fly(world, seconds)
     clock["the rest (the world's own Python between them)"] = wall - sum(clock.values())
     return sorted(((k, v / wall) for k, v in clock.items()), key=lambda kv: -kv[1])

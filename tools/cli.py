@@ -55,23 +55,26 @@ def utc_time(text: str) -> float:
     return when.timestamp()
 
 
-def iso_utc(unix_time: float) -> str:
-    """Unix seconds as ISO 8601 UTC, to the second (what a person reads)."""
-    from datetime import UTC, datetime
+def utc_iso(unix_time: float) -> str:
+    from flightsw.telemetry import utc_iso as as_iso
 
-    return datetime.fromtimestamp(unix_time, UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    return as_iso(unix_time)
 
 
-def _missing_extra(command: str, modules: dict[str, str]) -> bool:
+def _missing_extra(command: str, modules: dict[str, str], what: str = "") -> bool:
     """Say which extra to install, before any work, when one of ``modules`` (module ->
-    extra) is missing (True: refused)."""
+    extra) is missing (True: refused); ``what`` names the option that needs it."""
     import importlib.util
 
     for module, extra in modules.items():
         if importlib.util.find_spec(module) is None:
+            need = (
+                f"{what} needs {module} (the '{extra}' extra)"
+                if what
+                else f"needs the '{extra}' extra ({module} is missing)"
+            )
             print(
-                f"adcs {command}: needs the '{extra}' extra ({module} is missing): "
-                f"pip install 'aau-adcs[{extra}]'",
+                f"adcs {command}: {need}: pip install 'aau-adcs[{extra}]'",
                 file=sys.stderr,
             )
             return True
@@ -79,17 +82,8 @@ def _missing_extra(command: str, modules: dict[str, str]) -> bool:
 
 
 def _needs_matplotlib(command: str, path: str | None) -> bool:
-    """``--plot`` asked for without matplotlib: say so before any work (True: refused)."""
-    import importlib.util
-
-    if path and importlib.util.find_spec("matplotlib") is None:
-        print(
-            f"adcs {command}: --plot needs matplotlib (the 'sim' extra): "
-            "pip install 'aau-adcs[sim]'",
-            file=sys.stderr,
-        )
-        return True
-    return False
+    """``--plot`` asked for without matplotlib: said before any work (True: refused)."""
+    return bool(path) and _missing_extra(command, {"matplotlib": "sim"}, "--plot")
 
 
 def _fraction(text: str) -> float:
@@ -234,7 +228,7 @@ def cmd_hk(args: argparse.Namespace) -> int:
     if len(rows) >= args.limit:
         print(
             f"adcs hk: stopped at --limit {args.limit} records; there may be more "
-            f"(from {iso_utc(rows[-1].t)}: --since {rows[-1].t + 1e-3:.3f})",
+            f"(from {utc_iso(rows[-1].t)}: --since {rows[-1].t + 1e-3:.3f})",
             file=sys.stderr,
         )
     if args.plot:
@@ -245,13 +239,13 @@ def cmd_hk(args: argparse.Namespace) -> int:
         from flightsw.telemetry import engineering
 
         for r in rows:
-            record = r.to_json() | {"utc": iso_utc(r.t), "engineering": engineering(r.samples)}
+            record = r.to_json() | {"utc": utc_iso(r.t), "engineering": engineering(r.samples)}
             print(json.dumps(record))
     else:
         for r in rows:
             q = "-" if r.q is None else "[" + ", ".join(f"{x:+.3f}" for x in r.q) + "]"
             print(
-                f"{iso_utc(r.t)} tick={r.tick} mode={r.mode} pic={r.pic_mode} "
+                f"{utc_iso(r.t)} tick={r.tick} mode={r.mode} pic={r.pic_mode} "
                 f"error=0x{(r.error or 0):04X} q={q}"
             )
     return 0
@@ -354,9 +348,9 @@ def cmd_pic_emulator(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda *_: server.stop())
     if world is not None:
         print(
-            f"adcs pic-emulator: the truth world ({args.world}) from {iso_utc(world.start)} "
+            f"adcs pic-emulator: the truth world ({args.world}) from {utc_iso(world.start)} "
             f"at {args.speed:g}× real time, from the first request; fly the OBC with "
-            f"--utc-start {iso_utc(world.start)} --speed {args.speed:g} and the same TLE",
+            f"--utc-start {utc_iso(world.start)} --speed {args.speed:g} and the same TLE",
             flush=True,
         )
     print(f"adcs pic-emulator: serving the emulated PIC on {args.serial}", flush=True)

@@ -8,11 +8,9 @@ grey on every panel; the title names the database and the UTC span.
 
 from __future__ import annotations
 
-from datetime import UTC, datetime
-
 import numpy as np
 
-from flightsw.telemetry import engineering
+from flightsw.telemetry import engineering, utc_iso
 
 MODES = ["OFF", "INIT", "FS", "DT", "PS", "CAM"]
 
@@ -25,10 +23,6 @@ def _shade(ax, t: np.ndarray, dark: np.ndarray) -> None:
         if start is not None and (not d or i == len(dark) - 1):
             ax.axvspan(start, t[i], color="0.88", lw=0)
             start = None
-
-
-def _utc(unix_time: float) -> str:
-    return datetime.fromtimestamp(unix_time, UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
 
 
 def plot_housekeeping(rows, path: str, database: str = "") -> None:
@@ -92,12 +86,12 @@ def plot_housekeeping(rows, path: str, database: str = "") -> None:
     flags.set_yticks([k + 0.3 for k in range(len(rows_of))], list(rows_of))
     flags.set_ylim(-0.2, len(rows_of))
     flags.set_ylabel("flags")
-    flags.set_xlabel(f"minutes from {_utc(t0)} (grey: eclipse)")
+    flags.set_xlabel(f"minutes from {utc_iso(t0)} (grey: eclipse)")
     for a in axes:
         _shade(a, t, dark)
         if a is not flags:  # the flags are named on their axis
             a.legend(loc="upper right", fontsize=7, ncol=3)
-    span = f"{_utc(t0)} – {_utc(rows[-1].t)}"
+    span = f"UTC {utc_iso(t0)} – {utc_iso(rows[-1].t)}"
     fig.suptitle(f"housekeeping {database}: {len(rows)} records, {span}", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=90)

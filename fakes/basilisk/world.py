@@ -136,8 +136,6 @@ class _Messages:
 class BasiliskWorld:
     """The simulated satellite and its surroundings, on Basilisk."""
 
-    engine = "basilisk"
-
     def __init__(self, config: WorldConfig | None = None) -> None:
         self.config = c = config or WorldConfig()
         self.bsk = bsk = _import()

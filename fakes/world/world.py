@@ -165,8 +165,6 @@ class LinearKnots:
 class World:
     """The simulated satellite and its surroundings."""
 
-    engine = "own"
-
     def __init__(self, config: WorldConfig | None = None) -> None:
         self.config = c = config or WorldConfig()
         if c.engine != "own":

@@ -28,7 +28,6 @@ import os
 import tempfile
 import time
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -46,7 +45,7 @@ from flightsw.reference import (
 )
 from flightsw.scheduler import PeriodicScheduler, SchedulerStats
 from flightsw.telecommands import Telecommands
-from flightsw.telemetry import TickRecord
+from flightsw.telemetry import TickRecord, utc_iso
 from tools.sim.harness import Progress, error_stats
 from tools.sim.scenario import (
     AALBORG,
@@ -258,9 +257,7 @@ def report(
         "unmodelled_torque_nm": cal.unmodelled_torque_nm,
         "truth": setup.truth,
         "world": setup.world,
-        "start_utc": datetime.fromtimestamp(built.world.start_unix, UTC).strftime(
-            "%Y-%m-%dT%H:%M:%SZ"
-        ),
+        "start_utc": utc_iso(built.world.start_unix),
         # what the scenario sets in the flight software beyond its defaults: ground's
         # calibration of the dipole, stated with its error
         "flight_settings": {

@@ -23,6 +23,7 @@ import numpy as np
 
 from fakes.simworld import tumbling_config
 from fakes.world import WorldConfig
+from fakes.world.frames import calendar_unix
 from fakes.world.orbit import EARTH_EQUATORIAL_RADIUS_M, MU_EARTH, make_tle
 from flightsw.ads.config import ProcessingConfig
 from flightsw.config import AdcsConfig, ControlConfig
@@ -39,14 +40,12 @@ DEFAULT_YEAR = {"own": 2003, "basilisk": 2026}
 def start_unix(year: int | None = None, world: str = "own") -> float:
     """Table 11.1's instant, 21 June 12:45 UTC, in ``year`` (None: the world's default,
     :data:`DEFAULT_YEAR`): the same season and hour, so the same geometry of Sun and orbit."""
-    from datetime import UTC, datetime
-
     if world not in WORLDS:
         raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
     year = DEFAULT_YEAR[world] if year is None else year
     if not 1957 <= year <= 2100:
         raise ValueError(f"year must be 1957-2100, got {year}")
-    return datetime(year, 6, 21, 12, 45, tzinfo=UTC).timestamp()
+    return calendar_unix(year, 6, 21, 12, 45)
 
 
 # The truth's 700 km orbit: its period, to size the scenarios.

@@ -34,6 +34,7 @@ from flightsw.ads.pipeline import AttitudeDetermination, build_selector
 from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_angle, multiply
 from flightsw.ads.selector import SelectorConfig
 from flightsw.pic_client import PicClient
+from flightsw.telemetry import utc_iso
 from tools.sim.harness import Loop, Progress, error_stats, sun_plane_raan
 from tools.sim.scenario import START_UNIX as START
 from tools.sim.scenario import start_unix
@@ -238,9 +239,7 @@ def _null_reasons(result: dict, duration: float) -> dict[str, str]:
             if duration <= SECOND_WINDOW_FROM_S
             else "no sample after the first orbit"
         )
-    if result.get("max_error_after_first_fix_deg", 0) is None or (
-        "max_error_after_first_fix_deg" not in result
-    ):
+    if result.get("max_error_after_first_fix_deg") is None:
         reasons["max_error_after_first_fix_deg"] = "no deterministic or EKF fix in the run"
     return reasons
 
@@ -375,7 +374,7 @@ def run_pipeline(
     result["conditions"] = {
         "truth": truth,
         "world": world,
-        "start_utc": _utc(start),
+        "start_utc": utc_iso(start),
         "onboard_igrf_degree": processing.igrf_degree,
         "truth_igrf_degree": cfg.igrf_degree,
         "seed": seed,
@@ -391,12 +390,6 @@ def run_pipeline(
             "sunlit": sunlit,
         }
     return result
-
-
-def _utc(unix_time: float) -> str:
-    from datetime import UTC, datetime
-
-    return datetime.fromtimestamp(unix_time, UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def ts5_1a(
@@ -445,7 +438,7 @@ def ts5_1a(
         "rate_error_deg_s": {"rms": None},
         "collinear_s": 0.0,
         "operation_switches": [],
-        "conditions": {"world": world, "start_utc": _utc(start), "seed": seed},
+        "conditions": {"world": world, "start_utc": utc_iso(start), "seed": seed},
     }
 
 
