@@ -86,6 +86,7 @@ _MODULES = {
     },  # fmt: skip
     "simIncludeGravBody": "Basilisk.utilities.simIncludeGravBody",
     "simIncludeRW": "Basilisk.utilities.simIncludeRW",
+    "rbk": "Basilisk.utilities.RigidBodyKinematics",
 }
 
 
@@ -99,26 +100,15 @@ def _import() -> SimpleNamespace:
         ) from exc
 
 
-def _mrp_from_q(q) -> list[float]:
-    """Our quaternion (ECI -> body, scalar last) as Basilisk's σ_BN."""
+def _mrp_from_q(rbk, q) -> list[float]:
+    """Our quaternion (ECI -> body, scalar last) as Basilisk's σ_BN (its EP: scalar first)."""
     x, y, z, w = (float(v) for v in q)
-    if w < 0:
-        x, y, z, w = -x, -y, -z, -w
-    return [x / (1 + w), y / (1 + w), z / (1 + w)]
+    return list(rbk.EP2MRP([w, x, y, z]))
 
 
-def _q_from_mrp(sigma) -> np.ndarray:
-    s = np.asarray(sigma, dtype=float).reshape(3)
-    s2 = float(s @ s)
-    return np.array([*(2 * s / (1 + s2)), (1 - s2) / (1 + s2)])
-
-
-def _dcm_bn(sigma) -> np.ndarray:
-    """[BN] from σ_BN (Schaub & Junkins eq. 3.153)."""
-    s = np.asarray(sigma, dtype=float).reshape(3)
-    s2 = float(s @ s)
-    tilde = np.array([[0, -s[2], s[1]], [s[2], 0, -s[0]], [-s[1], s[0], 0]])
-    return np.eye(3) + (8 * tilde @ tilde - 4 * (1 - s2) * tilde) / (1 + s2) ** 2
+def _q_from_mrp(rbk, sigma) -> np.ndarray:
+    w, x, y, z = rbk.MRP2EP(np.asarray(sigma, dtype=float).reshape(3))
+    return np.array([x, y, z, w])
 
 
 @dataclass
@@ -169,7 +159,7 @@ class BasiliskWorld:
         r0, v0 = self._state_at_start(self.tle, c.start_unix)
         sc.hub.r_CN_NInit = [[x] for x in r0]
         sc.hub.v_CN_NInit = [[x] for x in v0]
-        sc.hub.sigma_BNInit = [[x] for x in _mrp_from_q(c.q0)]
+        sc.hub.sigma_BNInit = [[x] for x in _mrp_from_q(bsk.rbk, c.q0)]
         sc.hub.omega_BN_BInit = [[x] for x in c.w0_rad_s]
         self.sc = sc
 
@@ -216,6 +206,7 @@ class BasiliskWorld:
         self._weather = weather
         self.albedo = None
         self._albedo_t = -math.inf
+        self._albedo_ratio = np.zeros(6)
         if c.albedo_enabled:
             alb = bsk.albedo.Albedo()
             alb.ModelTag = "albedo"
@@ -345,8 +336,8 @@ class BasiliskWorld:
         earth = messaging.SpicePlanetStateMsgPayload()
         earth.PlanetName = "earth"
         earth.PositionVector = [0.0, 0.0, 0.0]
-        earth.J20002Pfix = ephemeris.earth_fixed_from_teme(t).tolist()
-        earth.J20002Pfix_dot = ephemeris.earth_fixed_from_teme_rate(t).tolist()
+        m, m_dot = ephemeris.earth_fixed_from_teme(t)
+        earth.J20002Pfix, earth.J20002Pfix_dot = m.tolist(), m_dot.tolist()
         self._msgs.earth.write(earth, ns)
 
     def _write_commands(self, coil: np.ndarray, motor: np.ndarray) -> None:
@@ -368,6 +359,9 @@ class BasiliskWorld:
         if albedo and self.albedo is not None:
             self.albedo.UpdateState(ns)
             self._albedo_t = self.t
+            self._albedo_ratio = np.array(
+                [self.albedo.albOutMsgs[i].read().albedoAtInstrument for i in range(6)]
+            )  # of the solar flux, on each face: read once per update
 
     # --- stepping -------------------------------------------------------------------------
 
@@ -435,22 +429,19 @@ class BasiliskWorld:
         st = self._sc_state()
         r = np.array(st.r_BN_N, dtype=float)
         v = np.array(st.v_BN_N, dtype=float)
-        a = _dcm_bn(st.sigma_BN)
+        a = np.asarray(self.bsk.rbk.MRP2C(st.sigma_BN))
         sun_pos = np.array(self._msgs.sun.read().PositionVector, dtype=float) - r
         distance = float(np.linalg.norm(sun_pos))
         sun = sun_pos / distance
         fraction = float(self.shadow.eclipseOutMsgs[0].read().shadowFactor)  # 1: sunlit
         flux = SOLAR_FLUX_1AU_W_M2 * (AU_M / distance) ** 2
         b_eci = np.array(self.field.envOutMsgs[0].read().magField_N, dtype=float)
-        albedo = np.zeros(6)
-        if self.albedo is not None:
-            ratio = [self.albedo.albOutMsgs[i].read().albedoAtInstrument for i in range(6)]
-            albedo = flux * np.array(ratio)
+        albedo = flux * self._albedo_ratio
         return WorldState(
             t=self.t,
             r_eci_m=r,
             v_eci_m_s=v,
-            q=_q_from_mrp(st.sigma_BN),
+            q=_q_from_mrp(self.bsk.rbk, st.sigma_BN),
             w_body=np.array(st.omega_BN_B, dtype=float),
             b_eci_t=b_eci,
             b_body_t=a @ b_eci,
@@ -483,7 +474,7 @@ def _fly_orbit(r: np.ndarray, v: np.ndarray, t0: float, duration: float):
     payload.PlanetName = "earth"
 
     def write(t: float, ns: int) -> None:
-        payload.J20002Pfix = ephemeris.earth_fixed_from_teme(t).tolist()
+        payload.J20002Pfix = ephemeris.earth_fixed_from_teme(t)[0].tolist()
         earth_msg.write(payload, ns)
 
     write(t0, 0)
