@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from flightsw.ads import processing
+from flightsw.ads.config import ProcessingConfig
 from flightsw.ads.pipeline import AdsOutput
 from flightsw.ads.quaternion import attitude_matrix
 from flightsw.hkstore import HkRecord
@@ -252,8 +253,6 @@ def engineering(samples: dict[str, int] | None, thermistor_offset_c: float | Non
     if samples is None:
         return {}
     if thermistor_offset_c is None:
-        from flightsw.ads.config import ProcessingConfig
-
         thermistor_offset_c = ProcessingConfig().thermistor_offset_c
     names = p.SAMPLE_NAMES
     counts = np.array([samples[n] for n in names], dtype=float)
