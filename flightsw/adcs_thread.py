@@ -35,7 +35,7 @@ from flightsw.ads.models.orbit import Orbit, TleError, tle_epoch_unix, validate_
 from flightsw.ads.pipeline import AdsOutput, AttitudeDetermination
 from flightsw.durable import GroundState, StateFile, StoredPlanEntry
 from flightsw.guidance import Guidance
-from flightsw.hkstore import HousekeepingStore
+from flightsw.hkstore import HkRecord, HousekeepingStore
 from flightsw.modes import PIC_MODE, ModeMachine, ObcMode, PlanEntry, TickInput
 from flightsw.pic_client import PicClient, PicUnavailable
 from flightsw.scheduler import Tick
@@ -68,8 +68,12 @@ class AdcsThread:
         utc_of_tick: Callable[[Tick], float] | None = None,
         state_file: StateFile | None = None,
         ground: GroundState | None = None,
+        downlink: Callable[[HkRecord], None] | None = None,
+        events: Callable[[str, str, str], None] | None = None,
     ) -> None:
         self.pic = pic
+        self.downlink = downlink  # each tick's record, to ground (flightsw.ground)
+        self.events = events  # (event, severity, text): what the journal logs, to ground
         self.utc_now = utc_now
         self.utc_of_tick = utc_of_tick
         self.out = out
@@ -207,6 +211,11 @@ class AdcsThread:
         command = self.modes.step(TickInput(utc, hk.mode if hk else None, rate))
         for t in self.modes.transitions[seen:]:
             log.info("mode %s -> %s (%s): %s", t.source.value, t.target.value, t.label, t.cause)
+            self.event(
+                "MODE_CHANGE",
+                "INFO",
+                f"mode {t.source.value} -> {t.target.value} ({t.label}): {t.cause}",
+            )
         if command is not None:
             try:
                 self.pic.set_mode(command)
@@ -224,17 +233,22 @@ class AdcsThread:
             failure = self._fault("reference", exc)
         self.guidance.flown(received)
         record = TickRecord(tick.index, utc, hk, raw, failure, ads_out, received)
-        if self.store is not None:
-            self.store.append(
-                telemetry.housekeeping_record(
-                    record,
-                    self.modes.mode.value,
-                    self.counters,
-                    self.auto_excluded_names(),
-                    tick.lateness,
-                    self.pic.counters.as_dict(),
-                )
+        if self.store is not None or self.downlink is not None:
+            hk_record = telemetry.housekeeping_record(
+                record,
+                self.modes.mode.value,
+                self.counters,
+                self.auto_excluded_names(),
+                tick.lateness,
+                self.pic.counters.as_dict(),
             )
+            if self.store is not None:
+                self.store.append(hk_record)
+            if self.downlink is not None:
+                try:
+                    self.downlink(hk_record)
+                except Exception as exc:
+                    log.error("%s", self._fault("downlink", exc))
         if self.out is not None:
             print(telemetry.status_line(record, self.modes.mode.value), file=self.out)
             self.out.flush()
@@ -244,6 +258,15 @@ class AdcsThread:
 
     def auto_excluded_names(self) -> list[str]:
         return [f"{kind}{i + 1}" for _, kind, i in self.auto_excluded]
+
+    def event(self, event: str, severity: str, text: str) -> None:
+        """Tell ground (``events``) what the journal was just told; never raises."""
+        if self.events is None:
+            return
+        try:
+            self.events(event, severity, text)
+        except Exception as exc:
+            log.error("%s", self._fault("event", exc))
 
     def _fault(self, where: str, exc: Exception) -> str:
         self.counters.faults += 1
@@ -255,8 +278,10 @@ class AdcsThread:
         if lost != self._logged_failure:
             if lost is None:
                 log.warning("attitude board answering again")
+                self.event("CLEARED", "LOW", "attitude board answering again")
             elif self._logged_failure is None:
                 log.error("attitude board lost: %s", lost)
+                self.event("FAULT", "HIGH", f"attitude board lost: {lost}")
             self._logged_failure = lost
         implausible = tuple(r.ads.implausible) if r.ads else ()
         if not implausible and not self._logged_implausible:
@@ -265,8 +290,10 @@ class AdcsThread:
         if kinds != self._logged_implausible:  # what is implausible, not by how much
             if implausible:
                 log.warning("implausible measurements: %s", "; ".join(implausible))
+                self.event("FAULT", "MEDIUM", "implausible: " + "; ".join(implausible))
             elif self._logged_implausible:
                 log.info("measurements plausible again")
+                self.event("CLEARED", "LOW", "measurements plausible again")
             self._logged_implausible = kinds
 
     def _auto_exclude(self, utc: float, suspects: tuple[tuple[str, int], ...]) -> None:
@@ -283,6 +310,7 @@ class AdcsThread:
                 new = cfgmod.with_value(self.uplink.config, f"ads.blacklist.{kind}", value)
                 self.uplink.upload_config(new, must_persist=False)
                 log.warning("%s%d excluded automatically", kind, index + 1)
+                self.event("FAULT", "MEDIUM", f"{kind}{index + 1} excluded automatically")
                 self.auto_excluded.append((utc, kind, index))
 
     def _write_reference(

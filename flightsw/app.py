@@ -15,7 +15,9 @@ What it owns, and how it stays up:
 * the 1 Hz tick (:class:`~flightsw.adcs_thread.AdcsThread`) on absolute deadlines,
   feeding systemd's watchdog; an exception a tick did not handle itself is logged and
   counted, and the next tick runs;
-* the command link (:mod:`flightsw.dhcs`) answering ground in its own threads.
+* the command link (:mod:`flightsw.dhcs`) answering ground in its own threads, and the
+  ground link (:mod:`flightsw.ground`: CCSDS/PUS packets over UDP or TCP, ``--tm``/``--tc``)
+  beside it, on the same telecommand table.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ from flightsw.ads.models.orbit import tle_epoch_unix
 from flightsw.config import AdcsConfig, ConfigFile
 from flightsw.dhcs import Access, CommandServer, LinkError
 from flightsw.durable import AlreadyRunning, GroundState, InstanceLock, StateError, StateFile
+from flightsw.ground.links import LinkUrlError, TcLink, TmLink
+from flightsw.ground.service import GroundService
 from flightsw.hkstore import HousekeepingStore
 from flightsw.pic_client import PicClient
 from flightsw.scheduler import (
@@ -66,6 +70,8 @@ class RunOptions:
     utc_start: float | None = None
     operator_users: tuple[str, ...] = ()  # names or numbers
     operator_groups: tuple[str, ...] = ()
+    tm: str | None = None  # ground link, telemetry out: udp://HOST:PORT or tcp://HOST:PORT
+    tc: str | None = None  # ground link, telecommands in
 
 
 def operators(users: tuple[str, ...], groups: tuple[str, ...]) -> tuple[Access, list[str]]:
@@ -164,6 +170,9 @@ class FlightProcess:
         self.bus: I2CBus | None = None
         self.store: HousekeepingStore | None = None
         self.server: CommandServer | None = None
+        self.tm: TmLink | None = None
+        self.tc: TcLink | None = None
+        self.ground: GroundService | None = None
         try:
             self._build(opts, out)
         except BaseException:
@@ -247,7 +256,27 @@ class FlightProcess:
         if opts.socket:
             self._lock(opts.socket)
             self.server = CommandServer(opts.socket, self.commands.handle)
+        if opts.tm or opts.tc:
+            self._ground_link(opts, state_dir)
         self.scheduler = PeriodicScheduler(self.clock, period=1.0)
+
+    def _ground_link(self, opts: RunOptions, state_dir: Path) -> None:
+        """CCSDS packets to and from ground (LinkUrlError, OSError: the caller says so)."""
+        if opts.tm:
+            self.tm = TmLink(opts.tm)
+        else:
+            log.warning("ground link: --tc without --tm: telecommands run, their reports are lost")
+        self.ground = GroundService(
+            send=self.tm.send if self.tm else (lambda packet: None),
+            handle=self.commands.handle,
+            utc_now=self.thread.utc_now,
+            state_dir=state_dir,
+        )
+        self.thread.downlink = self.ground.tick
+        self.thread.events = self.ground.event
+        if opts.tc:
+            self.tc = TcLink(opts.tc, self.ground.telecommand)
+        log.info("ground link: telemetry %s, telecommands %s", opts.tm or "-", opts.tc or "-")
 
     def elapsed(self) -> float:
         return self.clock.now() - self.origin
@@ -277,6 +306,13 @@ class FlightProcess:
                 "internal_errors": self.commands.internal_errors,
             },
             "link": self.server.status() if self.server else None,
+            "ground": None
+            if self.ground is None
+            else {
+                **self.ground.counts,
+                "tm": self.tm.status() if self.tm else None,
+                "tc": self.tc.status() if self.tc else None,
+            },
         }
 
     def tick(self, t) -> None:
@@ -285,6 +321,7 @@ class FlightProcess:
         except Exception:  # the tick handles its parts' faults; this is the last guard
             self.tick_exceptions += 1
             log.exception("tick %d raised; the next tick runs", t.index)
+            self.thread.event("FAULT", "HIGH", f"tick {t.index} raised; the next tick runs")
         sd_notify("WATCHDOG=1")
 
     def run(self):
@@ -304,7 +341,7 @@ class FlightProcess:
             self.close()
 
     def close(self) -> None:
-        for part in (self.server, self.bus, self.store):
+        for part in (self.tc, self.server, self.bus, self.store, self.tm):
             if part is not None:
                 try:
                     part.close()
@@ -324,7 +361,7 @@ def run(opts: RunOptions) -> int:
     except AlreadyRunning as exc:
         print(f"adcs run: {exc}", file=sys.stderr)
         return 2
-    except (BusUrlError, LinkError, OSError) as exc:
+    except (BusUrlError, LinkError, LinkUrlError, OSError) as exc:
         print(f"adcs run: cannot start: {exc}", file=sys.stderr)
         return 2
     stats = process.run()

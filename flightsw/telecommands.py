@@ -167,11 +167,13 @@ class Telecommands:
             reply = getattr(self, "_" + command.name)(body)
             if command.changes_state and command.logged:
                 log.info("accepted %s", _summary(body))
+                self.thread.event("UPLOAD_ACCEPTED", "INFO", f"accepted {_summary(body)}")
             return reply
         except (CommandError, ConfigError, TleError, StateError, StorageError, NotPersisted) as e:
             self.refused += 1
             if body.get("cmd") in COMMANDS and COMMANDS[body["cmd"]].changes_state:
                 log.warning("refused %s: %s", _summary(body), e)
+                self.thread.event("UPLOAD_REFUSED", "LOW", f"refused {_summary(body)}: {e}")
             return {"ok": False, "error": str(e)}
         except Exception as exc:  # a bug must not end the server thread, nor hide
             self.internal_errors += 1

@@ -125,6 +125,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             utc_start=args.utc_start,
             operator_users=tuple(args.operator_user),
             operator_groups=tuple(args.operator_group),
+            tm=args.tm,
+            tc=args.tc,
         )
     )
 
@@ -231,6 +233,9 @@ def cmd_hk(args: argparse.Namespace) -> int:
             f"(from {utc_iso(rows[-1].t)}: --since {rows[-1].t + 1e-3:.3f})",
             file=sys.stderr,
         )
+    if args.packets:
+        written = write_packets(rows, args.packets)
+        print(f"adcs hk: {written} packets of {len(rows)} records in {args.packets}", file=sys.stderr)
     if args.plot:
         from tools.hkplot import plot_housekeeping
 
@@ -248,6 +253,27 @@ def cmd_hk(args: argparse.Namespace) -> int:
                 f"{utc_iso(r.t)} tick={r.tick} mode={r.mode} pic={r.pic_mode} "
                 f"error=0x{(r.error or 0):04X} q={q}"
             )
+    return 0
+
+
+def write_packets(rows, path: str) -> int:
+    """Stored records as the packets the ground link sends of them, one after another."""
+    from flightsw.ground.service import GroundService
+
+    packets: list[bytes] = []
+    ground = GroundService(packets.append, lambda body: {"ok": False}, lambda: 0.0)
+    with open(path, "wb") as f:
+        for r in rows:
+            ground.tick(r)
+            f.write(b"".join(packets))
+            packets.clear()
+    return ground.counts["tm"]
+
+
+def cmd_xtce(args: argparse.Namespace) -> int:
+    from flightsw.ground import xtce_text
+
+    sys.stdout.write(xtce_text())
     return 0
 
 
@@ -574,6 +600,18 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--db", metavar="PATH", help="housekeeping database (SQLite)")
     run.add_argument("--socket", metavar="PATH", help="DHCS command socket (Unix domain)")
     run.add_argument(
+        "--tm",
+        metavar="URL",
+        help="ground link, telemetry out as CCSDS/PUS packets: udp://HOST:PORT (datagrams "
+        "sent there) or tcp://HOST:PORT (served to whoever connects); see 'adcs xtce'",
+    )
+    run.add_argument(
+        "--tc",
+        metavar="URL",
+        help="ground link, telecommands in as CCSDS/PUS packets: udp://HOST:PORT (received "
+        "there) or tcp://HOST:PORT (a server there); verification reports go out on --tm",
+    )
+    run.add_argument(
         "--state-dir",
         metavar="DIR",
         help="where the ground state (commanded mode, flight plan) and, without --config, "
@@ -759,6 +797,12 @@ def build_parser() -> argparse.ArgumentParser:
     hk.add_argument("--json", action="store_true", help="one JSON object per record")
     hk.add_argument("--plot", metavar="PATH.png", help="draw a page in engineering units")
     hk.add_argument(
+        "--packets",
+        metavar="FILE",
+        help="write the records as CCSDS packets (housekeeping and ADS, as the ground link "
+        "sends them; decode with 'adcs xtce')",
+    )
+    hk.add_argument(
         "--since", type=utc_time, metavar="TIME", help="from this UTC (Unix s or ISO 8601)"
     )
     hk.add_argument(
@@ -768,6 +812,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--limit", type=int, default=1_000_000, help="records at most (said when reached)"
     )
     hk.set_defaults(handler=cmd_hk)
+
+    xt = sub.add_parser(
+        "xtce",
+        help="print the XTCE mission database of the ground link's packets (CCSDS 660.0)",
+    )
+    xt.set_defaults(handler=cmd_xtce)
 
     cmd = sub.add_parser("cmd", help="send DHCS commands to a running 'adcs run'")
     cmd.add_argument(
