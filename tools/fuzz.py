@@ -584,6 +584,110 @@ def fuzz_link_loss(n: int, rng: random.Random) -> Counter[str]:
 
 # --- all of them ------------------------------------------------------------------------------
 
+# --- telecommand packets on the ground link ----------------------------------------------------
+
+
+def tc_examples(seq: int = 0) -> list[bytes]:
+    """One valid telecommand of every kind (PUS-C, CRC), numbered from ``seq``."""
+    from flightsw.ground.service import telecommand
+
+    values = {
+        "mode": {"mode": "DT"},
+        "config_set": {"key": "ads.ekf.q_rate", "value": "1e-10"},
+        "tle_upload": dict(zip(("line1", "line2"), cfgmod.DEFAULT_TLE, strict=True)),
+        "blacklist": {"kind": "sun", "number": 2, "off": False},
+        "panels": {f"panel_{i}": 0.1 * i for i in range(1, 6)},
+        "plan_add": {"start": 1.0e9, "end": 1.0e9 + 600, "lat": 57.0, "lon": 10.0},
+        "plan_delete": {"id": 1},
+    }
+    return [telecommand(name, v, seq + k) for k, (name, v) in enumerate(values.items())]
+
+
+def tc_packet(rng: random.Random, seq: int) -> bytes:
+    """A hostile telecommand: a valid one mutated (half of them with the length and the CRC
+    made right again, so that they reach the checks behind them), its sequence count
+    replayed, or random bytes."""
+    from fastcrc import crc16
+
+    kind = rng.random()
+    if kind < 0.1:
+        return random_bytes(rng, 64)
+    example = rng.choice(tc_examples(seq))
+    if kind < 0.2:
+        return example  # valid: counts on, or (below) a replay of an old count
+    if kind < 0.3:
+        return rng.choice(tc_examples(rng.randrange(max(seq, 1))))
+    bad = mutate(example, rng)
+    if kind < 0.65 and len(bad) > 8:
+        body = bytearray(bad[:-2])
+        body[4:6] = (len(bad) - 7).to_bytes(2, "big")
+        bad = bytes(body) + crc16.ibm_3740(bytes(body)).to_bytes(2, "big")
+    return bad
+
+
+def check_tc(ground, reports: list[bytes], handled: list[dict], packet: bytes) -> str:
+    """One telecommand: exactly one acceptance report (1,1 or 1,2); a refusal has a known
+    failure code and a reason, and nothing was handed to the flight software; an
+    acceptance is followed by start (1,3) and completion (1,7 or 1,8)."""
+    from spacepackets.ecss.tm import PusTm
+
+    from flightsw.ground import packets as pk
+
+    reports.clear()
+    before = len(handled)
+    ground.telecommand(packet)
+    tms = [PusTm.unpack(r, pk.TIME_LEN) for r in reports]
+    subtypes = [t.message_subtype for t in tms]
+    if subtypes == [2]:
+        data = tms[0].source_data
+        code = int.from_bytes(data[4:6], "big")
+        if code not in {int(f) for f in pk.Failure} or data[6] == 0:
+            raise Finding(f"{packet.hex()}: refusal without a code or a reason: {data.hex()}")
+        if len(handled) != before:
+            raise Finding(f"{packet.hex()}: refused, yet handed to the flight software")
+        return f"refused {pk.Failure(code).name}"
+    if subtypes not in ([1, 3, 7], [1, 3, 8]) or len(handled) != before + 1:
+        raise Finding(f"{packet.hex()}: reports {subtypes}, {len(handled) - before} requests")
+    return "completed" if subtypes[-1] == 7 else "failed in the flight software"
+
+
+def fuzz_telecommands(n: int, rng: random.Random) -> Counter[str]:
+    """Hostile packets into the ground link of a ticking flight thread: each verified by
+    :func:`check_tc`; whatever was refused changed nothing (configuration and commanded
+    mode compared), and the thread ticks between them without a failure."""
+    from flightsw.ground.service import GroundService
+
+    clock, thread = _ticking_thread()
+    commands = Telecommands(thread)
+    handled: list[dict] = []
+    reports: list[bytes] = []
+
+    def handle(body: dict) -> dict:
+        handled.append(body)
+        return commands.handle(body)
+
+    ground = GroundService(reports.append, handle, thread.utc_now)
+    out: Counter[str] = Counter()
+    seq = 0
+    for k in range(n):
+        before = (thread.uplink.config, thread.uplink.ground)
+        outcome = check_tc(ground, reports, handled, tc_packet(rng, seq))
+        if outcome.startswith("refused") and (thread.uplink.config, thread.uplink.ground) != before:
+            raise Finding(f"{outcome}, yet the configuration or ground state changed")
+        if ground.sequence.last is not None:
+            seq = ground.sequence.last + 1
+        out[outcome] += 1
+        if k % 500 == 0:
+            clock.advance(1.0)
+            thread.tick(Tick(thread.last.tick + 1, clock.now(), clock.now()))
+            if thread.last.failure is not None or thread.last.ads is None:
+                raise Finding(f"the tick after {k} telecommands failed: {thread.last.failure}")
+            thread.modes.plan.clear()
+            thread.uplink.ground = GroundState()
+            thread.uplink.config = cfgmod.AdcsConfig()  # back to a config that flies
+    return out
+
+
 BOUNDARIES: dict[str, tuple[Callable[[int, random.Random], Counter[str]], float]] = {
     # boundary: (fuzzer, share of the inputs)
     "i2c_frames": (fuzz_i2c, 0.3),
@@ -595,6 +699,7 @@ BOUNDARIES: dict[str, tuple[Callable[[int, random.Random], Counter[str]], float]
     "config_writes": (fuzz_config_writes, 0.02),
     "full_disk": (fuzz_full_disk, 0.03),
     "link_loss": (fuzz_link_loss, 0.04),
+    "telecommand_packets": (fuzz_telecommands, 0.1),
 }
 
 
@@ -615,3 +720,33 @@ def fuzz_all(inputs: int = 1_000_000, seed: int = 6) -> dict:
         }
         out["inputs"] += n
     return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    import logging
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m tools.fuzz", description="fuzz one boundary")
+    ap.add_argument("boundary", choices=list(BOUNDARIES), help="the input boundary")
+    ap.add_argument("--inputs", type=int, default=100_000, help="how many (default: %(default)s)")
+    ap.add_argument("--seed", type=int, default=6, help="the random seed")
+    args = ap.parse_args(argv)
+    logging.getLogger("adcs").setLevel(logging.CRITICAL)
+    started = time.perf_counter()
+    outcomes = BOUNDARIES[args.boundary][0](args.inputs, random.Random(args.seed))
+    out = {
+        "boundary": args.boundary,
+        "inputs": args.inputs,
+        "findings": 0,
+        "outcomes": dict(sorted(outcomes.items())),
+        "wall_s": round(time.perf_counter() - started, 1),
+    }
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

@@ -586,6 +586,7 @@
               <SplinePoint raw="3675.0" calibrated="98.01575886197139"/>
               <SplinePoint raw="3682.0" calibrated="99.02282303952006"/>
               <SplinePoint raw="3688.0" calibrated="99.91135283969305"/>
+              <SplinePoint raw="4096.0" calibrated="160.33137925145633"/>
             </SplineCalibrator>
           </DefaultCalibrator>
         </IntegerDataEncoding>
@@ -738,6 +739,7 @@
               <SplinePoint raw="3675.0" calibrated="98.01575886197139"/>
               <SplinePoint raw="3682.0" calibrated="99.02282303952006"/>
               <SplinePoint raw="3688.0" calibrated="99.91135283969305"/>
+              <SplinePoint raw="4096.0" calibrated="160.33137925145633"/>
             </SplineCalibrator>
           </DefaultCalibrator>
         </IntegerDataEncoding>
@@ -890,6 +892,7 @@
               <SplinePoint raw="3675.0" calibrated="98.01575886197139"/>
               <SplinePoint raw="3682.0" calibrated="99.02282303952006"/>
               <SplinePoint raw="3688.0" calibrated="99.91135283969305"/>
+              <SplinePoint raw="4096.0" calibrated="160.33137925145633"/>
             </SplineCalibrator>
           </DefaultCalibrator>
         </IntegerDataEncoding>
@@ -1042,6 +1045,7 @@
               <SplinePoint raw="3675.0" calibrated="98.01575886197139"/>
               <SplinePoint raw="3682.0" calibrated="99.02282303952006"/>
               <SplinePoint raw="3688.0" calibrated="99.91135283969305"/>
+              <SplinePoint raw="4096.0" calibrated="160.33137925145633"/>
             </SplineCalibrator>
           </DefaultCalibrator>
         </IntegerDataEncoding>
@@ -1194,6 +1198,7 @@
               <SplinePoint raw="3675.0" calibrated="98.01575886197139"/>
               <SplinePoint raw="3682.0" calibrated="99.02282303952006"/>
               <SplinePoint raw="3688.0" calibrated="99.91135283969305"/>
+              <SplinePoint raw="4096.0" calibrated="160.33137925145633"/>
             </SplineCalibrator>
           </DefaultCalibrator>
         </IntegerDataEncoding>
@@ -1346,6 +1351,7 @@
               <SplinePoint raw="3675.0" calibrated="98.01575886197139"/>
               <SplinePoint raw="3682.0" calibrated="99.02282303952006"/>
               <SplinePoint raw="3688.0" calibrated="99.91135283969305"/>
+              <SplinePoint raw="4096.0" calibrated="160.33137925145633"/>
             </SplineCalibrator>
           </DefaultCalibrator>
         </IntegerDataEncoding>

@@ -173,7 +173,12 @@ def temperature_points(tolerance_c: float = SPLINE_TOLERANCE_C) -> tuple[tuple[f
                 break
             b += 1
         points.append(b)
-    return tuple((float(c), float(t[c])) for c in points)
+    curve = [(float(c), float(t[c])) for c in points]
+    # one point more, past the ADC's last count on the last segment's line: no count falls
+    # on the spline's end, where space-packet-parser 6.2 fails (raw == the last point)
+    (x0, y0), (x1, y1) = curve[-2:]
+    end = float(board.ADC_COUNTS)
+    return (*curve, (end, y1 + (y1 - y0) / (x1 - x0) * (end - x1)))
 
 
 def _sample_fields() -> tuple[Field, ...]:
@@ -309,7 +314,8 @@ class Failure(IntEnum):
 
 # The telecommands: (subtype, the request's name, its arguments). The fields are those of
 # the request (flightsw.telecommands.COMMANDS) under the same names.
-BLACKLIST_KINDS = ("sun", "panel", "mag", "coil")
+SENSOR_COUNTS = {"sun": 6, "panel": 5, "mag": 3, "coil": 3}  # numbered from 1 in housekeeping
+BLACKLIST_KINDS = tuple(SENSOR_COUNTS)
 COMMAND_MODES = ("FS", "DT", "PS", "CAM")
 _TIME = (0.0, 2.0**32)
 TELECOMMANDS = (
@@ -480,6 +486,12 @@ def check_arguments(kind: PacketKind, raw: dict[str, Any]) -> dict[str, Any]:
                 f"{kind.name}: {f.name} {v} is outside {f.valid[0]:g}..{f.valid[1]:g}",
             )
         values[f.name] = v
+    if kind.name == "blacklist" and values["number"] > SENSOR_COUNTS[values["kind"]]:
+        raise DecodeError(
+            Failure.BAD_ARGUMENT,
+            f"blacklist: {values['kind']} sensors are numbered 1-{SENSOR_COUNTS[values['kind']]}, "
+            f"got {values['number']}",
+        )
     return values
 
 
