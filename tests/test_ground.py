@@ -61,8 +61,12 @@ def test_the_shipped_xtce_is_the_one_the_packet_tables_generate():
 def flown_records(tmp_path, ticks: int = 600) -> list[HkRecord]:
     """What a flight process stores in ``ticks`` seconds on sim://."""
     opts = RunOptions(
-        bus="sim://", db=str(tmp_path / "flown.db"), state_dir=str(tmp_path / "st"),
-        simulated_clock=True, duration=ticks, quiet=True,
+        bus="sim://",
+        db=str(tmp_path / "flown.db"),
+        state_dir=str(tmp_path / "st"),
+        simulated_clock=True,
+        duration=ticks,
+        quiet=True,
     )
     FlightProcess(opts).run()
     from flightsw.hkstore import HousekeepingReader
@@ -95,10 +99,18 @@ def drawn_record(rng: random.Random, t: float, tick: int) -> HkRecord:
         "albedo_scale": round(rng.uniform(0.5, 2.0), 4),
     }
     return HkRecord(
-        t=t, tick=tick, mode=rng.choice([m.value for m in ObcMode]),
+        t=t,
+        tick=tick,
+        mode=rng.choice([m.value for m in ObcMode]),
         pic_mode=None if samples is None else rng.choice([m.name for m in p.Mode]),
-        error=rng.randrange(256), raw=None, samples=samples, q=q, w=w, validity=validity,
-        lateness=rng.uniform(0, 0.2), bus={"transactions": tick * 2, "failures": rng.randrange(9)},
+        error=rng.randrange(256),
+        raw=None,
+        samples=samples,
+        q=q,
+        w=w,
+        validity=validity,
+        lateness=rng.uniform(0, 0.2),
+        bus={"transactions": tick * 2, "failures": rng.randrange(9)},
     )
 
 
@@ -143,8 +155,13 @@ def check_ads(ads: dict, j: dict) -> None:
             assert near(ads[f"rate_{axis}"], math.degrees(j["w"][i]), pk.RATE_SCALE_DEG_S / 2)
     assert ads["source"] == v.get("source", "none")
     assert ads["operation"] == v.get("operation", "primary")
-    for name, key in (("sun_valid", "sun"), ("field_valid", "field"), ("eclipse", "eclipse"),
-                      ("albedo_visible", "albedo"), ("ekf_converged", "ekf_converged")):
+    for name, key in (
+        ("sun_valid", "sun"),
+        ("field_valid", "field"),
+        ("eclipse", "eclipse"),
+        ("albedo_visible", "albedo"),
+        ("ekf_converged", "ekf_converged"),
+    ):
         assert ads[name] == bool(v.get(key))
     assert near(ads["albedo_scale"], v.get("albedo_scale", 1.0), 1e-6)
 
@@ -162,7 +179,7 @@ def test_ten_thousand_records_decode_from_the_xtce_alone_to_what_hk_json_says(tm
     rng = random.Random(26)
     flown = flown_records(tmp_path)
     store = HousekeepingStore(tmp_path / "hk.db")
-    for k, r in enumerate(flown):
+    for r in flown:
         store.append(r)
     for k in range(len(flown), 10_000):
         store.append(drawn_record(rng, EPOCH + k, k))
@@ -176,7 +193,9 @@ def test_ten_thousand_records_decode_from_the_xtce_alone_to_what_hk_json_says(tm
     packets = split_packets(open(out, "rb").read())
     assert len(packets) == 20_000
     errors = 0
-    for j, (hk_packet, ads_packet) in zip(records, zip(packets[::2], packets[1::2]), strict=True):
+    for j, (hk_packet, ads_packet) in zip(
+        records, zip(packets[::2], packets[1::2], strict=True), strict=True
+    ):
         hk, ads = decode(d, hk_packet), decode(d, ads_packet)
         assert hk["ccsds_apid"] == pk.APID_HK and ads["ccsds_apid"] == pk.APID_ADS
         assert hk["time_seconds"] + hk["time_fraction"] / 65536 == pytest.approx(j["t"], abs=1e-4)
@@ -194,8 +213,9 @@ def test_ten_thousand_records_decode_from_the_xtce_alone_to_what_hk_json_says(tm
 
 def test_events_and_verification_reports_decode_from_the_xtce():
     sent: list[bytes] = []
-    g = GroundService(sent.append, lambda body: {"ok": False, "error": "no such plan entry 7"},
-                      lambda: EPOCH)
+    g = GroundService(
+        sent.append, lambda body: {"ok": False, "error": "no such plan entry 7"}, lambda: EPOCH
+    )
     g.event("MODE_CHANGE", "INFO", "mode FS -> DT (E): DHCS command")
     g.event("FAULT", "HIGH", "attitude board lost: " + "x" * 300)
     g.telecommand(telecommand("plan_delete", {"id": 7}, 40))
@@ -263,18 +283,23 @@ BAD = {
     "wrong APID": (lambda: telecommand("mode", {"mode": "DT"}, 1, apid=7), pk.Failure.ILLEGAL_APID),
     "short": (lambda: telecommand("mode", {"mode": "DT"}, 1)[:9], pk.Failure.BAD_LENGTH),
     "longer than its header": (
-        lambda: telecommand("mode", {"mode": "DT"}, 1) + b"\0", pk.Failure.BAD_LENGTH,
+        lambda: telecommand("mode", {"mode": "DT"}, 1) + b"\0",
+        pk.Failure.BAD_LENGTH,
     ),
     "bad CRC": (
-        lambda: telecommand("mode", {"mode": "DT"}, 1)[:-1] + b"\x55", pk.Failure.BAD_CRC,
+        lambda: telecommand("mode", {"mode": "DT"}, 1)[:-1] + b"\x55",
+        pk.Failure.BAD_CRC,
     ),
     "a telemetry packet": (
         lambda: with_crc(bytes([0x08]) + telecommand("mode", {"mode": "DT"}, 1)[1:-2]),
         pk.Failure.BAD_HEADER,
     ),
     "unknown command": (
-        lambda: with_crc(telecommand("mode", {"mode": "DT"}, 1)[:8] + b"\x63"
-                         + telecommand("mode", {"mode": "DT"}, 1)[9:-2]),
+        lambda: with_crc(
+            telecommand("mode", {"mode": "DT"}, 1)[:8]
+            + b"\x63"
+            + telecommand("mode", {"mode": "DT"}, 1)[9:-2]
+        ),
         pk.Failure.ILLEGAL_COMMAND,
     ),
     "mode out of range": (
@@ -286,8 +311,9 @@ BAD = {
         pk.Failure.BAD_ARGUMENT,
     ),
     "latitude out of range": (
-        lambda: telecommand("plan_add", {"start": EPOCH + 100, "end": EPOCH + 700,
-                                         "lat": 91.0, "lon": 10.0}, 1),
+        lambda: telecommand(
+            "plan_add", {"start": EPOCH + 100, "end": EPOCH + 700, "lat": 91.0, "lon": 10.0}, 1
+        ),
         pk.Failure.BAD_ARGUMENT,
     ),
     "panel current not finite": (
@@ -295,8 +321,11 @@ BAD = {
         pk.Failure.BAD_ARGUMENT,
     ),
     "string without its NUL": (
-        lambda: with_crc(telecommand("config_set", {"key": "a", "value": "b"}, 1)[:11]
-                         + b"k" * 64 + telecommand("config_set", {"key": "a", "value": "b"}, 1)[75:-2]),
+        lambda: with_crc(
+            telecommand("config_set", {"key": "a", "value": "b"}, 1)[:11]
+            + b"k" * 64
+            + telecommand("config_set", {"key": "a", "value": "b"}, 1)[75:-2]
+        ),
         pk.Failure.BAD_ARGUMENT,
     ),
 }
@@ -345,8 +374,10 @@ def hostile_telecommands(n: int) -> None:
     outcomes = fuzz.fuzz_telecommands(n, random.Random(26))  # raises a Finding on a fault
     assert sum(outcomes.values()) == n
     refused = {k for k in outcomes if k.startswith("refused")}
-    assert {f"refused {f.name}" for f in pk.Failure} - refused <= {"refused REFUSED",
-                                                                 "refused INTERNAL"}
+    assert {f"refused {f.name}" for f in pk.Failure} - refused <= {
+        "refused REFUSED",
+        "refused INTERNAL",
+    }
     assert outcomes["completed"] > 0
 
 
@@ -370,8 +401,11 @@ def udp_socket() -> socket.socket:
 
 
 def flight_process(tmp_path, tm: str, tc: str) -> FlightProcess:
-    return FlightProcess(RunOptions(bus="sim://", state_dir=str(tmp_path), simulated_clock=True,
-                                    quiet=True, tm=tm, tc=tc))
+    return FlightProcess(
+        RunOptions(
+            bus="sim://", state_dir=str(tmp_path), simulated_clock=True, quiet=True, tm=tm, tc=tc
+        )
+    )
 
 
 def tick(process: FlightProcess, n: int) -> None:
@@ -393,8 +427,9 @@ def read_packets(sock: socket.socket, n: int, apid: int | None = None) -> list[P
 def test_udp_link_carries_telemetry_and_a_telecommand_with_its_reports(tmp_path):
     ground = udp_socket()
     tc_port = fuzz_free_udp_port()
-    process = flight_process(tmp_path, f"udp://127.0.0.1:{ground.getsockname()[1]}",
-                             f"udp://127.0.0.1:{tc_port}")
+    process = flight_process(
+        tmp_path, f"udp://127.0.0.1:{ground.getsockname()[1]}", f"udp://127.0.0.1:{tc_port}"
+    )
     try:
         tick(process, 3)
         apids: list[int] = []
@@ -465,8 +500,23 @@ def test_tcp_links_serve_the_stream_and_frame_telecommands_by_their_length(tmp_p
 
 
 def test_a_ground_link_url_that_cannot_work_is_refused_at_start(tmp_path, capsys):
-    assert cli.main(["run", "--bus", "sim://", "--state-dir", str(tmp_path), "--duration", "1",
-                     "--simulated-clock", "--tm", "ftp://x:1"]) == 2
+    assert (
+        cli.main(
+            [
+                "run",
+                "--bus",
+                "sim://",
+                "--state-dir",
+                str(tmp_path),
+                "--duration",
+                "1",
+                "--simulated-clock",
+                "--tm",
+                "ftp://x:1",
+            ]
+        )
+        == 2
+    )
     assert "udp://HOST:PORT or tcp://HOST:PORT" in capsys.readouterr().err
 
 
@@ -481,10 +531,27 @@ def test_yamcs_shows_a_ten_minute_run_with_units_and_verifies_a_mode_command(tmp
 
     with Yamcs(tmp_path / "yamcs") as y:
         run = subprocess.Popen(
-            [sys.executable, "-m", "tools.cli", "run", "--bus", "sim://", "--speed", "40",
-             "--duration", "600", "--state-dir", str(tmp_path / "st"), "--quiet",
-             "--tm", f"udp://127.0.0.1:{y.tm_port}", "--tc", f"udp://127.0.0.1:{y.tc_port}"],
-            stderr=subprocess.PIPE, text=True,
+            [
+                sys.executable,
+                "-m",
+                "tools.cli",
+                "run",
+                "--bus",
+                "sim://",
+                "--speed",
+                "40",
+                "--duration",
+                "600",
+                "--state-dir",
+                str(tmp_path / "st"),
+                "--quiet",
+                "--tm",
+                f"udp://127.0.0.1:{y.tm_port}",
+                "--tc",
+                f"udp://127.0.0.1:{y.tc_port}",
+            ],
+            stderr=subprocess.PIPE,
+            text=True,
         )
         try:
             client = YamcsClient(y.address)
@@ -497,9 +564,7 @@ def test_yamcs_shows_a_ten_minute_run_with_units_and_verifies_a_mode_command(tmp
                 time.sleep(0.2)
             else:
                 pytest.fail("no telemetry reached Yamcs")
-            command = processor.create_command_connection().issue(
-                "/ADCS/mode", args={"mode": "DT"}
-            )
+            command = processor.create_command_connection().issue("/ADCS/mode", args={"mode": "DT"})
             command.await_complete(timeout=60)
             assert command.is_success(), command.error
             stages = command.acknowledgments
@@ -526,6 +591,10 @@ def test_yamcs_shows_a_ten_minute_run_with_units_and_verifies_a_mode_command(tmp
 
         day = dt.datetime(2003, 6, 21, tzinfo=dt.UTC)
         archive = client.get_archive("adcs")
-        stored = sum(1 for _ in archive.list_packets(name="/ADCS/hk", start=day,
-                                                     stop=day + dt.timedelta(days=1)))
+        stored = sum(
+            1
+            for _ in archive.list_packets(
+                name="/ADCS/hk", start=day, stop=day + dt.timedelta(days=1)
+            )
+        )
         assert stored >= 590  # UDP: a datagram may be lost; the run has 599 ticks

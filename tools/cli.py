@@ -237,7 +237,9 @@ def cmd_hk(args: argparse.Namespace) -> int:
         )
     if args.packets:
         written = write_packets(rows, args.packets)
-        print(f"adcs hk: {written} packets of {len(rows)} records in {args.packets}", file=sys.stderr)
+        print(
+            f"adcs hk: {written} packets of {len(rows)} records in {args.packets}", file=sys.stderr
+        )
     if args.plot:
         from tools.hkplot import plot_housekeeping
 

@@ -725,7 +725,6 @@ def fuzz_all(inputs: int = 1_000_000, seed: int = 6) -> dict:
 def main(argv: list[str] | None = None) -> int:
     import argparse
     import logging
-    import sys
 
     ap = argparse.ArgumentParser(prog="python -m tools.fuzz", description="fuzz one boundary")
     ap.add_argument("boundary", choices=list(BOUNDARIES), help="the input boundary")

@@ -71,8 +71,24 @@ def build():
         short_description="CCSDS space packet, PUS-C TM secondary header, CUC time",
         entries=[
             m.ParameterEntry(p)
-            for p in (version, ptype, sec, apid, flags, seq, length, pus_version, time_ref,
-                      service, subtype, counter, destination, pfield, coarse, fine)
+            for p in (
+                version,
+                ptype,
+                sec,
+                apid,
+                flags,
+                seq,
+                length,
+                pus_version,
+                time_ref,
+                service,
+                subtype,
+                counter,
+                destination,
+                pfield,
+                coarse,
+                fine,
+            )
         ],
     )
 
@@ -171,7 +187,10 @@ def build():
 
 def _commands(m, system, ack_apid, ack_seq, subtype, code, reason) -> None:
     tc_apid = m.IntegerArgument(
-        name="apid", signed=False, encoding=m.uint11_t, default=pk.APID_TC,
+        name="apid",
+        signed=False,
+        encoding=m.uint11_t,
+        default=pk.APID_TC,
         short_description="the ADCS's telecommand APID",
     )
     tc_service = m.IntegerArgument(name="service", signed=False, encoding=m.uint8_t)
@@ -217,9 +236,7 @@ def _commands(m, system, ack_apid, ack_seq, subtype, code, reason) -> None:
     base.execution_verifiers.append(
         m.ExecutionVerifier(check=m.AlgorithmCheck(stage(3)), timeout=10, name="Started")
     )
-    base.complete_verifiers.append(
-        m.CompleteVerifier(check=m.AlgorithmCheck(stage(7)), timeout=30)
-    )
+    base.complete_verifiers.append(m.CompleteVerifier(check=m.AlgorithmCheck(stage(7)), timeout=30))
 
     for kind in pk.TELECOMMANDS:
         arguments = [_argument(m, f) for f in kind.fields]
@@ -242,7 +259,8 @@ def _argument(m, f: pk.Field):
         return m.BooleanArgument(**common, encoding=m.uint8_t, default=False)
     if f.kind == "enum":
         return m.EnumeratedArgument(
-            **common, choices=list(zip(f.enum_values(), f.choices, strict=True)),
+            **common,
+            choices=list(zip(f.enum_values(), f.choices, strict=True)),
             encoding=m.uint8_t,
         )
     lo, hi = f.valid if f.valid is not None else (None, None)
@@ -280,7 +298,9 @@ def generate() -> str:
     )
     # pymdb names every verifier's algorithm "Unnamed"; Yamcs runs them side by side by name
     for stage in VERIFIER_STAGES:
-        text = text.replace('<CustomAlgorithm name="Unnamed">', f'<CustomAlgorithm name="{stage}">', 1)
+        text = text.replace(
+            '<CustomAlgorithm name="Unnamed">', f'<CustomAlgorithm name="{stage}">', 1
+        )
     if 'name="Unnamed"' in text:
         raise AssertionError("an algorithm left unnamed")
     return text

@@ -136,7 +136,7 @@ def _mag_fields() -> tuple[Field, ...]:
     for col, sample in enumerate(p.SAMPLE_NAMES[:3]):
         row = int(np.flatnonzero(board.MAG_TO_SCB[:, col])[0])
         sign = float(board.MAG_TO_SCB[row, col])
-        poly = _line(lambda c: sign * board.counts_to_tesla(c) * 1e6)
+        poly = _line(lambda c, sign=sign: sign * board.counts_to_tesla(c) * 1e6)
         axis = "xyz"[row]
         fields.append(
             Field(
@@ -187,16 +187,26 @@ def _sample_fields() -> tuple[Field, ...]:
     spline = temperature_points()
     mag = _mag_fields()
     suns = tuple(
-        Field(f"sun_current_{i}", "uint16", "mA", f"sun sensor {i} photocurrent, before "
-              "calibration and temperature compensation", poly=sun)
+        Field(
+            f"sun_current_{i}",
+            "uint16",
+            "mA",
+            f"sun sensor {i} photocurrent, before calibration and temperature compensation",
+            poly=sun,
+        )
         for i in range(1, 7)
     )
     coils = tuple(
         Field(f"coil_current_{a}", "uint16", "mA", f"coil {a} current", poly=coil) for a in "xyz"
     )
     temps = tuple(
-        Field(f"temperature_{i}", "uint16", "degC", f"sun sensor {i} temperature (no value: "
-              "no thermistor answers)", spline=spline)
+        Field(
+            f"temperature_{i}",
+            "uint16",
+            "degC",
+            f"sun sensor {i} temperature (no value: no thermistor answers)",
+            spline=spline,
+        )
         for i in range(1, 7)
     )
     return mag + suns + coils + temps
@@ -216,9 +226,7 @@ HK = PacketKind(
     (
         Field("tick", "uint32", doc="tick number since the flight process started"),
         Field("obc_mode", "enum", doc="the OBC's mode (fig. 2.3)", choices=OBC_MODES),
-        Field(
-            "pic_mode", "enum", doc="the PIC's mode", choices=PIC_MODES, values=PIC_MODE_VALUES
-        ),
+        Field("pic_mode", "enum", doc="the PIC's mode", choices=PIC_MODES, values=PIC_MODE_VALUES),
         Field("error", "uint8", doc="the PIC's error flags (table G.1 position 1)"),
         Field("samples_valid", "bool", doc="the housekeeping frame was read this tick"),
         *_sample_fields(),
@@ -243,14 +251,23 @@ ADS = PacketKind(
         Field("ads_tick", "uint32", doc="tick number"),
         Field("attitude_valid", "bool", doc="an attitude estimate exists"),
         *(
-            Field(f"q{i}", "int16", doc=f"quaternion component {i} (ECI to SCB, scalar last)",
-                  poly=(0.0, Q_SCALE))
+            Field(
+                f"q{i}",
+                "int16",
+                doc=f"quaternion component {i} (ECI to SCB, scalar last)",
+                poly=(0.0, Q_SCALE),
+            )
             for i in range(1, 5)
         ),
         Field("rate_valid", "bool", doc="a rate estimate exists"),
         *(
-            Field(f"rate_{a}", "int32", "deg/s", f"body rate about SCB {a}",
-                  poly=(0.0, RATE_SCALE_DEG_S))
+            Field(
+                f"rate_{a}",
+                "int32",
+                "deg/s",
+                f"body rate about SCB {a}",
+                poly=(0.0, RATE_SCALE_DEG_S),
+            )
             for a in "xyz"
         ),
         Field("source", "enum", doc="the selector's source", choices=SOURCES),
@@ -290,8 +307,13 @@ EVENT = PacketKind(
     EVENT_SERVICE,
     0,  # 1-4: the severity
     (
-        Field("event_id", "enum", doc="what happened", choices=tuple(e.name for e in Event),
-              values=tuple(int(e) for e in Event)),
+        Field(
+            "event_id",
+            "enum",
+            doc="what happened",
+            choices=tuple(e.name for e in Event),
+            values=tuple(int(e) for e in Event),
+        ),
         Field("event_text", "string", doc="the event in words, as the journal has it"),
     ),
     "an event; the PUS subtype is its severity (1 info, 2 low, 3 medium, 4 high)",
@@ -356,8 +378,12 @@ TELECOMMANDS = (
         4,
         (
             Field("kind", "enum", choices=BLACKLIST_KINDS, doc="the kind of sensor"),
-            Field("number", "uint8", doc="the sensor, numbered from 1 as housekeeping names it",
-                  valid=(1, 6)),
+            Field(
+                "number",
+                "uint8",
+                doc="the sensor, numbered from 1 as housekeeping names it",
+                valid=(1, 6),
+            ),
             Field("off", "bool", doc="take it back"),
         ),
         "exclude a sensor, or take it back",
@@ -439,7 +465,9 @@ def unpack_fields(kind: PacketKind, data: bytes) -> dict[str, Any]:
                 raise DecodeError(Failure.BAD_LENGTH, f"{kind.name}: {f.name} is cut short")
             text, nul, _ = data[at : at + f.size].partition(b"\0")
             if not nul:
-                raise DecodeError(Failure.BAD_ARGUMENT, f"{kind.name}: {f.name} is not ended by NUL")
+                raise DecodeError(
+                    Failure.BAD_ARGUMENT, f"{kind.name}: {f.name} is not ended by NUL"
+                )
             try:
                 values[f.name] = text.decode("utf-8")
             except UnicodeDecodeError:

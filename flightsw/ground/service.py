@@ -132,8 +132,14 @@ class GroundService:
         self._lock = threading.Lock()  # the counters, and one telecommand at a time
         self._seq: dict[int, int] = {}
         self._type_counter: dict[tuple[int, int, int], int] = {}
-        self.counts = {"tm": 0, "tc_accepted": 0, "tc_rejected": 0, "tc_completed": 0,
-                       "tc_failed": 0, "send_errors": 0}
+        self.counts = {
+            "tm": 0,
+            "tc_accepted": 0,
+            "tc_rejected": 0,
+            "tc_completed": 0,
+            "tc_failed": 0,
+            "send_errors": 0,
+        }
 
     # --- telemetry --------------------------------------------------------------------------
 
@@ -174,8 +180,9 @@ class GroundService:
 
     def event(self, event: str, severity: str, text: str) -> None:
         data = pk.pack_fields(pk.EVENT, {"event_id": int(pk.Event[event]), "event_text": text})
-        self._emit(pk.APID_EVENT, pk.EVENT_SERVICE, int(pk.Severity[severity]), data,
-                   self.utc_now())
+        self._emit(
+            pk.APID_EVENT, pk.EVENT_SERVICE, int(pk.Severity[severity]), data, self.utc_now()
+        )
 
     # --- telecommands -----------------------------------------------------------------------
 
@@ -202,12 +209,17 @@ class GroundService:
         except Rejected as r:
             self.counts["tc_rejected"] += 1
             log.warning("telecommand refused (%s): %s", r.failure.name, r.reason)
-            self._report(req, MessageSubtype.TM_ACCEPTANCE_FAILURE, failure_data(r.failure, r.reason))
+            self._report(
+                req, MessageSubtype.TM_ACCEPTANCE_FAILURE, failure_data(r.failure, r.reason)
+            )
             return False
         except Exception as exc:  # a bug here must not end the link thread, nor hide
             log.exception("telecommand check raised")
-            self._report(req, MessageSubtype.TM_ACCEPTANCE_FAILURE,
-                         failure_data(pk.Failure.INTERNAL, f"{type(exc).__name__}: {exc}"))
+            self._report(
+                req,
+                MessageSubtype.TM_ACCEPTANCE_FAILURE,
+                failure_data(pk.Failure.INTERNAL, f"{type(exc).__name__}: {exc}"),
+            )
             return False
         self.counts["tc_accepted"] += 1
         self._report(req, MessageSubtype.TM_ACCEPTANCE_SUCCESS)
@@ -218,8 +230,11 @@ class GroundService:
             self._report(req, MessageSubtype.TM_COMPLETION_SUCCESS)
             return True
         self.counts["tc_failed"] += 1
-        self._report(req, MessageSubtype.TM_COMPLETION_FAILURE,
-                     failure_data(pk.Failure.REFUSED, str(reply.get("error", "refused"))))
+        self._report(
+            req,
+            MessageSubtype.TM_COMPLETION_FAILURE,
+            failure_data(pk.Failure.REFUSED, str(reply.get("error", "refused"))),
+        )
         return False
 
     def _accept(self, data: bytes) -> tuple[pk.PacketKind, dict[str, Any], int]:
@@ -238,11 +253,13 @@ class GroundService:
             or not header.sec_header_flag
             or header.seq_flags != SequenceFlags.UNSEGMENTED
         ):
-            raise Rejected(pk.Failure.BAD_HEADER, "not an unsegmented version-0 TC with a "
-                           "secondary header")
+            raise Rejected(
+                pk.Failure.BAD_HEADER, "not an unsegmented version-0 TC with a secondary header"
+            )
         if header.apid != pk.APID_TC:
-            raise Rejected(pk.Failure.ILLEGAL_APID, f"APID {header.apid} is not the ADCS's "
-                           f"({pk.APID_TC})")
+            raise Rejected(
+                pk.Failure.ILLEGAL_APID, f"APID {header.apid} is not the ADCS's ({pk.APID_TC})"
+            )
         if crc16.ibm_3740(bytes(data)) != 0:
             raise Rejected(pk.Failure.BAD_CRC, "CRC-16 does not match")
         sec = data[CCSDS_HEADER_LEN : CCSDS_HEADER_LEN + TC_SECONDARY_LEN]
