@@ -6,7 +6,6 @@ loopback; and a real Yamcs that sees our telemetry and verifies a mode command."
 from __future__ import annotations
 
 import contextlib
-import io
 import json
 import math
 import random
@@ -14,7 +13,6 @@ import socket
 import subprocess
 import sys
 import time
-import warnings
 
 import pytest
 from spacepackets.ecss.tm import PusTm
@@ -30,23 +28,9 @@ from flightsw.modes import ObcMode
 from flightsw.scheduler import Tick
 from hal.icd import protocol as p
 from tools import cli, fuzz
+from tools.ground_check import RESOLUTION, compare_packets, decode, decoder, split_packets
 
 EPOCH = tle_epoch_unix(cfgmod.DEFAULT_TLE[0])
-
-
-def decoder():
-    from space_packet_parser.xtce import definitions
-
-    return definitions.XtcePacketDefinition.from_xtce(
-        io.StringIO(xtce_text()), root_container_name="ccsds_pus_tm"
-    )
-
-
-def decode(d, packet: bytes) -> dict:
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # a packet longer or shorter than its XTCE: an error
-        parsed = d.parse_bytes(packet)
-    return dict(parsed.items())
 
 
 def test_the_shipped_xtce_is_the_one_the_packet_tables_generate():
@@ -114,67 +98,6 @@ def drawn_record(rng: random.Random, t: float, tick: int) -> HkRecord:
     )
 
 
-def near(a: float, b: float, tol: float) -> bool:
-    return abs(a - b) <= tol + 1e-9
-
-
-def check_hk(hk: dict, j: dict) -> None:
-    assert hk["tick"] == j["tick"] and hk["obc_mode"] == j["mode"]
-    assert hk["pic_mode"] == (j["pic_mode"] or "NONE") and hk["error"] == j["error"]
-    assert hk["missed_deadlines"] == j["validity"]["missed_deadlines"]
-    assert hk["overruns"] == j["validity"]["overruns"]
-    assert hk["bus_transactions"] == j["bus"]["transactions"]
-    assert near(hk["lateness"], j["lateness"], 1e-7 * max(1.0, j["lateness"]))
-    assert bool(hk["samples_valid"]) == (j["samples"] is not None)
-    if j["samples"] is None:
-        return
-    e = j["engineering"]
-    # hk --json rounds: field 1e-3 µT, sun 1e-4 mA, coil 1e-2 mA, temperature 1e-2 °C; the
-    # temperature spline is within SPLINE_TOLERANCE_C of the curve
-    for i, axis in enumerate("xyz"):
-        assert near(hk[f"field_scb_{axis}"], e["field_body_ut"][i], 0.0005)
-    for i in range(6):
-        assert near(hk[f"sun_current_{i + 1}"], e["sun_current_ma"][i], 0.00005)
-        t = hk[f"temperature_{i + 1}"]
-        if e["temperature_c"][i] is None:  # no thermistor answers: off the curve's range
-            assert not -60 < t < 100
-        else:
-            assert near(t, e["temperature_c"][i], 0.005 + pk.SPLINE_TOLERANCE_C)
-    for i, axis in enumerate("xyz"):
-        assert near(hk[f"coil_current_{axis}"], e["coil_current_ma"][i], 0.005)
-
-
-def check_ads(ads: dict, j: dict) -> None:
-    v = j["validity"]
-    assert ads["ads_tick"] == j["tick"]
-    assert ads["attitude_valid"] == (j["q"] is not None)
-    if j["q"] is not None:
-        for i in range(4):
-            assert near(ads[f"q{i + 1}"], j["q"][i], pk.Q_SCALE / 2)
-        for i, axis in enumerate("xyz"):
-            assert near(ads[f"rate_{axis}"], math.degrees(j["w"][i]), pk.RATE_SCALE_DEG_S / 2)
-    assert ads["source"] == v.get("source", "none")
-    assert ads["operation"] == v.get("operation", "primary")
-    for name, key in (
-        ("sun_valid", "sun"),
-        ("field_valid", "field"),
-        ("eclipse", "eclipse"),
-        ("albedo_visible", "albedo"),
-        ("ekf_converged", "ekf_converged"),
-    ):
-        assert ads[name] == bool(v.get(key))
-    assert near(ads["albedo_scale"], v.get("albedo_scale", 1.0), 1e-6)
-
-
-def split_packets(data: bytes) -> list[bytes]:
-    out, at = [], 0
-    while at < len(data):
-        n = int.from_bytes(data[at + 4 : at + 6], "big") + 7
-        out.append(data[at : at + n])
-        at += n
-    return out
-
-
 def test_ten_thousand_records_decode_from_the_xtce_alone_to_what_hk_json_says(tmp_path, capsys):
     rng = random.Random(26)
     flown = flown_records(tmp_path)
@@ -189,24 +112,16 @@ def test_ten_thousand_records_decode_from_the_xtce_alone_to_what_hk_json_says(tm
     assert cli.main(["hk", "--db", db, "--json", "--packets", out]) == 0
     records = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert len(records) == 10_000
-    d = decoder()
     packets = split_packets(open(out, "rb").read())
     assert len(packets) == 20_000
-    errors = 0
-    for j, (hk_packet, ads_packet) in zip(
-        records, zip(packets[::2], packets[1::2], strict=True), strict=True
-    ):
-        hk, ads = decode(d, hk_packet), decode(d, ads_packet)
-        assert hk["ccsds_apid"] == pk.APID_HK and ads["ccsds_apid"] == pk.APID_ADS
-        assert hk["time_seconds"] + hk["time_fraction"] / 65536 == pytest.approx(j["t"], abs=1e-4)
-        try:
-            check_hk(hk, j)
-            check_ads(ads, j)
-        except AssertionError:
-            errors += 1
-            if errors < 3:
-                raise
-    assert errors == 0
+    kinds, diff = compare_packets(decoder(), packets, records)
+    assert kinds == {"hk": 10_000, "ads": 10_000, "decoding errors": 0}
+    assert not diff.problems, diff.problems[:5]
+    # what was compared: the largest differences stay within the resolution, and are not 0
+    assert all(0 < diff.largest[k] <= RESOLUTION[k] + 1e-9 for k in RESOLUTION), diff.largest
+    d = decoder()
+    for packet, j in zip(packets[::2], records, strict=True):
+        assert decode(d, packet)["time_seconds"] == int(j["t"])
     # the sequence counts run on per APID
     assert [decode(d, x)["ccsds_sequence_count"] for x in packets[:6:2]] == [0, 1, 2]
 
@@ -598,3 +513,6 @@ def test_yamcs_shows_a_ten_minute_run_with_units_and_verifies_a_mode_command(tmp
             )
         )
         assert stored >= 590  # UDP: a datagram may be lost; the run has 599 ticks
+        events = [e.message for e in archive.list_events(start=day, stop=day + dt.timedelta(1))]
+        assert any(m.startswith("mode FS -> DT") for m in events), events
+        assert any(m.startswith("accepted mode") for m in events), events
