@@ -589,15 +589,17 @@ def fuzz_link_loss(n: int, rng: random.Random) -> Counter[str]:
 
 def tc_examples(seq: int = 0) -> list[bytes]:
     """One valid telecommand of every kind (PUS-C, CRC), numbered from ``seq``."""
+    from flightsw.ads.models.orbit import tle_epoch_unix
     from flightsw.ground.service import telecommand
 
+    soon = tle_epoch_unix(cfgmod.DEFAULT_TLE[0]) + 3600  # _ticking_thread's clock is there
     values = {
         "mode": {"mode": "DT"},
-        "config_set": {"key": "ads.ekf.q_rate", "value": "1e-10"},
+        "config_set": {"key": "modes.detumbled_rate_deg_s", "value": "0.4"},
         "tle_upload": dict(zip(("line1", "line2"), cfgmod.DEFAULT_TLE, strict=True)),
         "blacklist": {"kind": "sun", "number": 2, "off": False},
         "panels": {f"panel_{i}": 0.1 * i for i in range(1, 6)},
-        "plan_add": {"start": 1.0e9, "end": 1.0e9 + 600, "lat": 57.0, "lon": 10.0},
+        "plan_add": {"start": soon, "end": soon + 600, "lat": 57.0, "lon": 10.0},
         "plan_delete": {"id": 1},
     }
     return [telecommand(name, v, seq + k) for k, (name, v) in enumerate(values.items())]
