@@ -129,13 +129,7 @@ def compare_ads(ads: dict, j: dict, diff: Differences) -> None:
             diff.near("rate_deg_s", ads[f"rate_{axis}"], w, f"{at} w{axis}")
     diff.equal(ads["source"], v.get("source", "none"), f"{at} source")
     diff.equal(ads["operation"], v.get("operation", "primary"), f"{at} operation")
-    for name, key in (
-        ("sun_valid", "sun"),
-        ("field_valid", "field"),
-        ("eclipse", "eclipse"),
-        ("albedo_visible", "albedo"),
-        ("ekf_converged", "ekf_converged"),
-    ):
+    for name, key in pk.ADS_FLAGS:
         diff.equal(ads[name], bool(v.get(key)), f"{at} {name}")
     if not math.isclose(ads["albedo_scale"], v.get("albedo_scale", 1.0), abs_tol=1e-6):
         diff.problems.append(f"{at} albedo_scale: {ads['albedo_scale']}")

@@ -88,18 +88,7 @@ class TmLink:
             self._ready.notify()
 
     def _accept(self) -> None:
-        while not self._stop:
-            try:
-                conn, peer = self._sock.accept()
-            except TimeoutError:
-                continue
-            except OSError as exc:
-                if self._stop:
-                    return
-                self.errors += 1
-                log.warning("telemetry link: accept failed: %s", exc)
-                threading.Event().wait(ACCEPT_TIMEOUT_S)
-                continue
+        for conn, peer in _connections(self._sock, lambda: self._stop, "telemetry"):
             conn.settimeout(5.0)
             with self._ready:
                 if len(self._clients) >= TCP_CLIENTS:
@@ -200,17 +189,7 @@ class TcLink:
             self._hand(data)
 
     def _tcp(self) -> None:
-        while not self._stop:
-            try:
-                conn, peer = self._sock.accept()
-            except TimeoutError:
-                continue
-            except OSError as exc:
-                if self._stop:
-                    return
-                log.warning("telecommand link: accept failed: %s", exc)
-                threading.Event().wait(ACCEPT_TIMEOUT_S)
-                continue
+        for conn, peer in _connections(self._sock, lambda: self._stop, "telecommand"):
             log.info("telecommand link: %s:%d connected", *peer[:2])
             threading.Thread(target=self._stream, args=(conn,), daemon=True).start()
 
@@ -253,6 +232,21 @@ class TcLink:
         self._stop = True
         self._thread.join(1.0)
         self._sock.close()
+
+
+def _connections(sock: socket.socket, stopped: Callable[[], bool], what: str):
+    """The connections a listening socket accepts until ``stopped()``; a failing
+    ``accept()`` (no descriptors left) is logged and retried."""
+    while not stopped():
+        try:
+            yield sock.accept()
+        except TimeoutError:
+            continue
+        except OSError as exc:
+            if stopped():
+                return
+            log.warning("%s link: accept failed: %s", what, exc)
+            threading.Event().wait(ACCEPT_TIMEOUT_S)
 
 
 def _listen(e: Endpoint) -> socket.socket:

@@ -284,6 +284,16 @@ ADS = PacketKind(
 )
 
 
+# The ADS packet's flags and the housekeeping record's validity keys they carry.
+ADS_FLAGS = (
+    ("sun_valid", "sun"),
+    ("field_valid", "field"),
+    ("eclipse", "eclipse"),
+    ("albedo_visible", "albedo"),
+    ("ekf_converged", "ekf_converged"),
+)
+
+
 class Event(IntEnum):
     MODE_CHANGE = 1
     UPLOAD_ACCEPTED = 2
@@ -340,42 +350,40 @@ SENSOR_COUNTS = {"sun": 6, "panel": 5, "mag": 3, "coil": 3}  # numbered from 1 i
 BLACKLIST_KINDS = tuple(SENSOR_COUNTS)
 COMMAND_MODES = ("FS", "DT", "PS", "CAM")
 _TIME = (0.0, 2.0**32)
+
+
+def _telecommand(subtype: int, name: str, fields: tuple[Field, ...], doc: str) -> PacketKind:
+    return PacketKind(name, APID_TC, TC_SERVICE, subtype, fields, doc)
+
+
 TELECOMMANDS = (
-    PacketKind(
-        "mode",
-        APID_TC,
-        TC_SERVICE,
+    _telecommand(
         1,
+        "mode",
         (Field("mode", "enum", choices=COMMAND_MODES, doc="the mode to command"),),
         "command a mode",
     ),
-    PacketKind(
-        "config_set",
-        APID_TC,
-        TC_SERVICE,
+    _telecommand(
         2,
+        "config_set",
         (
             Field("key", "string", doc="the setting's dotted name", size=64),
             Field("value", "string", doc="its value as TOML text", size=192),
         ),
         "set one setting (validated and persisted before it is acknowledged)",
     ),
-    PacketKind(
-        "tle_upload",
-        APID_TC,
-        TC_SERVICE,
+    _telecommand(
         3,
+        "tle_upload",
         (
             Field("line1", "string", doc="TLE line 1", size=72),
             Field("line2", "string", doc="TLE line 2", size=72),
         ),
         "upload a two-line element set",
     ),
-    PacketKind(
-        "blacklist",
-        APID_TC,
-        TC_SERVICE,
+    _telecommand(
         4,
+        "blacklist",
         (
             Field("kind", "enum", choices=BLACKLIST_KINDS, doc="the kind of sensor"),
             Field(
@@ -388,22 +396,18 @@ TELECOMMANDS = (
         ),
         "exclude a sensor, or take it back",
     ),
-    PacketKind(
-        "panels",
-        APID_TC,
-        TC_SERVICE,
+    _telecommand(
         5,
+        "panels",
         tuple(
             Field(f"panel_{i}", "float32", "A", f"solar panel {i} current (S1.4)", valid=(0, 10))
             for i in range(1, 6)
         ),
         "the solar panels' currents (S1.4)",
     ),
-    PacketKind(
-        "plan_add",
-        APID_TC,
-        TC_SERVICE,
+    _telecommand(
         6,
+        "plan_add",
         (
             Field("start", "float64", "s", "start, Unix seconds UTC", valid=_TIME),
             Field("end", "float64", "s", "end, Unix seconds UTC", valid=_TIME),
@@ -412,11 +416,9 @@ TELECOMMANDS = (
         ),
         "add a CAM entry to the flight plan",
     ),
-    PacketKind(
-        "plan_delete",
-        APID_TC,
-        TC_SERVICE,
+    _telecommand(
         7,
+        "plan_delete",
         (Field("id", "uint32", doc="the plan entry's id"),),
         "delete a flight-plan entry",
     ),
@@ -613,13 +615,7 @@ def ads_raw(record) -> dict[str, Any]:
         raw[f"rate_{a}"] = fields[f"rate_{a}"].quantise(math.degrees(w[i]))
     raw["source"] = _enum_raw(fields["source"], v.get("source"))
     raw["operation"] = _enum_raw(fields["operation"], v.get("operation"))
-    for name, key in (
-        ("sun_valid", "sun"),
-        ("field_valid", "field"),
-        ("eclipse", "eclipse"),
-        ("albedo_visible", "albedo"),
-        ("ekf_converged", "ekf_converged"),
-    ):
+    for name, key in ADS_FLAGS:
         raw[name] = int(bool(v.get(key)))
     raw["albedo_scale"] = float(v.get("albedo_scale", 1.0))
     raw["implausible"] = min(len(v.get("implausible", ())), 255)
