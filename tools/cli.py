@@ -250,7 +250,7 @@ def cmd_hk(args: argparse.Namespace) -> int:
         for r in rows:
             record = r.to_json() | {"utc": utc_iso(r.t), "engineering": engineering(r.samples)}
             print(json.dumps(record))
-    else:
+    elif not args.packets:
         for r in rows:
             q = "-" if r.q is None else "[" + ", ".join(f"{x:+.3f}" for x in r.q) + "]"
             print(
