@@ -300,6 +300,22 @@ def test_twenty_thousand_hostile_telecommands_leave_the_ticking_thread_unharmed(
     hostile_telecommands(20_000)
 
 
+def test_the_tick_does_not_wait_for_a_telecommand_being_accepted(tmp_path):
+    import threading
+
+    ground, thread, reports, handled = ground_on_a_thread(tmp_path)
+    record = fuzz_record()
+    with ground._accepting:  # a telecommand's sequence count being persisted (fsync)
+        done = threading.Event()
+        threading.Thread(target=lambda: (ground.tick(record), done.set()), daemon=True).start()
+        assert done.wait(5), "the tick's telemetry waited for the telecommand"
+    assert [PusTm.unpack(r, pk.TIME_LEN).apid for r in reports] == [pk.APID_HK, pk.APID_ADS]
+
+
+def fuzz_record() -> HkRecord:
+    return drawn_record(random.Random(1), EPOCH, 1)
+
+
 @pytest.mark.slow
 def test_a_hundred_thousand_hostile_telecommands_leave_the_ticking_thread_unharmed():
     hostile_telecommands(100_000)  # also: python -m tools.fuzz telecommand_packets

@@ -129,7 +129,11 @@ class GroundService:
         self.handle = handle
         self.utc_now = utc_now
         self.sequence = SequenceGuard(state_dir / "tc_sequence.json" if state_dir else None)
-        self._lock = threading.Lock()  # the counters, and one telecommand at a time
+        # The packet counters (the tick's telemetry and the link's reports), and one
+        # telecommand accepted at a time: two locks, so that the tick never waits for a
+        # telecommand's sequence count to be persisted.
+        self._counters = threading.Lock()
+        self._accepting = threading.Lock()
         self._seq: dict[int, int] = {}
         self._type_counter: dict[tuple[int, int, int], int] = {}
         self.counts = {
@@ -144,6 +148,8 @@ class GroundService:
     # --- telemetry --------------------------------------------------------------------------
 
     def _next(self, apid: int, service: int, subtype: int) -> tuple[int, int]:
+        """The next sequence count of ``apid`` and message counter of its type (hold
+        ``_counters``)."""
         seq = self._seq.get(apid, 0)
         self._seq[apid] = (seq + 1) % SEQ_MODULO
         key = (apid, service, subtype)
@@ -152,7 +158,7 @@ class GroundService:
         return seq, counter
 
     def _emit(self, apid: int, service: int, subtype: int, data: bytes, utc: float) -> None:
-        with self._lock:
+        with self._counters:
             seq, counter = self._next(apid, service, subtype)
             packet = PusTm(
                 service=service,
@@ -187,7 +193,7 @@ class GroundService:
     # --- telecommands -----------------------------------------------------------------------
 
     def _report(self, req: RequestId, subtype: MessageSubtype, failure=None) -> None:
-        with self._lock:
+        with self._counters:
             seq, counter = self._next(pk.APID_VERIFICATION, pk.VERIFICATION_SERVICE, subtype)
         params = VerificationParams(req, failure_notice=failure)
         tm = Service1Tm(
@@ -204,7 +210,7 @@ class GroundService:
         """Verify, carry out and report one telecommand; True when it completed."""
         req = _request_id(data)
         try:
-            with self._lock:
+            with self._accepting:
                 kind, values, seq = self._accept(data)
         except Rejected as r:
             self.counts["tc_rejected"] += 1
