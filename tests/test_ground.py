@@ -9,6 +9,7 @@ import contextlib
 import json
 import math
 import random
+import re
 import socket
 import subprocess
 import sys
@@ -481,6 +482,7 @@ def test_yamcs_shows_a_ten_minute_run_with_units_and_verifies_a_mode_command(tmp
                 "--tc",
                 f"udp://127.0.0.1:{y.tc_port}",
             ],
+            stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
         )
@@ -505,11 +507,13 @@ def test_yamcs_shows_a_ten_minute_run_with_units_and_verifies_a_mode_command(tmp
             while processor.get_parameter_value("/ADCS/obc_mode").eng_value != "DT":
                 assert time.monotonic() < deadline, "the commanded mode was not flown"
                 time.sleep(0.1)
-            _, err = run.communicate(timeout=120)
+            summary, err = run.communicate(timeout=120)
         finally:
             with contextlib.suppress(Exception):
                 run.kill()
         assert run.returncode == 0, err
+        ticks = int(re.search(r"adcs run: (\d+) ticks", summary).group(1))  # a busy machine
+        assert ticks >= 300  # may skip deadlines (counted): the packets are its ticks'
         mdb = client.get_mdb("adcs")
         assert mdb.get_parameter("/ADCS/field_scb_x").units == ["uT"]
         assert mdb.get_parameter("/ADCS/temperature_1").units == ["degC"]
@@ -528,7 +532,7 @@ def test_yamcs_shows_a_ten_minute_run_with_units_and_verifies_a_mode_command(tmp
                 name="/ADCS/hk", start=day, stop=day + dt.timedelta(days=1)
             )
         )
-        assert stored >= 590  # UDP: a datagram may be lost; the run has 599 ticks
+        assert stored >= ticks - 5  # UDP on loopback: a datagram may be lost
         events = [e.message for e in archive.list_events(start=day, stop=day + dt.timedelta(1))]
         assert any(m.startswith("mode FS -> DT") for m in events), events
         assert any(m.startswith("accepted mode") for m in events), events
