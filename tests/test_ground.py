@@ -183,10 +183,6 @@ def with_crc(body: bytes) -> bytes:
     return body + crc16.ibm_3740(body).to_bytes(2, "big")
 
 
-def test_the_command_line_numbers_sensors_as_the_ground_link_does():
-    assert cli.SENSOR_COUNTS == pk.SENSOR_COUNTS
-
-
 def test_a_mode_command_is_accepted_started_and_completed_and_flown(tmp_path):
     ground, thread, reports, handled = ground_on_a_thread(tmp_path)
     assert ground.telecommand(telecommand("mode", {"mode": "DT"}, 1))

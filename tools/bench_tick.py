@@ -28,7 +28,10 @@ import statistics
 import sys
 import tempfile
 import time
+from collections import defaultdict
 from pathlib import Path
+
+from tools.bench_world import timed
 
 I2C_HZ = 100_000
 BITS_PER_BYTE = 9  # 8 data bits and the acknowledge
@@ -39,44 +42,21 @@ def _busy() -> None:
         pass
 
 
-class Timed:
-    """A method of the tick's parts, with the time spent in it added up."""
-
-    def __init__(self, function) -> None:
-        self.function = function
-        self.spent = 0.0
-
-    def __call__(self, *args, **kwargs):
-        t = time.perf_counter()
-        try:
-            return self.function(*args, **kwargs)
-        finally:
-            self.spent += time.perf_counter() - t
-
-
-class TimedBus:
-    """The bus of the tick, with the time spent in its back end and the bytes it moved."""
+class CountingBus:
+    """The bus of the tick, counting the bytes it moves (its calls are timed by
+    :func:`tools.bench_world.timed`)."""
 
     def __init__(self, bus) -> None:
         self.bus = bus
-        self.inside = 0.0
         self.bytes = 0
 
     def write(self, addr7: int, data: bytes) -> None:
-        t = time.perf_counter()
-        try:
-            return self.bus.write(addr7, data)
-        finally:
-            self.inside += time.perf_counter() - t
-            self.bytes += 2 + len(data)  # address byte, data, (start/stop: bit times)
+        self.bytes += 2 + len(data)  # the address byte and the data
+        return self.bus.write(addr7, data)
 
     def write_read(self, addr7: int, data: bytes, n: int) -> bytes:
-        t = time.perf_counter()
-        try:
-            return self.bus.write_read(addr7, data, n)
-        finally:
-            self.inside += time.perf_counter() - t
-            self.bytes += 2 + len(data) + n  # address twice (repeated start), data, reply
+        self.bytes += 2 + len(data) + n  # the address twice (repeated start), data, reply
+        return self.bus.write_read(addr7, data, n)
 
     def __getattr__(self, name):
         return getattr(self.bus, name)
@@ -114,21 +94,19 @@ def measure(ticks: int) -> dict:
             out=io.StringIO(),  # the status line, as without --quiet
         )  # fmt: skip
         try:
-            bus = TimedBus(process.pic.bus)
+            clock: dict[str, float] = defaultdict(float)  # wall time per part, added up
+            bus = CountingBus(process.pic.bus)
+            bus.write = timed(bus.write, "bus", clock)
+            bus.write_read = timed(bus.write_read, "bus", clock)
             process.pic.bus = bus
             ground = GroundService(lambda packet: None, process.commands.handle,
                                    process.thread.utc_now)  # fmt: skip
-            process.thread.downlink = ground.tick
             process.thread.events = ground.event
-            parts = {
-                "ads": Timed(process.thread.ads.tick),
-                "store": Timed(process.store.append),
-                "downlink": Timed(ground.tick),
-            }
-            process.thread.ads.tick = parts["ads"]
-            process.store.append = parts["store"]
-            process.thread.downlink = parts["downlink"]
-            shares = {name: [] for name in parts}
+            process.thread.ads.tick = timed(process.thread.ads.tick, "ads", clock)
+            process.store.append = timed(process.store.append, "store", clock)
+            process.thread.downlink = timed(ground.tick, "downlink", clock)
+            parts = ("ads", "store", "downlink")
+            shares: dict[str, list[float]] = {name: [] for name in parts}
             out = process.thread.out
             per_mode: dict[str, list[float]] = {"FS": [], "DT": [], "PS": []}
             wire: list[int] = []
@@ -139,17 +117,16 @@ def measure(ticks: int) -> dict:
                     if k == at and mode != "FS":
                         process.commands.handle({"cmd": "mode", "mode": mode})
                 process.clock.sleep_until(float(k))
-                inside, moved = bus.inside, bus.bytes
-                before = {name: part.spent for name, part in parts.items()}
+                moved, before = bus.bytes, dict(clock)
                 t = time.perf_counter()
                 process.tick(Tick(k, float(k), process.clock.now()))
-                cost = time.perf_counter() - t - (bus.inside - inside)
+                cost = time.perf_counter() - t - (clock["bus"] - before.get("bus", 0.0))
                 wire.append(bus.bytes - moved)
                 mode = process.thread.modes.mode.value
                 if k > 5 and mode in per_mode:  # the first ticks: INIT, imports warm
                     per_mode[mode].append(cost)
-                    for name, part in parts.items():
-                        shares[name].append(part.spent - before[name])
+                    for name in parts:
+                        shares[name].append(clock[name] - before.get(name, 0.0))
                 out.seek(0)
                 out.truncate()
         finally:

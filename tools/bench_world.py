@@ -40,7 +40,7 @@ def _fly(world, seconds: int) -> float:
     return time.perf_counter() - start
 
 
-def _timed(function, label: str, clock: dict[str, float]):
+def timed(function, label: str, clock: dict[str, float]):
     """``function``, adding up the wall time of its calls in ``clock[label]``."""
 
     def timed(*args, **kwargs):
@@ -61,7 +61,7 @@ class _Timed:
 
     def __getattr__(self, name):
         value = getattr(self._part, name)
-        return _timed(value, self._label, self._clock) if callable(value) else value
+        return timed(value, self._label, self._clock) if callable(value) else value
 
 
 # The parts each world is made of, by attribute: what they are.
@@ -95,7 +95,7 @@ def breakdown(world, engine: str, seconds: int) -> list[tuple[str, float]]:
         setattr(world, attribute, _Timed(getattr(world, attribute), label, clock))
     if engine == "basilisk":
         for attribute, label in PYTHON_PARTS.items():
-            setattr(world, attribute, _timed(getattr(world, attribute), label, clock))
+            setattr(world, attribute, timed(getattr(world, attribute), label, clock))
     wall = _fly(world, seconds)
     clock["the rest (the world's own Python between them)"] = wall - sum(clock.values())
     return sorted(((k, v / wall) for k, v in clock.items()), key=lambda kv: -kv[1])

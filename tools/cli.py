@@ -13,10 +13,8 @@ import sys
 import time
 from collections.abc import Sequence
 
-# Sensors by kind and how many (numbered from 1, as the reports name them: sun1 … sun6);
-# the same table as the ground link's (flightsw.ground.packets, checked by a test), kept
-# here so that the command starts without numpy.
-SENSOR_COUNTS = {"sun": 6, "panel": 5, "mag": 3, "coil": 3}
+# Sensors by kind and how many (numbered from 1, as the reports name them: sun1 … sun6).
+from flightsw.ads.config import SENSOR_COUNTS  # noqa: E402  (no numpy: the command starts fast)
 
 
 def _default_socket() -> str:

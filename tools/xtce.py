@@ -104,7 +104,7 @@ def build():
         if f.kind.startswith("float"):
             enc = m.float32_t if f.kind == "float32" else m.float64_t
             return m.FloatParameter(**common, units=f.unit, encoding=enc)
-        lo, _ = pk._int_range(f.kind)
+        lo, _ = pk.int_range(f.kind)
         bits = int(f.kind.removeprefix("uint").removeprefix("int"))
         scheme = (
             m.IntegerEncodingScheme.TWOS_COMPLEMENT if lo < 0 else m.IntegerEncodingScheme.UNSIGNED

@@ -73,6 +73,10 @@ def _indices(name: str, values, upper: int) -> frozenset[int]:
     return frozenset(out)
 
 
+# How many sensors of each kind the satellite has (housekeeping numbers them from 1).
+SENSOR_COUNTS = {"sun": 6, "panel": 5, "mag": 3, "coil": 3}
+
+
 @dataclass(frozen=True)
 class Blacklist:
     """S2.2: sensors left out of attitude determination (0-based indices)."""
@@ -83,10 +87,10 @@ class Blacklist:
     coil: frozenset[int] = frozenset()  # coil current measurements 0-2
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "sun", _indices("blacklist.sun", self.sun, 6))
-        object.__setattr__(self, "panel", _indices("blacklist.panel", self.panel, 5))
-        object.__setattr__(self, "mag", _indices("blacklist.mag", self.mag, 3))
-        object.__setattr__(self, "coil", _indices("blacklist.coil", self.coil, 3))
+        for kind, count in SENSOR_COUNTS.items():
+            object.__setattr__(
+                self, kind, _indices(f"blacklist.{kind}", getattr(self, kind), count)
+            )
 
 
 @dataclass(frozen=True)

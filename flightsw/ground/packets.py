@@ -25,14 +25,14 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Any
 
 import numpy as np
 
 from flightsw.ads import processing
-from flightsw.ads.config import ProcessingConfig
+from flightsw.ads.config import SENSOR_COUNTS, ProcessingConfig
 from flightsw.modes import ObcMode
 from hal.icd import board
 from hal.icd import protocol as p
@@ -51,7 +51,8 @@ CUC_PFIELD = 0x2E  # agency epoch (1970-01-01 UTC), 4 coarse + 2 fine octets
 TIME_LEN = 7  # P-field + T-field
 MAX_TC_LEN = 1024  # longest telecommand accepted (a TLE upload is ~160 bytes)
 
-# One struct code per wire type; every field is byte-sized and big-endian.
+# One struct code per wire type; every field is byte-sized and big-endian (a string is
+# ``{size}s``: its bytes, NUL-padded).
 WIRE = {
     "uint8": "B",
     "uint16": "H",
@@ -93,11 +94,12 @@ class Field:
     def quantise(self, eng: float) -> int:
         """The raw integer that stands for ``eng`` under ``poly`` (rounded, saturated)."""
         assert self.poly is not None
-        lo, hi = _int_range(self.kind)
+        lo, hi = int_range(self.kind)
         return int(min(max(round((eng - self.poly[0]) / self.poly[1]), lo), hi))
 
 
-def _int_range(kind: str) -> tuple[int, int]:
+def int_range(kind: str) -> tuple[int, int]:
+    """The raw values an integer wire type holds."""
     bits = int(kind.removeprefix("uint").removeprefix("int"))
     if kind.startswith("uint"):
         return 0, 2**bits - 1
@@ -106,7 +108,8 @@ def _int_range(kind: str) -> tuple[int, int]:
 
 @dataclass(frozen=True)
 class PacketKind:
-    """A telemetry packet kind (APID, PUS service and subtype) or a telecommand."""
+    """A telemetry packet kind (APID, PUS service and subtype) or a telecommand; its
+    source data is one :class:`struct.Struct` of its fields, made once."""
 
     name: str
     apid: int
@@ -114,6 +117,13 @@ class PacketKind:
     subtype: int
     fields: tuple[Field, ...]
     doc: str = ""
+    layout: struct.Struct = field(init=False, repr=False, compare=False)
+    by_name: dict[str, Field] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        codes = "".join(f"{f.size}s" if f.kind == "string" else WIRE[f.kind] for f in self.fields)
+        object.__setattr__(self, "layout", struct.Struct(">" + codes))
+        object.__setattr__(self, "by_name", {f.name: f for f in self.fields})
 
 
 # --- calibrations, from the board's and the processing's own conversions ----------------------
@@ -346,7 +356,6 @@ class Failure(IntEnum):
 
 # The telecommands: (subtype, the request's name, its arguments). The fields are those of
 # the request (flightsw.telecommands.COMMANDS) under the same names.
-SENSOR_COUNTS = {"sun": 6, "panel": 5, "mag": 3, "coil": 3}  # numbered from 1 in housekeeping
 BLACKLIST_KINDS = tuple(SENSOR_COUNTS)
 COMMAND_MODES = ("FS", "DT", "PS", "CAM")
 _TIME = (0.0, 2.0**32)
@@ -440,14 +449,10 @@ class DecodeError(ValueError):
 
 def pack_fields(kind: PacketKind, raw: dict[str, Any]) -> bytes:
     """The source data of ``kind`` from the fields' raw (wire) values."""
-    out = bytearray()
-    for f in kind.fields:
-        v = raw[f.name]
-        if f.kind == "string":
-            out += fixed_text(str(v), f.size)
-        else:
-            out += struct.pack(">" + WIRE[f.kind], v)
-    return bytes(out)
+    return kind.layout.pack(
+        *(fixed_text(str(raw[f.name]), f.size) if f.kind == "string" else raw[f.name]
+          for f in kind.fields)
+    )  # fmt: skip
 
 
 def fixed_text(text: str, size: int) -> bytes:
@@ -459,35 +464,26 @@ def fixed_text(text: str, size: int) -> bytes:
 
 def unpack_fields(kind: PacketKind, data: bytes) -> dict[str, Any]:
     """The raw values of ``kind``'s fields in ``data`` (all of it), or :class:`DecodeError`."""
+    if len(data) != kind.layout.size:
+        raise DecodeError(
+            Failure.BAD_LENGTH,
+            f"{kind.name}: {len(data)} bytes of arguments, expected {kind.layout.size}",
+        )
     values: dict[str, Any] = {}
-    at = 0
-    for f in kind.fields:
+    for f, v in zip(kind.fields, kind.layout.unpack(data), strict=True):
         if f.kind == "string":
-            if at + f.size > len(data):
-                raise DecodeError(Failure.BAD_LENGTH, f"{kind.name}: {f.name} is cut short")
-            text, nul, _ = data[at : at + f.size].partition(b"\0")
+            text, nul, _ = v.partition(b"\0")
             if not nul:
                 raise DecodeError(
                     Failure.BAD_ARGUMENT, f"{kind.name}: {f.name} is not ended by NUL"
                 )
             try:
-                values[f.name] = text.decode("utf-8")
+                v = text.decode("utf-8")
             except UnicodeDecodeError:
                 raise DecodeError(
                     Failure.BAD_ARGUMENT, f"{kind.name}: {f.name} is not UTF-8"
                 ) from None
-            at += f.size
-        else:
-            code = ">" + WIRE[f.kind]
-            size = struct.calcsize(code)
-            if at + size > len(data):
-                raise DecodeError(Failure.BAD_LENGTH, f"{kind.name}: {f.name} is cut short")
-            (values[f.name],) = struct.unpack_from(code, data, at)
-            at += size
-    if at != len(data):
-        raise DecodeError(
-            Failure.BAD_LENGTH, f"{kind.name}: {len(data) - at} bytes after the last field"
-        )
+        values[f.name] = v
     return values
 
 
@@ -574,9 +570,13 @@ def _enum_raw(f: Field, label: str | None, default: int = 0) -> int:
     return f.enum_values()[f.choices.index(label)]
 
 
+# The housekeeping packet's calibrated counts, in the order of the frame's samples.
+_SAMPLE_FIELDS = tuple(f.name for f in HK.fields if f.poly or f.spline)
+
+
 def hk_raw(record) -> dict[str, Any]:
     """The raw fields of the housekeeping packet of an :class:`~flightsw.hkstore.HkRecord`."""
-    fields = {f.name: f for f in HK.fields}
+    fields = HK.by_name
     samples = record.samples
     raw: dict[str, Any] = {
         "tick": record.tick & 0xFFFFFFFF,
@@ -586,9 +586,8 @@ def hk_raw(record) -> dict[str, Any]:
         "samples_valid": int(samples is not None),
     }
     counts = [samples[n] for n in p.SAMPLE_NAMES] if samples else [0] * len(p.SAMPLE_NAMES)
-    sample_fields = [f for f in HK.fields if f.poly or f.spline]
-    for f, c in zip(sample_fields, counts, strict=True):
-        raw[f.name] = int(c)
+    for name, c in zip(_SAMPLE_FIELDS, counts, strict=True):
+        raw[name] = int(c)
     v, bus = record.validity or {}, record.bus or {}
     raw.update(
         missed_deadlines=int(v.get("missed_deadlines", 0)) & 0xFFFFFFFF,
@@ -602,7 +601,7 @@ def hk_raw(record) -> dict[str, Any]:
 
 def ads_raw(record) -> dict[str, Any]:
     """The raw fields of the ADS packet of an :class:`~flightsw.hkstore.HkRecord`."""
-    fields = {f.name: f for f in ADS.fields}
+    fields = ADS.by_name
     v = record.validity or {}
     raw: dict[str, Any] = {"ads_tick": record.tick & 0xFFFFFFFF}
     q = record.q or [0.0, 0.0, 0.0, 0.0]

@@ -211,7 +211,7 @@ class GroundService:
         req = _request_id(data)
         try:
             with self._accepting:
-                kind, values, seq = self._accept(data)
+                kind, values = self._accept(data)
         except Rejected as r:
             self.counts["tc_rejected"] += 1
             log.warning("telecommand refused (%s): %s", r.failure.name, r.reason)
@@ -243,7 +243,7 @@ class GroundService:
         )
         return False
 
-    def _accept(self, data: bytes) -> tuple[pk.PacketKind, dict[str, Any], int]:
+    def _accept(self, data: bytes) -> tuple[pk.PacketKind, dict[str, Any]]:
         if len(data) < CCSDS_HEADER_LEN + TC_SECONDARY_LEN + 2:
             raise Rejected(pk.Failure.BAD_LENGTH, f"{len(data)} bytes: too short for a telecommand")
         header = SpacePacketHeader.unpack(data)
@@ -282,7 +282,7 @@ class GroundService:
             raise Rejected(e.failure, str(e)) from None
         self.sequence.check(header.seq_count)
         self.sequence.accept(header.seq_count)
-        return kind, values, header.seq_count
+        return kind, values
 
 
 def _kind(k: pk.PacketKind) -> tuple[int, int, int]:
