@@ -58,7 +58,7 @@ def run_ours(duration: float) -> dict:
     return {
         "import_s": imported - started,
         "run_s": done - imported,  # set-up (ground's photo plan) and flying
-        "final_mode": report.get("final_mode") or report.get("mode"),
+        "modes_visited": report["modes_visited"],
     }
 
 
