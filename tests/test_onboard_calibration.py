@@ -87,6 +87,21 @@ def test_sun_sensor_gains_are_learnt_near_each_normal():
     assert np.allclose(gains.apply(truth * full), full, rtol=0.005)
 
 
+def test_one_bad_first_sample_does_not_make_a_face_s_gain():
+    """The gain is the fit of all the samples seen, not the first one low-passed: a face
+    first seen at a wrong attitude (here 20 % low), then right for 300 s, reads its true
+    gain to 0.2 %."""
+    gains = SunSensorGains()
+    full, s = 1.2e-3, np.array([-1.0, 0.0, 0.0])  # face 1 (-x) faces the Sun
+    cos = hw.SUN_SENSOR_NORMALS_SCB @ s
+    theta = np.arccos(np.clip(cos, -1, 1))
+    true = full * np.maximum(np.cos(theta + math.radians(2.6) * np.sin(2 * theta)), 0.0)
+    gains.update(0.8 * true, s, None, full, 2.6, 1.0)
+    for _ in range(300):
+        gains.update(true, s, None, full, 2.6, 1.0)
+    assert abs(gains.gains[1] - 1.0) < 0.002
+
+
 def test_fresh_gains_are_one_until_a_face_has_been_seen():
     gains = SunSensorGains()
     gains.update(np.full(6, 1e-3), np.array([1.0, 0.0, 0.0]), None, 1.2e-3, 2.6, 1.0)

@@ -244,8 +244,8 @@ GAIN_MIN_COSINE = 0.7
 
 class SunSensorGains:
     """Each sun sensor's gain against ground's calibration, learnt on board while the flown
-    filter has converged in sunlight: ``g_i = Σ m_i p_i / Σ p_i²`` (low-passed over
-    ``time_constant_s``) of the measured current against the one predicted from the Sun's
+    filter has converged in sunlight: ``g_i = Σ w m_i p_i / Σ w p_i²`` (weights ``w`` fading
+    over ``time_constant_s``) of the measured current against the one predicted from the Sun's
     direction at the believed attitude (through the sensors' calibrated angular response)
     and the predicted albedo. 1 until a face has been seen near its normal for
     ``min_seen_s``; within ``bounds``."""
@@ -290,10 +290,10 @@ class SunSensorGains:
         use = (cos > GAIN_MIN_COSINE) & np.isfinite(m)
         if not use.any() or self.time_constant_s <= 0:
             return
-        a = min(1.0, dt / self.time_constant_s)
-        first = use & (self._seen == 0)
-        self._num[first], self._den[first] = m[first] * predicted[first], predicted[first] ** 2
-        rest = use & ~first
-        self._num[rest] += a * (m[rest] * predicted[rest] - self._num[rest])
-        self._den[rest] += a * (predicted[rest] ** 2 - self._den[rest])
+        # Least squares with exponential forgetting: every sample weighs the same when it
+        # comes, older ones fade over time_constant_s (a low-pass started from the first
+        # sample would keep that one sample at ~90 % of the estimate for its first 300 s).
+        keep = 1.0 - min(1.0, dt / self.time_constant_s)
+        self._num[use] = keep * self._num[use] + m[use] * predicted[use]
+        self._den[use] = keep * self._den[use] + predicted[use] ** 2
         self._seen[use] += dt
