@@ -485,3 +485,32 @@ def test_the_figures_are_over_a_fixed_window_that_a_late_excursion_cannot_move()
     assert out["window"]["samples"] == 3400
     assert out["convergence_time_s"] == 3010.0  # reported apart, not the window's start
     assert out["after_convergence"]["attitude_error_deg"]["all"]["max"] == 1.0
+
+
+def test_the_first_fix_window_starts_where_the_ads_says_it_knows_its_attitude():
+    """A guess 180° off from 300 s (a filter from the default attitude in eclipse), the
+    first fix at 1500 s, 1° after it: the window from the first fix starts at 1500 s and
+    shows 1°; the maximum after the first estimate keeps the guess's 180°, and the fixed
+    600 s window keeps it too."""
+    from tools.sim import ts5
+
+    t = ts5.START + np.arange(300.0, 4000.0)
+    err = np.where(t - ts5.START < 1500.0, 180.0, 1.0)
+    out = ts5.summarise(
+        "x",
+        4000.0,
+        0.0,
+        t,
+        err,
+        np.ones(len(t), bool),
+        np.zeros(len(t)),
+        [],
+        0.0,
+        ts5.START + 1500.0,
+        first_estimate=ts5.START + 300.0,
+    )
+    assert out["after_first_fix"]["window"]["from_s"] == 1500.0
+    assert out["after_first_fix"]["attitude_error_deg"]["all"]["max"] == 1.0
+    assert out["max_error_after_first_fix_deg"] == 1.0
+    assert out["max_error_after_first_estimate_deg"] == 180.0
+    assert out["attitude_error_deg"]["all"]["max"] == 180.0

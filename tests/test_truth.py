@@ -154,6 +154,19 @@ def test_a_dispersed_ts5_run_sets_nothing_in_the_flight_software_from_the_truth(
     assert table["flight_settings"]["estimate_residual_dipole"] is False  # named where set
 
 
+def test_a_filter_started_in_eclipse_from_a_guess_is_no_fix_until_it_knows():
+    """Seed 12 starts in eclipse: no deterministic solution, and after 300 s the filter
+    from the default attitude, 180° off on the magnetometer alone. The ADS must not call
+    that guess converged: its first fix comes with the first sunlit solution (~1,660 s),
+    and from there it is within 10°; the first estimate's window keeps the 180°."""
+    from tools.sim import ts5
+
+    r = ts5.ts5_3c(seed=12, duration=1800.0, truth="dispersed")
+    assert r["after_first_fix"]["window"]["from_s"] > 1500.0
+    assert r["max_error_after_first_estimate_deg"] > 90.0
+    assert r["max_error_after_first_fix_deg"] < 10.0
+
+
 def test_the_honest_tables_are_read_from_the_kept_campaign_stores():
     """docs/honest_truth.md's tables come from the stores kept beside it."""
     from pathlib import Path

@@ -153,9 +153,15 @@ def summarise(
     first_fix: float | None,
     judged: np.ndarray | None = None,
     start: float = START,
+    first_estimate: float | None = None,
 ) -> dict:
     """``judged``: the samples convergence is judged on (deterministic scenarios: the
-    sunlit, freshly solved ones; the held attitude in eclipse is S5.2's fallback)."""
+    sunlit, freshly solved ones; the held attitude in eclipse is S5.2's fallback).
+
+    ``first_fix``: when the ADS first says it knows its attitude (a deterministic solution,
+    or the filter's own verdict that it has converged), not judged against the truth;
+    ``first_estimate``: its first estimate of any kind (a filter started from a default
+    attitude is a guess until it converges)."""
     t, err = np.array(t), np.array(err)
     sunlit = np.array(sunlit, dtype=bool)
     rate_err = np.array(rate_err)
@@ -211,9 +217,19 @@ def summarise(
             "attitude_error_deg": by_light(second),
             "rate_error_deg_s": {"rms": rms(r_second)},
         }
-    if first_fix is not None:
-        after_fix = err[t >= first_fix]
+    if first_fix is not None:  # a window the ADS declares, not one judged on the truth
+        from_fix = t >= first_fix
+        r_fix = rate_err[from_fix & np.isfinite(rate_err)]
+        result["after_first_fix"] = {
+            "window": {"from_s": float(first_fix - start), "to_s": duration},
+            "attitude_error_deg": by_light(from_fix & judged),
+            "rate_error_deg_s": {"rms": rms(r_fix)},
+        }
+        after_fix = err[from_fix]
         result["max_error_after_first_fix_deg"] = float(after_fix.max()) if len(after_fix) else None
+    if first_estimate is not None:  # the definition before: any estimate, a guess too
+        after = err[t >= first_estimate]
+        result["max_error_after_first_estimate_deg"] = float(after.max()) if len(after) else None
     result["null_reasons"] = _null_reasons(result, duration)
     return result
 
@@ -240,7 +256,12 @@ def _null_reasons(result: dict, duration: float) -> dict[str, str]:
             else "no sample after the first orbit"
         )
     if result.get("max_error_after_first_fix_deg") is None:
-        reasons["max_error_after_first_fix_deg"] = "no deterministic or EKF fix in the run"
+        reasons["max_error_after_first_fix_deg"] = (
+            "no deterministic solution and no converged filter in the run"
+        )
+        reasons["after_first_fix"] = reasons["max_error_after_first_fix_deg"]
+    if result.get("max_error_after_first_estimate_deg") is None:
+        reasons["max_error_after_first_estimate_deg"] = "no estimate in the run"
     return reasons
 
 
@@ -332,7 +353,7 @@ def run_pipeline(
     )
     times, errors, sunlit, rate_errors, fresh = [], [], [], [], []
     collinear = 0.0
-    first_fix = None
+    first_fix = first_estimate = None
     progress = Progress(name, duration)
     while loop.elapsed < duration:
         state = loop.advance(1.0)
@@ -343,7 +364,11 @@ def run_pipeline(
             collinear += 1.0
         if est.q is None:
             continue
-        if first_fix is None and est.source in ("deterministic", "ekf"):
+        if first_estimate is None and est.source in ("deterministic", "ekf"):
+            first_estimate = state.t
+        if first_fix is None and (
+            est.source == "deterministic" or (est.source == "ekf" and est.ekf_converged)
+        ):
             first_fix = state.t
         times.append(state.t)
         errors.append(math.degrees(angle_between(est.q, state.q)))
@@ -370,6 +395,7 @@ def run_pipeline(
         first_fix,
         judged,
         start,
+        first_estimate,
     )
     result["conditions"] = {
         "truth": truth,
