@@ -63,6 +63,27 @@ def test_a_field_seen_from_one_direction_only_is_refused():
     assert cal.solution is None
 
 
+def test_a_short_arc_is_calibrated_towards_the_prior_not_into_a_wild_bias():
+    """Ten minutes of samples, the field turning 120° in the body: the samples alone trade
+    bias for scale into tens of µT; with the prior (±1 µT, ±2 %) the early solution is
+    taken and is nearer the truth than no calibration."""
+    rng = np.random.default_rng(1)
+    b, h = [], []
+    for k in range(600):
+        a = k / 600 * math.radians(120)
+        field = np.array([math.cos(a), math.sin(a), 0.3 * math.sin(2 * a)])
+        field *= 30e-6 * (1 + 0.3 * math.sin(k / 300)) / np.linalg.norm(field)
+        b.append((np.eye(3) + D_TRUE) @ field + BIAS_TRUE + rng.normal(0, 50e-9, 3))
+        h.append(float(np.linalg.norm(field)) + rng.normal(0, 150e-9))
+    alone, _ = solve(np.array(b), np.array(h))
+    assert np.linalg.norm(alone[:3] - BIAS_TRUE) > 10e-6
+    cal = MagnetometerCalibration()
+    for bk, hk in zip(b, h, strict=True):
+        cal.add(bk, hk)
+    assert cal.solution is not None
+    assert np.linalg.norm(cal.solution.bias_t - BIAS_TRUE) < 0.6 * np.linalg.norm(BIAS_TRUE)
+
+
 def test_non_finite_readings_are_not_learnt_from():
     cal = MagnetometerCalibration(min_samples=1, solve_every=1)
     cal.add(np.array([np.nan, 0.0, 1e-5]), 3e-5)

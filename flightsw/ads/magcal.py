@@ -48,13 +48,30 @@ def _residuals(x: np.ndarray, b: np.ndarray, h2: np.ndarray) -> np.ndarray:
 
 
 def solve(
-    b_t: np.ndarray, model_strength_t: np.ndarray, iterations: int = 6
+    b_t: np.ndarray,
+    model_strength_t: np.ndarray,
+    iterations: int = 6,
+    prior: tuple[float, float, float] | None = None,
 ) -> tuple[np.ndarray, float]:
-    """The nine parameters ``(b, D's six)`` in tesla and the fit's condition number."""
+    """The nine parameters ``(b, D's six)`` in tesla and the condition number of the fit
+    to the samples (without the prior).
+
+    ``prior``: ``(bias σ in T, D's σ, the strength's σ in T)``: the parameters are drawn
+    towards 0 with the first two (what a magnetometer is known to be before calibration),
+    against the samples weighed by the third (noise and the model's own error). A short
+    arc then cannot trade a bias for a scale along a direction it has hardly seen; a long
+    one outweighs the prior."""
     b = np.asarray(b_t, dtype=float)
     h2 = np.asarray(model_strength_t, dtype=float) ** 2
     scale = float(np.sqrt(np.mean(h2)))
     bn, h2n = b / scale, h2 / scale**2  # work in units of the mean field
+    weights = None
+    if prior is not None:  # rows of 1/σ: |B|² − |H|² ≈ 2|H| δ|B|, so σ_r = 2 σ_|B| / scale
+        bias_sigma, d_sigma, strength_sigma = prior
+        weights = (
+            scale / (2.0 * strength_sigma),
+            np.array([scale / bias_sigma] * 3 + [1.0 / d_sigma] * 6),
+        )
     # TWOSTEP's linear start (bias only, centred): |B|² − |H|² = 2 B·b − |b|²
     z = np.einsum("ij,ij->i", bn, bn) - h2n
     centred = bn - bn.mean(axis=0)
@@ -68,7 +85,10 @@ def solve(
             step = np.zeros(9)
             step[k] = 1e-6
             jac[:, k] = (_residuals(x + step, bn, h2n) - r) / 1e-6
-        condition = float(np.linalg.cond(jac))
+        condition = float(np.linalg.cond(jac))  # of the samples alone: what they determine
+        if weights is not None:  # the prior's rows below the samples'
+            jac = np.vstack([jac * weights[0], np.diag(weights[1])])
+            r = np.concatenate([r * weights[0], x * weights[1]])
         dx, *_ = np.linalg.lstsq(jac, -r, rcond=None)
         x = x + dx
         if float(np.max(np.abs(dx))) < 1e-10:
@@ -79,20 +99,25 @@ def solve(
 
 
 class MagnetometerCalibration:
-    """Collects ``(B measured, |B| model)`` pairs and solves every ``solve_every`` of them
-    over the last ``window``; :attr:`solution` is the latest accepted one (None: none yet,
-    the readings go through as they are)."""
+    """Collects ``(B measured, |B| model)`` pairs and solves over the last ``window`` of
+    them, from ``min_samples`` on, each time a tenth more have come (at least
+    ``solve_every``); :attr:`solution` is the latest accepted one (None: none yet, the
+    readings go through as they are). Early solutions from a few minutes of tumbling are
+    taken as soon as they pass the checks (an uncalibrated 1 µT bias is 2-3° of the field's
+    direction, more than all else the filter has), and the longer arcs replace them."""
 
     def __init__(
         self,
         window: int = 6000,
-        solve_every: int = 600,
-        min_samples: int = 3000,
+        solve_every: int = 100,
+        min_samples: int = 400,
         max_bias_t: float = 10e-6,
         max_d: float = 0.15,
         max_condition: float = 1e4,
         min_gain: float = 0.7,
         model_floor_t: float = 150e-9,
+        prior_bias_t: float = 1e-6,
+        prior_d: float = 0.02,
     ) -> None:
         self.window, self.solve_every, self.min_samples = window, solve_every, min_samples
         self.max_bias_t, self.max_d, self.max_condition = max_bias_t, max_d, max_condition
@@ -108,6 +133,9 @@ class MagnetometerCalibration:
         # for only where the readings are clearly worse than the model.
         self.model_fraction = 0.0
         self.model_floor_t = model_floor_t
+        # What the magnetometer may be before calibration, 1σ: its bias (the satellite's own
+        # field at the sensor, ±1 µT) and D's elements (scale ±2 %, non-orthogonality).
+        self.prior_bias_t, self.prior_d = prior_bias_t, prior_d
         self.solution: MagCalSolution | None = None
         self.rejected = 0  # solutions refused (ill conditioned, out of bounds, no better)
 
@@ -119,14 +147,16 @@ class MagnetometerCalibration:
         self._b.append(field_t)
         self._h.append(float(model_strength_t))
         self._since += 1
-        if self._since >= self.solve_every and len(self._b) >= self.min_samples:
+        due = max(self.solve_every, len(self._b) // 10)
+        if self._since >= due and len(self._b) >= self.min_samples:
             self._since = 0
             self._solve()
 
     def _solve(self) -> None:
         b, h = np.array(self._b), np.array(self._h)
         try:
-            x, condition = solve(b, h)
+            strength_sigma = math.hypot(h[-1] * self.model_fraction, self.model_floor_t)
+            x, condition = solve(b, h, prior=(self.prior_bias_t, self.prior_d, strength_sigma))
         except np.linalg.LinAlgError:
             self.rejected += 1
             return

@@ -12,7 +12,8 @@
 Starting from a default attitude, the filter may be anywhere up to 180° off, which a
 magnetometer-only EKF does not always recover from. So a default start is a bank of
 filters at the 24 rotations of the cube about the default (one is within 63° of any
-attitude); after ``acquisition_s`` the one whose innovations were smallest is kept.
+attitude); the one whose recent innovations are smallest is flown, and after
+``acquisition_s`` it is kept.
 
 Every switch is recorded with its time and cause.
 """
@@ -28,7 +29,7 @@ from flightsw.ads.config import Operation
 from flightsw.ads.deterministic import DeterministicEstimator, RateEstimator
 from flightsw.ads.ekf import Mekf
 from flightsw.ads.observations import KnownInputs, Observations
-from flightsw.ads.quaternion import from_axis_angle, multiply
+from flightsw.ads.quaternion import angle_between, from_axis_angle, multiply
 
 
 def _cube_rotations() -> list[np.ndarray]:
@@ -59,6 +60,17 @@ class SelectorConfig:
     deterministic_p0_deg: float = 5.0  # 1σ given to a deterministic initialisation
     acquisition_hypotheses: bool = True  # a bank of 24 filters for a default start
     acquisition_s: float = 900.0
+    # Each hypothesis is scored by its squared innovations, faded over this time; from
+    # acquisition_lead_s on, the best scored one is the one flown (and its estimate given
+    # out), and the one flown when acquisition_s is over is kept.
+    acquisition_memory_s: float = 300.0
+    acquisition_lead_s: float = 120.0
+    # ... and it is kept before acquisition_s once it is resolved: the flown filter has
+    # converged by its own verdict and every other hypothesis either agrees with it within
+    # acquisition_agree_deg or scores acquisition_margin times worse (with the Sun in view
+    # within minutes; on the magnetometer alone the wrong ones fit as well and it waits).
+    acquisition_agree_deg: float = 10.0
+    acquisition_margin: float = 4.0
 
 
 @dataclass(frozen=True)
@@ -121,8 +133,10 @@ class Selector:
                 self._copy_filter(multiply(r, np.asarray(q, dtype=float)))
                 for r in CUBE_ROTATIONS[1:]
             ]
-            self._bank_until = t + self.config.acquisition_s
+            self._bank_from, self._bank_until = t, t + self.config.acquisition_s
             self._bank_score = [0.0] * (len(self._bank) + 1)
+            self._bank_ids = list(range(len(self._bank) + 1))  # which rotation is where
+            self._bank_leads = 0
         self._switch(t, event, cause)
 
     def fall_back(self, t: float, lost: str) -> None:
@@ -147,24 +161,45 @@ class Selector:
     def _run_bank(
         self, t: float, dt: float, observations: Observations, known: KnownInputs
     ) -> None:
-        """Advance every hypothesis; at the end of acquisition keep the most consistent."""
-        filters = [self.ekf, *self._bank]
+        """Advance every hypothesis and score it; fly the most consistent (multiple-model
+        estimation: with the Sun in view the right one is clear long before the end, and
+        its estimate is given out from then on); at the end of acquisition keep it."""
+        c = self.config
+        filters, score = [self.ekf, *self._bank], self._bank_score
+        keep = 1.0 - min(1.0, dt / c.acquisition_memory_s)
         for i, f in enumerate(filters):
             if i:
                 f.step(dt, observations, known)
+            score[i] *= keep
             if f.last_innovation_deg is not None:
-                self._bank_score[i] += f.last_innovation_deg**2
-        if t >= self._bank_until:
-            best = int(np.argmin(self._bank_score))
-            if best:
-                self.ekf = filters[best]
+                score[i] += f.last_innovation_deg**2
+        best = int(np.argmin(score))
+        if best and t - self._bank_from >= c.acquisition_lead_s:
+            for order in (filters, score, self._bank_ids):
+                order[0], order[best] = order[best], order[0]
+            self.ekf, self._bank = filters[0], filters[1:]
+            self._bank_leads += 1
+        if t >= self._bank_until or self._resolved(t, filters, score):
             self.ekf.end_acquisition()
             self._bank = []
             self._switch(
                 t,
                 "acquisition decided",
-                f"hypothesis {best} of {len(filters)} had the smallest innovations",
+                f"hypothesis {self._bank_ids[0]} of {len(filters)} had the smallest "
+                f"innovations (the lead changed {self._bank_leads} times)",
             )
+
+    def _resolved(self, t: float, filters: list[Mekf], score: list[float]) -> bool:
+        """Is the flown hypothesis (first) the answer already? See SelectorConfig."""
+        c = self.config
+        lead = filters[0]
+        if t - self._bank_from < c.acquisition_lead_s or not lead.settled:
+            return False
+        agree = math.radians(c.acquisition_agree_deg)
+        return all(
+            other >= c.acquisition_margin * score[0] or angle_between(f.q, lead.q) <= agree
+            for f, other in zip(filters[1:], score[1:], strict=True)
+        )
 
     def step(
         self,
