@@ -16,7 +16,7 @@ from fakes.world import World, WorldConfig, WorldState
 from hal.pic.board import WheelDrivers
 from hal.pic.control import ControlLaw
 from hal.pic.emulator import PicEmulator
-from hal.pic.firmware import Firmware
+from hal.pic.firmware import Firmware, FirmwareConfig
 
 
 def elapsed(world: World) -> float:
@@ -59,10 +59,13 @@ def make_world(config: WorldConfig) -> World:
 
 
 def world_board(
-    config: WorldConfig, seed: int = 0, pointing_law: ControlLaw | None = None
+    config: WorldConfig,
+    seed: int = 0,
+    pointing_law: ControlLaw | None = None,
+    firmware: FirmwareConfig | None = None,
 ) -> tuple[World, SensorFrontEnds, PicEmulator]:
     """A truth world and the emulated board whose sensors it drives (with wheels when the
-    world has them)."""
+    world has them); ``firmware``: the board's settings (its B-dot's), None the defaults."""
     world = make_world(config)
     front_ends = SensorFrontEnds(
         environment=lambda t: world.state().environment(),
@@ -72,7 +75,8 @@ def world_board(
     wheels = None
     if config.reaction_wheels:
         wheels = WheelDrivers(tachometer=lambda: world.wheel_momentum)
-    return world, front_ends, PicEmulator(front_ends, pointing_law=pointing_law, wheels=wheels)
+    emulator = PicEmulator(front_ends, firmware, pointing_law=pointing_law, wheels=wheels)
+    return world, front_ends, emulator
 
 
 def tumbling_config(

@@ -108,4 +108,4 @@ def error_reference(
     rate = np.zeros(3) if w is None else np.asarray(w, dtype=float)
     if w_ref is not None:
         rate = rate - attitude_matrix(dq) @ np.asarray(w_ref, dtype=float)
-    return Reference(tuple(dq), tuple(rate))
+    return Reference(tuple(dq), (float(rate[0]), float(rate[1]), float(rate[2])))

@@ -48,6 +48,28 @@ def test_bdot_gain_rule_matches_its_formula_and_opposes_the_field_change():
     assert np.allclose(flipped / np.linalg.norm(flipped), B / np.linalg.norm(B))  # ... along −Ḃ
 
 
+def test_bdot_cancels_the_residual_dipole_ground_calibrated():
+    """With a field that does not change, B-dot's own part is zero: what is left is the
+    calibrated residual dipole, opposed."""
+    residual = (4e-3, -2e-3, 1e-3)
+    law = BDot(residual_dipole_am2=residual)
+    assert np.allclose(law.dipole(ControlInputs(B, B, 1.0, None)), -np.array(residual))
+    b_now = B + np.array([1e-7, -2e-7, 0.5e-7])
+    plain = BDot().dipole(ControlInputs(b_now, B, 1.0, None))
+    assert np.allclose(law.dipole(ControlInputs(b_now, B, 1.0, None)), plain - residual)
+    assert not law.dipole(ControlInputs(None, B, 1.0, None)).any()  # no field, coils off
+
+
+def test_a_detumble_against_a_large_residual_dipole_ends_once_the_b_dot_cancels_it():
+    """Seed 5's satellite as built (a residual dipole of ~5 mA·m² on an axis, the most
+    the dispersions draw): uncancelled it swings about the field at 0.5-0.8 °/s for the
+    whole run; with B-dot cancelling ground's calibration (10 % off) it detumbles."""
+    from tools.sim import closed_loop
+
+    r = closed_loop.run("detumble", seed=5, duration=3000.0, truth="dispersed")
+    assert r["detumble_time_s"] is not None and r["detumble_time_s"] < 2000.0
+
+
 def test_cross_product_law_gives_the_wanted_torque_less_its_part_along_the_field():
     tau = np.array([3e-7, -1e-7, 2e-7])
     m = cross_product_dipole(tau, B, limit=1.0)

@@ -175,8 +175,10 @@ class Selector:
                 score[i] += f.last_innovation_deg**2
         best = int(np.argmin(score))
         if best and t - self._bank_from >= c.acquisition_lead_s:
-            for order in (filters, score, self._bank_ids):
-                order[0], order[best] = order[best], order[0]
+            filters[0], filters[best] = filters[best], filters[0]
+            score[0], score[best] = score[best], score[0]
+            ids = self._bank_ids
+            ids[0], ids[best] = ids[best], ids[0]
             self.ekf, self._bank = filters[0], filters[1:]
             self._bank_leads += 1
         if t >= self._bank_until or self._resolved(t, filters, score):

@@ -150,22 +150,27 @@ def bdot_gain(
 
 @dataclass
 class BDot(MagnetorquerLaw):
-    """B-dot detumbling, ``m = −(k/|B|²)·Ḃ`` with Ḃ from the last two samples (SCB).
+    """B-dot detumbling, ``m = −(k/|B|²)·Ḃ − m_r`` with Ḃ from the last two samples (SCB).
 
     ``gain`` is ``k`` of :func:`bdot_gain` (N·m·s); the dipole saturates at ``max_dipole``
     along its direction (a saturated B-dot keeps the sign of every axis, so it still
-    takes energy out).
+    takes energy out). ``residual_dipole_am2`` (``m_r``): the satellite's own dipole as
+    measured on ground, cancelled as the pointing laws cancel it. Uncancelled, a few mA·m²
+    make the satellite a compass needle that the field's turning keeps swinging at
+    0.5-0.8 °/s, which the gain above (≈3 mA·m² at that rate) does not damp.
     """
 
     gain: float = field(default_factory=bdot_gain)
     max_dipole: float = hw.COIL_MAX_MEAN_DIPOLE_AM2
+    residual_dipole_am2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
         if inputs.b_body_t is None or inputs.b_previous_t is None or inputs.dt_s <= 0:
             return np.zeros(3)
         b = inputs.b_body_t
         b_dot = (b - inputs.b_previous_t) / inputs.dt_s
-        return saturate_vector(-self.gain * b_dot / float(b @ b), self.max_dipole)
+        m = -self.gain * b_dot / float(b @ b) - np.asarray(self.residual_dipole_am2)
+        return saturate_vector(m, self.max_dipole)
 
 
 @dataclass

@@ -89,7 +89,7 @@ def fly(built: Built, recorders: list[Recorder], db_dir: str | None = None) -> F
     ticks, every recorder called after every tick."""
     wall = time.perf_counter()
     cfg, config = built.world, built.obc
-    side = InProcessSide(cfg, built.setup.seed, built.board_law)
+    side = InProcessSide(cfg, built.setup.seed, built.board_law, built.board_firmware)
     if built.setup.faults:
         from fakes.faults import FaultSpec, faulty_sim_bus
 

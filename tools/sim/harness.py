@@ -25,6 +25,7 @@ from fakes.world import World, WorldConfig, WorldState
 from flightsw.pic_client import PicClient
 from hal.pic.control import ControlLaw
 from hal.pic.emulator import PicEmulator
+from hal.pic.firmware import FirmwareConfig
 
 
 @dataclass
@@ -37,9 +38,13 @@ class Loop:
 
     @classmethod
     def build(
-        cls, config: WorldConfig, seed: int = 0, pointing_law: ControlLaw | None = None
+        cls,
+        config: WorldConfig,
+        seed: int = 0,
+        pointing_law: ControlLaw | None = None,
+        firmware: FirmwareConfig | None = None,
     ) -> Loop:
-        world, front_ends, emulator = world_board(config, seed, pointing_law)
+        world, front_ends, emulator = world_board(config, seed, pointing_law, firmware)
         start = config.start_unix
         bus = SimBus(emulator, clock=lambda: world.t - start)
         return cls(world, front_ends, emulator, bus, PicClient(bus))

@@ -28,7 +28,8 @@ from fakes.world.orbit import EARTH_EQUATORIAL_RADIUS_M, MU_EARTH, make_tle
 from flightsw.ads.config import ProcessingConfig
 from flightsw.config import AdcsConfig, ControlConfig
 from flightsw.reference import site_eci_m
-from hal.pic.control import POINTING_LAWS, WheelPD
+from hal.pic.control import POINTING_LAWS, BDot, WheelPD
+from hal.pic.firmware import FirmwareConfig
 from tools.sim.harness import sun_plane_raan
 
 START_UNIX = 1056199500.0  # 2003-06-21 12:45:00 UTC, the date of table 11.1
@@ -145,6 +146,7 @@ class Built:
     world: WorldConfig
     obc: AdcsConfig
     board_law: Any  # a hal.pic.control law, configured from obc.control
+    board_firmware: FirmwareConfig  # the board's other settings (its B-dot's dipole)
     requests: tuple[tuple[float, Mapping[str, Any]], ...]  # (tick, DHCS request), in order
     duration_s: float
     photo_window: tuple[float, float, float] | None  # (start, end, culmination °), elapsed
@@ -218,6 +220,12 @@ def board_law(control: ControlConfig, law: str, calibration: Calibration):
     )
 
 
+def board_firmware(calibration: Calibration) -> FirmwareConfig:
+    """The PIC's settings: its B-dot cancels the residual dipole ground calibrated, as
+    its pointing laws do."""
+    return FirmwareConfig(bdot=BDot(residual_dipole_am2=tuple(calibration.calibrated_am2)))
+
+
 def build(setup: Setup) -> Built:
     """Everything a run of ``setup`` flies, before anything runs."""
     spec = setup.scenario
@@ -280,6 +288,7 @@ def build(setup: Setup) -> Built:
         world,
         obc,
         board_law(obc.control, setup.law, calibration),
+        board_firmware(calibration),
         tuple(sorted(requests, key=lambda x: x[0])),
         total,
         photo_window,

@@ -18,6 +18,7 @@ from fakes.simworld import elapsed
 from fakes.world import WorldConfig
 from hal.bus import I2CBus
 from hal.pic.control import ControlLaw
+from hal.pic.firmware import FirmwareConfig
 from tools.sim.harness import Loop
 
 
@@ -61,8 +62,14 @@ def _faults(emulator) -> dict:
 class InProcessSide:
     """World and board in this process: the scheduler's waiting steps the world."""
 
-    def __init__(self, config: WorldConfig, seed: int, law: ControlLaw) -> None:
-        self.loop = Loop.build(config, seed=seed, pointing_law=law)
+    def __init__(
+        self,
+        config: WorldConfig,
+        seed: int,
+        law: ControlLaw,
+        firmware: FirmwareConfig | None = None,
+    ) -> None:
+        self.loop = Loop.build(config, seed=seed, pointing_law=law, firmware=firmware)
         self.bus: I2CBus = self.loop.bus
 
     def now(self) -> float:
