@@ -180,3 +180,14 @@ def test_the_honest_tables_are_read_from_the_kept_campaign_stores():
     )
     row = text.splitlines()[2]
     assert "(15/22 <=900; 8 without it)" in row and "(26/30 <=900)" in row
+    flown_again = root / "2026-12-19"
+    text = table(
+        [
+            ("now", str(flown_again / "ts5_3a_dispersed_30")),
+            ("detumble", str(flown_again / "detumble_dispersed_30")),
+        ],
+        ["convergence_time_s:<=900", "detumble_time_s:<8910"],
+    )
+    rows = text.splitlines()
+    assert "(21/26 <=900; 4 without it)" in rows[2]
+    assert "2575.40" in rows[3] and "(30/30 <8910)" in rows[3]
