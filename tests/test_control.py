@@ -66,7 +66,7 @@ def test_a_detumble_against_a_large_residual_dipole_ends_once_the_b_dot_cancels_
     whole run; with B-dot cancelling ground's calibration (10 % off) it detumbles."""
     from tools.sim import closed_loop
 
-    r = closed_loop.run("detumble", seed=5, duration=3000.0, truth="dispersed")
+    r = closed_loop.run("detumble", seed=5, duration=2000.0, truth="dispersed")
     assert r["detumble_time_s"] is not None and r["detumble_time_s"] < 2000.0
 
 
