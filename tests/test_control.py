@@ -60,6 +60,7 @@ def test_bdot_cancels_the_residual_dipole_ground_calibrated():
     assert not law.dipole(ControlInputs(None, B, 1.0, None)).any()  # no field, coils off
 
 
+@pytest.mark.slow  # a 2,000 s closed loop; the law itself: the test above
 def test_a_detumble_against_a_large_residual_dipole_ends_once_the_b_dot_cancels_it():
     """Seed 5's satellite as built (a residual dipole of ~5 mA·m² on an axis, the most
     the dispersions draw): uncancelled it swings about the field at 0.5-0.8 °/s for the

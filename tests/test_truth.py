@@ -154,6 +154,7 @@ def test_a_dispersed_ts5_run_sets_nothing_in_the_flight_software_from_the_truth(
     assert table["flight_settings"]["estimate_residual_dipole"] is False  # named where set
 
 
+@pytest.mark.slow  # an 1,800 s simulation; the window itself: test_attitude_determination
 def test_a_filter_started_in_eclipse_from_a_guess_is_no_fix_until_it_knows():
     """Seed 12 starts in eclipse: no deterministic solution, and after 300 s the filter
     from the default attitude, 180° off on the magnetometer alone. The ADS must not call
