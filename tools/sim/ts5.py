@@ -209,27 +209,28 @@ def summarise(
         "collinear_s": collinear_s,
         "operation_switches": switches,
     }
+
+    def from_time(from_s: float) -> dict:
+        """The figures of a further window, from ``from_s`` (run time) to the end."""
+        inside = t - start >= from_s
+        return {
+            "window": {"from_s": from_s, "to_s": duration},
+            "attitude_error_deg": by_light(inside & judged),
+            "rate_error_deg_s": {"rms": rms(rate_err[inside & np.isfinite(rate_err)])},
+        }
+
+    def max_from(unix: float) -> float | None:
+        after = err[t >= unix]
+        return float(after.max()) if len(after) else None
+
     second = (t - start >= SECOND_WINDOW_FROM_S) & judged if len(t) else np.zeros(0, bool)
     if second.any():
-        r_second = rate_err[(t - start >= SECOND_WINDOW_FROM_S) & np.isfinite(rate_err)]
-        result["after_first_orbit"] = {
-            "window": {"from_s": SECOND_WINDOW_FROM_S, "to_s": duration},
-            "attitude_error_deg": by_light(second),
-            "rate_error_deg_s": {"rms": rms(r_second)},
-        }
+        result["after_first_orbit"] = from_time(SECOND_WINDOW_FROM_S)
     if first_fix is not None:  # a window the ADS declares, not one judged on the truth
-        from_fix = t >= first_fix
-        r_fix = rate_err[from_fix & np.isfinite(rate_err)]
-        result["after_first_fix"] = {
-            "window": {"from_s": float(first_fix - start), "to_s": duration},
-            "attitude_error_deg": by_light(from_fix & judged),
-            "rate_error_deg_s": {"rms": rms(r_fix)},
-        }
-        after_fix = err[from_fix]
-        result["max_error_after_first_fix_deg"] = float(after_fix.max()) if len(after_fix) else None
+        result["after_first_fix"] = from_time(float(first_fix - start))
+        result["max_error_after_first_fix_deg"] = max_from(first_fix)
     if first_estimate is not None:  # the definition before: any estimate, a guess too
-        after = err[t >= first_estimate]
-        result["max_error_after_first_estimate_deg"] = float(after.max()) if len(after) else None
+        result["max_error_after_first_estimate_deg"] = max_from(first_estimate)
     result["null_reasons"] = _null_reasons(result, duration)
     return result
 
