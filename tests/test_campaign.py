@@ -131,6 +131,39 @@ def crash_on_seed_one(scenario: str, seed: int, settings) -> dict:
     return campaign.run_one(scenario, seed, settings)
 
 
+def page_faults_per_megabyte_array() -> float:
+    import resource
+
+    import numpy as np
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(100):
+        a = np.ones(1 << 17)
+        del a
+    return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 100
+
+
+def test_a_worker_reuses_freed_memory_as_a_plain_process_does():
+    """Dask's nanny would start workers with ``MALLOC_TRIM_THRESHOLD_``, under which glibc
+    maps every large array afresh: 256 page faults per 1 MB array instead of a handful,
+    and 20-30 % more CPU per run. The campaign's cluster starts them without it."""
+    import sys
+
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    client, cluster = campaign._client("local", 1, 1)
+    try:
+        faults = client.submit(page_faults_per_megabyte_array, pure=False).result()
+        threads = client.submit(os.environ.get, "OMP_NUM_THREADS", pure=False).result()
+    finally:
+        client.close()
+        cluster.close()
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    assert faults < 20, f"{faults} page faults per freed and reallocated 1 MB array"
+    assert threads == "1"  # one BLAS thread per worker process, as before
+
+
 def test_a_run_that_keeps_killing_its_worker_is_failed_after_its_tries(tmp_path):
     import sys
 

@@ -1,10 +1,11 @@
 """The campaign engine measured: ``python -m tools.bench_campaign speed|external|kill``.
 
-``speed``: the same runs serially in this process and on a LocalCluster of ``--workers``
-processes, side by side: the speed-up, the engine's overhead per run, and whether every
-seed's figures are the same. ``external``: a ``dask scheduler`` and two ``dask worker``
-processes started as separate commands on localhost, the campaign sent to them, the
-figures compared with the serial ones. ``kill``: ``--kills`` SIGKILLs of busy workers
+``speed``: the same runs as one serial loop in a fresh process, as ``--workers`` plain
+loops side by side (the machine's own limit) and on a LocalCluster of ``--workers``
+processes, ``--repeat`` rounds in turn: the speed-ups, the engine's overhead per run, and
+whether every seed's figures are the same. ``external``: a ``dask scheduler`` and two
+``dask worker`` processes started as separate commands on localhost, the campaign sent to
+them, the figures compared with the serial ones. ``kill``: ``--kills`` SIGKILLs of busy workers
 during a campaign, then every seed checked present once with the serial figures.
 """
 
@@ -64,56 +65,102 @@ def _gaps(out: Path) -> list[float]:
     return gaps
 
 
-def _side_by_side(scenario: str, settings, runs_each: int) -> float:
-    """Two serial loops in two processes at once against one alone: the speed-up this
-    machine allows two processes, whatever runs them."""
-    code = (
-        "import sys, time; from tools import campaign; t = time.perf_counter(); "
-        f"[campaign.run_one({scenario!r}, s, {tuple(settings)!r}) "
-        f"for s in range(int(sys.argv[1]), int(sys.argv[1]) + {runs_each})]; "
-        "print(time.perf_counter() - t)"
-    )
+_LOOP = (
+    "import json, sys, time; from tools import campaign; t = time.perf_counter(); "
+    "scenario, settings, seeds = json.loads(sys.argv[1]); "
+    "rows = [campaign.run_one(scenario, s, tuple(map(tuple, settings))) for s in seeds]; "
+    "print(json.dumps([time.perf_counter() - t, {r['seed']: r['figures'] for r in rows}]))"
+)
 
-    def start(seed0: int) -> subprocess.Popen:
-        return subprocess.Popen(
-            [sys.executable, "-c", code, str(seed0)],
+
+def _loops(scenario: str, settings, parts: list[list[int]]) -> tuple[float, dict[int, dict]]:
+    """Plain serial loops in fresh processes, one per part, all at once: the wall time of
+    the slowest and every seed's figures. One part is the serial loop a user would run;
+    two are the best split two processes can make of the runs, whatever runs them."""
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _LOOP, json.dumps([scenario, list(settings), part])],
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
             text=True,
         )
+        for part in parts
+    ]
+    walls, figures = [], {}
+    for p in procs:
+        wall, mine = json.loads(p.communicate()[0])
+        walls.append(wall)
+        figures.update({int(s): _physics(f) for s, f in mine.items()})
+    return max(walls), figures
 
-    alone = float(start(0).communicate()[0])
-    pair = [start(0), start(runs_each)]
-    together = [float(p.communicate()[0]) for p in pair]
-    return 2 * alone / max(together)
 
-
-def speed(scenario: str, runs: int, settings, workers: int) -> dict:
-    ceiling = _side_by_side(scenario, settings, max(2, runs // 4))
-    serial, serial_s = _serial(scenario, range(runs), settings)
+def _cluster(scenario: str, runs: int, settings, workers: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        campaign.run_campaign(scenario, runs, tmp, settings=settings, workers=workers)
-        cluster_s = time.perf_counter() - start
+        campaign.run_campaign(
+            scenario, runs, tmp, settings=settings, workers=workers, progress_every_s=1e9
+        )
+        wall = time.perf_counter() - start
         stored, run_s = _stored(Path(tmp))
         gaps = _gaps(Path(tmp))
-    # What the engine adds: the cluster's worker-seconds beyond the runs' own seconds
-    # (its start-up included), and between two runs of one worker (start-up excluded).
-    overhead = (cluster_s * workers - run_s) / runs
-    gap = sorted(gaps)[len(gaps) // 2] if gaps else None
+    return {"wall": wall, "figures": stored, "run_s": run_s, "gaps": gaps}
+
+
+def _median(values: list[float]) -> float:
+    return sorted(values)[len(values) // 2]
+
+
+def speed(scenario: str, runs: int, settings, workers: int, repeats: int = 3) -> dict:
+    """The same runs as one serial loop, as ``workers`` plain loops side by side, and on a
+    LocalCluster of ``workers``, ``repeats`` times in turn (this shared machine's speed
+    drifts over minutes, so each repeat's three measurements are taken together and the
+    order rotates)."""
+    seeds = list(range(runs))
+    split = [seeds[k::workers] for k in range(workers)]
+    rounds = []
+    for r in range(repeats):
+        measured: dict = {}
+        order = ["serial", "plain", "cluster"]
+        for kind in order[r % 3 :] + order[: r % 3]:
+            if kind == "cluster":
+                measured[kind] = _cluster(scenario, runs, settings, workers)
+            else:
+                wall, figures = _loops(scenario, settings, [seeds] if kind == "serial" else split)
+                measured[kind] = {"wall": wall, "figures": figures}
+        serial_s, plain_s = measured["serial"]["wall"], measured["plain"]["wall"]
+        cluster = measured["cluster"]
+        gap = _median(cluster["gaps"]) if cluster["gaps"] else None
+        overhead = (cluster["wall"] * workers - cluster["run_s"]) / runs
+        rounds.append(
+            {
+                "serial_s": serial_s,
+                f"{workers}_plain_processes_s": plain_s,
+                "cluster_s": cluster["wall"],
+                "speed_up": serial_s / cluster["wall"],
+                "plain_processes_speed_up": serial_s / plain_s,
+                "cluster_against_plain_processes": plain_s / cluster["wall"],
+                "mean_run_s_serial": serial_s / runs,
+                "mean_run_s_on_workers": cluster["run_s"] / runs,
+                "engine_s_per_run_with_start_up": overhead,
+                "engine_fraction_of_a_run_with_start_up": overhead / (serial_s / runs),
+                "engine_s_between_runs_median": gap,
+                "engine_fraction_of_a_run_between_runs": None
+                if gap is None
+                else gap / (serial_s / runs),
+                **_compare(measured["serial"]["figures"], cluster["figures"]),
+                "plain_identical": _compare(
+                    measured["serial"]["figures"], measured["plain"]["figures"]
+                )["identical"],
+            }
+        )
+    keys = ("speed_up", "plain_processes_speed_up", "cluster_against_plain_processes")
     return {
+        "scenario": scenario,
+        "settings": [list(s) for s in settings],
         "runs": runs,
-        "serial_s": serial_s,
-        "cluster_s": cluster_s,
-        "speed_up": serial_s / cluster_s,
-        "two_processes_side_by_side_speed_up": ceiling,
-        "mean_run_s_serial": serial_s / runs,
-        "mean_run_s_on_workers": run_s / runs,
-        "engine_s_per_run_with_start_up": overhead,
-        "engine_fraction_of_a_run_with_start_up": overhead / (serial_s / runs),
-        "engine_s_between_runs_median": gap,
-        "engine_fraction_of_a_run_between_runs": None if gap is None else gap / (serial_s / runs),
-        **_compare(serial, stored),
+        "workers": workers,
+        "repeats": rounds,
+        **{f"median_{k}": _median([r[k] for r in rounds]) for k in keys},
     }
 
 
@@ -206,15 +253,20 @@ def main() -> int:
     parser.add_argument("--duration", default="1200")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--kills", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=3, help="speed: rounds of the three")
+    parser.add_argument("--json", help="speed: also write the result here")
     a = parser.parse_args()
     settings = (("duration", a.duration),)
     if a.mode == "speed":
-        result = speed(a.scenario, a.runs, settings, a.workers)
+        result = speed(a.scenario, a.runs, settings, a.workers, a.repeat)
     elif a.mode == "external":
         result = external(a.scenario, a.runs, settings)
     else:
         result = kill(a.scenario, a.runs, settings, a.kills)
-    print(json.dumps(result, indent=2))
+    text = json.dumps(result, indent=2)
+    print(text)
+    if a.json:
+        Path(a.json).write_text(text + "\n")
     return 0
 
 
