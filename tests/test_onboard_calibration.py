@@ -172,3 +172,44 @@ def test_inertia_states_learn_an_inertia_ten_percent_off_and_keep_the_attitude()
     )
     assert learnt < 0.5  # at least half of the inertia's error learnt
     assert errors[True] < 0.5 * errors[False]
+
+
+def test_the_inertia_is_not_learnt_until_the_filter_has_been_settled_for_a_while():
+    """Just after it settles, a filter's rates are still off by tenths of a degree per
+    second, and Euler's gyroscopic term would take that for an inertia error: TS5.3c
+    seed 15 drove its inertia states to the ±50 % clip within a minute of acquisition.
+    The inertia learns only after ``learn_after_settled_s`` settled updates in a row; the
+    residual dipole learns from the first settled one."""
+    design = np.diag([2.0e-3, 2.1e-3, 1.9e-3])
+    true_j = design @ np.diag([1.10, 0.92, 1.05])
+    dipole = np.array([4e-3, -3e-3, 2e-3])
+    config = EkfConfig(
+        estimate_inertia=True,
+        estimate_residual_dipole=True,
+        p0_residual_dipole=1e-5,
+        sigma_field=0.01,
+        sigma_sun=0.01,
+        learn_after_settled_s=200,
+    )
+    body = RigidBody([0.1, 0.2, 0.3, 0.9], [0.002, -0.003, 0.001], true_j)
+    ekf = Mekf(config, inertia=design)
+    ekf.initialise(body.q, body.w, p0_attitude=1e-4)
+    noise = np.random.default_rng(6)
+    s_eci = np.array([0.3, -0.8, 0.52]) / np.linalg.norm([0.3, -0.8, 0.52])
+    settled_in_a_row, delta_at, dipole_moved_at = 0, {}, None
+    for k in range(600):
+        b_eci = np.array([math.cos(k / 900), math.sin(k / 900), 0.5]) * 3e-5
+        b_body = body_from_inertial(body.q) @ b_eci
+        body.step(1.0, np.cross(dipole, b_body))
+        ekf.predict(1.0, None, b_body)
+        a = body_from_inertial(body.q)
+        meas_b = a @ b_eci / np.linalg.norm(b_eci) + noise.normal(0, 0.01, 3)
+        ekf.update(meas_b, b_eci, a @ s_eci + noise.normal(0, 0.01, 3), s_eci)
+        settled_in_a_row = settled_in_a_row + 1 if ekf.settled else 0
+        delta_at[settled_in_a_row] = ekf.delta.copy()
+        if dipole_moved_at is None and np.any(ekf.m != 0):
+            dipole_moved_at = settled_in_a_row
+    assert settled_in_a_row > 300, "the filter should have settled and stayed so"
+    assert np.all(delta_at[200] == 0.0)  # nothing learnt of the inertia before the gate
+    assert np.any(delta_at[300] != 0.0)  # and learnt after it
+    assert dipole_moved_at is not None and dipole_moved_at < 50

@@ -168,6 +168,20 @@ def test_a_filter_started_in_eclipse_from_a_guess_is_no_fix_until_it_knows():
     assert r["max_error_after_first_fix_deg"] < 10.0
 
 
+@pytest.mark.slow  # a 1,500 s simulation; the gate itself: test_onboard_calibration
+def test_a_swinging_satellite_s_inertia_is_not_learnt_from_its_acquisition():
+    """Seed 15 swings at up to 1 deg/s on its 5.7 mA.m2 residual dipole. Learning the
+    inertia from the acquisition's first settled second drove the inertia states to the
+    clip and the dipole to ten times its size within a minute: 7.7 deg RMS over 600-1500 s,
+    rates off by 0.6 deg/s. Learnt after 300 settled seconds, the dipole is found first."""
+    from tools.sim import ts5
+
+    r = ts5.ts5_3c(seed=15, duration=1500.0, truth="dispersed")
+    assert r["attitude_error_deg"]["all"]["rms"] < 3.0
+    assert r["attitude_error_deg"]["all"]["max"] < 6.0
+    assert r["rate_error_deg_s"]["rms"] < 0.1
+
+
 def test_the_honest_tables_are_read_from_the_kept_campaign_stores():
     """docs/honest_truth.md's tables come from the stores kept beside it."""
     from pathlib import Path

@@ -99,6 +99,12 @@ class EkfConfig:
     estimate_inertia: bool = False
     p0_inertia: float = 0.01  # initial variance of each x (10 % of the mean moment)
     q_inertia: float = 1e-14  # its random walk per second
+    # The inertia learns only after this many settled updates in a row: just after it
+    # settles, a filter's rates are still off by tenths of a degree per second, which the
+    # gyroscopic term would take for an inertia error (a dispersed TS5.3c drove its states
+    # to the clip within a minute of acquisition). The dipole and the centre of mass learn
+    # from the first settled update.
+    learn_after_settled_s: int = 300
 
 
 class Mekf:
@@ -141,6 +147,7 @@ class Mekf:
         self.initialised = False
         self._innovations: deque[float] = deque(maxlen=c.innovation_window_s)
         self.settled = False  # converged() after the last update (evaluated once there)
+        self._settled_for = 0
         # One hypothesis of the selector's acquisition: the dipole and the centre of mass
         # are held where they are, neither learnt nor let into the covariance, so that all
         # hypotheses are judged on one torque model and none takes the freedom of an
@@ -173,6 +180,7 @@ class Mekf:
         self._innovations.clear()
         self.initialised = True
         self.settled = False
+        self._settled_for = 0
 
     def end_acquisition(self) -> None:
         """This hypothesis won: learn the torque parameters from now on."""
@@ -308,7 +316,7 @@ class Mekf:
         # The parameters learn only from a filter that had converged (consider states below).
         learning = self.settled and not self.acquiring
         if not rows:
-            self.settled = self.converged()
+            self._settle()
             return
         h = np.vstack(rows)
         y = np.concatenate(residuals)
@@ -330,6 +338,8 @@ class Mekf:
             # but their covariance and correlations are kept; Joseph form is right for any
             # gain.
             k[STATE_SIZE:] = 0.0
+        elif self.inertia_states is not None and self._settled_for < c.learn_after_settled_s:
+            k[self.inertia_states] = 0.0
         dx = k @ y
         i_kh = np.eye(self.n) - k @ h
         self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
@@ -337,7 +347,11 @@ class Mekf:
         self._apply(dx)
         rms_chord = float(norm(y)) / (2 * len(rows) ** 0.5)
         self._innovations.append(math.degrees(2 * math.asin(min(1.0, rms_chord))))
+        self._settle()
+
+    def _settle(self) -> None:
         self.settled = self.converged()
+        self._settled_for = self._settled_for + 1 if self.settled else 0
 
     def _apply(self, dx: np.ndarray) -> None:
         dq = dx[:3]
