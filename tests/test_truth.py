@@ -173,7 +173,7 @@ def test_a_swinging_satellite_s_inertia_is_not_learnt_from_its_acquisition():
     """Seed 15 swings at up to 1 deg/s on its 5.7 mA.m2 residual dipole. Learning the
     inertia from the acquisition's first settled second drove the inertia states to the
     clip and the dipole to ten times its size within a minute: 7.7 deg RMS over 600-1500 s,
-    rates off by 0.6 deg/s. Learnt after 300 settled seconds, the dipole is found first."""
+    rates off by 0.6 deg/s. Learnt after 120 settled seconds, the dipole is found first."""
     from tools.sim import ts5
 
     r = ts5.ts5_3c(seed=15, duration=1500.0, truth="dispersed")

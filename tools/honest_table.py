@@ -87,7 +87,10 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     stores = [tuple(s.split("=", 1)) for s in args.stores]
     show = per_seed if args.per_seed else table
-    print(show(stores, args.figure, args.format))  # type: ignore[arg-type]
+    try:
+        print(show(stores, args.figure, args.format))  # type: ignore[arg-type]
+    except campaign.CampaignError as exc:
+        parser.error(str(exc))
 
 
 if __name__ == "__main__":

@@ -103,8 +103,9 @@ class EkfConfig:
     # settles, a filter's rates are still off by tenths of a degree per second, which the
     # gyroscopic term would take for an inertia error (a dispersed TS5.3c drove its states
     # to the clip within a minute of acquisition). The dipole and the centre of mass learn
-    # from the first settled update.
-    learn_after_settled_s: int = 300
+    # from the first settled update. 120 rather than 300: a longer wait leaves a first
+    # eclipse that comes soon after the start to be flown on the design inertia.
+    learn_after_settled_s: int = 120
 
 
 class Mekf:
