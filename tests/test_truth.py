@@ -206,3 +206,11 @@ def test_the_honest_tables_are_read_from_the_kept_campaign_stores():
     rows = text.splitlines()
     assert "(21/26 <=900; 4 without it)" in rows[2]
     assert "2575.40" in rows[3] and "(30/30 <8910)" in rows[3]
+    gated = root / "2026-12-19-inertia-gate" / "ts5_3c_dispersed_30"
+    text = table(
+        [("gate", str(gated))],
+        ["attitude_error_deg.sunlit.rms:<2.0", "max_error_after_first_fix_deg:<10"],
+    )
+    rows = text.splitlines()
+    assert "1.52 / 2.44 / 2.67 (25/30 <2.0)" in rows[2]
+    assert "6.21 / 36.86 / 180.00 (25/30 <10)" in rows[3]
