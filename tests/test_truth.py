@@ -214,3 +214,8 @@ def test_the_honest_tables_are_read_from_the_kept_campaign_stores():
     rows = text.splitlines()
     assert "1.52 / 2.44 / 2.67 (25/30 <2.0)" in rows[2]
     assert "6.21 / 36.86 / 180.00 (25/30 <10)" in rows[3]
+    text = table(
+        [("gate", str(gated.parent / "camera_dispersed_30"))],
+        ["pointing_error_deg.photo.p95:<4"],
+    )
+    assert "1.54 / 3.57 / 4.10 (29/30 <4)" in text.splitlines()[2]
