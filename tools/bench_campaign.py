@@ -16,6 +16,7 @@ import json
 import os
 import signal
 import sqlite3
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -106,10 +107,6 @@ def _cluster(scenario: str, runs: int, settings, workers: int) -> dict:
     return {"wall": wall, "figures": stored, "run_s": run_s, "gaps": gaps}
 
 
-def _median(values: list[float]) -> float:
-    return sorted(values)[len(values) // 2]
-
-
 def speed(scenario: str, runs: int, settings, workers: int, repeats: int = 3) -> dict:
     """The same runs as one serial loop, as ``workers`` plain loops side by side, and on a
     LocalCluster of ``workers``, ``repeats`` times in turn (this shared machine's speed
@@ -129,7 +126,7 @@ def speed(scenario: str, runs: int, settings, workers: int, repeats: int = 3) ->
                 measured[kind] = {"wall": wall, "figures": figures}
         serial_s, plain_s = measured["serial"]["wall"], measured["plain"]["wall"]
         cluster = measured["cluster"]
-        gap = _median(cluster["gaps"]) if cluster["gaps"] else None
+        gap = statistics.median(cluster["gaps"]) if cluster["gaps"] else None
         overhead = (cluster["wall"] * workers - cluster["run_s"]) / runs
         rounds.append(
             {
@@ -160,7 +157,7 @@ def speed(scenario: str, runs: int, settings, workers: int, repeats: int = 3) ->
         "runs": runs,
         "workers": workers,
         "repeats": rounds,
-        **{f"median_{k}": _median([r[k] for r in rounds]) for k in keys},
+        **{f"median_{k}": statistics.median([r[k] for r in rounds]) for k in keys},
     }
 
 

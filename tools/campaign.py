@@ -359,8 +359,8 @@ def _client(scheduler: str, workers: int, tries: int):
             "distributed.worker.memory.terminate": False,
             # Dask's nanny starts its workers with MALLOC_TRIM_THRESHOLD_=65536, which
             # turns off glibc's adaptive mmap threshold: every array above 128 kB is then
-            # mapped and unmapped afresh, and a run took 20-30 % more CPU than in a plain
-            # process (ts5.3c --duration 1200, 4 runs: 5.2 s against 4.1 s). The
+            # mapped and unmapped afresh (three runs of ts5.3c --duration 1200: 434,523
+            # page faults and 1.17 s of system CPU against 15,150 and 0.08 s). The
             # one-thread BLAS settings stay.
             "distributed.nanny.pre-spawn-environ": {
                 "OMP_NUM_THREADS": 1,

@@ -147,8 +147,8 @@ class Mekf:
         self.q_noise = np.diag([c.q_attitude] * 3 + [c.q_rate] * 3 + parameters_q)
         self.initialised = False
         self._innovations: deque[float] = deque(maxlen=c.innovation_window_s)
-        self.settled = False  # converged() after the last update (evaluated once there)
-        self._settled_for = 0
+        # converged() after each update in a row (evaluated once there); 0: not settled
+        self.settled_for = 0
         # One hypothesis of the selector's acquisition: the dipole and the centre of mass
         # are held where they are, neither learnt nor let into the covariance, so that all
         # hypotheses are judged on one torque model and none takes the freedom of an
@@ -180,8 +180,7 @@ class Mekf:
             self.p[STATE_SIZE:, STATE_SIZE:] = learnt
         self._innovations.clear()
         self.initialised = True
-        self.settled = False
-        self._settled_for = 0
+        self.settled_for = 0
 
     def end_acquisition(self) -> None:
         """This hypothesis won: learn the torque parameters from now on."""
@@ -339,7 +338,7 @@ class Mekf:
             # but their covariance and correlations are kept; Joseph form is right for any
             # gain.
             k[STATE_SIZE:] = 0.0
-        elif self.inertia_states is not None and self._settled_for < c.learn_after_settled_s:
+        elif self.inertia_states is not None and self.settled_for < c.learn_after_settled_s:
             k[self.inertia_states] = 0.0
         dx = k @ y
         i_kh = np.eye(self.n) - k @ h
@@ -351,8 +350,12 @@ class Mekf:
         self._settle()
 
     def _settle(self) -> None:
-        self.settled = self.converged()
-        self._settled_for = self._settled_for + 1 if self.settled else 0
+        self.settled_for = self.settled_for + 1 if self.converged() else 0
+
+    @property
+    def settled(self) -> bool:
+        """converged() after the last update."""
+        return self.settled_for > 0
 
     def _apply(self, dx: np.ndarray) -> None:
         dq = dx[:3]
