@@ -49,23 +49,27 @@ def map_lookup(grid: np.ndarray, unit_ecef: np.ndarray) -> np.ndarray:
     rows, cols = grid.shape
     lat = np.arcsin(np.clip(unit_ecef[:, 2], -1.0, 1.0))
     lon = np.arctan2(unit_ecef[:, 1], unit_ecef[:, 0])
-    i = np.clip(((lat + math.pi / 2) / math.pi * rows).astype(int), 0, rows - 1)
-    j = np.clip(((lon + math.pi) / (2 * math.pi) * cols).astype(int), 0, cols - 1)
+    # ((lat + π/2) / π · rows) and the same for lon, in place (no temporaries)
+    lat += math.pi / 2
+    lat /= math.pi
+    lat *= rows
+    lon += math.pi
+    lon /= 2 * math.pi
+    lon *= cols
+    i = np.clip(lat.astype(int), 0, rows - 1)
+    j = np.clip(lon.astype(int), 0, cols - 1)
     return grid[i, j]
 
 
 @lru_cache(maxsize=8)
 def _cap_cells(rings: int, sectors: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Gauss-Legendre nodes and weights on [0, 1] (fractions of the cap's angle), and the cos
-    and sin of each cell's angle about the zenith; flattened ring by ring."""
+    """Gauss-Legendre nodes and weights on [0, 1] (fractions of the cap's angle), one per
+    ring, and the cos and sin of each cell's angle about the zenith, flattened ring by ring."""
     x, w = np.polynomial.legendre.leggauss(rings)
     nodes, weights = (x + 1) / 2, w / 2
     offset = 0.5 * (np.arange(rings) % 2)
     beta = (np.arange(sectors)[None, :] + 0.5 + offset[:, None]) * (2 * math.pi / sectors)
-    return (
-        np.repeat(nodes, sectors), np.repeat(weights, sectors),
-        np.cos(beta).ravel(), np.sin(beta).ravel(),
-    )  # fmt: skip
+    return nodes, weights, np.cos(beta).ravel(), np.sin(beta).ravel()
 
 
 @dataclass
@@ -93,6 +97,7 @@ class AlbedoModel:
         self._phase = rng.uniform(0, 2 * math.pi, 24)
         # a feature crosses its own size in about a day: the weather of tomorrow is new
         self._drift = rng.uniform(-1.0, 1.0, 24) * 2 * math.pi / DAY_S
+        self._waves_t = np.ascontiguousarray(self._waves.T)
 
     def reflectivity_at(self, unit_ecef: np.ndarray, t_s: float = 0.0) -> np.ndarray:
         """Reflectivity at the rows of ``unit_ecef`` (N, 3), ``t_s`` after the start."""
@@ -101,7 +106,11 @@ class AlbedoModel:
         else:
             rho = map_lookup(self._grid, unit_ecef)
         if self.weather:
-            waves = np.sin(unit_ecef @ self._waves.T + self._phase + self._drift * t_s)
+            # sin(n·k + φ + ω t), built in place: (N, 24) temporaries cost more than the adds
+            waves = unit_ecef @ self._waves_t
+            waves += self._phase
+            waves += self._drift * t_s
+            np.sin(waves, out=waves)
             rho = rho + self.weather * np.tanh(waves.mean(axis=1) / 0.2)
         return np.clip(rho, 0.0, 1.0)
 
@@ -124,15 +133,14 @@ class AlbedoModel:
         e2 = cross3(zenith, e1)
         nodes, weights, cb, sb = _cap_cells(self.rings, self.sectors)
         gamma_max = math.acos(cos_max)
-        cos_g, sin_g = np.cos(nodes * gamma_max), np.sin(nodes * gamma_max)
-        cell_area = (
-            EARTH_MEAN_RADIUS_M**2 * sin_g * weights * gamma_max * (2 * math.pi / self.sectors)
+        cos_r, sin_r = np.cos(nodes * gamma_max), np.sin(nodes * gamma_max)  # per ring
+        ring_area = (
+            EARTH_MEAN_RADIUS_M**2 * sin_r * weights * gamma_max * (2 * math.pi / self.sectors)
         )
-        n = (
-            cos_g[:, None] * zenith
-            + (sin_g * cb)[:, None] * e1[None, :]
-            + (sin_g * sb)[:, None] * e2[None, :]
-        )  # the cells' outward normals
+        cos_g, sin_g, cell_area = (np.repeat(x, self.sectors) for x in (cos_r, sin_r, ring_area))
+        n = np.multiply.outer(cos_g, zenith)  # the cells' outward normals, in place
+        n += np.multiply.outer(sin_g * cb, e1)
+        n += np.multiply.outer(sin_g * sb, e2)
         cos_sun = n @ np.asarray(sun_dir_ecef, dtype=float)
         lit = cos_sun > 0
         if not lit.any():
@@ -143,6 +151,12 @@ class AlbedoModel:
         d_hat = to_sat / d[:, None]
         cos_emit = np.maximum(np.einsum("ij,ij->i", n, d_hat), 0.0)
         rho = self.reflectivity_at(n, t_s)
-        radiance = rho * solar_flux_w_m2 / math.pi * cos_sun * cos_emit * cell_area / d**2
+        radiance = rho  # ρ E_sun / π · cos θ_s · cos θ_e · dA / d², in place, left to right
+        radiance *= solar_flux_w_m2
+        radiance /= math.pi
+        radiance *= cos_sun
+        radiance *= cos_emit
+        radiance *= cell_area
+        radiance /= d**2
         cos_face = np.maximum(-(np.asarray(face_normals_ecef, dtype=float) @ d_hat.T), 0.0)
         return cos_face @ radiance

@@ -192,6 +192,8 @@ class World:
         self.wheel_momentum = np.zeros(3)  # N·m·s, SCB (stays 0 without wheels)
         self.t = c.start_unix
         self._env_t: float | None = None
+        self._pv_t: float | None = None
+        self._pv: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.zeros(3))
         field_step = c.field_interval_s or c.environment_interval_s
         self.field_model = FieldAlongOrbit(
             lambda t: self.orbit.position_velocity(t)[0], c.start_unix, field_step,
@@ -210,6 +212,14 @@ class World:
     def field_eci_t(self, t: float, r_eci_m: np.ndarray) -> np.ndarray:
         """Truth geomagnetic field at ``r_eci_m`` (TEME, m) and time ``t``, tesla, TEME."""
         return self.field_model.field_teme_t(np.array([t]), np.atleast_2d(r_eci_m))[0]
+
+    def _position_velocity(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The orbit at ``t``; a step asks for one instant up to three times (its start,
+        the environment, the state it returns), the orbit is evaluated once."""
+        if t != self._pv_t:
+            self._pv_t, self._pv = t, self.orbit.position_velocity(t)
+        r, v = self._pv
+        return r.copy(), v.copy()
 
     def _interpolated_field(self, t: float) -> np.ndarray:
         return self.field_model.at(t)
@@ -232,7 +242,7 @@ class World:
         if not force and self._env_t is not None and self.t < self._env_t + step - 1e-9:
             return
         self._env_t = self.t
-        r, v = self.orbit.position_velocity(self.t)
+        r, v = self._position_velocity(self.t)
         self._sun_eci, self._sun_distance = self._sun(self.t, v)
         self._flux = solar_flux(self._sun_distance)
         self._albedo = np.zeros(6)
@@ -262,7 +272,7 @@ class World:
         coil, motor, n, h = step_inputs(c, dt, coil_dipole_am2, wheel_torque_nm)
         torques: dict[str, np.ndarray] = {}
         for _ in range(n):
-            r, v = self.orbit.position_velocity(self.t)
+            r, v = self._position_velocity(self.t)
             a = body_from_inertial(self.body.q)
             fraction = eclipse_fraction(r, self._sun_eci, self._sun_distance)
             torque, torques = self._torques(coil, r, v, a, fraction)
@@ -310,7 +320,7 @@ class World:
         self.thermal.step(h, direct + self._albedo, view)
 
     def _snapshot(self, coil: np.ndarray, torques: dict[str, np.ndarray]) -> WorldState:
-        r, v = self.orbit.position_velocity(self.t)
+        r, v = self._position_velocity(self.t)
         a = body_from_inertial(self.body.q)
         b_eci = self._interpolated_field(self.t)
         fraction = eclipse_fraction(r, self._sun_eci, self._sun_distance)

@@ -52,6 +52,7 @@ from flightsw.ads.quaternion import attitude_matrix, multiply
 from flightsw.vec import SYMMETRIC_UNITS, cross3, floats, norm
 
 STATE_SIZE = 6  # [δq, Δω]  (eq. 11.13); then Δm and Δd, each when estimated
+_HALF_EYE3 = 0.5 * np.eye(3)  # ∂δq̇/∂Δω of eq. 11.22
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -132,11 +133,14 @@ class Mekf:
             parameters_q += [c.q_centre_of_mass] * 3
         self.inertia_states = None
         self._design_inertia = self.inertia.copy()
+        self._inertia_scale = float(np.trace(self._design_inertia)) / 3.0  # J̄ of eq. below
         if c.estimate_inertia:
             self.inertia_states, n = slice(n, n + 6), n + 6
             self._parameters_p0 += [c.p0_inertia] * 6
             parameters_q += [c.q_inertia] * 6
         self.n = n
+        self._eye = np.eye(n)
+        self._eye.flags.writeable = False
         self.q = np.array([0.0, 0.0, 0.0, 1.0])
         self.w = np.zeros(3)
         self.m = np.zeros(3)  # residual dipole estimate (with estimate_residual_dipole)
@@ -218,7 +222,7 @@ class Mekf:
         w = self.w
         f = np.zeros((self.n, self.n))
         f[:3, :3] = -skew(w)
-        f[:3, 3:6] = 0.5 * np.eye(3)
+        f[:3, 3:6] = _HALF_EYE3
         f[3:6, 3:6] = self.inertia_inv @ (skew(self.inertia @ w) - skew(w) @ self.inertia)
         if not self.acquiring:  # the parameters' uncertainty enters the rates
             if self.dipole_states is not None and field_body_t is not None:
@@ -227,11 +231,12 @@ class Mekf:
                 f[3:6, self.mass_states] = self.inertia_inv @ skew(surface_force_n)  # ∂(F×d)/∂d
         if self.inertia_states is not None and not self.acquiring:
             # ∂ω̇/∂x_k = −J⁻¹ (E_k ω̇ + ω × E_k ω) J̄
-            scale = float(np.trace(self._design_inertia)) / 3.0
+            scale, minus_j_inv = self._inertia_scale, -self.inertia_inv
+            first = self.inertia_states.start
             for k, e in enumerate(SYMMETRIC_UNITS):
-                column = -self.inertia_inv @ (e @ self._acceleration + cross3(w, e @ w)) * scale
-                f[3:6, self.inertia_states.start + k] = column
-        return np.eye(self.n) + f * dt
+                column = minus_j_inv @ (e @ self._acceleration + cross3(w, e @ w)) * scale
+                f[3:6, first + k] = column
+        return self._eye + f * dt
 
     def predict(
         self,
@@ -341,7 +346,7 @@ class Mekf:
         elif self.inertia_states is not None and self.settled_for < c.learn_after_settled_s:
             k[self.inertia_states] = 0.0
         dx = k @ y
-        i_kh = np.eye(self.n) - k @ h
+        i_kh = self._eye - k @ h
         self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
         self.p = 0.5 * (self.p + self.p.T)
         self._apply(dx)
@@ -383,7 +388,7 @@ class Mekf:
         if self._inertia_from is not None and np.array_equal(self.delta, self._inertia_from):
             return
         self._inertia_from = self.delta.copy()
-        scale = float(np.trace(self._design_inertia)) / 3.0
+        scale = self._inertia_scale
         j = self._design_inertia + scale * np.einsum("k,kij->ij", self.delta, SYMMETRIC_UNITS)
         moments = np.linalg.eigvalsh(j)
         if moments.min() <= 0 or 2 * moments.max() >= moments.sum():

@@ -63,6 +63,10 @@ from tools.sim.sides import InProcessSide, Truth
 __all__ = ["ORBIT_S", "START_UNIX", "SCENARIOS", "Setup", "build", "fly", "run", "world_config"]
 
 DETUMBLED_DEG_S = 0.5
+# Housekeeping rows per store transaction in a simulation: a power cut cannot happen to a
+# simulated satellite, so its store commits once a simulated minute instead of every tick
+# (the flight process keeps its configured commit_every, 1 by default).
+SIM_COMMIT_EVERY = 60
 
 
 class Recorder(Protocol):
@@ -100,7 +104,7 @@ def fly(built: Built, recorders: list[Recorder], db_dir: str | None = None) -> F
         store = HousekeepingStore(
             str(Path(tmp) / "hk.sqlite"),
             config.housekeeping.retention_days,
-            config.housekeeping.commit_every,
+            max(config.housekeeping.commit_every, SIM_COMMIT_EVERY),
         )
         thread = AdcsThread(
             PicClient(side.bus),
@@ -132,6 +136,7 @@ def fly(built: Built, recorders: list[Recorder], db_dir: str | None = None) -> F
         finally:
             side.close()
         progress.close()
+        store.commit()
         stored = store.count()
         store.close()
         integrity = integrity_ok(Path(tmp) / "hk.sqlite")
