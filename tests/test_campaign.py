@@ -164,6 +164,27 @@ def test_a_worker_reuses_freed_memory_as_a_plain_process_does():
     assert threads == "1"  # one BLAS thread per worker process, as before
 
 
+def test_the_dashboard_s_pages_are_served_only_when_asked_for():
+    """Bokeh's dashboard costs a campaign's start 0.8 s; ``--dashboard`` asks for it."""
+    import urllib.error
+    import urllib.request
+
+    status = {}
+    for asked in (False, True):
+        client, cluster = campaign._client("local", 1, 1, dashboard=asked)
+        try:
+            port = client.scheduler_info()["services"]["dashboard"]
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/status", timeout=30) as r:
+                    status[asked] = r.status
+            except urllib.error.HTTPError as exc:
+                status[asked] = exc.code
+        finally:
+            client.close()
+            cluster.close()
+    assert status == {False: 404, True: 200}
+
+
 def test_a_run_that_keeps_killing_its_worker_is_failed_after_its_tries(tmp_path):
     import sys
 

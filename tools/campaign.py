@@ -334,10 +334,12 @@ class _RunCounter:
             self.bar.close()
 
 
-def _client(scheduler: str, workers: int, tries: int):
+def _client(scheduler: str, workers: int, tries: int, dashboard: bool = False):
     """A Dask client on a new LocalCluster (``local``) or on the scheduler at an address.
     ``tries``: how many workers a run may kill before it is failed (the scheduler's
-    ``allowed-failures``; a separately started scheduler takes its own setting)."""
+    ``allowed-failures``; a separately started scheduler takes its own setting).
+    ``dashboard``: the LocalCluster serves Dask's dashboard (where bokeh is installed; it
+    costs the start 0.8 s)."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -367,11 +369,21 @@ def _client(scheduler: str, workers: int, tries: int):
                 "MKL_NUM_THREADS": 1,
                 "OPENBLAS_NUM_THREADS": 1,
             },
+            # Workers forked from a forkserver that has imported numpy and Dask once (it
+            # starts with the settings above in its environment) instead of each spawned
+            # afresh: the cluster starts and stops 0.6 s sooner and a worker's first run
+            # imports less. A forkserver is a fresh single-threaded process, not a fork
+            # of this one and its threads.
+            "distributed.worker.multiprocessing-method": "forkserver",
         }
     )
     if scheduler == "local":
         cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0"
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",  # its HTTP server on a free port, whatever else runs
+            scheduler_kwargs={"dashboard": dashboard},  # bokeh's pages only when asked
         )
         return Client(cluster), cluster
     return Client(scheduler), None
@@ -390,6 +402,7 @@ def run_campaign(
     log=None,
     run=run_one,
     dispersions: tuple[Dispersion, ...] = (),
+    dashboard: bool = False,
 ) -> dict[str, int]:
     """Run the seeds ``seed0 … seed0 + runs − 1`` not yet in ``out``; returns counts.
     ``run(scenario, seed, settings) -> row``: the run function (:func:`run_one`)."""
@@ -413,9 +426,9 @@ def run_campaign(
         counts = {"stored_before": runs - len(todo), "ok": 0, "failed": 0}
         if not todo:
             return counts
-        client, cluster = _client(scheduler, workers, tries)
+        client, cluster = _client(scheduler, workers, tries, dashboard)
         try:
-            if "dashboard" in client.scheduler_info().get("services", {}):
+            if dashboard and "dashboard" in client.scheduler_info().get("services", {}):
                 print(f"dashboard: {client.dashboard_link}", file=log)
             futures = [
                 client.submit(

@@ -542,6 +542,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             args.workers,
             args.tries,
             dispersions=campaign.load_dispersions(args.dispersions) if args.dispersions else (),
+            dashboard=args.dashboard,
         )
     except campaign.CampaignError as exc:
         print(f"adcs campaign: {exc}", file=sys.stderr)
@@ -955,6 +956,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="`local` (a LocalCluster) or a Dask scheduler address tcp://HOST:PORT",
     )
     cp.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
+    cp.add_argument(
+        "--dashboard",
+        action="store_true",
+        help="the LocalCluster serves Dask's dashboard (needs bokeh; its link is printed)",
+    )
     cp.add_argument(
         "--tries",
         type=int,
