@@ -219,3 +219,22 @@ def test_the_honest_tables_are_read_from_the_kept_campaign_stores():
         ["pointing_error_deg.photo.p95:<4"],
     )
     assert "1.54 / 3.57 / 4.10 (29/30 <4)" in text.splitlines()[2]
+
+
+def test_a_per_seed_table_reads_each_run_and_marks_the_goals_it_misses():
+    """``honest_table --per-seed``: each run's own value, in bold where it misses the goal
+    (the Basilisk row of docs/honest_truth.md, flown again with the inertia gate)."""
+    from pathlib import Path
+
+    from tools.honest_table import per_seed
+
+    kept = (
+        Path(__file__).parent.parent / "docs" / "campaigns" / "basilisk" / "2026-12-20-inertia-gate"
+    )
+    text = per_seed(
+        [("basilisk", str(kept / "ts5.3c_dispersed_basilisk"))],
+        ["attitude_error_deg.sunlit.rms:<1.5", "attitude_error_deg.all.max:<5"],
+    )
+    rows = text.splitlines()
+    assert rows[2] == "| `attitude_error_deg.sunlit.rms` <1.5 | 1.13 | 1.31 | 1.08 |"
+    assert rows[3] == "| `attitude_error_deg.all.max` <5 | **16.56** | 4.10 | 2.19 |"

@@ -499,7 +499,7 @@ def parse_goal(text: str) -> tuple[str, str, float]:
     raise CampaignError(f"--goal {text!r}: expected KEY<VALUE (or <=, >, >=)")
 
 
-def _meets(value: float, op: str, bound: float) -> bool:
+def meets(value: float, op: str, bound: float) -> bool:
     return {"<": value < bound, "<=": value <= bound, ">": value > bound, ">=": value >= bound}[op]
 
 
@@ -529,7 +529,7 @@ def report(
         failing = [
             s
             for s, v in sorted(judged, key=lambda sv: sv[1], reverse=op.startswith("<"))
-            if not _meets(v, op, bound)
+            if not meets(v, op, bound)
         ]
         verdicts.append(
             {
@@ -538,7 +538,7 @@ def report(
                 "passed": len(judged) - len(failing),
                 "fraction_passed": (len(judged) - len(failing)) / len(judged) if judged else None,
                 "p95": figures[key]["p95"],
-                "met_at_p95": _meets(figures[key]["p95"], op, bound),
+                "met_at_p95": meets(figures[key]["p95"], op, bound),
                 "failing_seeds": failing[:10],
             }
         )

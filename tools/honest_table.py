@@ -56,7 +56,8 @@ def table(stores: list[tuple[str, str]], figures: list[str], fmt: str = ".2f") -
 
 def per_seed(stores: list[tuple[str, str]], figures: list[str], fmt: str = ".2f") -> str:
     """One column per store and seed: each run's value of each figure ("—": the run has
-    none; "failed": the run did not finish)."""
+    none; "failed": the run did not finish); with ``KEY:GOAL``, a value that misses the
+    goal is in bold."""
     columns: list[tuple[str, int, dict | None]] = []
     for label, path in stores:
         with sqlite3.connect(Path(path) / "campaign.sqlite") as db:
@@ -65,16 +66,21 @@ def per_seed(stores: list[tuple[str, str]], figures: list[str], fmt: str = ".2f"
             columns.append((label, seed, json.loads(stored) if status == "ok" else None))
     head = "| figure | " + " | ".join(f"{label} {seed}" for label, seed, _ in columns) + " |"
     lines = [head, "|---" * (len(columns) + 1) + "|"]
-    for key in figures:
+    for spec in figures:
+        key, _, goal = spec.partition(":")
+        _, op, bound = campaign.parse_goal(key + goal) if goal else ("", "", 0.0)
         cells = []
         for _, _, values in columns:
             if values is None:
                 cells.append("failed")
             elif isinstance(values.get(key), int | float):
-                cells.append(format(values[key], fmt))
+                cell = format(values[key], fmt)
+                missed = goal and not campaign.meets(values[key], op, bound)
+                cells.append(f"**{cell}**" if missed else cell)
             else:
                 cells.append("—")
-        lines.append(f"| `{key}` | " + " | ".join(cells) + " |")
+        label = f"`{key}` {goal}" if goal else f"`{key}`"
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
