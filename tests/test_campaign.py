@@ -185,6 +185,26 @@ def test_the_dashboard_s_pages_are_served_only_when_asked_for():
     assert status == {False: 404, True: 200}
 
 
+def test_the_dashboard_link_is_printed_when_a_dashboard_is_up(tmp_path):
+    """Asked for on the LocalCluster, or served by a scheduler given by address."""
+    import io
+
+    from distributed import LocalCluster
+
+    printed = {}
+    for name, kwargs in (("local", {}), ("asked", {"dashboard": True})):
+        log = io.StringIO()
+        campaign.run_campaign(SCENARIO, 1, tmp_path / name, settings=SHORT, workers=1,
+                              log=log, **kwargs)  # fmt: skip
+        printed[name] = "dashboard: http" in log.getvalue()
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=":0") as cluster:
+        log = io.StringIO()
+        campaign.run_campaign(SCENARIO, 1, tmp_path / "address", settings=SHORT,
+                              scheduler=cluster.scheduler_address, log=log)  # fmt: skip
+        printed["address"] = "dashboard: http" in log.getvalue()
+    assert printed == {"local": False, "asked": True, "address": True}
+
+
 def test_a_run_that_keeps_killing_its_worker_is_failed_after_its_tries(tmp_path):
     import sys
 

@@ -428,7 +428,10 @@ def run_campaign(
             return counts
         client, cluster = _client(scheduler, workers, tries, dashboard)
         try:
-            if dashboard and "dashboard" in client.scheduler_info().get("services", {}):
+            # A LocalCluster's HTTP server is always up, its dashboard only when asked for;
+            # a scheduler given by address shows whatever it serves.
+            served = "dashboard" in client.scheduler_info().get("services", {})
+            if served and (dashboard or cluster is None):
                 print(f"dashboard: {client.dashboard_link}", file=log)
             futures = [
                 client.submit(
