@@ -68,14 +68,14 @@ def per_seed(stores: list[tuple[str, str]], figures: list[str], fmt: str = ".2f"
     lines = [head, "|---" * (len(columns) + 1) + "|"]
     for spec in figures:
         key, _, goal = spec.partition(":")
-        _, op, bound = campaign.parse_goal(key + goal) if goal else ("", "", 0.0)
+        judged = campaign.parse_goal(key + goal)[1:] if goal else None  # (op, bound)
         cells = []
         for _, _, values in columns:
             if values is None:
                 cells.append("failed")
             elif isinstance(values.get(key), int | float):
                 cell = format(values[key], fmt)
-                missed = goal and not campaign.meets(values[key], op, bound)
+                missed = judged is not None and not campaign.meets(values[key], *judged)
                 cells.append(f"**{cell}**" if missed else cell)
             else:
                 cells.append("—")

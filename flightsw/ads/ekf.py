@@ -53,6 +53,7 @@ from flightsw.vec import SYMMETRIC_UNITS, cross3, floats, norm
 
 STATE_SIZE = 6  # [δq, Δω]  (eq. 11.13); then Δm and Δd, each when estimated
 _HALF_EYE3 = 0.5 * np.eye(3)  # ∂δq̇/∂Δω of eq. 11.22
+_HALF_EYE3.flags.writeable = False
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -133,7 +134,9 @@ class Mekf:
             parameters_q += [c.q_centre_of_mass] * 3
         self.inertia_states = None
         self._design_inertia = self.inertia.copy()
-        self._inertia_scale = float(np.trace(self._design_inertia)) / 3.0  # J̄ of eq. below
+        # J̄, the mean design moment: an inertia state x_k is a change of x_k·J̄ (the
+        # transition's ∂ω̇/∂x_k and _set_inertia)
+        self._inertia_scale = float(np.trace(self._design_inertia)) / 3.0
         if c.estimate_inertia:
             self.inertia_states, n = slice(n, n + 6), n + 6
             self._parameters_p0 += [c.p0_inertia] * 6
