@@ -213,3 +213,64 @@ def test_the_inertia_is_not_learnt_until_the_filter_has_been_settled_for_a_while
     assert np.all(delta_at[200] == 0.0)  # nothing learnt of the inertia before the gate
     assert np.any(delta_at[300] != 0.0)  # and learnt after it
     assert dipole_moved_at is not None and dipole_moved_at < 50
+
+
+def _rotation(phi: np.ndarray) -> np.ndarray:
+    """The magnetometer's axes turned by the small rotation ``phi`` (rad): ``exp(−[φ×])``,
+    which is ``I − [φ×]`` to first order (the filter's model)."""
+    angle = float(np.linalg.norm(phi))
+    k = np.array([[0, -phi[2], phi[1]], [phi[2], 0, -phi[0]], [-phi[1], phi[0], 0]]) / angle
+    return np.eye(3) - math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+
+
+def test_the_magnetometer_s_mounting_rotation_is_learnt_in_sunlight_and_flies_the_eclipse():
+    """A magnetometer mounted 1.2° turned against the body (the part of a misalignment no
+    attitude-independent calibration can see): 3,000 s with the Sun, then a 2,000 s
+    eclipse on the magnetometer alone. With the alignment states the filter learns the
+    rotation in sunlight to within a sixth, and the eclipse flies at a fraction of the
+    error of the filter without them, which carries the mounting as attitude error. The
+    rotation stays out of the filter until ``align_after_sunlit_s`` settled sunlit updates."""
+    phi_true = np.radians([0.6, -0.8, 0.65])
+    mounting = _rotation(phi_true)
+    eclipse_rms, learnt = {}, None
+    for estimate in (False, True):
+        body = RigidBody(
+            [0.1, 0.2, 0.3, 0.9], [0.002, -0.003, 0.001], np.diag([2e-3, 2.1e-3, 1.9e-3])
+        )
+        config = EkfConfig(
+            estimate_mag_alignment=estimate,
+            sigma_field=0.005,
+            sigma_sun=0.005,
+            q_rate=1e-14,
+            align_after_sunlit_s=500,
+        )
+        ekf = Mekf(config, inertia=np.diag([2e-3, 2.1e-3, 1.9e-3]))
+        ekf.initialise(body.q, body.w, p0_attitude=1e-4)
+        noise = np.random.default_rng(8)
+        s_eci = np.array([0.3, -0.8, 0.52]) / np.linalg.norm([0.3, -0.8, 0.52])
+        errors = []
+        for k in range(5000):
+            t = float(k)
+            b_eci = np.array([math.cos(t / 700), math.sin(t / 700), 0.6 * math.cos(t / 1900)])
+            body.step(1.0, np.zeros(3))
+            ekf.predict(1.0, np.zeros(3), None)
+            a = body_from_inertial(body.q)
+            meas_b = mounting @ (a @ b_eci / np.linalg.norm(b_eci)) + noise.normal(0, 0.005, 3)
+            lit = k < 3000
+            meas_s = a @ s_eci + noise.normal(0, 0.005, 3) if lit else None
+            ekf.update(meas_b, b_eci, meas_s, s_eci if lit else None)
+            if estimate and k == 400:  # not yet let in: held at zero
+                assert not ekf.aligning and np.array_equal(ekf.phi, np.zeros(3))
+            if estimate and k == 2999:  # the end of the sunlit arc
+                learnt = math.degrees(float(np.linalg.norm(ekf.phi - phi_true)))
+            if not lit:
+                errors.append(math.degrees(angle_between(ekf.q, body.q)))
+        eclipse_rms[estimate] = math.sqrt(np.mean(np.square(errors)))
+        assert ekf.aligning == estimate
+    print(
+        f"\neclipse RMS: without {eclipse_rms[False]:.2f}°, with {eclipse_rms[True]:.2f}°; "
+        f"rotation learnt to {learnt:.3f}°"
+    )
+    assert learnt < 0.2  # of 1.2°
+    assert eclipse_rms[False] > 0.8  # the mounting, as attitude error
+    assert eclipse_rms[True] < 0.3 * eclipse_rms[False]

@@ -154,6 +154,30 @@ def test_a_dispersed_ts5_run_sets_nothing_in_the_flight_software_from_the_truth(
     assert table["flight_settings"]["estimate_residual_dipole"] is False  # named where set
 
 
+def test_ground_s_dipole_calibration_is_a_stated_measurement_with_its_error_not_the_truth():
+    """``--ground-dipole-error 0.1``: ground measured the residual dipole to 10 % of its
+    size; the flight software gets that measurement and its uncertainty, both named in
+    the JSON, never the truth's value. Without a satellite as built there is nothing to
+    measure, and the command line says so."""
+    from tools.cli import main
+    from tools.sim import ts5
+
+    r = ts5.ts5_3c(seed=2, duration=30.0, truth="dispersed", ground_dipole_error=0.1)
+    settings = r["conditions"]["flight_settings"]
+    truth = np.array(r["conditions"]["drawn"]["spacecraft"]["residual_dipole_am2"])
+    measured = np.array(settings["residual_dipole_am2"])
+    off = float(np.linalg.norm(measured - truth))
+    assert off == pytest.approx(0.1 * float(np.linalg.norm(truth)), rel=1e-9)
+    assert settings["residual_dipole_sigma_am2"] == pytest.approx(
+        0.1 * float(np.linalg.norm(measured)) / math.sqrt(3.0)
+    )
+    with pytest.raises(ValueError, match="dispersed"):
+        ts5.ts5_3c(seed=2, duration=30.0, ground_dipole_error=0.1)
+    assert main(["sim", "ts5.3c", "--duration", "5", "--ground-dipole-error", "0.1"]) == 2
+    argv = ["sim", "ts5.3c", "--truth", "dispersed", "--ground-dipole-error", "1.5"]
+    assert main(argv + ["--duration", "5"]) == 2
+
+
 @pytest.mark.slow  # an 1,800 s simulation; the window itself: test_attitude_determination
 def test_a_filter_started_in_eclipse_from_a_guess_is_no_fix_until_it_knows():
     """Seed 12 starts in eclipse: no deterministic solution, and after 300 s the filter

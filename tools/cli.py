@@ -414,6 +414,20 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if every is None:  # a line a minute where nobody watches a bar (a log, a pipe)
         every = None if sys.stderr.isatty() else 60.0
     Progress.default_every_s = every or None
+    if args.ground_dipole_error is not None and (
+        args.truth != "dispersed"
+        or not args.scenario.startswith("ts5.")
+        or args.scenario == "ts5.1a"
+    ):
+        print(
+            "adcs sim: --ground-dipole-error is ground's calibration of a satellite as built: "
+            "a ts5 scenario (not ts5.1a) with --truth dispersed",
+            file=sys.stderr,
+        )
+        return 2
+    if args.ground_dipole_error is not None and not 0.0 <= args.ground_dipole_error <= 1.0:
+        print("adcs sim: --ground-dipole-error is a fraction in [0, 1]", file=sys.stderr)
+        return 2
     scenario = SCENARIOS[args.scenario]
     try:
         result = scenario(args)
@@ -738,6 +752,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE.toml",
         help="the dispersions a --truth dispersed draws from (default: the shipped "
         "fakes/world/dispersions.toml)",
+    )
+    sim.add_argument(
+        "--ground-dipole-error",
+        type=float,
+        metavar="F",
+        help="ts5 with --truth dispersed: ground measured the residual dipole before launch "
+        "to within F of its size (e.g. 0.1) and uploads it; shown in the JSON's "
+        "conditions.flight_settings (default: no such calibration, the flight defaults)",
     )
     sim.add_argument(
         "--world",

@@ -165,6 +165,11 @@ class ProcessingConfig:
     inertia_uncertainty: float = 0.10
     # The EKF estimates the inertia's error as six states (flightsw.ads.ekf.EkfConfig).
     estimate_inertia: bool = True
+    # The EKF estimates the magnetometer's mounting rotation against the body (three states,
+    # learnt in sunlight): what on-board calibration cannot see (flightsw.ads.ekf).
+    estimate_mag_alignment: bool = True
+    # How far that rotation may be, 1σ per axis (°): the mounting tolerance.
+    mag_alignment_uncertainty_deg: float = 1.0
     # Solar radiation pressure: the satellite is a box of this size (m, SCB axes) whose
     # faces reflect this fraction of the light specularly (the rest absorbed); its torque
     # about the centre of mass ground measured (m from the box's centre, SCB) is known to
@@ -249,6 +254,7 @@ class ProcessingConfig:
             ("unmodelled_torque_nm", 0.0, 1e-5),
             ("residual_dipole_sigma_am2", 1e-6, 0.1),
             ("inertia_uncertainty", 0.0, 0.5),
+            ("mag_alignment_uncertainty_deg", 0.01, 5.0),
             ("surface_specular", 0.0, 1.0),
             ("field_strength_tolerance", 0.01, 10.0),
             ("max_body_rate_deg_s", 0.1, 360.0),
@@ -274,6 +280,7 @@ class ProcessingConfig:
             "estimate_residual_dipole",
             "estimate_centre_of_mass",
             "estimate_inertia",
+            "estimate_mag_alignment",
             "plausibility",
             "auto_exclude",
         ):

@@ -32,6 +32,16 @@ with ``q̄ = δq̄ ⊗ q̂`` (eq. 11.14).
   observable; like the dipole it is learnt once the filter has converged (a consider state
   before, and held during the selector's acquisition) and survives a re-initialisation.
 
+* Optional (``estimate_mag_alignment``, beyond the report): three more states, the small
+  rotation ``φ`` of the magnetometer's axes against the body's (rad): the measured field
+  is ``(I − [φ×]) A b``. Calibration on board (:mod:`flightsw.ads.magcal`) removes the
+  bias, the scale and the symmetric part of the misalignment but cannot see this
+  rotation, and a degree of it is a degree of attitude error wherever the magnetometer is
+  the only sensor (eclipse). The field rows alone cannot tell ``φ`` from the attitude
+  (``∂/∂φ = [b̂×]``, ``∂/∂δq = 2[b̂×]``); the sun rows, which it does not enter, make it
+  observable in sunlight. Learnt once the filter has converged, like the dipole, and kept
+  through a re-initialisation.
+
 Beyond the report: while the innovations show that the linearisation cannot be right
 (one huge, or a window of them too large for a right attitude), the attitude covariance
 is re-inflated to its initial value instead of collapsing on wrong updates; this is what
@@ -108,6 +118,16 @@ class EkfConfig:
     # from the first settled update. 120 rather than 300: a longer wait leaves a first
     # eclipse that comes soon after the start to be flown on the design inertia.
     learn_after_settled_s: int = 120
+    # The magnetometer's mounting rotation against the body as three states (rad).
+    estimate_mag_alignment: bool = False
+    p0_mag_alignment: float = math.radians(1.0) ** 2  # initial variance per axis (1° mounting)
+    q_mag_alignment: float = 1e-14  # its random walk, rad² per second
+    # The rotation enters the filter only after this many settled updates with the Sun in
+    # view (then for good): before, it is left out as the report's filter leaves it out.
+    # Let in at once, its uncertainty loosens the field's hold on the attitude, and a first
+    # eclipse that comes a few minutes after the start, flown on unlearnt torques, went
+    # from 5° RMS to 18° (TS5.3c dispersed, seed 0).
+    align_after_sunlit_s: int = 1800
 
 
 class Mekf:
@@ -141,6 +161,11 @@ class Mekf:
             self.inertia_states, n = slice(n, n + 6), n + 6
             self._parameters_p0 += [c.p0_inertia] * 6
             parameters_q += [c.q_inertia] * 6
+        self.alignment_states = None
+        if c.estimate_mag_alignment:
+            self.alignment_states, n = slice(n, n + 3), n + 3
+            self._parameters_p0 += [c.p0_mag_alignment] * 3
+            parameters_q += [c.q_mag_alignment] * 3
         self.n = n
         self._eye = np.eye(n)
         self._eye.flags.writeable = False
@@ -149,6 +174,8 @@ class Mekf:
         self.m = np.zeros(3)  # residual dipole estimate (with estimate_residual_dipole)
         self.d = np.zeros(3)  # centre-of-mass error estimate (with estimate_centre_of_mass)
         self.delta = np.zeros(6)  # inertia error estimate (with estimate_inertia)
+        self.phi = np.zeros(3)  # magnetometer rotation estimate (with estimate_mag_alignment)
+        self.sunlit_settled = 0  # settled updates with the Sun in view, towards the rotation's
         self._inertia_from: np.ndarray | None = None  # the δ the inertia was built from
         self.p = self._p0(c.p0_attitude)
         self.q_noise = np.diag([c.q_attitude] * 3 + [c.q_rate] * 3 + parameters_q)
@@ -183,7 +210,7 @@ class Mekf:
         self.w = np.zeros(3) if w is None else np.asarray(w, dtype=float)
         learnt = self.p[STATE_SIZE:, STATE_SIZE:].copy() if self.initialised else None
         self.p = self._p0(c.p0_attitude if p0_attitude is None else p0_attitude)
-        if learnt is not None:  # what was learnt of the dipole and the centre of mass is kept
+        if learnt is not None:  # what was learnt of the satellite's parameters is kept
             self.p[STATE_SIZE:, STATE_SIZE:] = learnt
         self._innovations.clear()
         self.initialised = True
@@ -309,14 +336,17 @@ class Mekf:
                 variances += [(c.sun_partial_sigma_factor * c.sigma_sun / size) ** 2] * len(u)
         if sun_partial is not None:  # the vector rebuilt for the deterministic solution
             sun_body = None
-        for meas, ref, sigma in (
-            (field_body, field_ref, c.sigma_field),
-            (sun_body, sun_ref, math.hypot(c.sigma_sun, sun_albedo_sigma_rad)),
+        for meas, ref, sigma, aligned in (
+            (field_body, field_ref, c.sigma_field, self.alignment_states),
+            (sun_body, sun_ref, math.hypot(c.sigma_sun, sun_albedo_sigma_rad), None),
         ):
             if meas is None or ref is None:
                 continue
             predicted = a @ (ref / norm(ref))
             h = np.zeros((3, self.n))
+            if aligned is not None and self.aligning:  # the magnetometer's: (I − [φ×]) A b
+                predicted = predicted + cross3(predicted, self.phi)
+                h[:, aligned] = skew(predicted)
             h[:, :3] = 2.0 * skew(predicted)  # eq. 11.30
             rows.append(h)
             residuals.append(meas / norm(meas) - predicted)
@@ -348,6 +378,10 @@ class Mekf:
             k[STATE_SIZE:] = 0.0
         elif self.inertia_states is not None and self.settled_for < c.learn_after_settled_s:
             k[self.inertia_states] = 0.0
+        if self.alignment_states is not None and not self.aligning:
+            k[self.alignment_states] = 0.0
+            if learning and sun_body is not None:
+                self.sunlit_settled += 1
         dx = k @ y
         i_kh = self._eye - k @ h
         self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
@@ -359,6 +393,11 @@ class Mekf:
 
     def _settle(self) -> None:
         self.settled_for = self.settled_for + 1 if self.converged() else 0
+
+    @property
+    def aligning(self) -> bool:
+        """The magnetometer's rotation is in the filter (``align_after_sunlit_s``)."""
+        return self.sunlit_settled >= self.config.align_after_sunlit_s
 
     @property
     def settled(self) -> bool:
@@ -384,6 +423,8 @@ class Mekf:
             self.d = self.d + dx[self.mass_states]
         if self.inertia_states is not None:
             self.delta = np.clip(self.delta + dx[self.inertia_states], -0.5, 0.5)
+        if self.alignment_states is not None:  # a mounting, not a tumble: within 5°
+            self.phi = np.clip(self.phi + dx[self.alignment_states], -0.087, 0.087)
 
     def _set_inertia(self) -> None:
         """The inertia the states say (kept a rigid body's: a step that is not is undone);
@@ -409,7 +450,7 @@ class Mekf:
         # One sum: any NaN or infinity in the parts makes it non-finite.
         total = float(
             self.q.sum() + self.w.sum() + self.p.sum() + self.m.sum() + self.d.sum()
-            + self.delta.sum()
+            + self.delta.sum() + self.phi.sum()
         )  # fmt: skip
         return not (math.isfinite(total) and norm(self.w) < self.MAX_RATE_RAD_S)
 

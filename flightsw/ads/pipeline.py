@@ -150,6 +150,8 @@ def build_selector(
             "estimate_inertia": config.estimate_inertia,
             "p0_inertia": config.inertia_uncertainty**2,
             "p0_residual_dipole": config.residual_dipole_sigma_am2**2,
+            "estimate_mag_alignment": config.estimate_mag_alignment,
+            "p0_mag_alignment": math.radians(config.mag_alignment_uncertainty_deg) ** 2,
         }
     )
     return Selector(

@@ -36,6 +36,7 @@ def _ts5(name: str) -> Callable[[argparse.Namespace], dict]:
                 keep_series=bool(args.plot),
                 truth=args.truth,
                 dispersions=args.truth_dispersions,
+                ground_dipole_error=args.ground_dipole_error,
             )
         return function(seed=args.seed, duration=args.duration, **kwargs)
 

@@ -37,7 +37,7 @@ from flightsw.pic_client import PicClient
 from flightsw.telemetry import utc_iso
 from tools.sim.harness import Loop, Progress, error_stats, sun_plane_raan
 from tools.sim.scenario import START_UNIX as START
-from tools.sim.scenario import start_unix
+from tools.sim.scenario import ground_calibration, start_unix
 
 DURATION = 9000.0
 CONVERGED_DEG = 5.0
@@ -273,6 +273,20 @@ def _as_json(value):
     return getattr(value, "value", value)  # an enum's value
 
 
+def ground_dipole_settings(cfg: WorldConfig, seed: int, error: float) -> dict:
+    """The flight settings of ground's measurement of the residual dipole: its value, and
+    its uncertainty per axis as ground states it (``error`` of the measured size, spread
+    over three axes) for the EKF's dipole states to start from."""
+    if not 0.0 <= error <= 1.0:
+        raise ValueError(f"the dipole's calibration error must be in [0, 1], got {error}")
+    measured = ground_calibration(cfg, seed, error).calibrated_am2
+    sigma = max(1e-6, error * float(np.linalg.norm(measured)) / math.sqrt(3.0))
+    return {
+        "residual_dipole_am2": tuple(float(x) for x in measured),
+        "residual_dipole_sigma_am2": sigma,
+    }
+
+
 def run_pipeline(
     name: str,
     seed: int,
@@ -293,6 +307,7 @@ def run_pipeline(
     dispersions: str | None = None,
     world: str = "own",
     year: int | None = None,
+    ground_dipole_error: float | None = None,
 ) -> dict:
     """``faults``: a :mod:`fakes.faults` SPEC between the board and the OBC;
     ``blacklist``: sensors ground has blacklisted (S2.2).
@@ -304,7 +319,13 @@ def run_pipeline(
     software at its own defaults: nothing is set from the truth.
 
     ``world``: who flies the truth, this project's world or Basilisk's; ``year``: table
-    11.1's instant in another year (:func:`tools.sim.scenario.start_unix`)."""
+    11.1's instant in another year (:func:`tools.sim.scenario.start_unix`).
+
+    ``ground_dipole_error``: ground measured the satellite's residual dipole before launch
+    to within this fraction of its size (:func:`tools.sim.scenario.ground_calibration`, the
+    closed-loop scenarios' calibration) and uploads it with that uncertainty; None: no
+    such measurement, the flight software starts from its default (no dipole, σ 3e-3 A·m²
+    per axis) and learns it in flight."""
     wall = time.perf_counter()
     duration = DURATION if duration is None else duration
     drawn = None
@@ -341,9 +362,14 @@ def run_pipeline(
             "albedo_map": False,
             "albedo_uncertainty": 0.0,
             "estimate_inertia": False,
+            "estimate_mag_alignment": False,
             "mag_calibration": False,
             "sun_gain_calibration": False,
         }
+    if ground_dipole_error is not None:
+        if truth != "dispersed":
+            raise ValueError("a ground calibration of the dipole needs --truth dispersed")
+        settings |= ground_dipole_settings(cfg, seed, ground_dipole_error)
     processing = dataclasses.replace(ProcessingConfig(), **settings)
     by_hand = {k: _as_json(v) for k, v in settings.items()}
     selector_cfg = SelectorConfig(operation=operation)
