@@ -274,3 +274,43 @@ def test_the_magnetometer_s_mounting_rotation_is_learnt_in_sunlight_and_flies_th
     assert learnt < 0.2  # of 1.2°
     assert eclipse_rms[False] > 0.8  # the mounting, as attitude error
     assert eclipse_rms[True] < 0.3 * eclipse_rms[False]
+
+
+def test_a_model_error_that_lasts_minutes_is_not_fitted_as_a_magnetometer_bias():
+    """The on-board model's strength is off by a crustal-sized error that lasts minutes
+    along the track (200 and 120 nT waves of 700 and 260 s) while a magnetometer with a
+    1.1 µT bias turns through a modest arc. Counted as 1,500 independent samples, the fit
+    takes the model's error for bias (≈ 0.9 µT wrong, worse than no calibration's
+    direction error); weighed as the few hundred-sample stretches it is, the prior holds
+    the bias to within a quarter of that."""
+
+    def bias_error_nt(correlated_samples: int) -> float:
+        noise = np.random.default_rng(1)
+        cal = MagnetometerCalibration(correlated_samples=correlated_samples)
+        bias = np.array([0.8e-6, -0.1e-6, -0.75e-6])
+        for k in range(1500):
+            azimuth, elevation = (
+                math.radians(240.0) * k / 1500,
+                math.radians(50) * math.sin(k / 250),
+            )
+            d = np.array(
+                [
+                    math.cos(azimuth) * math.cos(elevation),
+                    math.sin(azimuth) * math.cos(elevation),
+                    math.sin(elevation),
+                ]
+            )
+            strength = 30e-6 + 5e-6 * math.sin(k / 900)
+            model = (
+                strength
+                + 200e-9 * math.sin(2 * math.pi * k / 700)
+                + 120e-9 * math.sin(2 * math.pi * k / 260 + 1)
+            )
+            cal.add(d * strength + bias + noise.normal(0, 20e-9, 3), model)
+        assert cal.solution is not None
+        return float(np.linalg.norm(cal.solution.bias_t - bias)) * 1e9
+
+    white, correlated = bias_error_nt(1), bias_error_nt(300)
+    print(f"\nbias error: samples as independent {white:.0f} nT, as correlated {correlated:.0f} nT")
+    assert white > 600
+    assert correlated < 0.3 * white

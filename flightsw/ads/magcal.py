@@ -118,6 +118,7 @@ class MagnetometerCalibration:
         model_floor_t: float = 150e-9,
         prior_bias_t: float = 1e-6,
         prior_d: float = 0.02,
+        correlated_samples: int = 300,
     ) -> None:
         self.window, self.solve_every, self.min_samples = window, solve_every, min_samples
         self.max_bias_t, self.max_d, self.max_condition = max_bias_t, max_d, max_condition
@@ -136,6 +137,12 @@ class MagnetometerCalibration:
         # What the magnetometer may be before calibration, 1σ: its bias (the satellite's own
         # field at the sensor, ±1 µT) and D's elements (scale ±2 %, non-orthogonality).
         self.prior_bias_t, self.prior_d = prior_bias_t, prior_d
+        # The model's error is not white: a crustal anomaly or the external field stays for
+        # minutes along the track, so this many consecutive samples carry about one
+        # sample's worth of news against the prior. Counted as independent, a short,
+        # slowly turning arc fitted the crustal field as a bias 2 µT wrong (TS5.3c
+        # dispersed, seed 3: 5° of the field's direction through its first eclipse).
+        self.correlated_samples = correlated_samples
         self.solution: MagCalSolution | None = None
         self.rejected = 0  # solutions refused (ill conditioned, out of bounds, no better)
 
@@ -156,7 +163,8 @@ class MagnetometerCalibration:
         b, h = np.array(self._b), np.array(self._h)
         try:
             strength_sigma = math.hypot(h[-1] * self.model_fraction, self.model_floor_t)
-            x, condition = solve(b, h, prior=(self.prior_bias_t, self.prior_d, strength_sigma))
+            weight_sigma = strength_sigma * math.sqrt(min(self.correlated_samples, len(b)))
+            x, condition = solve(b, h, prior=(self.prior_bias_t, self.prior_d, weight_sigma))
         except np.linalg.LinAlgError:
             self.rejected += 1
             return
