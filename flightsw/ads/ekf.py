@@ -39,8 +39,10 @@ with ``q̄ = δq̄ ⊗ q̂`` (eq. 11.14).
   rotation, and a degree of it is a degree of attitude error wherever the magnetometer is
   the only sensor (eclipse). The field rows alone cannot tell ``φ`` from the attitude
   (``∂/∂φ = [b̂×]``, ``∂/∂δq = 2[b̂×]``); the sun rows, which it does not enter, make it
-  observable in sunlight. Learnt once the filter has converged, like the dipole, and kept
-  through a re-initialisation.
+  observable in sunlight. Let into the filter only after ``align_after_sunlit_s`` settled
+  sunlit updates (held out of it before, as the report's filter has it), then learnt
+  whenever the filter has converged, like the dipole, and kept through a
+  re-initialisation.
 
 Beyond the report: while the innovations show that the linearisation cannot be right
 (one huge, or a window of them too large for a right attitude), the attitude covariance
