@@ -12,7 +12,7 @@ from fakes.world.vec import body_from_inertial
 from flightsw.ads.ekf import EkfConfig, Mekf
 from flightsw.ads.magcal import MagnetometerCalibration, solve
 from flightsw.ads.models.albedo import SunSensorGains
-from flightsw.ads.quaternion import angle_between
+from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_angle
 from hal.icd import board as hw
 
 D_TRUE = np.array([[0.02, 0.005, -0.003], [0.005, -0.015, 0.004], [-0.003, 0.004, 0.01]])
@@ -219,8 +219,7 @@ def _rotation(phi: np.ndarray) -> np.ndarray:
     """The magnetometer's axes turned by the small rotation ``phi`` (rad): ``exp(−[φ×])``,
     which is ``I − [φ×]`` to first order (the filter's model)."""
     angle = float(np.linalg.norm(phi))
-    k = np.array([[0, -phi[2], phi[1]], [phi[2], 0, -phi[0]], [-phi[1], phi[0], 0]]) / angle
-    return np.eye(3) - math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+    return attitude_matrix(from_axis_angle(phi / angle, angle))
 
 
 def test_the_magnetometer_s_mounting_rotation_is_learnt_in_sunlight_and_flies_the_eclipse():

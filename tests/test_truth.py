@@ -175,7 +175,9 @@ def test_ground_s_dipole_calibration_is_a_stated_measurement_with_its_error_not_
         ts5.ts5_3c(seed=2, duration=30.0, ground_dipole_error=0.1)
     assert main(["sim", "ts5.3c", "--duration", "5", "--ground-dipole-error", "0.1"]) == 2
     argv = ["sim", "ts5.3c", "--truth", "dispersed", "--ground-dipole-error", "1.5"]
-    assert main(argv + ["--duration", "5"]) == 2
+    with pytest.raises(SystemExit) as refused:  # argparse: not a fraction
+        main(argv + ["--duration", "5"])
+    assert refused.value.code == 2
 
 
 @pytest.mark.slow  # an 1,800 s simulation; the window itself: test_attitude_determination

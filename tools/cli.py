@@ -25,6 +25,16 @@ def _default_socket() -> str:
     return os.environ.get("ADCS_SOCKET", DEFAULT_SOCKET)
 
 
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 1], got {text}")
+    return value
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -425,9 +435,6 @@ def cmd_sim(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    if args.ground_dipole_error is not None and not 0.0 <= args.ground_dipole_error <= 1.0:
-        print("adcs sim: --ground-dipole-error is a fraction in [0, 1]", file=sys.stderr)
-        return 2
     scenario = SCENARIOS[args.scenario]
     try:
         result = scenario(args)
@@ -755,7 +762,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument(
         "--ground-dipole-error",
-        type=float,
+        type=_fraction,
         metavar="F",
         help="ts5 with --truth dispersed: ground measured the residual dipole before launch "
         "to within F of its size (e.g. 0.1) and uploads it; shown in the JSON's "

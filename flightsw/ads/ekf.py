@@ -380,8 +380,8 @@ class Mekf:
             k[STATE_SIZE:] = 0.0
         elif self.inertia_states is not None and self.settled_for < c.learn_after_settled_s:
             k[self.inertia_states] = 0.0
+        # Held out, the rotation has no columns in H and no correlations in P: no gain.
         if self.alignment_states is not None and not self.aligning:
-            k[self.alignment_states] = 0.0
             if learning and sun_body is not None:
                 self.sunlit_settled += 1
         dx = k @ y
