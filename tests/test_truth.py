@@ -180,6 +180,40 @@ def test_ground_s_dipole_calibration_is_a_stated_measurement_with_its_error_not_
     assert refused.value.code == 2
 
 
+def test_ts5_3a_s_drawn_truth_starts_at_the_next_exit_from_the_shadow_with_its_drawn_tle():
+    """TS5.3a has the sun sensors "through the entire simulation": seed 11's drawn instant
+    is in the Earth's shadow, so its run starts a margin after the next exit, where the
+    truth's own numerical orbit is sunlit for the next 1,200 s; the TLE the OBC
+    propagates is still the drawn one (its age grows by the move), and both rules are
+    named in the JSON. ``--start drawn`` keeps the drawn instant; a table truth has
+    nothing drawn to move."""
+    from fakes.world.ephemeris import eclipse_fraction, sun_position_teme
+    from tools.cli import main
+    from tools.sim import ts5
+
+    cfg, _ = ts5.dispersed_world_config(11, True, None, None, None)
+    moved = ts5.sunlit_start(cfg, ts5.SUNLIT_START_S)
+    orbit = PropagatedOrbit(*cfg.tle)
+
+    def lit(t: float) -> float:
+        r, v = orbit.position_velocity(t)
+        return eclipse_fraction(r, *sun_position_teme(t, v))
+
+    assert lit(cfg.start_unix) < 1.0
+    assert lit(moved - ts5.SUNLIT_MARGIN_S - 20.0) < 1.0  # the next exit, not a later one
+    assert min(lit(t) for t in np.arange(moved, moved + ts5.SUNLIT_START_S + 1, 10.0)) == 1.0
+    r = ts5.ts5_3a(seed=11, duration=5.0, truth="dispersed")
+    drawn = r["conditions"]["drawn"]
+    assert drawn["start_rule"] == "sunlit" and drawn["start_unix"] == moved
+    assert drawn["start_moved_s"] == pytest.approx(moved - cfg.start_unix)
+    as_drawn = ts5.ts5_3a(seed=11, duration=5.0, truth="dispersed", start_rule="drawn")
+    assert as_drawn["conditions"]["drawn"]["start_unix"] == cfg.start_unix
+    assert as_drawn["conditions"]["drawn"]["tle_epoch_unix"] == drawn["tle_epoch_unix"]
+    with pytest.raises(ValueError, match="dispersed"):
+        ts5.ts5_3c(seed=11, duration=5.0, start_rule="sunlit")
+    assert main(["sim", "ts5.3a", "--duration", "5", "--start", "sunlit"]) == 2
+
+
 @pytest.mark.slow  # an 1,800 s simulation; the window itself: test_attitude_determination
 def test_a_filter_started_in_eclipse_from_a_guess_is_no_fix_until_it_knows():
     """Seed 12 starts in eclipse: no deterministic solution, and after 300 s the filter

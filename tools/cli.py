@@ -424,17 +424,20 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if every is None:  # a line a minute where nobody watches a bar (a log, a pipe)
         every = None if sys.stderr.isatty() else 60.0
     Progress.default_every_s = every or None
-    if args.ground_dipole_error is not None and (
-        args.truth != "dispersed"
-        or not args.scenario.startswith("ts5.")
-        or args.scenario == "ts5.1a"
-    ):
-        print(
-            "adcs sim: --ground-dipole-error is ground's calibration of a satellite as built: "
-            "a ts5 scenario (not ts5.1a) with --truth dispersed",
-            file=sys.stderr,
-        )
-        return 2
+    drawn_ts5 = (
+        args.truth == "dispersed" and args.scenario.startswith("ts5.") and args.scenario != "ts5.1a"
+    )
+    for given, option, what in (
+        (args.start, "--start", "moves a drawn truth's start"),
+        (args.ground_dipole_error, "--ground-dipole-error", "is ground's calibration of a "
+         "satellite as built"),
+    ):  # fmt: skip
+        if given is not None and not drawn_ts5:
+            print(
+                f"adcs sim: {option} {what}: a ts5 scenario (not ts5.1a) with --truth dispersed",
+                file=sys.stderr,
+            )
+            return 2
     scenario = SCENARIOS[args.scenario]
     try:
         result = scenario(args)
@@ -767,6 +770,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="ts5 with --truth dispersed: ground measured the residual dipole before launch "
         "to within F of its size (e.g. 0.1) and uploads it; shown in the JSON's "
         "conditions.flight_settings (default: no such calibration, the flight defaults)",
+    )
+    sim.add_argument(
+        "--start",
+        choices=("drawn", "sunlit"),
+        help="ts5 with --truth dispersed: start at the drawn instant, or where the first "
+        "1,200 s are sunlit (the next exit from the shadow, a minute clear of it) "
+        "(default: sunlit for ts5.3a, which has the sun sensors throughout, else drawn)",
     )
     sim.add_argument(
         "--world",

@@ -37,6 +37,7 @@ def _ts5(name: str) -> Callable[[argparse.Namespace], dict]:
                 truth=args.truth,
                 dispersions=args.truth_dispersions,
                 ground_dipole_error=args.ground_dipole_error,
+                start_rule=args.start,
             )
         return function(seed=args.seed, duration=args.duration, **kwargs)
 

@@ -50,6 +50,12 @@ WINDOW_FROM_S = 600.0
 # to learn the satellite's own parameters (dipole, inertia, sensor calibrations).
 SECOND_WINDOW_FROM_S = 5940.0
 DISPERSED_WEATHER = 0.12  # ± reflectivity of a day's clouds over the CERES annual mean
+# TS5.3a flies "both primary sun sensors and magnetometer through the entire simulation"
+# (ADS report, TS5.3a): a drawn truth starts where its first SUNLIT_START_S are sunlit
+# (the convergence judged by 900 s, and a margin), SUNLIT_MARGIN_S clear of the shadow.
+START_RULES = ("drawn", "sunlit")
+SUNLIT_START_S = 1200.0
+SUNLIT_MARGIN_S = 60.0
 
 
 def initial_attitude() -> np.ndarray:
@@ -138,6 +144,33 @@ def dispersed_world_config(
         ),
         d.as_dict() | {"start_unix": start, "tle_epoch_unix": epoch},
     )
+
+
+def sunlit_start(cfg: WorldConfig, sunlit_s: float, step_s: float = 10.0) -> float:
+    """The first instant at or after ``cfg.start_unix`` from which the next ``sunlit_s``
+    seconds are sunlit: the drawn start itself, or the next exit from the Earth's shadow
+    plus :data:`SUNLIT_MARGIN_S`. Judged on SGP4 of the truth's TLE (the truth's own
+    numerical orbit from it is a few km apart over the TLE's days: well inside the
+    margin, kept at both ends), with the truth's Sun and conical shadow."""
+    from fakes.world.ephemeris import eclipse_fraction, sun_position_teme
+    from fakes.world.orbit import Sgp4Orbit
+
+    tle = cfg.tle or make_tle(cfg.start_unix)
+    orbit = Sgp4Orbit(*tle)
+    start = cfg.start_unix
+    candidate: float | None = start
+    t = start
+    while t < start + 3 * 86400.0:
+        r, v = orbit.position_velocity(t)
+        sun, distance = sun_position_teme(t, v)
+        if eclipse_fraction(r, sun, distance) < 1.0:
+            candidate = None
+        elif candidate is None:
+            candidate = t + SUNLIT_MARGIN_S
+        elif t >= candidate + sunlit_s + SUNLIT_MARGIN_S:
+            return candidate
+        t += step_s
+    raise ValueError(f"no {sunlit_s:.0f} s in sunlight within three days of the start")
 
 
 def summarise(
@@ -308,6 +341,7 @@ def run_pipeline(
     world: str = "own",
     year: int | None = None,
     ground_dipole_error: float | None = None,
+    start_rule: str | None = None,
 ) -> dict:
     """``faults``: a :mod:`fakes.faults` SPEC between the board and the OBC;
     ``blacklist``: sensors ground has blacklisted (S2.2).
@@ -325,7 +359,11 @@ def run_pipeline(
     to within this fraction of its size (:func:`tools.sim.scenario.ground_calibration`, the
     closed-loop scenarios' calibration) and uploads it with that uncertainty; None: no
     such measurement, the flight software starts from its default (no dipole, σ 3e-3 A·m²
-    per axis) and learns it in flight."""
+    per axis) and learns it in flight.
+
+    ``start_rule`` (a drawn truth): ``drawn`` (or None) starts at the drawn instant, ``sunlit``
+    where the first :data:`SUNLIT_START_S` (or the whole run, if shorter) are sunlit
+    (:func:`sunlit_start`); the TLE stays the drawn one, so its age grows by the move."""
     wall = time.perf_counter()
     duration = DURATION if duration is None else duration
     drawn = None
@@ -338,6 +376,19 @@ def run_pipeline(
         cfg = world_config(seed, albedo, truth_degree, raan_deg, clouds, epoch, world)
     else:
         raise ValueError(f"truth must be 'table' or 'dispersed', got {truth!r}")
+    start_rule = start_rule or "drawn"
+    if start_rule not in START_RULES:
+        raise ValueError(f"start_rule must be one of {START_RULES}, got {start_rule!r}")
+    if start_rule == "sunlit":
+        if drawn is None:
+            raise ValueError("a sunlit start moves a drawn truth's start: needs --truth dispersed")
+        moved = sunlit_start(cfg, min(duration, SUNLIT_START_S))
+        drawn |= {
+            "start_rule": "sunlit",
+            "start_moved_s": moved - cfg.start_unix,
+            "start_unix": moved,
+        }
+        cfg = dataclasses.replace(cfg, start_unix=moved)
     start = cfg.start_unix
     loop = Loop.build(cfg, seed=seed)
     if faults:
@@ -514,8 +565,13 @@ def _far_attitude(seed: int) -> np.ndarray:
 
 def _ekf_alone(name: str, seed: int, duration: float | None, use_sun: bool, **kw) -> dict:
     """Tertiary operation from a default attitude 180° off the truth (table 11.1), or from
-    the flight software's own default against a drawn, uniformly random attitude."""
-    far = _far_attitude(seed) if kw.get("truth", "table") == "table" else None
+    the flight software's own default against a drawn, uniformly random attitude. With
+    the sun sensors (TS5.3a) a drawn truth starts in sunlight unless told otherwise: the
+    report's run has them "through the entire simulation"."""
+    dispersed = kw.get("truth", "table") == "dispersed"
+    far = None if dispersed else _far_attitude(seed)
+    if kw.get("start_rule") is None:
+        kw["start_rule"] = "sunlit" if dispersed and use_sun else "drawn"
     return run_pipeline(
         name,
         seed,
