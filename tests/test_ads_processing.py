@@ -176,6 +176,28 @@ def test_the_model_albedo_is_removed_even_where_the_sensors_do_not_show_albedo()
     assert before > 2.0 and after < 0.5 * before
 
 
+def test_a_face_turned_from_the_sun_leaves_its_albedo_residual_out_of_the_sun_vector():
+    """The Sun on +X, +Y, +Z; the Earth lights −X and −Y twice as brightly as the model
+    says (a day's clouds over the map). After the model correction those two faces read
+    only the model's error: S3.6's difference I₁ − I₂ puts it into the x and y
+    components (about 1.3° here), the lit faces alone leave it out and give the sun
+    vector as well as on a day without albedo."""
+    sun = np.array([0.6, 0.48, 0.64])
+    albedo = np.array([0.0, 60.0, 0.0, 60.0, 0.0, 0.0])  # W/m² on −X and −Y
+    predicted = 0.5 * k.SUN_SHORT_CIRCUIT_A * albedo / k.SOLAR_FLUX_MAX_W_M2
+    _, clear, _ = measure(env_with(sun_body=sun))
+    env = env_with(sun_body=sun, albedo_w_m2=albedo)
+    truth = env.sun_body  # the board's own cosine error and noise are in both
+    hk = Board(environment=lambda t: env).run(2.0)
+    lit = processing.process(hk, ProcessingConfig(), albedo_currents_a=predicted)
+    difference = processing.process(
+        hk, ProcessingConfig(sun_lit_faces_only=False), albedo_currents_a=predicted
+    )
+    assert math.degrees(vector_angle(lit.sun.vector, clear.sun.vector)) < 0.05
+    assert math.degrees(vector_angle(difference.sun.vector, clear.sun.vector)) > 0.8
+    assert vector_angle(lit.sun.vector, truth) < vector_angle(difference.sun.vector, truth)
+
+
 def test_eclipse_is_declared_below_the_sunlight_threshold():
     _, m, _ = measure(env_with(solar_irradiance_w_m2=0.0))
     assert m.eclipse and not m.sun.valid and "eclipse" in m.sun.reason

@@ -113,6 +113,12 @@ class ProcessingConfig:
     # The report correction only where the sensors show albedo (§8.2.2's advice); the
     # model correction predicts each face's albedo, zero where none is seen, and always runs.
     albedo_auto_off: bool = True
+    # With the model correction, an axis's sun component is read from the face of its
+    # opposite pair the Sun is on: the other one reads only the albedo the model left, and
+    # S3.6's difference I₁ − I₂ would add that to the component (TS5.3c against CERES
+    # with a day's clouds, seeds 27 and 3: sunlit RMS 2.50° and 2.45° with the
+    # difference, 1.52° and 1.94° from the lit face); false: S3.6's difference.
+    sun_lit_faces_only: bool = True
     albedo_fraction: float = 0.30  # the report correction's nadir weight (§8.2.2)
     albedo_reflectivity: float = 0.30  # the model correction's Earth reflectivity (no map)
     # The model over the on-board 5° reflectivity map (CERES annual mean) instead of a
@@ -274,6 +280,7 @@ class ProcessingConfig:
         for name in (
             "set_reset",
             "albedo_auto_off",
+            "sun_lit_faces_only",
             "albedo_map",
             "mag_calibration",
             "sun_gain_calibration",

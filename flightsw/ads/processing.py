@@ -206,6 +206,18 @@ def sun_vector_body(
     return VectorMeasurement(components / magnitude, degraded=degraded)
 
 
+def _lit_faces(face_currents_a: np.ndarray, available: np.ndarray) -> np.ndarray:
+    """The currents with the lesser face of each read opposite pair set to 0: the Sun
+    lights one face of a pair at most, and after the albedo correction the other reads
+    only the model's error (``sun_lit_faces_only``)."""
+    face = np.array(face_currents_a, dtype=float)
+    for axis in range(3):
+        plus, minus = 2 * axis, 2 * axis + 1
+        if available[plus] and available[minus]:
+            face[minus if face[plus] >= face[minus] else plus] = 0.0
+    return face
+
+
 def sun_components_partial(
     face_currents_a: np.ndarray, available: np.ndarray, full_sun_a: float
 ) -> np.ndarray | None:
@@ -349,6 +361,8 @@ def measure(
         # the inversion was measured to do harm (docs/sun_sensor_response.md): full sets only.
         inverted = invert_angular_response(face, full_sun, config.sun_cosine_error_deg)
         face = np.where(read_by_sensor, inverted, face)
+    if albedo_currents_a is not None and config.sun_lit_faces_only:
+        face = _lit_faces(face, available)
     if eclipse:
         sun = VectorMeasurement(None, "eclipse: summed sun signal below the sunlight threshold")
     elif dark and not covered and model_eclipse is None:

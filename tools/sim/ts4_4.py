@@ -103,7 +103,11 @@ def run(
         errors: dict[str, list[float]] = {"none": [], "report": [], "model": [], "model_5deg": []}
         progress = Progress(f"ts4.4 {name}", duration)
         cfg_off = ProcessingConfig(albedo_correction=AlbedoCorrection.OFF)
-        cfg_model = ProcessingConfig(albedo_correction=AlbedoCorrection.MODEL)
+        # table 11.1: the report's S3.6 difference of opposite faces; a drawn truth: the
+        # flight default, the face the Sun is on
+        cfg_model = ProcessingConfig(
+            albedo_correction=AlbedoCorrection.MODEL, sun_lit_faces_only=honest
+        )
         a_true = attitude_matrix(q)
         a_wrong = attitude_matrix(multiply(wrong, q))
         while loop.elapsed < duration:

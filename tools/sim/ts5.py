@@ -416,6 +416,7 @@ def run_pipeline(
             "estimate_mag_alignment": False,
             "mag_calibration": False,
             "sun_gain_calibration": False,
+            "sun_lit_faces_only": False,  # S3.6's difference of opposite faces
         }
     if ground_dipole_error is not None:
         if truth != "dispersed":
