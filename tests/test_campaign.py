@@ -64,6 +64,17 @@ def test_another_configuration_is_refused_rather_than_mixed_in(tmp_path):
         campaign.run_campaign(SCENARIO, 1, tmp_path / "e", workers=0)
     with pytest.raises(campaign.CampaignError, match="no scenario"):
         campaign.run_campaign("ts9", 1, tmp_path / "f")
+    # an option of a drawn ts5 truth would be left unused by another scenario: refused
+    for settings in (
+        (("start", "sunlit"),),
+        (("truth", "dispersed"), ("ground_dipole_error", "0.1")),
+    ):
+        with pytest.raises(campaign.CampaignError, match="a ts5 scenario"):
+            campaign.run_campaign("sun-pointing", 1, tmp_path / "g", settings=settings)
+    assert (
+        campaign.sim_args("ts5.3a", 0, (("truth", "dispersed"), ("start", "drawn"))).start
+        == "drawn"
+    )
 
 
 def test_a_figure_of_any_name_is_a_column_of_its_own(tmp_path):

@@ -76,7 +76,7 @@ def sim_argv(scenario: str, seed: int, settings: Sequence[tuple[str, str]]) -> l
 def sim_args(scenario: str, seed: int, settings: Sequence[tuple[str, str]]) -> argparse.Namespace:
     """The options ``adcs sim`` would run with; raises :class:`CampaignError` for a setting
     it does not take."""
-    from tools.cli import build_parser
+    from tools.cli import build_parser, sim_option_error
 
     parser = build_parser()
     parser.exit_on_error = False
@@ -87,6 +87,9 @@ def sim_args(scenario: str, seed: int, settings: Sequence[tuple[str, str]]) -> a
         raise CampaignError(f"adcs sim {shlex.join(argv[1:])}: {exc}") from None
     if extra:
         raise CampaignError(f"adcs sim takes no {' '.join(extra)}")
+    refused = sim_option_error(args)
+    if refused:
+        raise CampaignError(f"adcs sim {shlex.join(argv[1:])}: {refused}")
     return args
 
 

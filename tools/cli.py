@@ -407,6 +407,23 @@ def cmd_pic_emulator(args: argparse.Namespace) -> int:
     return 0
 
 
+def sim_option_error(args: argparse.Namespace) -> str | None:
+    """Why ``adcs sim``'s options do not go together (None: they do). The options of a
+    satellite as built (``--start``, ``--ground-dipole-error``) mean something only to a
+    ts5 scenario with ``--truth dispersed``; elsewhere they would be left unused."""
+    drawn_ts5 = (
+        args.truth == "dispersed" and args.scenario.startswith("ts5.") and args.scenario != "ts5.1a"
+    )
+    for given, option, what in (
+        (args.start, "--start", "moves a drawn truth's start"),
+        (args.ground_dipole_error, "--ground-dipole-error", "is ground's calibration of a "
+         "satellite as built"),
+    ):  # fmt: skip
+        if given is not None and not drawn_ts5:
+            return f"{option} {what}: a ts5 scenario (not ts5.1a) with --truth dispersed"
+    return None
+
+
 def cmd_sim(args: argparse.Namespace) -> int:
 
     from tools.sim import SCENARIOS
@@ -424,20 +441,10 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if every is None:  # a line a minute where nobody watches a bar (a log, a pipe)
         every = None if sys.stderr.isatty() else 60.0
     Progress.default_every_s = every or None
-    drawn_ts5 = (
-        args.truth == "dispersed" and args.scenario.startswith("ts5.") and args.scenario != "ts5.1a"
-    )
-    for given, option, what in (
-        (args.start, "--start", "moves a drawn truth's start"),
-        (args.ground_dipole_error, "--ground-dipole-error", "is ground's calibration of a "
-         "satellite as built"),
-    ):  # fmt: skip
-        if given is not None and not drawn_ts5:
-            print(
-                f"adcs sim: {option} {what}: a ts5 scenario (not ts5.1a) with --truth dispersed",
-                file=sys.stderr,
-            )
-            return 2
+    refused = sim_option_error(args)
+    if refused:
+        print(f"adcs sim: {refused}", file=sys.stderr)
+        return 2
     scenario = SCENARIOS[args.scenario]
     try:
         result = scenario(args)
