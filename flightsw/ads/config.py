@@ -172,8 +172,11 @@ class ProcessingConfig:
     # The EKF estimates the inertia's error as six states (flightsw.ads.ekf.EkfConfig).
     estimate_inertia: bool = True
     # The EKF estimates the magnetometer's mounting rotation against the body (three states,
-    # learnt in sunlight): what on-board calibration cannot see (flightsw.ads.ekf).
-    estimate_mag_alignment: bool = True
+    # learnt in sunlight): what on-board calibration cannot see (flightsw.ads.ekf). Off by
+    # default: in the sun-pointing loop they lost the attitude (dispersed seed 11: 126°
+    # with them, 12.5° without; docs/honest_truth.md); in TS5.3c's open loop they help
+    # the first eclipse.
+    estimate_mag_alignment: bool = False
     # How far that rotation may be, 1σ per axis (°): the mounting tolerance.
     mag_alignment_uncertainty_deg: float = 1.0
     # Solar radiation pressure: the satellite is a box of this size (m, SCB axes) whose
