@@ -149,14 +149,15 @@ def dispersed_world_config(
 def sunlit_start(cfg: WorldConfig, sunlit_s: float, step_s: float = 10.0) -> float:
     """The first instant at or after ``cfg.start_unix`` from which the next ``sunlit_s``
     seconds are sunlit: the drawn start itself, or the next exit from the Earth's shadow
-    plus :data:`SUNLIT_MARGIN_S`. Judged on SGP4 of the truth's TLE (the truth's own
+    plus :data:`SUNLIT_MARGIN_S`. Judged on SGP4 of the drawn truth's TLE (the truth's own
     numerical orbit from it is a few km apart over the TLE's days: well inside the
     margin, kept at both ends), with the truth's Sun and conical shadow."""
     from fakes.world.ephemeris import eclipse_fraction, sun_position_teme
     from fakes.world.orbit import Sgp4Orbit
 
-    tle = cfg.tle or make_tle(cfg.start_unix)
-    orbit = Sgp4Orbit(*tle)
+    if cfg.tle is None:
+        raise ValueError("a sunlit start is found on a drawn truth's TLE; this one has none")
+    orbit = Sgp4Orbit(*cfg.tle)
     start = cfg.start_unix
     candidate: float | None = start
     t = start
