@@ -19,6 +19,7 @@ from flightsw.scheduler import SimulatedClock
 from hal.icd import board as hw
 from hal.icd import protocol as p
 from tests.test_pic_emulator import Board
+from tools import sun_sigma
 
 RNG = np.random.default_rng(31)
 
@@ -196,6 +197,18 @@ def test_a_face_turned_from_the_sun_leaves_its_albedo_residual_out_of_the_sun_ve
     assert math.degrees(vector_angle(lit.sun.vector, clear.sun.vector)) < 0.05
     assert math.degrees(vector_angle(difference.sun.vector, clear.sun.vector)) > 0.8
     assert vector_angle(lit.sun.vector, truth) < vector_angle(difference.sun.vector, truth)
+
+
+def test_the_sun_pair_s_sigma_is_what_the_sensors_mounting_tolerance_leaves():
+    """The flight default of the sun pair's 1σ is not the design's figure (0.31° RMS with
+    the sensors mounted exactly) but what ±1° of mounting per axis leaves of the vector read
+    from the lit faces, with the design's in quadrature (tools.sun_sigma): a satellite as
+    built, not the one drawn, not the one designed."""
+    errors = sun_sigma.mounting_error_deg(1.0, samples=3000, seed=5)
+    rms = math.sqrt(float(np.mean(errors**2)))
+    assert 0.65 < rms < 0.8  # a degree of tolerance: well above the design's 0.31°
+    assert round(math.hypot(rms, sun_sigma.DESIGN_RMS_DEG), 1) == ProcessingConfig().sun_sigma_deg
+    assert float(np.sqrt(np.mean(sun_sigma.mounting_error_deg(0.0, 100, 5) ** 2))) < 1e-4
 
 
 def test_eclipse_is_declared_below_the_sunlight_threshold():

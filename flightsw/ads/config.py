@@ -152,8 +152,11 @@ class ProcessingConfig:
     # the deterministic weights and the EKF's R. None: the field's is the magnetometer's
     # 0.2° with the truncation error of the on-board IGRF degree (its own spectrum).
     field_sigma_deg: float | None = None
-    # The sun's: after the albedo correction, 0.31° RMS and 0.53° p95 over TS5.3c.
-    sun_sigma_deg: float = 0.5
+    # The sun's: the sensors' mounting tolerance (±1° about each axis) turns the vector by
+    # 0.73° RMS, and with the response and noise of sensors mounted as designed (0.31° RMS
+    # over TS5.3c after the albedo correction) 0.79° (python -m tools.sun_sigma). 0.5, the
+    # design's figure alone, weighed the Sun above what a satellite as built reads.
+    sun_sigma_deg: float = 0.8
     # The satellite's own magnetic dipole as calibrated on ground (A·m², SCB): the EKF
     # knows its torque in the measured field as it knows the coils' (eq. 11.18).
     residual_dipole_am2: tuple[float, ...] = (0.0, 0.0, 0.0)

@@ -418,6 +418,7 @@ def run_pipeline(
             "mag_calibration": False,
             "sun_gain_calibration": False,
             "sun_lit_faces_only": False,  # S3.6's difference of opposite faces
+            "sun_sigma_deg": 0.5,  # sensors mounted as designed (0.31° RMS over TS5.3c)
         }
     if ground_dipole_error is not None:
         if truth != "dispersed":
