@@ -2,8 +2,10 @@
 
 Ground knows the tolerance each sun sensor is mounted to (±1° about each axis), not the
 mounting itself. Each face reads the cosine of the Sun on its own, slightly turned,
-normal; the sun vector takes each component from the lit face of its pair
-(``sun_lit_faces_only``), so a turned normal turns the vector. This draws mountings
+normal (turned as the truth world turns it, ``fakes.world.vec.small_rotation``); the
+on-board S3.6 (``processing.sun_vector_body``) forms the vector, each component from the
+lit face of its pair (without albedo the other reads 0, as ``sun_lit_faces_only`` makes
+it), so a turned normal turns the vector. This draws mountings
 uniformly within the tolerance and Sun directions uniformly over the sphere, and prints
 the RMS and p95 of the angle between the vector so read and the Sun, and that RMS beside
 the response and noise measured with the sensors as designed (0.31° over TS5.3c),
@@ -19,6 +21,9 @@ import math
 
 import numpy as np
 
+from fakes.world.vec import small_rotation
+from flightsw.ads import processing
+from flightsw.ads.quaternion import vector_angle
 from hal.icd import board as hw
 
 # The sun vector's direction error with the sensors mounted as designed (the board's
@@ -27,35 +32,24 @@ from hal.icd import board as hw
 DESIGN_RMS_DEG = 0.31
 
 
-def _turn(v: np.ndarray) -> np.ndarray:
-    """The rotation matrix of the small rotation vector ``v`` (rad), Rodrigues."""
-    angle = float(np.linalg.norm(v))
-    if angle == 0.0:
-        return np.eye(3)
-    k = v / angle
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * kx @ kx
-
-
 def mounting_error_deg(tolerance_deg: float, samples: int, seed: int) -> np.ndarray:
     """The sun vector's direction error (°) over ``samples`` draws of the six mountings and
     the Sun's direction."""
     rng = np.random.default_rng(seed)
     normals = np.asarray(hw.SUN_SENSOR_NORMALS_SCB, dtype=float)
+    read_all = np.ones(6, dtype=bool)
     errors = np.empty(samples)
     for n in range(samples):
         sun = rng.normal(size=3)
         sun /= np.linalg.norm(sun)
         turns = np.radians(rng.uniform(-tolerance_deg, tolerance_deg, (6, 3)))
-        read = np.array(
-            [
-                max(0.0, float(_turn(t) @ normal @ sun))
-                for t, normal in zip(turns, normals, strict=True)
-            ]
-        )
-        vector = read[0::2] - read[1::2]  # the lit face of each pair; the other reads 0
-        cosine = float(vector @ sun) / float(np.linalg.norm(vector))
-        errors[n] = math.degrees(math.acos(min(1.0, cosine)))
+        # each face as the truth mounts it; without albedo a face turned from the Sun reads 0
+        cosines = [
+            float(small_rotation(t) @ n_ @ sun) for t, n_ in zip(turns, normals, strict=True)
+        ]
+        read = np.maximum(0.0, cosines)
+        vector = processing.sun_vector_body(read, read_all, 1.0).vector  # S3.6, as on board
+        errors[n] = math.degrees(vector_angle(vector, sun))
     return errors
 
 
