@@ -485,6 +485,16 @@ def test_yamcs_shows_a_ten_minute_run_with_units_and_verifies_a_mode_command(tmp
         try:
             client = YamcsClient(y.address)
             processor = client.get_processor("adcs", "realtime")
+            # every housekeeping packet's field and its validity, as Yamcs calibrated them
+            names = [f"/ADCS/field_scb_{a}" for a in "xyz"] + ["/ADCS/samples_valid"]
+            packets: dict = {}
+
+            def on_data(data) -> None:
+                for v in data.parameters:
+                    name = v.name.rsplit("/", 1)[-1]
+                    packets.setdefault(v.generation_time, {})[name] = v.eng_value
+
+            processor.create_parameter_subscription(names, on_data=on_data)
             deadline = time.monotonic() + 60
             while time.monotonic() < deadline:
                 value = processor.get_parameter_value("/ADCS/tick")
@@ -516,8 +526,15 @@ def test_yamcs_shows_a_ten_minute_run_with_units_and_verifies_a_mode_command(tmp
         assert mdb.get_parameter("/ADCS/rate_z").units == ["deg/s"]
         time.sleep(1.0)
         assert processor.get_parameter_value("/ADCS/tick").eng_value >= 590
-        field = processor.get_parameter_value("/ADCS/field_scb_x").eng_value
-        assert 5 < abs(field) < 60  # µT: a calibrated field, not a count
+        # µT: a calibrated field, not a count (0..4095 would be ±100 µT at the rails), in
+        # every packet whose frame was read; a tick that read none says so (samples_valid)
+        fields = [
+            math.sqrt(sum(v[f"field_scb_{a}"] ** 2 for a in "xyz"))
+            for v in packets.values()
+            if len(v) == 4 and v["samples_valid"]
+        ]
+        assert len(fields) >= 200, len(fields)
+        assert 15 < min(fields) and max(fields) < 65, (min(fields), max(fields))
         import datetime as dt
 
         day = dt.datetime(2003, 6, 21, tzinfo=dt.UTC)
