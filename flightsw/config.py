@@ -68,6 +68,10 @@ class ControlConfig:
     wheel_natural_frequency_rad_s: float = pointing.WHEEL_NATURAL_FREQUENCY_RAD_S  # wheel PD
     wheel_damping: float = pointing.WHEEL_DAMPING  # its damping ratio
     max_wheel_torque_nm: float = pointing.WHEEL_MAX_TORQUE_NM  # the motors' limit
+    # How much the rotation about the pointed axis counts against the pointing when the
+    # magnetorquer laws choose a torque the coils can make (1: plain cross-product), PS's
+    magnetorquer_roll_weight: float = pointing.MAGNETORQUER_ROLL_WEIGHT
+    magnetorquer_camera_roll_weight: float = pointing.MAGNETORQUER_CAMERA_ROLL_WEIGHT  # CAM's
 
     def __post_init__(self) -> None:
         if self.actuator not in ("magnetorquers", "wheels"):
@@ -83,6 +87,8 @@ class ControlConfig:
             ("wheel_natural_frequency_rad_s", 1e-4, 1.0),
             ("wheel_damping", 0.1, 5.0),
             ("max_wheel_torque_nm", 1e-7, 1e-1),
+            ("magnetorquer_roll_weight", 1e-3, 1.0),
+            ("magnetorquer_camera_roll_weight", 1e-3, 1.0),
         ):
             v = getattr(self, name)
             if not is_number_in(v, low, high):
@@ -97,6 +103,8 @@ class ControlConfig:
             self.wheel_natural_frequency_rad_s,
             self.wheel_damping,
             self.max_wheel_torque_nm,
+            self.magnetorquer_roll_weight,
+            self.magnetorquer_camera_roll_weight,
         )
 
     def wheel_gains(self) -> tuple[float, float]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -12,8 +13,10 @@ from flightsw.ads.quaternion import from_axis_angle, multiply
 from flightsw.config import AdcsConfig, ConfigError, ControlConfig, dumps, loads
 from flightsw.reference import error_reference, reference_rate
 from hal.icd import protocol as p
+from hal.icd.pointing import PointingGains
 from hal.pic.board import WheelDrivers
 from hal.pic.control import (
+    POINTED_AXIS,
     REFERENCE_MAX_AGE_S,
     BDot,
     ControlInputs,
@@ -27,6 +30,7 @@ from hal.pic.control import (
 )
 
 B = np.array([2.1e-5, -1.2e-5, 3.3e-5])
+SUN_ROLL_DEFAULT = 0.02  # PS's roll weight (hal.pic.control.CrossProductPD)
 
 
 def inputs(dq=(0.05, -0.02, 0.03), dw=(1e-3, 0.0, -2e-3), age=1.0, b=B, h=None):
@@ -106,8 +110,8 @@ def test_prioritised_torque_keeps_the_pointing_and_gives_up_the_rotation_about_t
         for _ in range(5):
             other = best + np.cross(b_hat, rng.normal(size=3)) * 1e-9
             assert (other - tau) @ weight @ (other - tau) >= (best - tau) @ weight @ (best - tau)
-    with pytest.raises(ValueError, match="roll_weight"):
-        CrossProductPD(roll_weight=0.0)
+    with pytest.raises(ValueError, match="magnetorquer_roll_weight"):
+        PointingGains(magnetorquer_roll_weight=0.0)
 
 
 @pytest.mark.parametrize("law", [CrossProductPD(), SlidingMode()])
@@ -222,6 +226,31 @@ def test_magnetorquer_laws_fly_camera_gains_in_cam():
     assert c.magnetorquer_gains() == pd.gains(p.Mode.PS)
 
 
+def test_magnetorquer_laws_weigh_the_roll_as_the_mode_s_tuning_says():
+    """PS and CAM each give up the torque along the field with their own roll weight, from
+    the [control] tuning (a weight of 1 is the plain cross-product law)."""
+    law = CrossProductPD(
+        tuning=PointingGains(magnetorquer_roll_weight=1.0, magnetorquer_camera_roll_weight=0.05)
+    )
+    b = np.array([3.0e-5, 1.0e-5, -1.5e-5])  # neither across the Sun corner nor the camera
+    b_hat = b / np.linalg.norm(b)
+    error = inputs(dq=tuple(0.04 * b_hat + (0.01, -0.02, 0.0)), dw=(0.0, 0.0, 0.0), b=b)
+    ps = dataclasses.replace(error, mode=p.Mode.PS)  # an error mostly along the field
+    cam = dataclasses.replace(error, mode=p.Mode.CAM)
+    dq, dw = np.array(ps.reference.q[:3]), np.array(ps.reference.w)
+    for inp, camera in ((ps, False), (cam, True)):
+        wanted = law.torque(dq, dw, inp.mode)
+        made = np.cross(law.dipole(inp), b)
+        plain = wanted - (wanted @ b_hat) * b_hat
+        weighted = prioritised_torque(wanted, b, POINTED_AXIS[inp.mode], 0.05)
+        expected = weighted if camera else plain
+        assert np.allclose(made, expected, rtol=1e-9, atol=1e-15), inp.mode
+        assert not np.allclose(plain, weighted, rtol=1e-3, atol=0)  # the weights differ here
+    c = ControlConfig(magnetorquer_roll_weight=0.3, magnetorquer_camera_roll_weight=0.7)
+    assert (c.gains().roll_weight(), c.gains().roll_weight(camera=True)) == (0.3, 0.7)
+    assert ControlConfig().gains().roll_weight() == SUN_ROLL_DEFAULT
+
+
 def test_control_config_round_trips_and_rejects_bad_values():
     c = AdcsConfig(
         control=ControlConfig(
@@ -236,6 +265,10 @@ def test_control_config_round_trips_and_rejects_bad_values():
         ControlConfig("thrusters")
     with pytest.raises(ConfigError, match="wheel_damping"):
         ControlConfig(wheel_damping=-1.0)
+    with pytest.raises(ConfigError, match="magnetorquer_roll_weight"):
+        ControlConfig(magnetorquer_roll_weight=0.0)
+    with pytest.raises(ConfigError, match="magnetorquer_camera_roll_weight"):
+        ControlConfig(magnetorquer_camera_roll_weight=1.5)
 
 
 def test_obc_gives_the_wheel_torque_it_asked_for_to_the_ekf_two_ticks_later():

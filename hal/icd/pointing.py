@@ -27,15 +27,18 @@ MEAN_INERTIA_KG_M2 = sum(PRINCIPAL_INERTIA_KG_M2) / 3
 
 # PS/CAM pointing laws: the PIC flies them, the OBC models them (wheel torque for the EKF,
 # disturbance feed-forward); both take these defaults (configurable in [control]).
-MAGNETORQUER_NATURAL_FREQUENCY_RAD_S = 0.003
+# PS: measured on the honest truth (hal.pic.control.CrossProductPD, docs/honest_truth.md).
+MAGNETORQUER_NATURAL_FREQUENCY_RAD_S = 0.0035
 # CAM lasts minutes, not orbits, and the free roll about the camera axis leaves the coils
 # only the pointing to do: its loop can be fifty times stiffer (hal.pic.control).
 MAGNETORQUER_CAMERA_NATURAL_FREQUENCY_RAD_S = 0.15
 MAGNETORQUER_DAMPING = 1.0
 # Weight of the rotation about the pointed axis against the two pointing axes when the
 # magnetorquer laws choose the torque they can make (hal.pic.control.prioritised_torque):
-# 1 is the plain cross-product law; below 1 the pointing gets the coils first.
-MAGNETORQUER_ROLL_WEIGHT = 0.05
+# 1 is the plain cross-product law; below 1 the pointing gets the coils first. PS's, and
+# CAM's (whose roll is left free by the OBC's reference).
+MAGNETORQUER_ROLL_WEIGHT = 0.02
+MAGNETORQUER_CAMERA_ROLL_WEIGHT = 0.05
 WHEEL_NATURAL_FREQUENCY_RAD_S = 0.1
 WHEEL_DAMPING = 0.9
 WHEEL_MAX_TORQUE_NM = 1.0e-4
@@ -68,7 +71,20 @@ class PointingGains:
     wheel_natural_frequency_rad_s: float = WHEEL_NATURAL_FREQUENCY_RAD_S
     wheel_damping: float = WHEEL_DAMPING
     max_wheel_torque_nm: float = WHEEL_MAX_TORQUE_NM
+    magnetorquer_roll_weight: float = MAGNETORQUER_ROLL_WEIGHT
+    magnetorquer_camera_roll_weight: float = MAGNETORQUER_CAMERA_ROLL_WEIGHT
     inertia_kg_m2: float = MEAN_INERTIA_KG_M2  # the gains are sized for this inertia
+
+    def __post_init__(self) -> None:
+        for name in ("magnetorquer_roll_weight", "magnetorquer_camera_roll_weight"):
+            weight = getattr(self, name)
+            if not 0.0 < weight <= 1.0:
+                raise ValueError(f"{name} = {weight!r}: expected 0 < weight <= 1")
+
+    def roll_weight(self, camera: bool = False) -> float:
+        """The magnetorquer laws' weight of the rotation about the pointed axis in PS (or
+        CAM)."""
+        return self.magnetorquer_camera_roll_weight if camera else self.magnetorquer_roll_weight
 
     def magnetorquer(self, camera: bool = False) -> tuple[float, float]:
         """``(k_p, k_d)`` of the magnetorquer PD in PS, or in CAM (its stiffer loop)."""

@@ -192,9 +192,9 @@ class CrossProductPD(MagnetorquerLaw):
     it is slow against the field's turning along the orbit (Lovera & Astolfi, "Spacecraft
     attitude control using magnetic actuators", Automatica 40, 2004: gains ``ε² k_p``,
     ``ε k_d`` with ε small). Faster loops let the body fall into turning about the field
-    line, which no coil can stop. The default ``ω_n`` = 0.003 rad/s is about three times
+    line, which no coil can stop. PS's default ``ω_n`` = 0.0035 rad/s is about three times
     the orbit rate; it is stable only with the priority below (plain cross-product loses
-    the Sun there, 77° RMS, and is stable up to about 0.002 rad/s).
+    the Sun at 0.003 rad/s, 77° RMS, and is stable up to about 0.002 rad/s).
 
     ``tuning.magnetorquer_camera_natural_frequency_rad_s``: CAM's loop. A photo pass lasts
     minutes, and the OBC's camera reference leaves the roll about the camera axis free
@@ -202,13 +202,18 @@ class CrossProductPD(MagnetorquerLaw):
     ``adcs sim camera`` on seeds 0–2, photo-window RMS: 2.0° at 0.05 rad/s, 0.3–0.44° at
     0.15 rad/s (the default), 0.2° at 0.4 rad/s (seed 0).
 
-    ``roll_weight``: how much the rotation about the pointed axis counts against the
+    ``tuning.roll_weight``: how much the rotation about the pointed axis counts against the
     pointing when the torque is chosen across the field (1: the plain cross-product law).
-    Measured with ``adcs sim sun-pointing`` on seeds 0–2, sunlit pointing RMS:
-    7.3–7.5° with weight 1 at ``ω_n`` = 0.002 rad/s, and 2.5–2.9° with 0.05 at
+    Measured with ``adcs sim sun-pointing`` on seeds 0–2 of the design's satellite, sunlit
+    pointing RMS: 7.3–7.5° with weight 1 at ``ω_n`` = 0.002 rad/s, and 2.5–2.9° with 0.05 at
     0.003 rad/s. With 0.05 the rotation about the Sun line is 16° RMS, at most 40°; the
-    power does not depend on it. Weight 0.01 at 0.004 rad/s points to 1.4–1.8°, but lets
-    that rotation reach 69°.
+    power does not depend on it. On satellites as built (``--truth dispersed``) the same
+    loop is too soft: an eclipse leaves the estimate 5–10° off, the Sun's return corrects
+    it, and the loop takes most of the sunlit arc to follow. PS's defaults, 0.02 at
+    0.0035 rad/s, were chosen on ten such seeds, seven of them from the tail (sunlit
+    pointing p95 per run: median 12.5° → 4.5°, worst 18.4° → 13.4°; 0.01 at 0.004 rad/s
+    flew as well, 0.05 at 0.005 rad/s lost the roll and the Sun; docs/honest_truth.md).
+    CAM keeps 0.05.
 
     ``residual_dipole_am2``: the satellite's own dipole as measured on ground, subtracted
     from every command (at this stiffness an uncompensated 1e-3 A·m² pulls the attitude
@@ -218,11 +223,6 @@ class CrossProductPD(MagnetorquerLaw):
     tuning: pointing.PointingGains = pointing.PointingGains()
     max_dipole: float = hw.COIL_MAX_MEAN_DIPOLE_AM2
     residual_dipole_am2: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    roll_weight: float = pointing.MAGNETORQUER_ROLL_WEIGHT
-
-    def __post_init__(self) -> None:
-        if not 0.0 < self.roll_weight <= 1.0:
-            raise ValueError(f"roll_weight = {self.roll_weight!r}: expected 0 < weight <= 1")
 
     def gains(self, mode: p.Mode | None = None) -> tuple[float, float]:
         """``(k_p, k_d)`` in ``mode``: CAM's stiffer loop, PS's otherwise."""
@@ -237,8 +237,9 @@ class CrossProductPD(MagnetorquerLaw):
             return np.zeros(3)
         b = inputs.b_body_t
         wanted = self.torque(*ref, inputs.mode)
+        weight = self.tuning.roll_weight(camera=inputs.mode is p.Mode.CAM)
         torque = prioritised_torque(
-            wanted, b, POINTED_AXIS.get(inputs.mode) if inputs.mode else None, self.roll_weight
+            wanted, b, POINTED_AXIS.get(inputs.mode) if inputs.mode else None, weight
         )
         m = cross_product_dipole(torque, b, self.max_dipole)
         return saturate_vector(m - np.asarray(self.residual_dipole_am2), self.max_dipole)
