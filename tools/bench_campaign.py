@@ -43,7 +43,8 @@ def _serial(scenario: str, seeds: range, settings) -> tuple[dict[int, dict], flo
 def _stored(out: Path) -> tuple[dict[int, dict], float]:
     with sqlite3.connect(out / campaign.STORE) as db:
         rows = db.execute("SELECT seed, figures, wall_s FROM runs").fetchall()
-    return {s: _physics(json.loads(f)) for s, f, _ in rows}, sum(w for *_, w in rows)
+    # a run failed for killing its workers has no wall time: the comparison then says so
+    return {s: _physics(json.loads(f)) for s, f, _ in rows}, sum(w or 0.0 for *_, w in rows)
 
 
 def _compare(serial: dict[int, dict], stored: dict[int, dict]) -> dict:

@@ -349,6 +349,11 @@ def _client(scheduler: str, workers: int, tries: int, dashboard: bool = False):
     dask.config.set(
         {
             "distributed.scheduler.allowed-failures": max(0, tries - 1),
+            # One run per worker thread at a time, none queued on the worker: a worker that
+            # dies counts a try against every run it holds, and at Dask's default 1.1 a
+            # one-thread worker holds two, so three kills could fail a run that never
+            # crashed (seen once: 2 of 8 runs failed with three SIGKILLs, under load).
+            "distributed.scheduler.worker-saturation": 1.0,
             # A run is seconds of pure Python on one thread beside the worker's own event
             # loop: its statistical profiler, its 20 ms ticks and its memory manager (for
             # results of a few kB) made each run 20-30 % slower than in a plain process
