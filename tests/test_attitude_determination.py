@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from flightsw.ads.config import Operation
+from flightsw.ads.config import ConfigError, Operation, ProcessingConfig
 from flightsw.ads.deterministic import (
     DegenerateGeometry,
     DeterministicEstimator,
@@ -277,6 +277,71 @@ def test_the_solar_pressure_on_a_box_has_no_moment_about_its_centre():
             assert np.allclose(np.cross(force, d), by_face, rtol=1e-9, atol=1e-18)
             if specular == 0.0:
                 assert np.allclose(force, -0.01 * np.abs(s).sum() * s, rtol=1e-12, atol=0)
+
+
+def test_the_drag_on_a_box_has_no_moment_about_its_centre_and_enters_the_known_torque():
+    """Drag on the faces facing the flow, ``−½ ρ C_D v² A_i c_i v̂`` at each face's centre:
+    summed face by face about a centre of mass at ``d`` it is ``F × d``, as the solar
+    pressure's. With ``drag_density_kg_m3`` set, the ADS books that torque and the force,
+    in eclipse too; at the default 0 it books neither."""
+    from flightsw.ads.dynamics import DRAG_COEFFICIENT
+
+    rng = np.random.default_rng(5)
+    for size in ((0.1,) * 3, (0.3, 0.1, 0.2)):
+        box = Box(size)
+        half = np.asarray(size) / 2
+        for _ in range(20):
+            v = rng.normal(size=3) * 7500.0
+            v_hat = v / np.linalg.norm(v)
+            c = np.maximum(FACE_NORMALS @ v_hat, 0.0)
+            q = 0.5 * 3e-14 * DRAG_COEFFICIENT * float(v @ v)
+            faces = -q * (box.areas * c)[:, None] * v_hat[None, :]
+            d = rng.normal(0, 0.005, 3)
+            by_face = np.cross(FACE_NORMALS * half - d, faces).sum(axis=0)
+            force = box.aerodynamic_force(v, 3e-14)
+            assert np.allclose(force, faces.sum(axis=0), rtol=1e-12, atol=0)
+            assert np.allclose(np.cross(force, d), by_face, rtol=1e-9, atol=1e-20)
+    assert not box.aerodynamic_force(np.array([7500.0, 0, 0]), 0.0).any()
+    with pytest.raises(ConfigError, match="drag_density_kg_m3"):
+        ProcessingConfig(drag_density_kg_m3=-1e-14)
+
+    # The ADS: the same housekeeping ticked with and without a density; what reaches the
+    # selector differs by the drag force and its torque about ground's centre of mass.
+    from fakes.simbus import emulated_board
+    from flightsw.ads.models.orbit import Orbit
+    from flightsw.ads.pipeline import AttitudeDetermination
+    from flightsw.config import DEFAULT_TLE
+
+    com = (0.002, -0.003, 0.004)
+    board, orbit = emulated_board(), Orbit.from_tle(*DEFAULT_TLE)
+    known: dict[float, list] = {0.0: [], 3e-14: []}
+    ads = {}
+    for rho in known:
+        ads[rho] = AttitudeDetermination(
+            ProcessingConfig(plausibility=False, centre_of_mass_m=com, drag_density_kg_m3=rho),
+            Orbit.from_tle(*DEFAULT_TLE),
+        )
+        step = ads[rho].selector.step
+
+        def spy(t, dt, obs, inputs, step=step, rho=rho):
+            known[rho].append(inputs)
+            return step(t, dt, obs, inputs)
+
+        ads[rho].selector.step = spy
+    for k in range(4):
+        board.advance_to(3.0 + k)
+        hk = board.firmware.housekeeping()
+        for rho in known:
+            ads[rho].tick(orbit.epoch_unix + k, hk)
+    with_drag = [i for i in known[3e-14] if i.surface_force_n is not None]
+    assert with_drag, "a believed attitude within four ticks"
+    for without, drag in zip(known[0.0][-len(with_drag) :], with_drag, strict=True):
+        srp = without.surface_force_n if without.surface_force_n is not None else np.zeros(3)
+        force = drag.surface_force_n - srp
+        assert 1e-9 < np.linalg.norm(force) < 1e-6  # N: a cube's drag at 700 km
+        assert np.allclose(
+            drag.torque_body_nm - without.torque_body_nm, np.cross(force, com), rtol=1e-6
+        )
 
 
 def test_the_ekf_finds_the_centre_of_mass_the_solar_pressure_turns_the_body_about():

@@ -192,6 +192,12 @@ class ProcessingConfig:
     centre_of_mass_m: tuple[float, ...] = (0.0, 0.0, 0.0)  # as ground measured it
     # The EKF estimates what the measurement left of the centre of mass (three more states).
     estimate_centre_of_mass: bool = True
+    # Drag on the same box: the air's density at the orbit (kg/m³, set by ground from the
+    # solar activity it expects; 0: no drag in the model). The force on the faces facing the
+    # flow (C_D 2.2, the air turning with the Earth) enters the torque about the centre of
+    # mass and the centre-of-mass states as the solar pressure does, in eclipse too. Off by
+    # default until campaigned (docs/honest_truth.md, sun-pointing's loop).
+    drag_density_kg_m3: float = 0.0
     # Plausibility checks (flightsw.ads.plausibility): a measurement that fails is kept out
     # of attitude determination for the tick and named in housekeeping.
     plausibility: bool = True
@@ -268,6 +274,7 @@ class ProcessingConfig:
             ("inertia_uncertainty", 0.0, 0.5),
             ("mag_alignment_uncertainty_deg", 0.01, 5.0),
             ("surface_specular", 0.0, 1.0),
+            ("drag_density_kg_m3", 0.0, 1e-9),
             ("field_strength_tolerance", 0.01, 10.0),
             ("max_body_rate_deg_s", 0.1, 360.0),
             ("pair_angle_tolerance_deg", 0.1, 180.0),

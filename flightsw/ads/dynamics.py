@@ -107,6 +107,7 @@ def as_lists(m: np.ndarray) -> list[list[float]]:
 
 # --- solar radiation pressure on a box --------------------------------------------------------
 
+DRAG_COEFFICIENT = 2.2  # a flat plate in free-molecular flow, the usual CubeSat figure
 FACE_NORMALS = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=float
 )
@@ -127,6 +128,18 @@ class Box:
         sx, sy, sz = floats(self.size_m)
         areas = np.array([sy * sz, sy * sz, sx * sz, sx * sz, sx * sy, sx * sy])
         object.__setattr__(self, "areas", areas)
+
+    def aerodynamic_force(self, v_rel_body_m_s: np.ndarray, density_kg_m3: float) -> np.ndarray:
+        """The drag (N, SCB) of air met at ``v_rel_body_m_s``: each face facing the flow
+        (``c_i = n_i·v̂ > 0``) takes ``F_i = −½ ρ C_D v² A_i c_i v̂`` at its centre. As the
+        absorbed light's, these forces have no moment about the box's centre, so the torque
+        about a centre of mass at ``d`` is ``F × d``."""
+        speed = float(norm(v_rel_body_m_s))
+        if speed == 0.0 or density_kg_m3 <= 0.0:
+            return np.zeros(3)
+        v_hat = v_rel_body_m_s / speed
+        projected = float(self.areas @ np.maximum(FACE_NORMALS @ v_hat, 0.0))
+        return -0.5 * density_kg_m3 * DRAG_COEFFICIENT * speed * speed * projected * v_hat
 
     def solar_radiation_force(self, sun_body: np.ndarray, pressure_n_m2: float) -> np.ndarray:
         """The force (N, SCB) lit from ``sun_body`` (unit): each lit face ``i``

@@ -362,6 +362,12 @@ class AttitudeDetermination:
                     a_believed @ refs.sun_eci, SOLAR_PRESSURE_N_M2 / refs.sun_distance_au**2
                 )  # about the centre of mass ground measured; the EKF adds its error's
                 torque = torque + cross3(surface_force, c.centre_of_mass_m)
+            if c.drag_density_kg_m3 > 0.0:  # and the drag, sunlit or not
+                earth = np.array([0.0, 0.0, frames.earth_rotation_rate()])
+                v_air = refs.v_eci_m_s - cross3(earth, refs.r_eci_m)  # the air turns too
+                drag = self._box.aerodynamic_force(a_believed @ v_air, c.drag_density_kg_m3)
+                torque = torque + cross3(drag, c.centre_of_mass_m)
+                surface_force = drag if surface_force is None else surface_force + drag
         observations = Observations(
             m.field.vector,
             field_ref,
