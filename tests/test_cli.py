@@ -203,3 +203,20 @@ def test_plot_without_matplotlib_is_refused_before_any_work(argv, tmp_path, monk
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "needs matplotlib" in err and "pip install 'aau-adcs[sim]'" in err
+
+
+def test_the_flight_software_s_drag_density_is_set_in_a_closed_loop_run_and_refused_elsewhere():
+    """``--drag-density`` reaches the OBC's [ads] (stated in the JSON's flight settings) in
+    a closed-loop run, so a campaign can set it; a scenario it would not reach refuses it."""
+    from tools.campaign import CampaignError, sim_args
+    from tools.sim import SCENARIOS
+
+    with pytest.raises(CampaignError, match="--drag-density"):
+        sim_args("ts5.3c", 0, (("drag_density", "2.5e-14"),))
+    with pytest.raises(CampaignError, match="density"):
+        sim_args("sun-pointing", 0, (("drag_density", "-1"),))
+    args = sim_args("sun-pointing", 0, (("drag_density", "2.5e-14"), ("duration", "30")))
+    report = SCENARIOS["sun-pointing"](args)
+    assert report["conditions"]["flight_settings"]["drag_density_kg_m3"] == 2.5e-14
+    plain = SCENARIOS["sun-pointing"](sim_args("sun-pointing", 0, (("duration", "30"),)))
+    assert "drag_density_kg_m3" not in plain["conditions"]["flight_settings"]

@@ -35,6 +35,16 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _drag_density(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= value <= 1e-9:
+        raise argparse.ArgumentTypeError(f"expected a density in [0, 1e-9] kg/m³, got {text}")
+    return value
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -421,6 +431,10 @@ def sim_option_error(args: argparse.Namespace) -> str | None:
     ):  # fmt: skip
         if given is not None and not drawn_ts5:
             return f"{option} {what}: a ts5 scenario (not ts5.1a) with --truth dispersed"
+    from tools.sim import CLOSED_LOOP
+
+    if args.drag_density is not None and args.scenario not in CLOSED_LOOP:
+        return "--drag-density sets the flight software of a closed-loop scenario"
     return None
 
 
@@ -777,6 +791,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="ts5 with --truth dispersed: ground measured the residual dipole before launch "
         "to within F of its size (e.g. 0.1) and uploads it; shown in the JSON's "
         "conditions.flight_settings (default: no such calibration, the flight defaults)",
+    )
+    sim.add_argument(
+        "--drag-density",
+        type=_drag_density,
+        metavar="KG_M3",
+        help="closed loop: the air's density at the orbit that ground sets in the flight "
+        "software's [ads] drag_density_kg_m3 (e.g. 2.5e-14), shown in the JSON's "
+        "conditions.flight_settings (default: 0, no drag in its model)",
     )
     sim.add_argument(
         "--start",

@@ -61,6 +61,9 @@ def _closed(name: str) -> Callable[[argparse.Namespace], dict]:
             dispersions=args.truth_dispersions,
             world=args.world,
             year=args.year,
+            ads_options=(
+                None if args.drag_density is None else {"drag_density_kg_m3": args.drag_density}
+            ),
         )
 
     return run
