@@ -25,23 +25,18 @@ def _default_socket() -> str:
     return os.environ.get("ADCS_SOCKET", DEFAULT_SOCKET)
 
 
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 1], got {text}")
-    return value
-
-
 def _drag_density(text: str) -> float:
+    """A density the flight software's ``[ads]`` takes (its own bounds, one source)."""
+    from flightsw.ads.config import ConfigError, ProcessingConfig
+
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0.0 <= value <= 1e-9:
-        raise argparse.ArgumentTypeError(f"expected a density in [0, 1e-9] kg/m³, got {text}")
+    try:
+        ProcessingConfig(drag_density_kg_m3=value)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
     return value
 
 

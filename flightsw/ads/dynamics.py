@@ -135,7 +135,7 @@ class Box:
         absorbed light's, these forces have no moment about the box's centre, so the torque
         about a centre of mass at ``d`` is ``F × d``."""
         speed = float(norm(v_rel_body_m_s))
-        if speed == 0.0 or density_kg_m3 <= 0.0:
+        if speed == 0.0:
             return np.zeros(3)
         v_hat = v_rel_body_m_s / speed
         projected = float(self.areas @ np.maximum(FACE_NORMALS @ v_hat, 0.0))

@@ -45,6 +45,7 @@ from hal.icd.protocol import Housekeeping, Mode
 # the mid-scale code: taken for current, ~1e-4 A·m², ~2e-9 N·m in the field, ten times the
 # gravity gradient, a random torque that would cost the EKF its trust in the dynamics.
 COILS_OFF_MODES = frozenset({Mode.INIT, Mode.FS})
+EARTH_SPIN_ECI = np.array([0.0, 0.0, frames.earth_rotation_rate()])  # rad/s
 
 
 @dataclass(frozen=True)
@@ -363,8 +364,7 @@ class AttitudeDetermination:
                 )  # about the centre of mass ground measured; the EKF adds its error's
                 torque = torque + cross3(surface_force, c.centre_of_mass_m)
             if c.drag_density_kg_m3 > 0.0:  # and the drag, sunlit or not
-                earth = np.array([0.0, 0.0, frames.earth_rotation_rate()])
-                v_air = refs.v_eci_m_s - cross3(earth, refs.r_eci_m)  # the air turns too
+                v_air = refs.v_eci_m_s - cross3(EARTH_SPIN_ECI, refs.r_eci_m)  # the air turns
                 drag = self._box.aerodynamic_force(a_believed @ v_air, c.drag_density_kg_m3)
                 torque = torque + cross3(drag, c.centre_of_mass_m)
                 surface_force = drag if surface_force is None else surface_force + drag
