@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from fakes.world.dynamics import RigidBody
 from fakes.world.vec import body_from_inertial
@@ -313,3 +314,44 @@ def test_a_model_error_that_lasts_minutes_is_not_fitted_as_a_magnetometer_bias()
     print(f"\nbias error: samples as independent {white:.0f} nT, as correlated {correlated:.0f} nT")
     assert white > 600
     assert correlated < 0.3 * white
+
+
+def test_the_rates_are_loose_until_the_filter_settles_and_its_parameters_learn():
+    """Once settled, the filter's states carry the dipole, the centre of mass and the
+    inertia, and its rate noise is only what they do not (``unmodelled_torque_nm``);
+    before (not settled, or one hypothesis of the acquisition) they do not learn, and
+    the rates carry what they may leave (``unlearnt_torque_nm``). The pipeline makes
+    both from the configured torques."""
+    from flightsw.ads.config import ProcessingConfig
+    from flightsw.ads.dynamics import PRINCIPAL_INERTIA
+    from flightsw.ads.pipeline import build_selector
+
+    ekf = Mekf(EkfConfig(q_rate=1e-16, q_rate_unlearnt=1e-10, sigma_field=0.01, sigma_sun=0.01))
+    q = np.array([0.1, 0.2, 0.3, 0.9]) / np.linalg.norm([0.1, 0.2, 0.3, 0.9])
+    b_eci, s_eci = np.array([1.0, 0.2, 0.3]), np.array([0.2, -0.9, 0.4])
+    a = attitude_matrix(q)
+
+    def rate_growth() -> np.ndarray:
+        before = np.diag(ekf.p[3:6, 3:6]).copy()
+        ekf.predict(1.0)  # at rest: the rates' covariance grows by Q alone
+        return np.diag(ekf.p[3:6, 3:6]) - before
+
+    ekf.initialise(q, np.zeros(3), p0_attitude=1e-4)
+    assert not ekf.settled
+    assert rate_growth() == pytest.approx([1e-10] * 3, rel=1e-6)
+    for _ in range(30):
+        ekf.update(
+            a @ b_eci / np.linalg.norm(b_eci), b_eci, a @ s_eci / np.linalg.norm(s_eci), s_eci
+        )
+        if ekf.settled:
+            break
+        ekf.predict(1.0)
+    assert ekf.settled
+    assert rate_growth() == pytest.approx([1e-16] * 3, rel=1e-6)
+    ekf.acquiring = True  # a hypothesis of the acquisition learns nothing either
+    assert rate_growth() == pytest.approx([1e-10] * 3, rel=1e-6)
+
+    built = build_selector(ProcessingConfig(unmodelled_torque_nm=3e-9, unlearnt_torque_nm=3e-8))
+    j_min = float(np.min(PRINCIPAL_INERTIA))
+    assert built.ekf.config.q_rate == pytest.approx(1e-16 + (3e-9 / j_min) ** 2)
+    assert built.ekf.config.q_rate_unlearnt == pytest.approx(1e-16 + (3e-8 / j_min) ** 2)

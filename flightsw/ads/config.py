@@ -160,17 +160,22 @@ class ProcessingConfig:
     # The satellite's own magnetic dipole as calibrated on ground (A·m², SCB): the EKF
     # knows its torque in the measured field as it knows the coils' (eq. 11.18).
     residual_dipole_am2: tuple[float, ...] = (0.0, 0.0, 0.0)
-    # Torque the EKF's model does not know, 1σ (N·m); it widens the filter's rate process
-    # noise by (σ/J)² per second. Not the residual dipole, the centre of mass or the
-    # inertia: the filter's states carry those, with their own uncertainty. What is left
-    # is the coils' torque as the model makes it from the measured currents and field:
-    # each coil's gain within ±5 % (σ 2.9 %) and the measured field's remaining error, σ
-    # about 3 % of a coil dipole of up to a few 1e-3 A·m² (one cancelling a residual
-    # dipole) in a 30 µT field, 3e-9; then drag and the light's pressure off the box
-    # model, a tenth of that. 3e-8, which counted the dipole a second time, left the
-    # rates so loose that an eclipse drifted by 5-10° (docs/honest_truth.md, "The
-    # unmodelled torque sized"); 1e-9 lost a first eclipse flown before the states learnt.
+    # Torque the EKF's model does not know, 1σ (N·m), once the filter has settled and
+    # learns its torque parameters; it widens the filter's rate process noise by (σ/J)²
+    # per second. Not the residual dipole, the centre of mass or the inertia: the
+    # filter's states carry those, with their own uncertainty. What is left is the coils'
+    # torque as the model makes it from the measured currents and field: each coil's gain
+    # within ±5 % (σ 2.9 %) and the measured field's remaining error, σ about 3 % of a
+    # coil dipole of up to a few 1e-3 A·m² (one cancelling a residual dipole) in a 30 µT
+    # field, 3e-9; then drag and the light's pressure off the box model, a tenth of that.
+    # 3e-8 throughout left the rates so loose that an eclipse drifted by 5-10°
+    # (docs/honest_truth.md, "The unmodelled torque sized").
     unmodelled_torque_nm: float = 3e-9
+    # ... and before that (not settled, or acquiring): the parameters do not learn yet,
+    # so what they leave is torque the model does not know, as large as an uncalibrated
+    # ~1e-3 A·m² in a 30 µT field. With 3e-9 here too a filter that had to learn a 5e-3
+    # A·m² dipole never settled (TS5.3c dispersed, seed 6: 120° after its first fix).
+    unlearnt_torque_nm: float = 3e-8
     # The EKF estimates what calibration left of the residual dipole (three more states).
     estimate_residual_dipole: bool = True
     # How far that may be at the start, 1σ per axis (A·m²): an uncalibrated CubeSat's is up
@@ -277,6 +282,7 @@ class ProcessingConfig:
             ("lit_threshold_a", 0.0, 1.7e-3),
             ("thermistor_offset_c", -10.0, 10.0),
             ("unmodelled_torque_nm", 0.0, 1e-5),
+            ("unlearnt_torque_nm", 0.0, 1e-5),
             ("residual_dipole_sigma_am2", 1e-6, 0.1),
             ("inertia_uncertainty", 0.0, 0.5),
             ("mag_alignment_uncertainty_deg", 0.01, 5.0),

@@ -83,6 +83,10 @@ class EkfConfig:
     # known torques (gravity gradient, coils, solar pressure at the estimated centre of
     # mass) leave little; the pipeline adds the unmodelled torque it is configured with.
     q_rate: float = 1e-16
+    # ... while the torque parameters do not learn (the filter has not settled, or is one
+    # hypothesis of the acquisition): what the unlearnt parameters may still leave, as
+    # white noise on the rates. None: q_rate.
+    q_rate_unlearnt: float | None = None
     sigma_field: float = 0.015  # field direction: model error of a low-degree IGRF
     sigma_sun: float = 0.035  # sun direction: cosine error, albedo residual
     # With a sun sensor missing, the direction of the Sun's projection on the plane the other
@@ -181,6 +185,9 @@ class Mekf:
         self._inertia_from: np.ndarray | None = None  # the δ the inertia was built from
         self.p = self._p0(c.p0_attitude)
         self.q_noise = np.diag([c.q_attitude] * 3 + [c.q_rate] * 3 + parameters_q)
+        self.q_noise_unlearnt = self.q_noise.copy()
+        if c.q_rate_unlearnt is not None:
+            self.q_noise_unlearnt[3:6, 3:6] = np.eye(3) * c.q_rate_unlearnt
         self.initialised = False
         self._innovations: deque[float] = deque(maxlen=c.innovation_window_s)
         # converged() after each update in a row (evaluated once there); 0: not settled
@@ -292,7 +299,9 @@ class Mekf:
         phi = self.transition(dt, field_body_t, surface_force_n)
         q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
         self.q, self.w = np.array(q), np.array(w)
-        self.p = phi @ self.p @ phi.T + self.q_noise * dt
+        learning = self.settled and not self.acquiring  # as update() has it
+        q_noise = self.q_noise if learning else self.q_noise_unlearnt
+        self.p = phi @ self.p @ phi.T + q_noise * dt
         self.p = 0.5 * (self.p + self.p.T)
 
     # --- measurement update ------------------------------------------------------------
