@@ -317,16 +317,24 @@ def test_a_model_error_that_lasts_minutes_is_not_fitted_as_a_magnetometer_bias()
 
 
 def test_the_rates_are_loose_until_the_filter_settles_and_its_parameters_learn():
-    """Once settled, the filter's states carry the dipole, the centre of mass and the
-    inertia, and its rate noise is only what they do not (``unmodelled_torque_nm``);
-    before (not settled, or one hypothesis of the acquisition) they do not learn, and
-    the rates carry what they may leave (``unlearnt_torque_nm``). The pipeline makes
-    both from the configured torques."""
+    """Settled for a while, the filter's states carry the dipole, the centre of mass and
+    the inertia, and its rate noise is only what they do not (``unmodelled_torque_nm``);
+    before (not settled, settled for fewer than ``narrow_after_settled_s`` updates, or
+    one hypothesis of the acquisition) they have not learnt, and the rates carry what
+    they may leave (``unlearnt_torque_nm``). The pipeline makes both from the configured
+    torques."""
     from flightsw.ads.config import ProcessingConfig
     from flightsw.ads.dynamics import PRINCIPAL_INERTIA
     from flightsw.ads.pipeline import build_selector
 
-    ekf = Mekf(EkfConfig(q_rate=1e-16, q_rate_unlearnt=1e-10, sigma_field=0.01, sigma_sun=0.01))
+    config = EkfConfig(
+        q_rate=1e-16,
+        q_rate_unlearnt=1e-10,
+        narrow_after_settled_s=5,
+        sigma_field=0.01,
+        sigma_sun=0.01,
+    )
+    ekf = Mekf(config)
     q = np.array([0.1, 0.2, 0.3, 0.9]) / np.linalg.norm([0.1, 0.2, 0.3, 0.9])
     b_eci, s_eci = np.array([1.0, 0.2, 0.3]), np.array([0.2, -0.9, 0.4])
     a = attitude_matrix(q)
@@ -339,15 +347,16 @@ def test_the_rates_are_loose_until_the_filter_settles_and_its_parameters_learn()
     ekf.initialise(q, np.zeros(3), p0_attitude=1e-4)
     assert not ekf.settled
     assert rate_growth() == pytest.approx([1e-10] * 3, rel=1e-6)
-    for _ in range(30):
+    growth = {}
+    for _ in range(40):
         ekf.update(
             a @ b_eci / np.linalg.norm(b_eci), b_eci, a @ s_eci / np.linalg.norm(s_eci), s_eci
         )
-        if ekf.settled:
-            break
-        ekf.predict(1.0)
-    assert ekf.settled
-    assert rate_growth() == pytest.approx([1e-16] * 3, rel=1e-6)
+        growth[ekf.settled_for] = rate_growth()
+    assert ekf.settled_for > 5
+    assert growth[1] == pytest.approx([1e-10] * 3, rel=1e-6)  # settled, not yet learnt
+    assert growth[4] == pytest.approx([1e-10] * 3, rel=1e-6)
+    assert growth[5] == pytest.approx([1e-16] * 3, rel=1e-6)  # settled for 5 updates
     ekf.acquiring = True  # a hypothesis of the acquisition learns nothing either
     assert rate_growth() == pytest.approx([1e-10] * 3, rel=1e-6)
 

@@ -171,7 +171,8 @@ class ProcessingConfig:
     # 3e-8 throughout left the rates so loose that an eclipse drifted by 5-10°
     # (docs/honest_truth.md, "The unmodelled torque sized").
     unmodelled_torque_nm: float = 3e-9
-    # ... and before that (not settled, or acquiring): the parameters do not learn yet,
+    # ... and before that (not settled, settled for fewer than the EKF's
+    # narrow_after_settled_s updates, or acquiring): the parameters have not learnt yet,
     # so what they leave is torque the model does not know, as large as an uncalibrated
     # ~1e-3 A·m² in a 30 µT field. With 3e-9 here too a filter that had to learn a 5e-3
     # A·m² dipole never settled (TS5.3c dispersed, seed 6: 120° after its first fix).

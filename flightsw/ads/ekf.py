@@ -87,6 +87,10 @@ class EkfConfig:
     # hypothesis of the acquisition): what the unlearnt parameters may still leave, as
     # white noise on the rates. None: q_rate.
     q_rate_unlearnt: float | None = None
+    # ... and until it has been settled for this many updates in a row: just after it
+    # settles, its parameters have only begun to learn (TS5.3a dispersed with the narrow
+    # rates from the first settled update: 24 of 30 runs converged by 900 s, 30 before).
+    narrow_after_settled_s: int = 300
     sigma_field: float = 0.015  # field direction: model error of a low-degree IGRF
     sigma_sun: float = 0.035  # sun direction: cosine error, albedo residual
     # With a sun sensor missing, the direction of the Sun's projection on the plane the other
@@ -299,8 +303,9 @@ class Mekf:
         phi = self.transition(dt, field_body_t, surface_force_n)
         q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
         self.q, self.w = np.array(q), np.array(w)
-        learning = self.settled and not self.acquiring  # as update() has it
-        q_noise = self.q_noise if learning else self.q_noise_unlearnt
+        gate = max(1, self.config.narrow_after_settled_s)
+        learnt = self.settled_for >= gate and not self.acquiring
+        q_noise = self.q_noise if learnt else self.q_noise_unlearnt
         self.p = phi @ self.p @ phi.T + q_noise * dt
         self.p = 0.5 * (self.p + self.p.T)
 
