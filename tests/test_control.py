@@ -392,7 +392,7 @@ def test_ads_options_override_what_the_closed_loop_sets_itself():
         "sun-pointing",
         seed=0,
         duration=3,
-        ads_options={"residual_dipole_am2": (1e-4, -2e-4, 3e-4)},
-        observer=lambda thread, record, truth: seen.append(thread.config.ads.residual_dipole_am2),
+        ads_options={"unmodelled_torque_nm": 2e-8},
+        observer=lambda thread, record, truth: seen.append(thread.config.ads.unmodelled_torque_nm),
     )
-    assert seen and set(seen) == {(1e-4, -2e-4, 3e-4)}
+    assert seen and set(seen) == {2e-8}

@@ -364,3 +364,5 @@ def test_the_rates_are_loose_until_the_filter_settles_and_its_parameters_learn()
     j_min = float(np.min(PRINCIPAL_INERTIA))
     assert built.ekf.config.q_rate == pytest.approx(1e-16 + (3e-9 / j_min) ** 2)
     assert built.ekf.config.q_rate_unlearnt == pytest.approx(1e-16 + (3e-8 / j_min) ** 2)
+    default = build_selector(ProcessingConfig()).ekf.config  # unset: one noise throughout
+    assert default.q_rate_unlearnt == default.q_rate == 1e-16 + (3e-8 / j_min) ** 2

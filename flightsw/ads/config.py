@@ -160,23 +160,19 @@ class ProcessingConfig:
     # The satellite's own magnetic dipole as calibrated on ground (A·m², SCB): the EKF
     # knows its torque in the measured field as it knows the coils' (eq. 11.18).
     residual_dipole_am2: tuple[float, ...] = (0.0, 0.0, 0.0)
-    # Torque the EKF's model does not know, 1σ (N·m), once the filter has settled and
-    # learns its torque parameters; it widens the filter's rate process noise by (σ/J)²
-    # per second. Not the residual dipole, the centre of mass or the inertia: the
-    # filter's states carry those, with their own uncertainty. What is left is the coils'
-    # torque as the model makes it from the measured currents and field: each coil's gain
-    # within ±5 % (σ 2.9 %) and the measured field's remaining error, σ about 3 % of a
-    # coil dipole of up to a few 1e-3 A·m² (one cancelling a residual dipole) in a 30 µT
-    # field, 3e-9; then drag and the light's pressure off the box model, a tenth of that.
-    # 3e-8 throughout left the rates so loose that an eclipse drifted by 5-10°
-    # (docs/honest_truth.md, "The unmodelled torque sized").
-    unmodelled_torque_nm: float = 3e-9
-    # ... and before that (not settled, settled for fewer than the EKF's
-    # narrow_after_settled_s updates, or acquiring): the parameters have not learnt yet,
-    # so what they leave is torque the model does not know, as large as an uncalibrated
-    # ~1e-3 A·m² in a 30 µT field. With 3e-9 here too a filter that had to learn a 5e-3
-    # A·m² dipole never settled (TS5.3c dispersed, seed 6: 120° after its first fix).
-    unlearnt_torque_nm: float = 3e-8
+    # Torque the EKF's model does not know, 1σ (N·m), once the filter has been settled
+    # for the EKF's narrow_after_settled_s updates in a row (its torque parameters then
+    # learning); it widens the filter's rate process noise by (σ/J)² per second. 3e-8
+    # counts an uncalibrated ~1e-3 A·m² dipole in a 30 µT field, which the dipole states
+    # carry already. Sized from what the states do not carry (the coils' gain within
+    # ±5 % and the measured field's error on a coil dipole of a few 1e-3 A·m²) it is
+    # 3e-9, and TS5.3c's eclipses drift far less; but flown so, one acquisition or
+    # another lost the attitude (docs/honest_truth.md, "The unmodelled torque sized"),
+    # so 3e-9 is left for a team to set once its own campaigns show it safe.
+    unmodelled_torque_nm: float = 3e-8
+    # ... and before that (not settled, settled for fewer updates, or a hypothesis of
+    # the acquisition), when the parameters have not learnt yet. None: the same.
+    unlearnt_torque_nm: float | None = None
     # The EKF estimates what calibration left of the residual dipole (three more states).
     estimate_residual_dipole: bool = True
     # How far that may be at the start, 1σ per axis (A·m²): an uncalibrated CubeSat's is up
@@ -283,7 +279,6 @@ class ProcessingConfig:
             ("lit_threshold_a", 0.0, 1.7e-3),
             ("thermistor_offset_c", -10.0, 10.0),
             ("unmodelled_torque_nm", 0.0, 1e-5),
-            ("unlearnt_torque_nm", 0.0, 1e-5),
             ("residual_dipole_sigma_am2", 1e-6, 0.1),
             ("inertia_uncertainty", 0.0, 0.5),
             ("mag_alignment_uncertainty_deg", 0.01, 5.0),
@@ -296,6 +291,13 @@ class ProcessingConfig:
             value = getattr(self, name)
             if not is_number_in(value, low, high):
                 raise ConfigError(f"{name} = {value!r}: expected a number in [{low}, {high}]")
+        if self.unlearnt_torque_nm is not None and not is_number_in(
+            self.unlearnt_torque_nm, 0.0, 1e-5
+        ):
+            raise ConfigError(
+                f"unlearnt_torque_nm = {self.unlearnt_torque_nm!r}: expected a number in "
+                "[0.0, 1e-05] or none"
+            )
         if self.field_sigma_deg is not None and not is_number_in(self.field_sigma_deg, 0.01, 30):
             raise ConfigError(f"field_sigma_deg = {self.field_sigma_deg!r}: expected 0.01-30")
         if not is_number_in(self.sun_sigma_deg, 0.01, 30):

@@ -142,7 +142,12 @@ def build_selector(
     base = ekf_config or EkfConfig()
     j_min = float(np.min(PRINCIPAL_INERTIA))
     q_rate = base.q_rate + (config.unmodelled_torque_nm / j_min) ** 2
-    q_rate_unlearnt = base.q_rate + (config.unlearnt_torque_nm / j_min) ** 2
+    unlearnt = (
+        config.unmodelled_torque_nm
+        if config.unlearnt_torque_nm is None
+        else (config.unlearnt_torque_nm)
+    )
+    q_rate_unlearnt = base.q_rate + (unlearnt / j_min) ** 2
     ekf = EkfConfig(
         **{
             **base.__dict__,

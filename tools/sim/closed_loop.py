@@ -259,6 +259,7 @@ def report(
             "truth": list(cal.truth_am2),
             "calibrated": list(cal.calibrated_am2),
         },
+        "unmodelled_torque_nm": cal.unmodelled_torque_nm,
         "truth": setup.truth,
         "world": setup.world,
         "start_utc": utc_iso(built.world.start_unix),
@@ -266,6 +267,7 @@ def report(
         # calibration of the dipole, stated with its error
         "flight_settings": {
             "residual_dipole_am2": list(cal.calibrated_am2),
+            "unmodelled_torque_nm": cal.unmodelled_torque_nm,
             "calibration_error": setup.calibration_error,
             **dict(setup.ads_options),
         },

@@ -137,6 +137,7 @@ class Calibration:
 
     truth_am2: np.ndarray
     calibrated_am2: np.ndarray
+    unmodelled_torque_nm: float  # what the calibration left, in a field up to 50 µT
 
 
 @dataclass(frozen=True)
@@ -202,12 +203,12 @@ def find_photo_pass(
 def ground_calibration(world: WorldConfig, seed: int, error: float) -> Calibration:
     """Ground calibrated the satellite's residual dipole to within ``error`` of its
     magnitude (a seeded error in a random direction): the OBC's EKF and the magnetorquer
-    law both use the calibrated value; what it left, the EKF's dipole states learn (their
-    prior, ``residual_dipole_sigma_am2``, is the flight default's, wider than the error)."""
+    law both use the calibrated value."""
     truth = np.asarray(world.residual_dipole_am2)
     direction = np.random.default_rng([seed, 9]).normal(size=3)
     calibrated = truth + error * np.linalg.norm(truth) * (direction / np.linalg.norm(direction))
-    return Calibration(truth, calibrated)
+    left_nm = max(1e-9, error * float(np.linalg.norm(truth)) * 5e-5)
+    return Calibration(truth, calibrated, left_nm)
 
 
 def board_law(control: ControlConfig, law: str, calibration: Calibration):
@@ -272,7 +273,10 @@ def build(setup: Setup) -> Built:
         if setup.duration_s is None and spec.duration_s == 0.0:
             total = w1 + 1200.0
     calibration = ground_calibration(world, setup.seed, setup.calibration_error)
-    settings = {"residual_dipole_am2": tuple(calibration.calibrated_am2)}
+    settings = {
+        "residual_dipole_am2": tuple(calibration.calibrated_am2),
+        "unmodelled_torque_nm": calibration.unmodelled_torque_nm,
+    }
     ads = dataclasses.replace(ProcessingConfig(), **(settings | dict(setup.ads_options)))
     obc = AdcsConfig(
         ads=ads,
