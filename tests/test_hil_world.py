@@ -15,7 +15,9 @@ import numpy as np
 from flightsw.hkstore import HousekeepingReader
 from tools.pty_pair import PtyPair
 
-SPEED = 20.0
+# 100 ms of wall time a tick for each side (at 20x, 50 ms: overruns and bus failures
+# when the shared machine was slow)
+SPEED = 10.0
 SIMULATED_S = 300
 
 
