@@ -3,6 +3,7 @@ sensors' gains against the believed attitude, the inertia as EKF states."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -316,53 +317,65 @@ def test_a_model_error_that_lasts_minutes_is_not_fitted_as_a_magnetometer_bias()
     assert correlated < 0.3 * white
 
 
-def test_the_rates_are_loose_until_the_filter_settles_and_its_parameters_learn():
-    """Settled for a while, the filter's states carry the dipole, the centre of mass and
-    the inertia, and its rate noise is only what they do not (``unmodelled_torque_nm``);
-    before (not settled, settled for fewer than ``narrow_after_settled_s`` updates, or
-    one hypothesis of the acquisition) they have not learnt, and the rates carry what
-    they may leave (``unlearnt_torque_nm``). The pipeline makes both from the configured
-    torques."""
+def test_the_rates_are_narrow_only_in_eclipse_once_the_filter_and_its_torques_have_settled():
+    """Settled with the Sun out of view and its dipole and inertia learnt, the filter's
+    rate noise is only what its states do not carry (``eclipse_torque_nm``); before it
+    settles, as one hypothesis of the acquisition, and whenever a sun vector is there to
+    follow, it is the loose ``unmodelled_torque_nm``. The pipeline makes both from the
+    configured torques."""
     from flightsw.ads.config import ProcessingConfig
     from flightsw.ads.dynamics import PRINCIPAL_INERTIA
     from flightsw.ads.pipeline import build_selector
 
-    config = EkfConfig(
-        q_rate=1e-16,
-        q_rate_unlearnt=1e-10,
-        narrow_after_settled_s=5,
-        sigma_field=0.01,
-        sigma_sun=0.01,
-    )
+    config = EkfConfig(q_rate=1e-10, q_rate_eclipse=1e-16, sigma_field=0.01, sigma_sun=0.01)
     ekf = Mekf(config)
     q = np.array([0.1, 0.2, 0.3, 0.9]) / np.linalg.norm([0.1, 0.2, 0.3, 0.9])
     b_eci, s_eci = np.array([1.0, 0.2, 0.3]), np.array([0.2, -0.9, 0.4])
     a = attitude_matrix(q)
+    b_body, s_body = a @ b_eci / np.linalg.norm(b_eci), a @ s_eci / np.linalg.norm(s_eci)
 
     def rate_growth() -> np.ndarray:
         before = np.diag(ekf.p[3:6, 3:6]).copy()
         ekf.predict(1.0)  # at rest: the rates' covariance grows by Q alone
         return np.diag(ekf.p[3:6, 3:6]) - before
 
+    loose, narrow = [1e-10] * 3, [1e-16] * 3
     ekf.initialise(q, np.zeros(3), p0_attitude=1e-4)
+    ekf.update(b_body, b_eci)  # the field alone, not settled yet
     assert not ekf.settled
-    assert rate_growth() == pytest.approx([1e-10] * 3, rel=1e-6)
-    growth = {}
+    assert rate_growth() == pytest.approx(loose, rel=1e-6)
     for _ in range(40):
-        ekf.update(
-            a @ b_eci / np.linalg.norm(b_eci), b_eci, a @ s_eci / np.linalg.norm(s_eci), s_eci
-        )
-        growth[ekf.settled_for] = rate_growth()
-    assert ekf.settled_for > 5
-    assert growth[1] == pytest.approx([1e-10] * 3, rel=1e-6)  # settled, not yet learnt
-    assert growth[4] == pytest.approx([1e-10] * 3, rel=1e-6)
-    assert growth[5] == pytest.approx([1e-16] * 3, rel=1e-6)  # settled for 5 updates
-    ekf.acquiring = True  # a hypothesis of the acquisition learns nothing either
-    assert rate_growth() == pytest.approx([1e-10] * 3, rel=1e-6)
+        ekf.update(b_body, b_eci, s_body, s_eci)
+    assert ekf.settled
+    assert rate_growth() == pytest.approx(loose, rel=1e-6)  # settled, the Sun in view
+    ekf.update(b_body, b_eci)  # eclipse
+    assert ekf.settled
+    assert rate_growth() == pytest.approx(narrow, rel=1e-6)
+    ekf.acquiring = True  # a hypothesis of the acquisition: its parameters do not learn
+    assert rate_growth() == pytest.approx(loose, rel=1e-6)
+    ekf.acquiring = False
+    ekf.update(b_body, b_eci, s_body, s_eci)  # out of eclipse
+    assert rate_growth() == pytest.approx(loose, rel=1e-6)
 
-    built = build_selector(ProcessingConfig(unmodelled_torque_nm=3e-9, unlearnt_torque_nm=3e-8))
+    # With the dipole and the inertia estimated, narrow only once they have learnt.
+    ekf = Mekf(dataclasses.replace(config, estimate_residual_dipole=True, estimate_inertia=True))
+    ekf.initialise(q, np.zeros(3), p0_attitude=1e-4)
+    for _ in range(40):
+        ekf.update(b_body, b_eci, s_body, s_eci)
+    ekf.update(b_body, b_eci)  # eclipse, settled
+    assert ekf.settled and not ekf.eclipse_torques_learnt()
+    assert rate_growth() == pytest.approx(loose, rel=1e-6)
+    dipole, inertia = ekf.dipole_states, ekf.inertia_states
+    ekf.p[dipole, dipole] *= 0.2  # the dipole learnt, the inertia not
+    assert not ekf.eclipse_torques_learnt()
+    ekf.p[inertia, inertia] *= 0.2
+    assert ekf.eclipse_torques_learnt()
+    assert rate_growth() == pytest.approx(narrow, rel=1e-6)
+
+    built = build_selector(ProcessingConfig(unmodelled_torque_nm=3e-8, eclipse_torque_nm=3e-9))
     j_min = float(np.min(PRINCIPAL_INERTIA))
-    assert built.ekf.config.q_rate == pytest.approx(1e-16 + (3e-9 / j_min) ** 2)
-    assert built.ekf.config.q_rate_unlearnt == pytest.approx(1e-16 + (3e-8 / j_min) ** 2)
-    default = build_selector(ProcessingConfig()).ekf.config  # unset: one noise throughout
-    assert default.q_rate_unlearnt == default.q_rate == 1e-16 + (3e-8 / j_min) ** 2
+    assert built.ekf.config.q_rate == pytest.approx(1e-16 + (3e-8 / j_min) ** 2)
+    assert built.ekf.config.q_rate_eclipse == pytest.approx(1e-16 + (3e-9 / j_min) ** 2)
+    unset = build_selector(ProcessingConfig(eclipse_torque_nm=None)).ekf  # one noise throughout
+    assert unset.config.q_rate_eclipse is None
+    assert np.array_equal(unset.q_noise_eclipse, unset.q_noise)

@@ -160,19 +160,17 @@ class ProcessingConfig:
     # The satellite's own magnetic dipole as calibrated on ground (A·m², SCB): the EKF
     # knows its torque in the measured field as it knows the coils' (eq. 11.18).
     residual_dipole_am2: tuple[float, ...] = (0.0, 0.0, 0.0)
-    # Torque the EKF's model does not know, 1σ (N·m), once the filter has been settled
-    # for the EKF's narrow_after_settled_s updates in a row (its torque parameters then
-    # learning); it widens the filter's rate process noise by (σ/J)² per second. 3e-8
-    # counts an uncalibrated ~1e-3 A·m² dipole in a 30 µT field, which the dipole states
-    # carry already. Sized from what the states do not carry (the coils' gain within
-    # ±5 % and the measured field's error on a coil dipole of a few 1e-3 A·m²) it is
-    # 3e-9, and TS5.3c's eclipses drift far less; but flown so, one acquisition or
-    # another lost the attitude (docs/honest_truth.md, "The unmodelled torque sized"),
-    # so 3e-9 is left for a team to set once its own campaigns show it safe.
+    # Torque the EKF's model does not know, 1σ (N·m); it widens the filter's rate process
+    # noise by (σ/J)² per second. 3e-8 counts an uncalibrated ~1e-3 A·m² dipole in a 30 µT
+    # field, which the dipole states carry already once they learn; in sunlight it also
+    # lets the filter follow a sun vector whose errors are correlated over minutes.
     unmodelled_torque_nm: float = 3e-8
-    # ... and before that (not settled, settled for fewer updates, or a hypothesis of
-    # the acquisition), when the parameters have not learnt yet. None: the same.
-    unlearnt_torque_nm: float | None = None
+    # The same once the filter has settled with the Sun out of view (eclipse), when the
+    # rates need carry only what the EKF's states do not: the coils' gain within ±5 % and
+    # the measured field's error on a coil dipole of a few 1e-3 A·m² (docs/honest_truth.md,
+    # "The unmodelled torque sized"); with 3e-8 there, TS5.3c's eclipses drifted by 5-10°.
+    # None: the same as unmodelled_torque_nm.
+    eclipse_torque_nm: float | None = 3e-9
     # The EKF estimates what calibration left of the residual dipole (three more states).
     estimate_residual_dipole: bool = True
     # How far that may be at the start, 1σ per axis (A·m²): an uncalibrated CubeSat's is up
@@ -291,11 +289,11 @@ class ProcessingConfig:
             value = getattr(self, name)
             if not is_number_in(value, low, high):
                 raise ConfigError(f"{name} = {value!r}: expected a number in [{low}, {high}]")
-        if self.unlearnt_torque_nm is not None and not is_number_in(
-            self.unlearnt_torque_nm, 0.0, 1e-5
+        if self.eclipse_torque_nm is not None and not is_number_in(
+            self.eclipse_torque_nm, 0.0, 1e-5
         ):
             raise ConfigError(
-                f"unlearnt_torque_nm = {self.unlearnt_torque_nm!r}: expected a number in "
+                f"eclipse_torque_nm = {self.eclipse_torque_nm!r}: expected a number in "
                 "[0.0, 1e-05] or none"
             )
         if self.field_sigma_deg is not None and not is_number_in(self.field_sigma_deg, 0.01, 30):

@@ -83,14 +83,21 @@ class EkfConfig:
     # known torques (gravity gradient, coils, solar pressure at the estimated centre of
     # mass) leave little; the pipeline adds the unmodelled torque it is configured with.
     q_rate: float = 1e-16
-    # ... while the torque parameters do not learn (the filter has not settled, or is one
-    # hypothesis of the acquisition): what the unlearnt parameters may still leave, as
-    # white noise on the rates. None: q_rate.
-    q_rate_unlearnt: float | None = None
-    # ... and until it has been settled for this many updates in a row: just after it
-    # settles, its parameters have only begun to learn (TS5.3a dispersed with the narrow
-    # rates from the first settled update: 24 of 30 runs converged by 900 s, 30 before).
-    narrow_after_settled_s: int = 300
+    # ... once the filter has settled (and is not one hypothesis of the acquisition) with
+    # the Sun out of view: None, q_rate. In eclipse no sun vector is there to be followed
+    # and no solar pressure acts: the rates need carry only what the parameter states do
+    # not. In sunlight the sun vector's errors are correlated over minutes (albedo, the
+    # sensors' gains), and rates held narrow there let the filter follow them (TS5.3a
+    # dispersed with narrow rates in sunlight: 24 of 30 runs converged by 900 s, 30 with
+    # the loose ones).
+    q_rate_eclipse: float | None = None
+    # ... and only once the states that carry the torques of an eclipse, the dipole's and
+    # the inertia's, have learnt: their variance fallen to this fraction of their prior.
+    # Narrowed on an unlearnt inertia (0.54 of its prior, TS5.3c dispersed seed 23's first
+    # eclipse, 390 s after the start), the inertia states took the rates' residuals in
+    # minutes, wrongly, and the filter lost the attitude (180°); held out of the eclipse
+    # instead, they left seeds 0, 3, 13 and 23 worse than the loose rates.
+    narrow_when_learnt_to: float = 0.3
     sigma_field: float = 0.015  # field direction: model error of a low-degree IGRF
     sigma_sun: float = 0.035  # sun direction: cosine error, albedo residual
     # With a sun sensor missing, the direction of the Sun's projection on the plane the other
@@ -189,13 +196,14 @@ class Mekf:
         self._inertia_from: np.ndarray | None = None  # the δ the inertia was built from
         self.p = self._p0(c.p0_attitude)
         self.q_noise = np.diag([c.q_attitude] * 3 + [c.q_rate] * 3 + parameters_q)
-        self.q_noise_unlearnt = self.q_noise.copy()
-        if c.q_rate_unlearnt is not None:
-            self.q_noise_unlearnt[3:6, 3:6] = np.eye(3) * c.q_rate_unlearnt
+        self.q_noise_eclipse = self.q_noise.copy()
+        if c.q_rate_eclipse is not None:
+            self.q_noise_eclipse[3:6, 3:6] = np.eye(3) * c.q_rate_eclipse
         self.initialised = False
         self._innovations: deque[float] = deque(maxlen=c.innovation_window_s)
         # converged() after each update in a row (evaluated once there); 0: not settled
         self.settled_for = 0
+        self.sun_in_view = False  # the last update had a sun vector
         # One hypothesis of the selector's acquisition: the dipole and the centre of mass
         # are held where they are, neither learnt nor let into the covariance, so that all
         # hypotheses are judged on one torque model and none takes the freedom of an
@@ -303,9 +311,9 @@ class Mekf:
         phi = self.transition(dt, field_body_t, surface_force_n)
         q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
         self.q, self.w = np.array(q), np.array(w)
-        gate = max(1, self.config.narrow_after_settled_s)
-        learnt = self.settled_for >= gate and not self.acquiring
-        q_noise = self.q_noise if learnt else self.q_noise_unlearnt
+        eclipse = not self.sun_in_view and self.settled and not self.acquiring
+        narrow = eclipse and self.eclipse_torques_learnt()
+        q_noise = self.q_noise_eclipse if narrow else self.q_noise
         self.p = phi @ self.p @ phi.T + q_noise * dt
         self.p = 0.5 * (self.p + self.p.T)
 
@@ -350,6 +358,7 @@ class Mekf:
                 rows.append(h_plane)
                 residuals.append(z_plane / float(norm(z_plane)) - u)
                 variances += [(c.sun_partial_sigma_factor * c.sigma_sun / size) ** 2] * len(u)
+        self.sun_in_view = sun_ref is not None and (sun_body is not None or sun_partial is not None)
         if sun_partial is not None:  # the vector rebuilt for the deterministic solution
             sun_body = None
         for meas, ref, sigma, aligned in (
@@ -406,6 +415,18 @@ class Mekf:
         rms_chord = float(norm(y)) / (2 * len(rows) ** 0.5)
         self._innovations.append(math.degrees(2 * math.asin(min(1.0, rms_chord))))
         self._settle()
+
+    def eclipse_torques_learnt(self) -> bool:
+        """The dipole's and the inertia's states (those estimated) have learnt: their
+        variance is down to ``narrow_when_learnt_to`` of their prior."""
+        fraction = self.config.narrow_when_learnt_to
+        for states in (self.dipole_states, self.inertia_states):
+            if states is None:
+                continue
+            prior = self._parameters_p0[states.start - STATE_SIZE : states.stop - STATE_SIZE]
+            if float(np.trace(self.p[states, states])) > fraction * sum(prior):
+                return False
+        return True
 
     def _settle(self) -> None:
         self.settled_for = self.settled_for + 1 if self.converged() else 0

@@ -136,25 +136,22 @@ def build_selector(
     """A selector whose deterministic weights and EKF noise follow the configured errors:
     ``a_i ∝ 1/σ_i²`` (Markley's weights) and ``R = diag(σ_b², σ_s²)`` (eq. 11.32); the rate
     process noise of Q (eq. 11.31) grows by the unmodelled torque's ``(σ_τ/J_min)²``, by
-    the unlearnt torque's while the filter's torque parameters do not learn."""
+    the eclipse torque's once the filter has settled with the Sun out of view."""
     sb, ss = math.radians(config.field_sigma()), math.radians(config.sun_sigma_deg)
     sun_weight = (1 / ss**2) / (1 / sb**2 + 1 / ss**2)
     base = ekf_config or EkfConfig()
     j_min = float(np.min(PRINCIPAL_INERTIA))
     q_rate = base.q_rate + (config.unmodelled_torque_nm / j_min) ** 2
-    unlearnt = (
-        config.unmodelled_torque_nm
-        if config.unlearnt_torque_nm is None
-        else (config.unlearnt_torque_nm)
-    )
-    q_rate_unlearnt = base.q_rate + (unlearnt / j_min) ** 2
+    q_rate_eclipse = None
+    if config.eclipse_torque_nm is not None:
+        q_rate_eclipse = base.q_rate + (config.eclipse_torque_nm / j_min) ** 2
     ekf = EkfConfig(
         **{
             **base.__dict__,
             "sigma_field": sb,
             "sigma_sun": ss,
             "q_rate": q_rate,
-            "q_rate_unlearnt": q_rate_unlearnt,
+            "q_rate_eclipse": q_rate_eclipse,
             "estimate_residual_dipole": config.estimate_residual_dipole,
             "estimate_centre_of_mass": config.estimate_centre_of_mass,
             "estimate_inertia": config.estimate_inertia,

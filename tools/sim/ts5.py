@@ -408,7 +408,7 @@ def run_pipeline(
         settings |= {  # the report's settings for table 11.1's satellite
             "igrf_degree": onboard_degree,
             "unmodelled_torque_nm": 0.0,
-            "unlearnt_torque_nm": 0.0,
+            "eclipse_torque_nm": 0.0,
             "estimate_residual_dipole": False,
             # the report's flight software: a uniform Earth, a known inertia, no on-board
             # calibration of the sensors
