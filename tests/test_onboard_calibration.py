@@ -351,6 +351,18 @@ def test_the_rates_are_narrow_only_in_eclipse_once_the_filter_and_its_torques_ha
     ekf.update(b_body, b_eci)  # eclipse
     assert ekf.settled
     assert rate_growth() == pytest.approx(narrow, rel=1e-6)
+    # The coils' torque adds its gain error to the narrow noise (the loose one holds it).
+    coiled = Mekf(dataclasses.replace(config, coil_gain_sigma=0.03))
+    coiled.initialise(q, np.zeros(3), p0_attitude=1e-4)
+    for _ in range(40):
+        coiled.update(b_body, b_eci, s_body, s_eci)
+    coiled.update(b_body, b_eci)
+    torque, j_inv = np.array([3e-7, -4e-7, 0.0]), coiled.inertia_inv
+    before = np.diag(coiled.p[3:6, 3:6]).copy()
+    coiled.predict(1.0, torque, None, None, torque)
+    extra = (0.03 * 5e-7) ** 2 * np.diag(j_inv @ j_inv.T)
+    assert np.diag(coiled.p[3:6, 3:6]) - before == pytest.approx(1e-16 + extra, rel=1e-3)
+    assert extra.min() > 1e3 * 1e-16
     ekf.acquiring = True  # a hypothesis of the acquisition: its parameters do not learn
     assert rate_growth() == pytest.approx(loose, rel=1e-6)
     ekf.acquiring = False
@@ -376,6 +388,7 @@ def test_the_rates_are_narrow_only_in_eclipse_once_the_filter_and_its_torques_ha
     j_min = float(np.min(PRINCIPAL_INERTIA))
     assert built.ekf.config.q_rate == pytest.approx(1e-16 + (3e-8 / j_min) ** 2)
     assert built.ekf.config.q_rate_eclipse == pytest.approx(1e-16 + (3e-9 / j_min) ** 2)
+    assert built.ekf.config.coil_gain_sigma == 0.029
     unset = build_selector(ProcessingConfig(eclipse_torque_nm=None)).ekf  # one noise throughout
     assert unset.config.q_rate_eclipse is None
     assert np.array_equal(unset.q_noise_eclipse, unset.q_noise)

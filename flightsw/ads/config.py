@@ -171,6 +171,9 @@ class ProcessingConfig:
     # "The unmodelled torque sized"); with 3e-8 there, TS5.3c's eclipses drifted by 5-10°.
     # None: the same as unmodelled_torque_nm.
     eclipse_torque_nm: float | None = 3e-9
+    # ... plus the coils' torque's share: their gain as built against the design's, 1σ
+    # relative (±5 %, uniform: 2.9 %), times the torque they make that tick.
+    coil_gain_sigma: float = 0.029
     # The EKF estimates what calibration left of the residual dipole (three more states).
     estimate_residual_dipole: bool = True
     # How far that may be at the start, 1σ per axis (A·m²): an uncalibrated CubeSat's is up
@@ -277,6 +280,7 @@ class ProcessingConfig:
             ("lit_threshold_a", 0.0, 1.7e-3),
             ("thermistor_offset_c", -10.0, 10.0),
             ("unmodelled_torque_nm", 0.0, 1e-5),
+            ("coil_gain_sigma", 0.0, 0.5),
             ("residual_dipole_sigma_am2", 1e-6, 0.1),
             ("inertia_uncertainty", 0.0, 0.5),
             ("mag_alignment_uncertainty_deg", 0.01, 5.0),

@@ -98,6 +98,11 @@ class EkfConfig:
     # minutes, wrongly, and the filter lost the attitude (180°); held out of the eclipse
     # instead, they left seeds 0, 3, 13 and 23 worse than the loose rates.
     narrow_when_learnt_to: float = 0.3
+    # ... to which the coils' torque adds its own gain error, 1σ relative (the coils as
+    # built against their design, ±5 %): (σ·|n_coils|)² through J⁻¹, each tick. A loop
+    # that drives the coils in eclipse makes torques of up to 3e-6 N·m, whose gain error
+    # is a hundred times the rest of what the states do not carry.
+    coil_gain_sigma: float = 0.0
     sigma_field: float = 0.015  # field direction: model error of a low-degree IGRF
     sigma_sun: float = 0.035  # sun direction: cosine error, albedo residual
     # With a sun sensor missing, the direction of the Sun's projection on the plane the other
@@ -255,7 +260,9 @@ class Mekf:
     def step(self, dt: float, observations: Observations, known: KnownInputs) -> None:
         """:meth:`predict` with the known inputs, then :meth:`update` with the observations."""
         o = observations
-        self.predict(dt, known.torque_body_nm, o.field_body_t, known.surface_force_n)
+        self.predict(
+            dt, known.torque_body_nm, o.field_body_t, known.surface_force_n, known.coil_torque_nm
+        )
         self.update(
             o.field_body, o.field_ref, o.sun_body, o.sun_ref, o.sun_partial,
             o.sun_albedo_sigma_rad,
@@ -295,10 +302,13 @@ class Mekf:
         torque_body: np.ndarray | None = None,
         field_body_t: np.ndarray | None = None,
         surface_force_n: np.ndarray | None = None,
+        coil_torque_nm: np.ndarray | None = None,
     ) -> None:
         """Propagate by ``dt`` with the known torque; ``field_body_t`` (the measured field,
         T) carries the estimated residual dipole's torque and ``surface_force_n`` (SCB, N:
-        the solar pressure's) that of the estimated centre-of-mass error, when estimated."""
+        the solar pressure's) that of the estimated centre-of-mass error, when estimated;
+        ``coil_torque_nm``, the coils' part of the torque, widens the narrow rate noise of
+        an eclipse by its gain error."""
         tau = np.zeros(3) if torque_body is None else torque_body
         if self.dipole_states is not None and field_body_t is not None:
             tau = tau + cross3(self.m, field_body_t)
@@ -314,6 +324,10 @@ class Mekf:
         eclipse = not self.sun_in_view and self.settled and not self.acquiring
         narrow = eclipse and self.eclipse_torques_learnt()
         q_noise = self.q_noise_eclipse if narrow else self.q_noise
+        if narrow and coil_torque_nm is not None and self.config.coil_gain_sigma > 0.0:
+            size = self.config.coil_gain_sigma * float(norm(coil_torque_nm))
+            q_noise = q_noise.copy()
+            q_noise[3:6, 3:6] += size * size * (self.inertia_inv @ self.inertia_inv.T)
         self.p = phi @ self.p @ phi.T + q_noise * dt
         self.p = 0.5 * (self.p + self.p.T)
 

@@ -33,7 +33,9 @@ class KnownInputs:
     """What acts on the body over the interval and is known: the torque of the coils,
     wheels, gravity gradient and solar pressure about the centre of mass ground measured
     (N·m, SCB), and the solar pressure's force (N, SCB) whose torque a centre-of-mass error
-    changes."""
+    changes; and the coils' torque alone (part of the first), whose gain error the model
+    does not know."""
 
     torque_body_nm: np.ndarray | None = None
     surface_force_n: np.ndarray | None = None
+    coil_torque_nm: np.ndarray | None = None

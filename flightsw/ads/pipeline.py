@@ -159,6 +159,7 @@ def build_selector(
             "p0_residual_dipole": config.residual_dipole_sigma_am2**2,
             "estimate_mag_alignment": config.estimate_mag_alignment,
             "p0_mag_alignment": math.radians(config.mag_alignment_uncertainty_deg) ** 2,
+            "coil_gain_sigma": config.coil_gain_sigma,
         }
     )
     return Selector(
@@ -359,6 +360,7 @@ class AttitudeDetermination:
         if field_for_torque is None and a_believed is not None:  # kept out: the model's
             field_for_torque = a_believed @ refs.field_eci_t
         torque = coil_torque_body(readings, field_for_torque, c.residual_dipole_am2)  # eq. 11.18
+        coils = coil_torque_body(readings, field_for_torque)  # the coils' part alone
         if actuator_torque_body is not None:
             torque = torque + actuator_torque_body
         surface_force = None
@@ -385,7 +387,7 @@ class AttitudeDetermination:
             self._albedo_sigma(albedo_now, full_sun) if m.sun.valid else 0.0,
         )
         estimate = self.selector.step(
-            unix_time, dt, observations, KnownInputs(torque, surface_force)
+            unix_time, dt, observations, KnownInputs(torque, surface_force, coils)
         )
         self._converged = estimate.ekf_converged
         return AdsOutput(

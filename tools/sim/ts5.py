@@ -409,6 +409,7 @@ def run_pipeline(
             "igrf_degree": onboard_degree,
             "unmodelled_torque_nm": 0.0,
             "eclipse_torque_nm": 0.0,
+            "coil_gain_sigma": 0.0,
             "estimate_residual_dipole": False,
             # the report's flight software: a uniform Earth, a known inertia, no on-board
             # calibration of the sensors
