@@ -3,6 +3,7 @@ sensors' gains against the believed attitude, the inertia as EKF states."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
@@ -392,3 +393,14 @@ def test_the_rates_are_narrow_only_in_eclipse_once_the_filter_and_its_torques_ha
     unset = build_selector(ProcessingConfig(eclipse_torque_nm=None)).ekf  # one noise throughout
     assert unset.config.q_rate_eclipse is None
     assert np.array_equal(unset.q_noise_eclipse, unset.q_noise)
+    unset.initialise(q, np.zeros(3), p0_attitude=1e-4)
+    for _ in range(40):
+        unset.update(b_body, b_eci, s_body, s_eci)
+    unset.update(b_body, b_eci)  # eclipse, settled: no narrow noise, no coils' share either
+    for states in (unset.dipole_states, unset.inertia_states):
+        unset.p[states, states] *= 0.2  # learnt
+    assert unset.eclipse_torques_learnt()
+    told = copy.deepcopy(unset)
+    unset.predict(1.0, torque, None, None, None)
+    told.predict(1.0, torque, None, None, torque)
+    assert np.array_equal(told.p, unset.p)

@@ -165,14 +165,18 @@ class ProcessingConfig:
     # field, which the dipole states carry already once they learn; in sunlight it also
     # lets the filter follow a sun vector whose errors are correlated over minutes.
     unmodelled_torque_nm: float = 3e-8
-    # The same once the filter has settled with the Sun out of view (eclipse), when the
-    # rates need carry only what the EKF's states do not: the coils' gain within ±5 % and
-    # the measured field's error on a coil dipole of a few 1e-3 A·m² (docs/honest_truth.md,
-    # "The unmodelled torque sized"); with 3e-8 there, TS5.3c's eclipses drifted by 5-10°.
-    # None: the same as unmodelled_torque_nm.
-    eclipse_torque_nm: float | None = 3e-9
-    # ... plus the coils' torque's share: their gain as built against the design's, 1σ
-    # relative (±5 %, uniform: 2.9 %), times the torque they make that tick.
+    # The same once the filter has settled with the Sun out of view (eclipse) and its dipole
+    # and inertia states have learnt, when the rates need carry only what the EKF's states
+    # do not: the coils' gain within ±5 % and the measured field's error on a coil dipole
+    # of a few 1e-3 A·m², 3e-9 (docs/honest_truth.md, "Narrow in eclipse only"). None (the
+    # default): the same as unmodelled_torque_nm. Set to 3e-9, TS5.3c's eclipses drift
+    # less (eclipse RMS from the first fix 5.02° → 4.66° at p95 over 30 dispersed runs,
+    # none lost), but sun pointing's knowledge of the rotation about the Sun line got
+    # worse (its p95 6.6° → 9.8°, sunlit pointing p95 12.7° → 14.4°), so it is left for a
+    # team whose own campaigns show it safe.
+    eclipse_torque_nm: float | None = None
+    # ... plus, there, the coils' torque's share: their gain as built against the design's,
+    # 1σ relative (±5 %, uniform: 2.9 %), times the torque they make that tick.
     coil_gain_sigma: float = 0.029
     # The EKF estimates what calibration left of the residual dipole (three more states).
     estimate_residual_dipole: bool = True

@@ -309,6 +309,7 @@ class Mekf:
         the solar pressure's) that of the estimated centre-of-mass error, when estimated;
         ``coil_torque_nm``, the coils' part of the torque, widens the narrow rate noise of
         an eclipse by its gain error."""
+        c = self.config
         tau = np.zeros(3) if torque_body is None else torque_body
         if self.dipole_states is not None and field_body_t is not None:
             tau = tau + cross3(self.m, field_body_t)
@@ -322,10 +323,10 @@ class Mekf:
         q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
         self.q, self.w = np.array(q), np.array(w)
         eclipse = not self.sun_in_view and self.settled and not self.acquiring
-        narrow = eclipse and self.eclipse_torques_learnt()
+        narrow = eclipse and c.q_rate_eclipse is not None and self.eclipse_torques_learnt()
         q_noise = self.q_noise_eclipse if narrow else self.q_noise
-        if narrow and coil_torque_nm is not None and self.config.coil_gain_sigma > 0.0:
-            size = self.config.coil_gain_sigma * float(norm(coil_torque_nm))
+        if narrow and coil_torque_nm is not None and c.coil_gain_sigma > 0.0:
+            size = c.coil_gain_sigma * float(norm(coil_torque_nm))
             q_noise = q_noise.copy()
             q_noise[3:6, 3:6] += size * size * (self.inertia_inv @ self.inertia_inv.T)
         self.p = phi @ self.p @ phi.T + q_noise * dt
