@@ -204,6 +204,13 @@ class Mekf:
         self.q_noise_eclipse = self.q_noise.copy()
         if c.q_rate_eclipse is not None:
             self.q_noise_eclipse[3:6, 3:6] = np.eye(3) * c.q_rate_eclipse
+        # The states whose torques act in eclipse, with the trace of their prior.
+        p0 = self._parameters_p0
+        self._eclipse_priors = [
+            (states, sum(p0[states.start - STATE_SIZE : states.stop - STATE_SIZE]))
+            for states in (self.dipole_states, self.inertia_states)
+            if states is not None
+        ]
         self.initialised = False
         self._innovations: deque[float] = deque(maxlen=c.innovation_window_s)
         # converged() after each update in a row (evaluated once there); 0: not settled
@@ -435,13 +442,10 @@ class Mekf:
         """The dipole's and the inertia's states (those estimated) have learnt: their
         variance is down to ``narrow_when_learnt_to`` of their prior."""
         fraction = self.config.narrow_when_learnt_to
-        for states in (self.dipole_states, self.inertia_states):
-            if states is None:
-                continue
-            prior = self._parameters_p0[states.start - STATE_SIZE : states.stop - STATE_SIZE]
-            if float(np.trace(self.p[states, states])) > fraction * sum(prior):
-                return False
-        return True
+        return all(
+            float(np.trace(self.p[states, states])) <= fraction * prior
+            for states, prior in self._eclipse_priors
+        )
 
     def _settle(self) -> None:
         self.settled_for = self.settled_for + 1 if self.converged() else 0

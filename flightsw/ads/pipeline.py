@@ -360,7 +360,9 @@ class AttitudeDetermination:
         if field_for_torque is None and a_believed is not None:  # kept out: the model's
             field_for_torque = a_believed @ refs.field_eci_t
         torque = coil_torque_body(readings, field_for_torque, c.residual_dipole_am2)  # eq. 11.18
-        coils = coil_torque_body(readings, field_for_torque)  # the coils' part alone
+        coils = None  # the coils' part alone: only the narrow noise of an eclipse needs it
+        if c.eclipse_torque_nm is not None and c.coil_gain_sigma > 0.0:
+            coils = coil_torque_body(readings, field_for_torque)
         if actuator_torque_body is not None:
             torque = torque + actuator_torque_body
         surface_force = None
