@@ -396,3 +396,40 @@ def test_ads_options_override_what_the_closed_loop_sets_itself():
         observer=lambda thread, record, truth: seen.append(thread.config.ads.unmodelled_torque_nm),
     )
     assert seen and set(seen) == {2e-8}
+
+
+def test_truth_guidance_steers_by_the_truth_while_the_estimate_is_still_flown_beside_it():
+    """``--guidance truth``: module 2 carries the reference made from the truth's attitude
+    and rate, not the estimate's, and the estimate is still computed and judged."""
+    from flightsw.guidance import Guidance
+    from tools.sim import closed_loop
+
+    quantum = 1.0 / 65534  # module 2's quaternion resolution (hal.icd.protocol)
+    seen = []
+
+    def watch(thread, record, truth):
+        if record.reference is None or record.ads is None or record.ads.estimate.q is None:
+            return
+        own = Guidance(thread.config.control)
+        mode, target, orbit = thread.modes.mode, thread.modes.camera_target, thread.ads.orbit
+        oracle = dataclasses.replace(record.ads.estimate, q=truth.q, w=truth.w_body)
+        by_truth = own.reference(
+            mode, target, record.utc, dataclasses.replace(record.ads, estimate=oracle), orbit
+        )
+        by_estimate = own.reference(mode, target, record.utc, record.ads, orbit)
+        flown = np.array(record.reference.q)
+        seen.append(
+            (
+                float(np.max(np.abs(flown - np.array(by_truth.q)))),
+                float(np.max(np.abs(flown - np.array(by_estimate.q)))),
+            )
+        )
+
+    r = closed_loop.run("sun-pointing", seed=0, duration=300, guidance="truth", observer=watch)
+    assert r["conditions"]["guidance"] == "truth"
+    assert len(seen) > 200
+    assert max(d for d, _ in seen) <= 2 * quantum  # what flew is the truth's reference
+    assert np.median([d for _, d in seen]) > 20 * quantum  # and not the estimate's
+    assert r["knowledge_error_deg"]["rms"] > 0.0  # the estimate, judged against the truth
+    with pytest.raises(ValueError, match="guidance"):
+        closed_loop.run("sun-pointing", duration=3, guidance="oracle")

@@ -430,6 +430,8 @@ def sim_option_error(args: argparse.Namespace) -> str | None:
 
     if args.drag_density is not None and args.scenario not in CLOSED_LOOP:
         return "--drag-density sets the flight software of a closed-loop scenario"
+    if args.guidance is not None and args.scenario not in CLOSED_LOOP:
+        return "--guidance is what a closed-loop scenario's PS and CAM steer by"
     return None
 
 
@@ -794,6 +796,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="closed loop: the air's density at the orbit that ground sets in the flight "
         "software's [ads] drag_density_kg_m3 (e.g. 2.5e-14), shown in the JSON's "
         "conditions.flight_settings (default: 0, no drag in its model)",
+    )
+    sim.add_argument(
+        "--guidance",
+        choices=("estimate", "truth"),
+        help="closed loop: PS and CAM steer by the flight software's estimate, or by the "
+        "truth's attitude and rate, an oracle that measures the control loop apart from "
+        "the knowledge (its estimate is still flown beside it and judged); shown in the "
+        "JSON's conditions.guidance (default: estimate)",
     )
     sim.add_argument(
         "--start",

@@ -61,6 +61,7 @@ def _closed(name: str) -> Callable[[argparse.Namespace], dict]:
             dispersions=args.truth_dispersions,
             world=args.world,
             year=args.year,
+            guidance=args.guidance or "estimate",
             ads_options=(
                 None if args.drag_density is None else {"drag_density_kg_m3": args.drag_density}
             ),

@@ -23,10 +23,12 @@ mission    one day: deployment tumble → DT → PS → CAM photo → PS, eclips
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -34,7 +36,10 @@ from typing import Any, Protocol
 import numpy as np
 
 from flightsw.adcs_thread import AdcsThread
+from flightsw.ads.pipeline import AdsOutput
 from flightsw.ads.quaternion import conjugate, multiply
+from flightsw.config import ControlConfig
+from flightsw.guidance import Guidance
 from flightsw.hkstore import HousekeepingStore, integrity_ok
 from flightsw.pic_client import PicClient
 from flightsw.reference import (
@@ -67,6 +72,29 @@ DETUMBLED_DEG_S = 0.5
 # simulated satellite, so its store commits once a simulated minute instead of every tick
 # (the flight process keeps its configured commit_every, 1 by default).
 SIM_COMMIT_EVERY = 60
+
+
+GUIDANCE = ("estimate", "truth")
+
+
+class TruthGuidance(Guidance):
+    """PS's and CAM's references made from the truth's attitude and rate in place of the
+    estimate (``--guidance truth``): an oracle that no satellite has. The loop it flies is
+    the flight software's own (its guidance, feed-forward, the PIC's law and coils), so its
+    pointing error is the control's alone, and the trajectory no longer depends on the
+    filter: the estimate, still computed every tick, can be judged on it as on an
+    open-loop run. ``truth()``: the world's attitude and rate now."""
+
+    def __init__(self, control: ControlConfig, truth: Callable[[], Truth]) -> None:
+        super().__init__(control)
+        self._truth = truth
+
+    def reference(self, mode, target, utc, ads: AdsOutput, orbit):
+        now = self._truth()
+        estimate = dataclasses.replace(ads.estimate, q=now.q.copy(), w=now.w_body.copy())
+        return super().reference(
+            mode, target, utc, dataclasses.replace(ads, estimate=estimate), orbit
+        )
 
 
 class Recorder(Protocol):
@@ -113,6 +141,8 @@ def fly(built: Built, recorders: list[Recorder], db_dir: str | None = None) -> F
             store=store,
             config=config,
         )
+        if built.setup.guidance == "truth":
+            thread.guidance = TruthGuidance(config.control, side.truth)
         commands = Telecommands(thread)
         requests = list(built.requests)
         progress = Progress(built.setup.scenario.name, built.duration_s)
@@ -182,6 +212,7 @@ def run(
     dispersions: str | None = None,
     world: str = "own",
     year: int | None = None,
+    guidance: str = "estimate",
 ) -> dict:
     """Run one closed-loop scenario; returns the report (``--json``).
 
@@ -193,7 +224,10 @@ def run(
     is called after every tick (reliability campaigns watch the run through it).
     ``ads_options``: settings of the OBC's ``[ads]`` configuration to change. ``world``:
     who flies the truth (``own`` or ``basilisk``); ``year``: the scenario's start moved to
-    that year (default: 2003, or 2026 on Basilisk, whose field model spans 2025–2030)."""
+    that year (default: 2003, or 2026 on Basilisk, whose field model spans 2025–2030);
+    ``guidance``: ``estimate``, or ``truth`` (:class:`TruthGuidance`)."""
+    if guidance not in GUIDANCE:
+        raise ValueError(f"guidance {guidance!r}: one of {', '.join(GUIDANCE)}")
     if wheels:
         law = "wheels"
     setup = Setup(
@@ -208,6 +242,7 @@ def run(
         dispersions,
         world,
         year,
+        guidance,
     )
     built = build(setup)
     series, memory = (None, _Memory()) if soak else (_Series(), None)
@@ -262,6 +297,8 @@ def report(
         "unmodelled_torque_nm": cal.unmodelled_torque_nm,
         "truth": setup.truth,
         "world": setup.world,
+        # what PS and CAM steered by: the estimate, or the truth (an oracle, not a satellite)
+        "guidance": setup.guidance,
         "start_utc": utc_iso(built.world.start_unix),
         # what the scenario sets in the flight software beyond its defaults: ground's
         # calibration of the dipole, stated with its error

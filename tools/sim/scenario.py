@@ -112,7 +112,9 @@ class Setup:
     SPEC between the OBC and the board; ``ads_options``: ``[ads]`` settings to change;
     ``truth``: ``nominal`` flies the design's satellite, ``dispersed`` one as built, drawn
     for the seed (:mod:`fakes.world.dispersions`; the scenario keeps its own orbit, season
-    and tumble, which its ground plan depends on)."""
+    and tumble, which its ground plan depends on); ``guidance``: ``estimate`` (the flight
+    software as it flies) or ``truth`` (its references made from the truth's attitude and
+    rate: what the control loop does with perfect knowledge)."""
 
     scenario: Scenario
     seed: int = 0
@@ -125,6 +127,9 @@ class Setup:
     dispersions: str | None = None  # a TOML file of them (None: the shipped defaults)
     world: str = "own"  # who flies the truth: "own" or "basilisk"
     year: int | None = None  # the scenario's start in this year (None: the world's default)
+    # What PS and CAM steer by: the flight software's estimate, or the truth's attitude and
+    # rate (an oracle: the loop's own error, measured apart from the knowledge's).
+    guidance: str = "estimate"
 
     @property
     def wheels(self) -> bool:
