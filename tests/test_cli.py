@@ -220,3 +220,29 @@ def test_the_flight_software_s_drag_density_is_set_in_a_closed_loop_run_and_refu
     assert report["conditions"]["flight_settings"]["drag_density_kg_m3"] == 2.5e-14
     plain = SCENARIOS["sun-pointing"](sim_args("sun-pointing", 0, (("duration", "30"),)))
     assert "drag_density_kg_m3" not in plain["conditions"]["flight_settings"]
+
+
+def test_an_ads_setting_reaches_the_closed_loop_s_flight_software_checked_as_an_upload():
+    """``--ads NAME=VALUE`` (a campaign's ``--set ads=NAME=VALUE``) sets one [ads] setting
+    of a closed-loop run, stated in its flight settings and seen by the flight software;
+    an unknown name, a value the flight software would refuse, and a scenario it would not
+    reach are refused before anything runs."""
+    from tools.campaign import CampaignError, sim_args
+    from tools.sim import SCENARIOS
+
+    for bad, why in (
+        ("no_such_setting=1", "an \\[ads\\] setting"),
+        ("eclipse_torque_nm", "NAME=VALUE"),
+        ("eclipse_torque_nm=1.0", "eclipse_torque_nm"),  # outside its bounds
+        ("eclipse_torque_nm=[1", "not a TOML value"),
+    ):
+        with pytest.raises(CampaignError, match=why):
+            sim_args("sun-pointing", 0, (("ads", bad),))
+    with pytest.raises(CampaignError, match="--ads"):
+        sim_args("ts5.3c", 0, (("ads", "eclipse_torque_nm=3e-9"),))
+    settings = (("ads", "eclipse_torque_nm=3e-9"), ("ads", "coil_gain_sigma=0.05"))
+    args = sim_args("sun-pointing", 0, (*settings, ("duration", "5")))
+    assert args.ads == [("eclipse_torque_nm", 3e-9), ("coil_gain_sigma", 0.05)]
+    report = SCENARIOS["sun-pointing"](args)
+    flown = report["conditions"]["flight_settings"]
+    assert flown["eclipse_torque_nm"] == 3e-9 and flown["coil_gain_sigma"] == 0.05

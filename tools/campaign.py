@@ -22,7 +22,9 @@ its run to another worker, and a run that has killed ``--tries`` workers is a fa
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
+import io
 import json
 import math
 import os
@@ -81,10 +83,14 @@ def sim_args(scenario: str, seed: int, settings: Sequence[tuple[str, str]]) -> a
     parser = build_parser()
     parser.exit_on_error = False
     argv = sim_argv(scenario, seed, settings)
+    said = io.StringIO()  # argparse's own words, which its SystemExit does not carry
     try:
-        args, extra = parser.parse_known_args(argv)
+        with contextlib.redirect_stderr(said):
+            args, extra = parser.parse_known_args(argv)
     except (argparse.ArgumentError, SystemExit) as exc:
-        raise CampaignError(f"adcs sim {shlex.join(argv[1:])}: {exc}") from None
+        lines = said.getvalue().strip().splitlines()
+        why = lines[-1].removeprefix("adcs sim: error: ") if lines else exc
+        raise CampaignError(f"adcs sim {shlex.join(argv[1:])}: {why}") from None
     if extra:
         raise CampaignError(f"adcs sim takes no {' '.join(extra)}")
     refused = sim_option_error(args)

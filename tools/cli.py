@@ -40,6 +40,34 @@ def _drag_density(text: str) -> float:
     return value
 
 
+def _ads_setting(text: str) -> tuple[str, object]:
+    """``NAME=VALUE``: one setting of the flight software's ``[ads]`` (docs/configuration.md),
+    the value in TOML, checked as the flight software checks an upload of it."""
+    import dataclasses
+    import tomllib
+
+    from flightsw.ads.config import ConfigError, ProcessingConfig
+
+    name, sep, raw = text.partition("=")
+    name = name.strip()
+    fields = {f.name for f in dataclasses.fields(ProcessingConfig)}
+    if not sep or name not in fields:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected NAME=VALUE with NAME an [ads] setting (docs/configuration.md)"
+        )
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise argparse.ArgumentTypeError(f"{text!r}: {raw.strip()!r} is not a TOML value") from None
+    if isinstance(value, list):
+        value = tuple(value)
+    try:
+        dataclasses.replace(ProcessingConfig(), **{name: value})
+    except (ConfigError, TypeError, ValueError) as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
+    return name, value
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -430,6 +458,8 @@ def sim_option_error(args: argparse.Namespace) -> str | None:
 
     if args.drag_density is not None and args.scenario not in CLOSED_LOOP:
         return "--drag-density sets the flight software of a closed-loop scenario"
+    if args.ads and args.scenario not in CLOSED_LOOP:
+        return "--ads sets the flight software of a closed-loop scenario"
     if args.guidance is not None and args.scenario not in CLOSED_LOOP:
         return "--guidance is what a closed-loop scenario's PS and CAM steer by"
     return None
@@ -796,6 +826,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="closed loop: the air's density at the orbit that ground sets in the flight "
         "software's [ads] drag_density_kg_m3 (e.g. 2.5e-14), shown in the JSON's "
         "conditions.flight_settings (default: 0, no drag in its model)",
+    )
+    sim.add_argument(
+        "--ads",
+        action="append",
+        type=_ads_setting,
+        metavar="NAME=VALUE",
+        help="closed loop: set one [ads] setting of the flight software (repeatable; e.g. "
+        "eclipse_torque_nm=3e-9), shown in the JSON's conditions.flight_settings "
+        "(default: the flight defaults and the scenario's stated calibration)",
     )
     sim.add_argument(
         "--guidance",

@@ -62,9 +62,8 @@ def _closed(name: str) -> Callable[[argparse.Namespace], dict]:
             world=args.world,
             year=args.year,
             guidance=args.guidance or "estimate",
-            ads_options=(
-                None if args.drag_density is None else {"drag_density_kg_m3": args.drag_density}
-            ),
+            ads_options=dict(args.ads or [])
+            | ({} if args.drag_density is None else {"drag_density_kg_m3": args.drag_density}),
         )
 
     return run
