@@ -362,6 +362,35 @@ def test_report_errors_worked_out_for_the_whole_run_match_the_per_sample_formula
     assert np.allclose(series.knowledge, want, atol=1e-9)
 
 
+def test_the_sun_s_knowledge_is_the_sun_s_direction_in_the_body_estimate_against_truth():
+    """``sun_knowledge_error_deg``: the angle the estimate moves the Sun in the body, per
+    the per-sample formula; blind to a rotation about the Sun line, which the knowledge
+    error sees."""
+    from flightsw.ads.quaternion import attitude_matrix
+    from tools.sim.closed_loop import _Series
+
+    rng = np.random.default_rng(7)
+    q = rng.normal(size=(40, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q_est = np.roll(q, 1, axis=0)
+    sun = rng.normal(size=(40, 3)) * 3.0  # not unit: the formula normalises
+    series = _Series()
+    series.q, series.q_est, series.sun = list(q), list(q_est), list(sun)
+    want = []
+    for a, b, s in zip(q_est, q, sun, strict=True):
+        u, v = attitude_matrix(a) @ s, attitude_matrix(b) @ s
+        want.append(
+            math.degrees(math.acos(np.clip(u @ v / np.linalg.norm(u) / np.linalg.norm(v), -1, 1)))
+        )
+    assert np.allclose(series.sun_knowledge, want, atol=1e-7)
+    # 20° about the Sun line: the knowledge is 20° off, the Sun in the body not at all
+    s_eci = sun[0] / np.linalg.norm(sun[0])
+    turned = multiply(q[0], from_axis_angle(s_eci, math.radians(20.0)))
+    series.q, series.q_est, series.sun = [q[0]], [turned], [sun[0]]
+    assert series.knowledge[0] == pytest.approx(20.0, abs=1e-6)
+    assert series.sun_knowledge[0] == pytest.approx(0.0, abs=1e-5)
+
+
 def test_the_report_sees_the_rotation_about_the_sun_line_that_the_pointing_does_not():
     from types import SimpleNamespace
 

@@ -419,6 +419,17 @@ def _body_to_eci(q: np.ndarray, v_body: np.ndarray) -> np.ndarray:
     )
 
 
+def _eci_to_body_rows(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``A(q) v`` row by row, for scalar-last quaternions ``q`` (N, 4) and vectors ``v``
+    (N, 3): ``(q₄² − |e|²) v + 2 e (e·v) − 2 q₄ (e × v)``."""
+    e, q4 = q[:, :3], q[:, 3:4]
+    return (
+        (q4**2 - np.sum(e * e, axis=1, keepdims=True)) * v
+        + 2 * e * np.sum(e * v, axis=1, keepdims=True)
+        - 2 * q4 * np.cross(e, v)
+    )
+
+
 def _unit_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angles between rows of unit vectors."""
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1.0, 1.0)))
@@ -486,6 +497,17 @@ class _Series:
         dot = np.abs(np.sum(np.array(self.q_est) * np.array(self.q), axis=1))
         return np.degrees(2 * np.arctan2(np.sqrt(np.maximum(0.0, 1 - dot * dot)), dot))
 
+    @property
+    def sun_knowledge(self) -> np.ndarray:
+        """The angle between the Sun's direction in the body at the estimate and at the
+        truth, per tick (NaN without an estimate): the part of the knowledge error that
+        moves the Sun in the body, which sun pointing follows; a rotation about the Sun
+        line leaves it 0."""
+        q, q_est = np.array(self.q), np.array(self.q_est)
+        sun = np.array(self.sun)
+        sun = sun / np.linalg.norm(sun, axis=1, keepdims=True)
+        return _unit_angle_deg(_eci_to_body_rows(q_est, sun), _eci_to_body_rows(q, sun))
+
     def as_dict(self) -> dict:
         return {
             "t": self.t,
@@ -533,6 +555,7 @@ class _Series:
             pointing["photo"] = error_stats(cam_err[in_photo])
         knowledge = np.array(self.knowledge)
         judged_k = np.isfinite(knowledge) & np.isin(mode, ["PS", "CAM"])
+        sun_knowledge = self.sun_knowledge
         end = float(t[-1]) if len(t) else 0.0
         judging = {
             "detumble_time_s": f"from entering DT to the body rate staying below "
@@ -544,6 +567,9 @@ class _Series:
             "pointing_error_deg.photo": "CAM samples inside the photo window",
             "ps_roll_deg": "the PS samples judged for pointing",
             "knowledge_error_deg": "every PS and CAM sample with an estimate",
+            "sun_knowledge_error_deg": "the Sun's direction in the body, at the estimate "
+            "against the truth: every PS and CAM sample with an estimate, in sunlight and "
+            "in eclipse",
         }
         reasons: dict[str, str] = {}
         if detumble_time is None:
@@ -575,6 +601,16 @@ class _Series:
             reasons["ps_roll_deg"] = reasons.get("pointing_error_deg.sunlit", "no PS samples")
         if not judged_k.any():
             reasons["knowledge_error_deg"] = "never in PS or CAM with an estimate"
+        sun_k = {
+            light: error_stats(sun_knowledge[judged_k & (sunlit if light == "sunlit" else ~sunlit)])
+            for light in ("sunlit", "eclipse")
+        }
+        for light, stats in sun_k.items():
+            if stats is None:
+                reasons[f"sun_knowledge_error_deg.{light}"] = (
+                    f"no PS or CAM sample with an estimate in "
+                    f"{'sunlight' if light == 'sunlit' else light}"
+                )
         return {
             "scenario": name,
             "duration_s": duration,
@@ -584,6 +620,7 @@ class _Series:
             "pointing_error_deg": pointing,
             "ps_roll_deg": roll,
             "knowledge_error_deg": error_stats(knowledge[judged_k]),
+            "sun_knowledge_error_deg": sun_k,
             "mode_timeline": timeline,
             "transitions": transitions,
             "modes_visited": sorted(set(self.mode)),
