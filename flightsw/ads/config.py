@@ -171,9 +171,10 @@ class ProcessingConfig:
     # of a few 1e-3 A·m², 3e-9 (docs/honest_truth.md, "Narrow in eclipse only"). None (the
     # default): the same as unmodelled_torque_nm. Set to 3e-9, TS5.3c's eclipses drift
     # less (eclipse RMS from the first fix 5.02° → 4.66° at p95 over 30 dispersed runs,
-    # none lost), but sun pointing's knowledge of the rotation about the Sun line got
-    # worse (its p95 6.6° → 9.8°, sunlit pointing p95 12.7° → 14.4°), so it is left for a
-    # team whose own campaigns show it safe.
+    # none lost), but sun pointing got worse (knowledge p95 6.6° → 9.8°, sunlit pointing
+    # p95 12.7° → 14.4°), and steered by the truth, on the same trajectories, the Sun's
+    # direction in eclipse is worse on some seeds (its max 12.3° → 18.9° at p95 over 15),
+    # so it is left for a team whose own campaigns show it safe.
     eclipse_torque_nm: float | None = None
     # ... plus, there, the coils' torque's share: their gain as built against the design's,
     # 1σ relative (±5 %, uniform: 2.9 %), times the torque they make that tick.
