@@ -206,12 +206,19 @@ def kill(
 ) -> dict:
     """``kills`` SIGKILLs of a busy worker, each ``into_run_s`` into a run and
     ``between_s`` apart; the stored figures against the serial ones."""
+    import dask
     from distributed import Client, LocalCluster
 
     serial, _ = _serial(scenario, range(runs), settings)
     done: list[int] = []
+    tries = kills + 2  # every kill may land on the same run: it must still not fail
     with tempfile.TemporaryDirectory() as tmp:
-        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True)
+        # The scheduler takes its allowed failures when it starts: a cluster started here
+        # and handed to the campaign by address keeps Dask's default of 3 otherwise, and
+        # three kills of the one run that the restarted worker picks up again fail it
+        # (seen once in the test below, on a busy machine).
+        with dask.config.set({"distributed.scheduler.allowed-failures": tries - 1}):
+            cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True)
         try:
             with Client(cluster) as client:
 
@@ -234,7 +241,7 @@ def kill(
                     tmp,
                     settings=settings,
                     scheduler=cluster.scheduler_address,
-                    tries=kills + 2,
+                    tries=tries,
                 )
                 thread.join(timeout=60)
         finally:
