@@ -231,18 +231,25 @@ def test_an_ads_setting_reaches_the_closed_loop_s_flight_software_checked_as_an_
     from tools.sim import SCENARIOS
 
     for bad, why in (
-        ("no_such_setting=1", "an \\[ads\\] setting"),
+        ("no_such_setting=1", "unknown key"),
         ("eclipse_torque_nm", "NAME=VALUE"),
-        ("eclipse_torque_nm=1.0", "eclipse_torque_nm"),  # outside its bounds
-        ("eclipse_torque_nm=[1", "not a TOML value"),
+        ("eclipse_torque_nm=1.0", "eclipse_torque_nm = 1.0: expected a number"),  # bounds
+        ("eclipse_torque_nm=[1", "eclipse_torque_nm = '\\[1': expected a number"),
     ):
         with pytest.raises(CampaignError, match=why):
             sim_args("sun-pointing", 0, (("ads", bad),))
     with pytest.raises(CampaignError, match="--ads"):
         sim_args("ts5.3c", 0, (("ads", "eclipse_torque_nm=3e-9"),))
-    settings = (("ads", "eclipse_torque_nm=3e-9"), ("ads", "coil_gain_sigma=0.05"))
+    settings = (
+        ("ads", "eclipse_torque_nm=3e-9"),
+        ("ads", "coil_gain_sigma=0.05"),
+        ("ads", "blacklist.sun=[1]"),  # an upload's dotted name sets its table
+    )
     args = sim_args("sun-pointing", 0, (*settings, ("duration", "5")))
-    assert args.ads == [("eclipse_torque_nm", 3e-9), ("coil_gain_sigma", 0.05)]
+    assert args.ads[:2] == [("eclipse_torque_nm", 3e-9), ("coil_gain_sigma", 0.05)]
+    assert args.ads[2][0] == "blacklist" and args.ads[2][1].sun == frozenset({1})
     report = SCENARIOS["sun-pointing"](args)
     flown = report["conditions"]["flight_settings"]
     assert flown["eclipse_torque_nm"] == 3e-9 and flown["coil_gain_sigma"] == 0.05
+    assert flown["blacklist"]["sun"] == [1]  # in the configuration file's form
+    json.dumps(report)  # what --json writes

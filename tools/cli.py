@@ -42,30 +42,19 @@ def _drag_density(text: str) -> float:
 
 def _ads_setting(text: str) -> tuple[str, object]:
     """``NAME=VALUE``: one setting of the flight software's ``[ads]`` (docs/configuration.md),
-    the value in TOML, checked as the flight software checks an upload of it."""
-    import dataclasses
-    import tomllib
-
-    from flightsw.ads.config import ConfigError, ProcessingConfig
+    the value in TOML, checked by the upload path (:func:`flightsw.config.with_value`)."""
+    from flightsw.config import AdcsConfig, ConfigError, with_value
 
     name, sep, raw = text.partition("=")
     name = name.strip()
-    fields = {f.name for f in dataclasses.fields(ProcessingConfig)}
-    if not sep or name not in fields:
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: expected NAME=VALUE with NAME an [ads] setting (docs/configuration.md)"
-        )
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE, NAME an [ads] setting")
     try:
-        value = tomllib.loads(f"v = {raw.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
-        raise argparse.ArgumentTypeError(f"{text!r}: {raw.strip()!r} is not a TOML value") from None
-    if isinstance(value, list):
-        value = tuple(value)
-    try:
-        dataclasses.replace(ProcessingConfig(), **{name: value})
-    except (ConfigError, TypeError, ValueError) as exc:
+        uploaded = with_value(AdcsConfig(), f"ads.{name}", raw.strip())
+    except ConfigError as exc:
         raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
-    return name, value
+    setting = name.partition(".")[0]  # blacklist.sun sets the blacklist
+    return setting, getattr(uploaded.ads, setting)
 
 
 def _positive_float(text: str) -> float:

@@ -38,7 +38,7 @@ import numpy as np
 from flightsw.adcs_thread import AdcsThread
 from flightsw.ads.pipeline import AdsOutput
 from flightsw.ads.quaternion import conjugate, multiply
-from flightsw.config import ControlConfig
+from flightsw.config import ControlConfig, to_dict
 from flightsw.guidance import Guidance
 from flightsw.hkstore import HousekeepingStore, integrity_ok
 from flightsw.pic_client import PicClient
@@ -284,6 +284,7 @@ def report(
             "memory": memory.report(),
         }
     cal = built.calibration
+    flown_ads = to_dict(built.obc)["ads"]
     result["conditions"] = {
         "seed": setup.seed,
         "law": setup.law,
@@ -306,7 +307,8 @@ def report(
             "residual_dipole_am2": list(cal.calibrated_am2),
             "unmodelled_torque_nm": cal.unmodelled_torque_nm,
             "calibration_error": setup.calibration_error,
-            **dict(setup.ads_options),
+            # the [ads] settings the run changed, as the flight software's file states them
+            **{name: flown_ads.get(name) for name in setup.ads_options},
         },
     }
     if setup.truth == "dispersed":
@@ -409,24 +411,15 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _body_to_eci(q: np.ndarray, v_body: np.ndarray) -> np.ndarray:
-    """``A(q)ᵀ v`` for rows of scalar-last quaternions ``q`` (N, 4):
-    ``(q₄² − |e|²) v + 2 e (e·v) + 2 q₄ (e × v)``."""
+    """``A(q)ᵀ v`` for rows of scalar-last quaternions ``q`` (N, 4) and one vector ``v``
+    or one per row (N, 3): ``(q₄² − |e|²) v + 2 e (e·v) + 2 q₄ (e × v)``. With ``q``'s
+    conjugate it is ``A(q) v``, ECI to body."""
     e, q4 = q[:, :3], q[:, 3:4]
+    e_dot_v = e @ v_body if v_body.ndim == 1 else np.sum(e * v_body, axis=1)
     return (
         (q4**2 - np.sum(e * e, axis=1, keepdims=True)) * v_body
-        + 2 * e * (e @ v_body)[:, None]
+        + 2 * e * e_dot_v[:, None]
         + 2 * q4 * np.cross(e, v_body)
-    )
-
-
-def _eci_to_body_rows(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``A(q) v`` row by row, for scalar-last quaternions ``q`` (N, 4) and vectors ``v``
-    (N, 3): ``(q₄² − |e|²) v + 2 e (e·v) − 2 q₄ (e × v)``."""
-    e, q4 = q[:, :3], q[:, 3:4]
-    return (
-        (q4**2 - np.sum(e * e, axis=1, keepdims=True)) * v
-        + 2 * e * np.sum(e * v, axis=1, keepdims=True)
-        - 2 * q4 * np.cross(e, v)
     )
 
 
@@ -503,10 +496,11 @@ class _Series:
         truth, per tick (NaN without an estimate): the part of the knowledge error that
         moves the Sun in the body, which sun pointing follows; a rotation about the Sun
         line leaves it 0."""
-        q, q_est = np.array(self.q), np.array(self.q_est)
+        conjugate_rows = np.array([-1.0, -1.0, -1.0, 1.0])
+        q, q_est = np.array(self.q) * conjugate_rows, np.array(self.q_est) * conjugate_rows
         sun = np.array(self.sun)
         sun = sun / np.linalg.norm(sun, axis=1, keepdims=True)
-        return _unit_angle_deg(_eci_to_body_rows(q_est, sun), _eci_to_body_rows(q, sun))
+        return _unit_angle_deg(_body_to_eci(q_est, sun), _body_to_eci(q, sun))
 
     def as_dict(self) -> dict:
         return {
@@ -602,8 +596,8 @@ class _Series:
         if not judged_k.any():
             reasons["knowledge_error_deg"] = "never in PS or CAM with an estimate"
         sun_k = {
-            light: error_stats(sun_knowledge[judged_k & (sunlit if light == "sunlit" else ~sunlit)])
-            for light in ("sunlit", "eclipse")
+            light: error_stats(sun_knowledge[judged_k & lit])
+            for light, lit in (("sunlit", sunlit), ("eclipse", ~sunlit))
         }
         for light, stats in sun_k.items():
             if stats is None:
