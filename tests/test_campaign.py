@@ -114,6 +114,31 @@ def test_workers_killed_mid_campaign_lose_no_run_and_change_no_figure():
     assert result["stored"] == result["identical"] == result["seeds"] == 8
 
 
+def test_a_result_lost_after_its_run_is_computed_again_not_stored_failed(tmp_path, monkeypatch):
+    """A worker killed after a run and before its result is fetched makes Dask's gather
+    fail in the client (seen in CI: a RuntimeError from its event loop). That run is
+    submitted again: every seed stored once, ok, with the serial run's figures. Here the
+    client's first fetch of seed 1's result fails as it did; the race itself cannot be
+    timed from a test."""
+    from distributed import Future
+
+    fetch = Future.result
+    failed = []
+
+    def lost_once(self, *args, **kwargs):
+        if self.key.endswith("-1") and not failed:
+            failed.append(self.key)
+            raise RuntimeError("<asyncio.locks.Event …> is bound to a different event loop")
+        return fetch(self, *args, **kwargs)
+
+    monkeypatch.setattr(Future, "result", lost_once)
+    counts = campaign.run_campaign(SCENARIO, 3, tmp_path, settings=SHORT, workers=2)
+    assert failed and counts == {"stored_before": 0, "ok": 3, "failed": 0}
+    rows = stored(tmp_path)
+    assert sorted(rows) == [0, 1, 2] and {status for status, _ in rows.values()} == {"ok"}
+    assert rows[1][1] == serial(1)
+
+
 def test_the_report_gives_percentiles_goals_worst_seeds_and_the_rerun_command(tmp_path, capsys):
     campaign.run_campaign(SCENARIO, 4, tmp_path, settings=SHORT, workers=2)
     report = campaign.report(tmp_path, ["attitude_error_deg.all.rms<1e9", "duration_s<10"])

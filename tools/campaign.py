@@ -462,15 +462,41 @@ def run_campaign(
             progress = _RunCounter(len(todo), progress_every_s, log)
             pending = as_completed(futures)
             del futures  # a stored result is released, not recomputed when its worker dies
+            lost: dict[int, int] = {}
             for future in pending:
+                seed = seed_of[future.key]
                 try:
                     row = future.result()
                 except (KilledWorker, CommClosedError) as exc:  # it took workers down
                     row = {
-                        "seed": seed_of[future.key],
-                        "settings": [list(s) for s in plan.settings_for(seed_of[future.key])],
+                        "seed": seed,
+                        "settings": [list(s) for s in plan.settings_for(seed)],
                         "status": "failed",
                         "error": f"{type(exc).__name__}: killed {tries} workers: {exc}",
+                    }
+                except Exception as exc:  # noqa: BLE001 - the run itself never raises (run_one)
+                    # Its result was lost on the way here: a worker killed after the run and
+                    # before the result was fetched leaves Dask's gather failing (seen as a
+                    # RuntimeError from its event loop). The run is submitted again.
+                    lost[seed] = lost.get(seed, 0) + 1
+                    future.release()
+                    if lost[seed] < tries:
+                        again = client.submit(
+                            run,
+                            scenario,
+                            seed,
+                            plan.settings_for(seed),
+                            key=f"{plan.digest}-{seed}-again-{lost[seed]}",
+                            pure=False,
+                        )
+                        seed_of[again.key] = seed
+                        pending.add(again)
+                        continue
+                    row = {
+                        "seed": seed,
+                        "settings": [list(s) for s in plan.settings_for(seed)],
+                        "status": "failed",
+                        "error": f"{type(exc).__name__}: its result lost {tries} times: {exc}",
                     }
                 store.add(row)
                 future.release()
