@@ -239,7 +239,15 @@ def test_an_ads_setting_reaches_the_closed_loop_s_flight_software_checked_as_an_
         with pytest.raises(CampaignError, match=why):
             sim_args("sun-pointing", 0, (("ads", bad),))
     with pytest.raises(CampaignError, match="--ads"):
-        sim_args("ts5.3c", 0, (("ads", "eclipse_torque_nm=3e-9"),))
+        sim_args("ts5.3c", 0, (("ads", "eclipse_torque_nm=3e-9"),))  # table 11.1's
+    with pytest.raises(CampaignError, match="--ads"):
+        sim_args("ts5.1a", 0, (("ads", "eclipse_torque_nm=3e-9"), ("truth", "dispersed")))
+    # A drawn truth's ts5 flies it too, stated beside the scenario's own settings.
+    drawn = sim_args(
+        "ts5.3a", 0, (("ads", "settled_torque_nm=3e-9"), ("truth", "dispersed"), ("duration", "3"))
+    )
+    ts5_flown = SCENARIOS["ts5.3a"](drawn)["conditions"]["flight_settings"]
+    assert ts5_flown["settled_torque_nm"] == 3e-9 and ts5_flown["operation"] == "tertiary"
     settings = (
         ("ads", "eclipse_torque_nm=3e-9"),
         ("ads", "coil_gain_sigma=0.05"),

@@ -318,6 +318,22 @@ def test_a_model_error_that_lasts_minutes_is_not_fitted_as_a_magnetometer_bias()
     assert correlated < 0.3 * white
 
 
+def _an_attitude_and_its_vectors():
+    """An attitude, a field and a sun direction in ECI, and both as the body sees them."""
+    q = np.array([0.1, 0.2, 0.3, 0.9]) / np.linalg.norm([0.1, 0.2, 0.3, 0.9])
+    b_eci, s_eci = np.array([1.0, 0.2, 0.3]), np.array([0.2, -0.9, 0.4])
+    a = attitude_matrix(q)
+    b_body, s_body = a @ b_eci / np.linalg.norm(b_eci), a @ s_eci / np.linalg.norm(s_eci)
+    return q, b_eci, s_eci, b_body, s_body
+
+
+def _rate_growth(ekf: Mekf) -> np.ndarray:
+    """How much one second's propagation at rest adds to the rates' variances: Q alone."""
+    before = np.diag(ekf.p[3:6, 3:6]).copy()
+    ekf.predict(1.0)
+    return np.diag(ekf.p[3:6, 3:6]) - before
+
+
 def test_the_rates_are_narrow_only_in_eclipse_once_the_filter_and_its_torques_have_settled():
     """Settled with the Sun out of view and its dipole and inertia learnt, the filter's
     rate noise is only what its states do not carry (``eclipse_torque_nm``); before it
@@ -330,15 +346,10 @@ def test_the_rates_are_narrow_only_in_eclipse_once_the_filter_and_its_torques_ha
 
     config = EkfConfig(q_rate=1e-10, q_rate_eclipse=1e-16, sigma_field=0.01, sigma_sun=0.01)
     ekf = Mekf(config)
-    q = np.array([0.1, 0.2, 0.3, 0.9]) / np.linalg.norm([0.1, 0.2, 0.3, 0.9])
-    b_eci, s_eci = np.array([1.0, 0.2, 0.3]), np.array([0.2, -0.9, 0.4])
-    a = attitude_matrix(q)
-    b_body, s_body = a @ b_eci / np.linalg.norm(b_eci), a @ s_eci / np.linalg.norm(s_eci)
+    q, b_eci, s_eci, b_body, s_body = _an_attitude_and_its_vectors()
 
     def rate_growth() -> np.ndarray:
-        before = np.diag(ekf.p[3:6, 3:6]).copy()
-        ekf.predict(1.0)  # at rest: the rates' covariance grows by Q alone
-        return np.diag(ekf.p[3:6, 3:6]) - before
+        return _rate_growth(ekf)
 
     loose, narrow = [1e-10] * 3, [1e-16] * 3
     ekf.initialise(q, np.zeros(3), p0_attitude=1e-4)
@@ -404,3 +415,62 @@ def test_the_rates_are_narrow_only_in_eclipse_once_the_filter_and_its_torques_ha
     unset.predict(1.0, torque, None, None, None)
     told.predict(1.0, torque, None, None, torque)
     assert np.array_equal(told.p, unset.p)
+
+
+def test_settled_rates_are_narrow_sunlit_or_not_and_an_acquisition_s_winner_reopens_them():
+    """``settled_torque_nm``: once settled and not a hypothesis of the acquisition, the
+    rates' noise is the narrow one with the Sun in view too, without waiting for the
+    parameters (the eclipse rule's wait does not apply); the hypothesis that wins the
+    acquisition flew with its torques held out of its covariance, so its rates' covariance
+    is opened again to the prior, uncorrelated, when it ends. Without the setting, the
+    winner keeps its covariance (every default figure unchanged)."""
+    from flightsw.ads.config import ProcessingConfig
+    from flightsw.ads.dynamics import PRINCIPAL_INERTIA
+    from flightsw.ads.pipeline import build_selector
+
+    config = EkfConfig(
+        q_rate=1e-10, q_rate_settled=1e-16, sigma_field=0.01, sigma_sun=0.01,
+        estimate_residual_dipole=True, estimate_inertia=True,
+    )  # fmt: skip
+    ekf = Mekf(config)
+    q, b_eci, s_eci, b_body, s_body = _an_attitude_and_its_vectors()
+
+    def rate_growth() -> np.ndarray:
+        return _rate_growth(ekf)
+
+    loose, narrow = [1e-10] * 3, [1e-16] * 3
+    ekf.initialise(q, np.zeros(3), p0_attitude=1e-4, acquiring=True)
+    for _ in range(40):
+        ekf.predict(1.0)  # at rest: the updates learn the rate through the propagation
+        ekf.update(b_body, b_eci, s_body, s_eci)
+    assert ekf.settled and not ekf.eclipse_torques_learnt()
+    assert rate_growth() == pytest.approx(loose, rel=1e-6)  # a hypothesis: loose
+    settled_p = ekf.p.copy()
+    assert np.abs(settled_p[3:6, :3]).max() > 0  # the rates correlated with the attitude
+    assert settled_p[3, 3] < 0.1 * config.p0_rate
+    ekf.end_acquisition()
+    assert np.array_equal(ekf.p[3:6, 3:6], np.eye(3) * config.p0_rate)
+    assert not ekf.p[3:6, :3].any() and not ekf.p[:3, 3:6].any()
+    assert not ekf.p[3:6, 6:].any() and not ekf.p[6:, 3:6].any()
+    assert np.array_equal(ekf.p[:3, :3], settled_p[:3, :3])  # the attitude's kept
+    assert np.array_equal(ekf.p[6:, 6:], settled_p[6:, 6:])  # and the parameters'
+    assert rate_growth() == pytest.approx(narrow, rel=1e-6)  # settled, the Sun in view
+    ekf.update(b_body, b_eci)  # eclipse
+    assert rate_growth() == pytest.approx(narrow, rel=1e-6)
+    ekf.initialise(q, np.zeros(3), p0_attitude=0.3)  # not settled: loose
+    assert rate_growth() == pytest.approx(loose, rel=1e-6)
+
+    plain = Mekf(dataclasses.replace(config, q_rate_settled=None))
+    plain.initialise(q, np.zeros(3), p0_attitude=1e-4, acquiring=True)
+    for _ in range(40):
+        plain.predict(1.0)
+        plain.update(b_body, b_eci, s_body, s_eci)
+    kept = plain.p.copy()
+    plain.end_acquisition()
+    assert np.array_equal(plain.p, kept)
+
+    built = build_selector(ProcessingConfig(unmodelled_torque_nm=3e-8, settled_torque_nm=3e-9))
+    j_min = float(np.min(PRINCIPAL_INERTIA))
+    assert built.ekf.config.q_rate_settled == pytest.approx(1e-16 + (3e-9 / j_min) ** 2)
+    assert built.ekf.config.q_rate_eclipse is None
+    assert build_selector(ProcessingConfig()).ekf.config.q_rate_settled is None

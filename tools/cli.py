@@ -447,8 +447,11 @@ def sim_option_error(args: argparse.Namespace) -> str | None:
 
     if args.drag_density is not None and args.scenario not in CLOSED_LOOP:
         return "--drag-density sets the flight software of a closed-loop scenario"
-    if args.ads and args.scenario not in CLOSED_LOOP:
-        return "--ads sets the flight software of a closed-loop scenario"
+    if args.ads and args.scenario not in CLOSED_LOOP and not drawn_ts5:
+        return (
+            "--ads sets the flight software of a closed-loop scenario, or of a ts5 "
+            "scenario (not ts5.1a) with --truth dispersed"
+        )
     if args.guidance is not None and args.scenario not in CLOSED_LOOP:
         return "--guidance is what a closed-loop scenario's PS and CAM steer by"
     return None
@@ -821,9 +824,10 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         type=_ads_setting,
         metavar="NAME=VALUE",
-        help="closed loop: set one [ads] setting of the flight software (repeatable; e.g. "
-        "eclipse_torque_nm=3e-9), shown in the JSON's conditions.flight_settings "
-        "(default: the flight defaults and the scenario's stated calibration)",
+        help="closed loop, or ts5 with --truth dispersed: set one [ads] setting of the "
+        "flight software (repeatable; e.g. settled_torque_nm=3e-9), shown in the JSON's "
+        "conditions.flight_settings (default: the flight defaults and the scenario's stated "
+        "calibration)",
     )
     sim.add_argument(
         "--guidance",

@@ -176,6 +176,14 @@ class ProcessingConfig:
     # direction in eclipse is worse on some seeds (its max 12.3° → 18.9° at p95 over 15),
     # so it is left for a team whose own campaigns show it safe.
     eclipse_torque_nm: float | None = None
+    # The same once the filter has settled, with the Sun in view or not, without waiting
+    # for the dipole and the inertia to learn; the rates' covariance is opened again when
+    # an acquisition ends (flightsw.ads.ekf.Mekf.end_acquisition). None (the default): not
+    # used; when set, eclipse_torque_nm is not. Steered by the truth, the loose noise is
+    # what lets the Sun's direction drift 10-14° in sun-pointing's eclipses (seeds 10, 6:
+    # 15.1° and 8.0° with the same noise and no dipole in the truth at all; 4.7° and 4.7°
+    # with the dipole and 1e-9 throughout). docs/honest_truth.md, "The rates' noise".
+    settled_torque_nm: float | None = None
     # ... plus, there, the coils' torque's share: their gain as built against the design's,
     # 1σ relative (±5 %, uniform: 2.9 %), times the torque they make that tick.
     coil_gain_sigma: float = 0.029
@@ -298,12 +306,14 @@ class ProcessingConfig:
             value = getattr(self, name)
             if not is_number_in(value, low, high):
                 raise ConfigError(f"{name} = {value!r}: expected a number in [{low}, {high}]")
-        if self.eclipse_torque_nm is not None and not is_number_in(
-            self.eclipse_torque_nm, 0.0, 1e-5
-        ):
+        for name in ("eclipse_torque_nm", "settled_torque_nm"):
+            value = getattr(self, name)
+            if value is not None and not is_number_in(value, 0.0, 1e-5):
+                raise ConfigError(f"{name} = {value!r}: expected a number in [0.0, 1e-05] or none")
+        if self.eclipse_torque_nm is not None and self.settled_torque_nm is not None:
             raise ConfigError(
-                f"eclipse_torque_nm = {self.eclipse_torque_nm!r}: expected a number in "
-                "[0.0, 1e-05] or none"
+                "eclipse_torque_nm and settled_torque_nm: set one (settled_torque_nm narrows "
+                "the rates in eclipse too)"
             )
         if self.field_sigma_deg is not None and not is_number_in(self.field_sigma_deg, 0.01, 30):
             raise ConfigError(f"field_sigma_deg = {self.field_sigma_deg!r}: expected 0.01-30")

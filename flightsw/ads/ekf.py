@@ -98,6 +98,13 @@ class EkfConfig:
     # minutes, wrongly, and the filter lost the attitude (180°); held out of the eclipse
     # instead, they left seeds 0, 3, 13 and 23 worse than the loose rates.
     narrow_when_learnt_to: float = 0.3
+    # ... or, when set, narrow whenever the filter has settled and is not one hypothesis
+    # of the acquisition, sunlit or not, without waiting for the parameters (q_rate_eclipse
+    # is then not used). A filter whose rates are loose where the Sun is in view learns its
+    # dipole and inertia from rates that follow the sun vector's errors, and trusts them
+    # in the eclipse that follows (sun pointing steered by the truth, seed 10: the Sun's
+    # direction 30° off in eclipse narrowed there only, 6° narrowed throughout).
+    q_rate_settled: float | None = None
     # ... to which the coils' torque adds its own gain error, 1σ relative (the coils as
     # built against their design, ±5 %): (σ·|n_coils|)² through J⁻¹, each tick. A loop
     # that drives the coils in eclipse makes torques of up to 3e-6 N·m, whose gain error
@@ -204,6 +211,9 @@ class Mekf:
         self.q_noise_eclipse = self.q_noise.copy()
         if c.q_rate_eclipse is not None:
             self.q_noise_eclipse[3:6, 3:6] = np.eye(3) * c.q_rate_eclipse
+        self.q_noise_settled = self.q_noise.copy()
+        if c.q_rate_settled is not None:
+            self.q_noise_settled[3:6, 3:6] = np.eye(3) * c.q_rate_settled
         # The states whose torques act in eclipse, with the trace of their prior.
         p0 = self._parameters_p0
         self._eclipse_priors = [
@@ -250,8 +260,18 @@ class Mekf:
         self.settled_for = 0
 
     def end_acquisition(self) -> None:
-        """This hypothesis won: learn the torque parameters from now on."""
+        """This hypothesis won: learn the torque parameters from now on. With the rates
+        narrow once settled (``q_rate_settled``), their covariance is opened again to its
+        prior, uncorrelated: the hypothesis flew with the dipole and the inertia held out
+        of it, so its rates gathered, unaccounted, what those torques did (0.12°/s after
+        the 120 s of a dispersed TS5.3a's bank), and narrow rates would hand that error
+        to the parameters as they begin to learn (the dipole at 19e-3 A·m², four times
+        the largest drawn, and the inertia at its clip, within a minute: seed 8)."""
         self.acquiring = False
+        if self.config.q_rate_settled is not None:
+            self.p[3:6, :] = 0.0
+            self.p[:, 3:6] = 0.0
+            self.p[3:6, 3:6] = np.eye(3) * self.config.p0_rate
 
     def drop(self) -> None:
         """Stop flying this filter (it diverged); :meth:`initialise` starts it again."""
@@ -329,9 +349,13 @@ class Mekf:
         phi = self.transition(dt, field_body_t, surface_force_n)
         q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
         self.q, self.w = np.array(q), np.array(w)
-        eclipse = not self.sun_in_view and self.settled and not self.acquiring
-        narrow = eclipse and c.q_rate_eclipse is not None and self.eclipse_torques_learnt()
-        q_noise = self.q_noise_eclipse if narrow else self.q_noise
+        settled = self.settled and not self.acquiring
+        if c.q_rate_settled is not None:
+            narrow, q_noise = settled, self.q_noise_settled if settled else self.q_noise
+        else:
+            eclipse = not self.sun_in_view and settled
+            narrow = eclipse and c.q_rate_eclipse is not None and self.eclipse_torques_learnt()
+            q_noise = self.q_noise_eclipse if narrow else self.q_noise
         if narrow and coil_torque_nm is not None and c.coil_gain_sigma > 0.0:
             size = c.coil_gain_sigma * float(norm(coil_torque_nm))
             q_noise = q_noise.copy()

@@ -136,7 +136,8 @@ def build_selector(
     """A selector whose deterministic weights and EKF noise follow the configured errors:
     ``a_i ∝ 1/σ_i²`` (Markley's weights) and ``R = diag(σ_b², σ_s²)`` (eq. 11.32); the rate
     process noise of Q (eq. 11.31) grows by the unmodelled torque's ``(σ_τ/J_min)²``, by
-    the eclipse torque's once the filter has settled with the Sun out of view."""
+    the eclipse torque's once the filter has settled with the Sun out of view, or by the
+    settled torque's once it has settled at all."""
     sb, ss = math.radians(config.field_sigma()), math.radians(config.sun_sigma_deg)
     sun_weight = (1 / ss**2) / (1 / sb**2 + 1 / ss**2)
     base = ekf_config or EkfConfig()
@@ -145,6 +146,9 @@ def build_selector(
     q_rate_eclipse = None
     if config.eclipse_torque_nm is not None:
         q_rate_eclipse = base.q_rate + (config.eclipse_torque_nm / j_min) ** 2
+    q_rate_settled = None
+    if config.settled_torque_nm is not None:
+        q_rate_settled = base.q_rate + (config.settled_torque_nm / j_min) ** 2
     ekf = EkfConfig(
         **{
             **base.__dict__,
@@ -152,6 +156,7 @@ def build_selector(
             "sigma_sun": ss,
             "q_rate": q_rate,
             "q_rate_eclipse": q_rate_eclipse,
+            "q_rate_settled": q_rate_settled,
             "estimate_residual_dipole": config.estimate_residual_dipole,
             "estimate_centre_of_mass": config.estimate_centre_of_mass,
             "estimate_inertia": config.estimate_inertia,
@@ -360,8 +365,9 @@ class AttitudeDetermination:
         if field_for_torque is None and a_believed is not None:  # kept out: the model's
             field_for_torque = a_believed @ refs.field_eci_t
         torque = coil_torque_body(readings, field_for_torque, c.residual_dipole_am2)  # eq. 11.18
-        coils = None  # the coils' part alone: only the narrow noise of an eclipse needs it
-        if c.eclipse_torque_nm is not None and c.coil_gain_sigma > 0.0:
+        coils = None  # the coils' part alone: only a narrow noise needs it
+        narrowed = c.eclipse_torque_nm is not None or c.settled_torque_nm is not None
+        if narrowed and c.coil_gain_sigma > 0.0:
             coils = coil_torque_body(readings, field_for_torque)
         if actuator_torque_body is not None:
             torque = torque + actuator_torque_body

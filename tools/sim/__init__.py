@@ -38,6 +38,7 @@ def _ts5(name: str) -> Callable[[argparse.Namespace], dict]:
                 dispersions=args.truth_dispersions,
                 ground_dipole_error=args.ground_dipole_error,
                 start_rule=args.start,
+                ads_options=dict(args.ads or []),
             )
         return function(seed=args.seed, duration=args.duration, **kwargs)
 

@@ -343,6 +343,7 @@ def run_pipeline(
     year: int | None = None,
     ground_dipole_error: float | None = None,
     start_rule: str | None = None,
+    ads_options: dict | None = None,
 ) -> dict:
     """``faults``: a :mod:`fakes.faults` SPEC between the board and the OBC;
     ``blacklist``: sensors ground has blacklisted (S2.2).
@@ -364,7 +365,10 @@ def run_pipeline(
 
     ``start_rule`` (a drawn truth): ``drawn`` (or None) starts at the drawn instant, ``sunlit``
     where the first :data:`SUNLIT_START_S` (or the whole run, if shorter) are sunlit
-    (:func:`sunlit_start`); the TLE stays the drawn one, so its age grows by the move."""
+    (:func:`sunlit_start`); the TLE stays the drawn one, so its age grows by the move.
+
+    ``ads_options`` (a drawn truth): ``[ads]`` settings to fly instead of the defaults,
+    named in the JSON's ``conditions.flight_settings`` with the others."""
     wall = time.perf_counter()
     duration = DURATION if duration is None else duration
     drawn = None
@@ -426,6 +430,10 @@ def run_pipeline(
         if truth != "dispersed":
             raise ValueError("a ground calibration of the dipole needs --truth dispersed")
         settings |= ground_dipole_settings(cfg, seed, ground_dipole_error)
+    if ads_options:
+        if truth != "dispersed":
+            raise ValueError("[ads] settings of a ts5 scenario need --truth dispersed")
+        settings |= ads_options
     processing = dataclasses.replace(ProcessingConfig(), **settings)
     by_hand = {k: _as_json(v) for k, v in settings.items()}
     selector_cfg = SelectorConfig(operation=operation)
