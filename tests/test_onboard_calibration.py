@@ -15,7 +15,7 @@ from fakes.world.vec import body_from_inertial
 from flightsw.ads.ekf import EkfConfig, Mekf
 from flightsw.ads.magcal import MagnetometerCalibration, solve
 from flightsw.ads.models.albedo import SunSensorGains
-from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_angle
+from flightsw.ads.quaternion import angle_between, attitude_matrix, from_axis_angle, multiply
 from hal.icd import board as hw
 
 D_TRUE = np.array([[0.02, 0.005, -0.003], [0.005, -0.015, 0.004], [-0.003, 0.004, 0.01]])
@@ -474,3 +474,31 @@ def test_settled_rates_are_narrow_sunlit_or_not_and_an_acquisition_s_winner_reop
     assert built.ekf.config.q_rate_settled == pytest.approx(1e-16 + (3e-9 / j_min) ** 2)
     assert built.ekf.config.q_rate_eclipse is None
     assert build_selector(ProcessingConfig()).ekf.config.q_rate_settled is None
+
+
+def test_the_inertia_s_overall_size_is_held_where_asked_its_shape_still_learnt():
+    """``inertia_scale_held``: the three moments' states learn only what leaves their sum
+    alone (the inertia's shape); without it their sum moves too."""
+
+    def learnt(held: bool) -> np.ndarray:
+        config = EkfConfig(
+            sigma_field=0.01, sigma_sun=0.01, estimate_inertia=True, learn_after_settled_s=0,
+            inertia_scale_held=held,
+        )  # fmt: skip
+        ekf = Mekf(config)
+        q, b_eci, s_eci, b_body, s_body = _an_attitude_and_its_vectors()
+        ekf.initialise(q, np.array([0.02, -0.03, 0.04]), p0_attitude=1e-4)
+        wrong = np.array([0.0, 0.0, 0.01, 1.0]) / np.linalg.norm([0.0, 0.0, 0.01, 1.0])
+        for _ in range(60):  # turning, so that the gyroscopic term reaches the moments
+            ekf.predict(1.0, np.array([1e-7, -2e-7, 5e-8]))
+            a = attitude_matrix(multiply(wrong, ekf.q))  # the truth a little off the estimate
+            ekf.update(
+                a @ b_eci / np.linalg.norm(b_eci), b_eci, a @ s_eci / np.linalg.norm(s_eci), s_eci
+            )
+        assert ekf.settled
+        return ekf.delta.copy()
+
+    free, held = learnt(False), learnt(True)
+    assert abs(free[:3].sum()) > 1e-4  # the size moves when free
+    assert abs(held[:3].sum()) < 1e-12  # held
+    assert np.abs(held[:3]).max() > 1e-4  # while the shape learns

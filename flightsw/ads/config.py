@@ -197,6 +197,13 @@ class ProcessingConfig:
     inertia_uncertainty: float = 0.10
     # The EKF estimates the inertia's error as six states (flightsw.ads.ekf.EkfConfig).
     estimate_inertia: bool = True
+    # The inertia's overall size held at the design's, only its shape learnt: with the
+    # coils idle the size cannot be told from the dipole's (the body turns by τ/J, the
+    # gravity gradient grows with J too), and narrow rates let the two run off together
+    # (TS5.3a dispersed seed 18 with settled_torque_nm: the moments to their +50 % clip,
+    # the dipole to 2.1× the truth). Off by default (docs/honest_truth.md, "The rates'
+    # noise").
+    inertia_scale_held: bool = False
     # The EKF estimates the magnetometer's mounting rotation against the body (three states,
     # learnt in sunlight): what on-board calibration cannot see (flightsw.ads.ekf). Off by
     # default: in the sun-pointing loop they lost the attitude (dispersed seed 11: 126°
@@ -333,6 +340,7 @@ class ProcessingConfig:
             "estimate_residual_dipole",
             "estimate_centre_of_mass",
             "estimate_inertia",
+            "inertia_scale_held",
             "estimate_mag_alignment",
             "plausibility",
             "auto_exclude",

@@ -147,6 +147,10 @@ class EkfConfig:
     # from the first settled update. 120 rather than 300: a longer wait leaves a first
     # eclipse that comes soon after the start to be flown on the design inertia.
     learn_after_settled_s: int = 120
+    # The inertia's overall size (the sum of the three moments' states) held at the
+    # design's, only its shape learnt. Where the coils are idle it cannot be told from the
+    # dipole's size: the body turns by τ/J and the gravity gradient grows with J as well.
+    inertia_scale_held: bool = False
     # The magnetometer's mounting rotation against the body as three states (rad).
     estimate_mag_alignment: bool = False
     p0_mag_alignment: float = math.radians(1.0) ** 2  # initial variance per axis (1° mounting)
@@ -449,6 +453,9 @@ class Mekf:
             k[STATE_SIZE:] = 0.0
         elif self.inertia_states is not None and self.settled_for < c.learn_after_settled_s:
             k[self.inertia_states] = 0.0
+        elif self.inertia_states is not None and c.inertia_scale_held:
+            moments = slice(self.inertia_states.start, self.inertia_states.start + 3)
+            k[moments] -= k[moments].mean(axis=0)  # the three moments' sum is not learnt
         # Held out, the rotation has no columns in H and no correlations in P: no gain.
         if self.alignment_states is not None and not self.aligning:
             if learning and sun_body is not None:

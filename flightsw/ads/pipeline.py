@@ -160,6 +160,7 @@ def build_selector(
             "estimate_residual_dipole": config.estimate_residual_dipole,
             "estimate_centre_of_mass": config.estimate_centre_of_mass,
             "estimate_inertia": config.estimate_inertia,
+            "inertia_scale_held": config.inertia_scale_held,
             "p0_inertia": config.inertia_uncertainty**2,
             "p0_residual_dipole": config.residual_dipole_sigma_am2**2,
             "estimate_mag_alignment": config.estimate_mag_alignment,
