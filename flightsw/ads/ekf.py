@@ -100,10 +100,10 @@ class EkfConfig:
     narrow_when_learnt_to: float = 0.3
     # ... or, when set, narrow whenever the filter has settled and is not one hypothesis
     # of the acquisition, sunlit or not, without waiting for the parameters (q_rate_eclipse
-    # is then not used). A filter whose rates are loose where the Sun is in view learns its
-    # dipole and inertia from rates that follow the sun vector's errors, and trusts them
-    # in the eclipse that follows (sun pointing steered by the truth, seed 10: the Sun's
-    # direction 30° off in eclipse narrowed there only, 6° narrowed throughout).
+    # is then not used). Narrowed in eclipse only, the eclipses of sun pointing steered by
+    # the truth were worse than narrowed throughout (seed 10: the Sun's direction 30° off
+    # against 6°; the reading, not traced: parameters learnt on the loose rates of the
+    # sunlit arcs, then trusted on narrow ones).
     q_rate_settled: float | None = None
     # ... to which the coils' torque adds its own gain error, 1σ relative (the coils as
     # built against their design, ±5 %): (σ·|n_coils|)² through J⁻¹, each tick. A loop
