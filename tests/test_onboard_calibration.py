@@ -403,7 +403,7 @@ def test_the_rates_are_narrow_only_in_eclipse_once_the_filter_and_its_torques_ha
     assert built.ekf.config.coil_gain_sigma == 0.029
     unset = build_selector(ProcessingConfig(eclipse_torque_nm=None)).ekf  # one noise throughout
     assert unset.config.q_rate_eclipse is None
-    assert np.array_equal(unset.q_noise_eclipse, unset.q_noise)
+    assert np.array_equal(unset.q_noise_narrow, unset.q_noise)
     unset.initialise(q, np.zeros(3), p0_attitude=1e-4)
     for _ in range(40):
         unset.update(b_body, b_eci, s_body, s_eci)

@@ -324,7 +324,7 @@ def test_the_mean_dipole_over_a_second_is_the_laws_and_the_obc_books_it():
     that the mean over the second (what turns the body) is the law's dipole, and the OBC's
     torque (eq. 11.18) from the housekeeping current is that mean, not the driven one."""
     from flightsw.ads.config import ProcessingConfig
-    from flightsw.ads.pipeline import coil_torque_body
+    from flightsw.ads.pipeline import coil_torques_body
     from flightsw.ads.processing import calibrate_frame
 
     board = Board(pointing_law=COIL_LAW)
@@ -334,9 +334,10 @@ def test_the_mean_dipole_over_a_second_is_the_laws_and_the_obc_books_it():
     mean = board.firmware.mean_coil_dipole(t0, t0 + 1.0)
     assert np.allclose(mean, COIL_LAW.m, rtol=1e-9)
     b = np.array([20e-6, -30e-6, 10e-6])
-    booked = coil_torque_body(calibrate_frame(hk, ProcessingConfig()), b)
+    booked, coils = coil_torques_body(calibrate_frame(hk, ProcessingConfig()), b)
     # Within the current sense's resolution (0.15 % at this current); the window is 2 %.
     assert np.allclose(booked, np.cross(COIL_LAW.m, b), rtol=5e-3, atol=0)
+    assert np.array_equal(coils, booked)  # no residual dipole: all of it is the coils'
 
 
 def test_in_the_modes_without_control_the_current_senses_noise_is_not_booked_as_torque():
@@ -344,11 +345,11 @@ def test_in_the_modes_without_control_the_current_senses_noise_is_not_booked_as_
     0.12 mA, 2e-9 N·m in the field, ten times the gravity gradient), which the OBC must not
     take for current; the satellite's own dipole still turns it. PS books what they read."""
     from flightsw.ads.config import ProcessingConfig
-    from flightsw.ads.pipeline import coil_torque_body
+    from flightsw.ads.pipeline import coil_torques_body
     from flightsw.ads.processing import calibrate_frame
 
     def torque(frame, *args):
-        return coil_torque_body(calibrate_frame(frame, ProcessingConfig()), *args)
+        return coil_torques_body(calibrate_frame(frame, ProcessingConfig()), *args)[0]
 
     board = Board()
     board.boot(p.Mode.FS)

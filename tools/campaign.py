@@ -463,17 +463,17 @@ def run_campaign(
             pending = as_completed(futures)
             del futures  # a stored result is released, not recomputed when its worker dies
             lost: dict[int, int] = {}
+
+            def failed(seed: int, error: str) -> dict:  # a run's row without its figures
+                settings = [list(s) for s in plan.settings_for(seed)]
+                return {"seed": seed, "settings": settings, "status": "failed", "error": error}
+
             for future in pending:
                 seed = seed_of[future.key]
                 try:
                     row = future.result()
                 except (KilledWorker, CommClosedError) as exc:  # it took workers down
-                    row = {
-                        "seed": seed,
-                        "settings": [list(s) for s in plan.settings_for(seed)],
-                        "status": "failed",
-                        "error": f"{type(exc).__name__}: killed {tries} workers: {exc}",
-                    }
+                    row = failed(seed, f"{type(exc).__name__}: killed {tries} workers: {exc}")
                 except Exception as exc:  # noqa: BLE001 - the run itself never raises (run_one)
                     # Its result was lost on the way here: a worker killed after the run and
                     # before the result was fetched leaves Dask's gather failing (seen as a
@@ -492,12 +492,8 @@ def run_campaign(
                         seed_of[again.key] = seed
                         pending.add(again)
                         continue
-                    row = {
-                        "seed": seed,
-                        "settings": [list(s) for s in plan.settings_for(seed)],
-                        "status": "failed",
-                        "error": f"{type(exc).__name__}: its result lost {tries} times: {exc}",
-                    }
+                    why = f"{type(exc).__name__}: its result lost {tries} times: {exc}"
+                    row = failed(seed, why)
                 store.add(row)
                 future.release()
                 counts[row["status"]] += 1

@@ -212,12 +212,12 @@ class Mekf:
         self._inertia_from: np.ndarray | None = None  # the δ the inertia was built from
         self.p = self._p0(c.p0_attitude)
         self.q_noise = np.diag([c.q_attitude] * 3 + [c.q_rate] * 3 + parameters_q)
-        self.q_noise_eclipse = self.q_noise.copy()
-        if c.q_rate_eclipse is not None:
-            self.q_noise_eclipse[3:6, 3:6] = np.eye(3) * c.q_rate_eclipse
-        self.q_noise_settled = self.q_noise.copy()
-        if c.q_rate_settled is not None:
-            self.q_noise_settled[3:6, 3:6] = np.eye(3) * c.q_rate_settled
+        # ... and the narrow one, where its rule says (``q_rate_settled``, else
+        # ``q_rate_eclipse``; neither: the same noise)
+        self.q_noise_narrow = self.q_noise.copy()
+        q_rate_narrow = c.q_rate_eclipse if c.q_rate_settled is None else c.q_rate_settled
+        if q_rate_narrow is not None:
+            self.q_noise_narrow[3:6, 3:6] = np.eye(3) * q_rate_narrow
         # The states whose torques act in eclipse, with the trace of their prior.
         p0 = self._parameters_p0
         self._eclipse_priors = [
@@ -353,13 +353,11 @@ class Mekf:
         phi = self.transition(dt, field_body_t, surface_force_n)
         q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
         self.q, self.w = np.array(q), np.array(w)
-        settled = self.settled and not self.acquiring
-        if c.q_rate_settled is not None:
-            narrow, q_noise = settled, self.q_noise_settled if settled else self.q_noise
-        else:
-            eclipse = not self.sun_in_view and settled
-            narrow = eclipse and c.q_rate_eclipse is not None and self.eclipse_torques_learnt()
-            q_noise = self.q_noise_eclipse if narrow else self.q_noise
+        narrow = self.settled and not self.acquiring
+        if c.q_rate_settled is None:  # the eclipse rule, once the parameters have learnt
+            narrow = narrow and not self.sun_in_view and c.q_rate_eclipse is not None
+            narrow = narrow and self.eclipse_torques_learnt()
+        q_noise = self.q_noise_narrow if narrow else self.q_noise
         if narrow and coil_torque_nm is not None and c.coil_gain_sigma > 0.0:
             size = c.coil_gain_sigma * float(norm(coil_torque_nm))
             q_noise = q_noise.copy()

@@ -84,22 +84,24 @@ def reference_vectors(orbit: Orbit, unix_time: float, igrf_degree: int) -> Refer
     )
 
 
-def coil_torque_body(
+def coil_torques_body(
     readings: processing.Readings,
     field_body_t: np.ndarray | None,
     residual_dipole_am2=(0.0, 0.0, 0.0),
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 11.18: ``n = n·A·I × B`` with the measured coil currents and field, plus the
-    satellite's own (ground-calibrated) residual dipole in the same field. The currents are
+    satellite's own (ground-calibrated) residual dipole in the same field; and the coils'
+    part alone, whose gain error the EKF's narrow rate noise counts. The currents are
     sampled mid-drive; the coils are off in the magnetometer window, so the mean dipole over
     the second is that times :data:`~flightsw.constants.COIL_DRIVEN_FRACTION`."""
     if field_body_t is None:
-        return np.zeros(3)
+        return np.zeros(3), np.zeros(3)
     dipole = np.asarray(residual_dipole_am2, dtype=float)
+    coils = np.zeros(3)
     if readings.mode not in COILS_OFF_MODES:
-        amps = readings.coil_currents_a
-        dipole = dipole + hw.COIL_DRIVEN_FRACTION * hw.COIL_TURNS * hw.COIL_AREA_M2 * amps
-    return cross3(dipole, field_body_t)
+        coils = hw.COIL_DRIVEN_FRACTION * hw.COIL_TURNS * hw.COIL_AREA_M2 * readings.coil_currents_a
+        dipole = dipole + coils
+    return cross3(dipole, field_body_t), cross3(coils, field_body_t)
 
 
 def _with_excluded(config: ProcessingConfig, sensors) -> ProcessingConfig:
@@ -365,11 +367,7 @@ class AttitudeDetermination:
         field_for_torque = m.field_body_t
         if field_for_torque is None and a_believed is not None:  # kept out: the model's
             field_for_torque = a_believed @ refs.field_eci_t
-        torque = coil_torque_body(readings, field_for_torque, c.residual_dipole_am2)  # eq. 11.18
-        coils = None  # the coils' part alone: only a narrow noise needs it
-        narrowed = c.eclipse_torque_nm is not None or c.settled_torque_nm is not None
-        if narrowed and c.coil_gain_sigma > 0.0:
-            coils = coil_torque_body(readings, field_for_torque)
+        torque, coils = coil_torques_body(readings, field_for_torque, c.residual_dipole_am2)
         if actuator_torque_body is not None:
             torque = torque + actuator_torque_body
         surface_force = None
