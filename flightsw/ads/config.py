@@ -184,6 +184,16 @@ class ProcessingConfig:
     # 15.1° and 8.0° with the same noise and no dipole in the truth at all; 4.7° and 4.7°
     # with the dipole and 1e-9 throughout). docs/honest_truth.md, "The rates' noise".
     settled_torque_nm: float | None = None
+    # With settled_torque_nm set, the rates narrow only once the filter has been settled
+    # this long without a break (s), so that its parameter states learn on the loose rates
+    # first. 600 took TS5.3a dispersed from 28 to 30 of 30 runs converged by 900 s, but
+    # lost TS5.3c seeds 1 and 4 where 0 lost seed 6 (docs/honest_truth.md, "A wait and a
+    # guard"): left at 0.
+    settled_torque_after_s: int = 0
+    # With settled_torque_nm set: the narrow rates are given up for good once a dipole or
+    # inertia state's estimate is further from its prior's mean than this many σ of it (the
+    # states beyond start again from the prior). None (the default): never.
+    settled_guard_sigma: float | None = None
     # ... plus, there, the coils' torque's share: their gain as built against the design's,
     # 1σ relative (±5 %, uniform: 2.9 %), times the torque they make that tick.
     coil_gain_sigma: float = 0.029
@@ -317,6 +327,9 @@ class ProcessingConfig:
             value = getattr(self, name)
             if value is not None and not is_number_in(value, 0.0, 1e-5):
                 raise ConfigError(f"{name} = {value!r}: expected a number in [0.0, 1e-05] or none")
+        guard = self.settled_guard_sigma
+        if guard is not None and not is_number_in(guard, 1.0, 10.0):
+            raise ConfigError(f"settled_guard_sigma = {guard!r}: expected 1-10 or none")
         if self.eclipse_torque_nm is not None and self.settled_torque_nm is not None:
             raise ConfigError(
                 "eclipse_torque_nm and settled_torque_nm: set one (settled_torque_nm narrows "
@@ -326,6 +339,11 @@ class ProcessingConfig:
             raise ConfigError(f"field_sigma_deg = {self.field_sigma_deg!r}: expected 0.01-30")
         if not is_number_in(self.sun_sigma_deg, 0.01, 30):
             raise ConfigError(f"sun_sigma_deg = {self.sun_sigma_deg!r}: expected 0.01-30")
+        if not is_integer_in(self.settled_torque_after_s, 0, 86400):
+            raise ConfigError(
+                f"settled_torque_after_s = {self.settled_torque_after_s!r}: expected an "
+                "integer in [0, 86400]"
+            )
         if not is_integer_in(self.auto_exclude_after_ticks, 1, 3600):
             raise ConfigError(
                 f"auto_exclude_after_ticks = {self.auto_exclude_after_ticks!r}: expected 1-3600"
