@@ -514,66 +514,6 @@ def test_settled_rates_narrow_only_after_the_filter_has_been_settled_that_long()
         ProcessingConfig(settled_torque_after_s=-1)
 
 
-def test_a_parameter_beyond_its_prior_gives_the_narrow_rates_up_for_good():
-    """``settled_guard_sigma``: while the parameters learn on narrow rates, a dipole or
-    inertia estimate further from the design than that many σ of its prior gives the
-    narrow rates up (through a re-initialisation too); the group beyond starts again from
-    its prior's mean, both groups' covariance from the prior. Within the bound, or
-    without the setting, nothing is touched."""
-    from flightsw.ads.config import ConfigError, ProcessingConfig
-    from flightsw.ads.pipeline import build_selector
-
-    config = EkfConfig(
-        q_rate=1e-10, q_rate_settled=1e-16, narrow_guard_sigma=3.0, sigma_field=0.01,
-        sigma_sun=0.01, estimate_residual_dipole=True, p0_residual_dipole=1e-6,
-        estimate_inertia=True, p0_inertia=0.01,
-    )  # fmt: skip
-    q, b_eci, s_eci, b_body, s_body = _an_attitude_and_its_vectors()
-    loose, narrow = [1e-10] * 3, [1e-16] * 3
-
-    def settled(cfg: EkfConfig) -> Mekf:
-        ekf = Mekf(cfg)
-        ekf.initialise(q, np.zeros(3), p0_attitude=1e-4)
-        for _ in range(20):
-            ekf.predict(1.0)
-            ekf.update(b_body, b_eci, s_body, s_eci)
-        assert ekf.settled and not ekf.narrow_given_up
-        return ekf
-
-    ekf = settled(config)
-    ekf.delta = np.array([0.29, 0.0, 0.0, 0.0, 0.0, 0.0])  # within 3σ (0.3)
-    ekf.m = np.array([2.9e-3, 0.0, 0.0])
-    ekf.update(b_body, b_eci, s_body, s_eci)
-    assert not ekf.narrow_given_up and _rate_growth(ekf) == pytest.approx(narrow, rel=1e-6)
-    ekf.delta = np.array([0.0, 0.0, 0.31, 0.0, 0.0, 0.0])  # beyond
-    ekf.update(b_body, b_eci, s_body, s_eci)
-    assert ekf.narrow_given_up
-    assert not ekf.delta.any()  # the inertia starts again from the design
-    assert abs(ekf.m[0] - 2.9e-3) < 1e-4  # the dipole, within its bound, is kept
-    dipole, inertia = ekf.dipole_states, ekf.inertia_states
-    assert np.allclose(ekf.p[dipole, dipole], np.eye(3) * 1e-6, rtol=1e-12, atol=0)
-    assert np.allclose(ekf.p[inertia, inertia], np.eye(6) * 0.01, rtol=1e-12, atol=0)
-    assert not ekf.p[dipole, inertia].any() and not ekf.p[:6, 6:].any()
-    assert _rate_growth(ekf) == pytest.approx(loose, rel=1e-6)
-    ekf.initialise(q, np.zeros(3), p0_attitude=1e-4)
-    for _ in range(20):
-        ekf.predict(1.0)
-        ekf.update(b_body, b_eci, s_body, s_eci)
-    assert ekf.settled and _rate_growth(ekf) == pytest.approx(loose, rel=1e-6)
-
-    unguarded = settled(dataclasses.replace(config, narrow_guard_sigma=None))
-    unguarded.delta = np.array([0.0, 0.0, 0.31, 0.0, 0.0, 0.0])
-    unguarded.update(b_body, b_eci, s_body, s_eci)
-    assert not unguarded.narrow_given_up and unguarded.delta[2] > 0.3
-    assert _rate_growth(unguarded) == pytest.approx(narrow, rel=1e-6)
-
-    built = build_selector(ProcessingConfig(settled_torque_nm=3e-9, settled_guard_sigma=3.0))
-    assert built.ekf.config.narrow_guard_sigma == 3.0
-    assert build_selector(ProcessingConfig()).ekf.config.narrow_guard_sigma is None
-    with pytest.raises(ConfigError, match="settled_guard_sigma"):
-        ProcessingConfig(settled_guard_sigma=0.5)
-
-
 def test_the_inertia_s_overall_size_is_held_where_asked_its_shape_still_learnt():
     """``inertia_scale_held``: the three moments' states learn only what leaves their sum
     alone (the inertia's shape); without it their sum moves too."""

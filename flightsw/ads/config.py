@@ -190,10 +190,6 @@ class ProcessingConfig:
     # lost TS5.3c seeds 1 and 4 where 0 lost seed 6 (docs/honest_truth.md, "A wait and a
     # guard"): left at 0.
     settled_torque_after_s: int = 0
-    # With settled_torque_nm set: the narrow rates are given up for good once a dipole or
-    # inertia state's estimate is further from its prior's mean than this many σ of it (the
-    # states beyond start again from the prior). None (the default): never.
-    settled_guard_sigma: float | None = None
     # ... plus, there, the coils' torque's share: their gain as built against the design's,
     # 1σ relative (±5 %, uniform: 2.9 %), times the torque they make that tick.
     coil_gain_sigma: float = 0.029
@@ -327,9 +323,6 @@ class ProcessingConfig:
             value = getattr(self, name)
             if value is not None and not is_number_in(value, 0.0, 1e-5):
                 raise ConfigError(f"{name} = {value!r}: expected a number in [0.0, 1e-05] or none")
-        guard = self.settled_guard_sigma
-        if guard is not None and not is_number_in(guard, 1.0, 10.0):
-            raise ConfigError(f"settled_guard_sigma = {guard!r}: expected 1-10 or none")
         if self.eclipse_torque_nm is not None and self.settled_torque_nm is not None:
             raise ConfigError(
                 "eclipse_torque_nm and settled_torque_nm: set one (settled_torque_nm narrows "

@@ -107,12 +107,6 @@ class EkfConfig:
     q_rate_settled: float | None = None
     # ... once the filter has been settled for this many updates in a row.
     narrow_after_settled_s: int = 0
-    # ... given up for good (None: never) once a dipole or inertia state's estimate is
-    # further from the design than this many σ of its prior: on narrow rates the two can
-    # run off together, covariance collapsed, along what idle coils cannot tell apart
-    # (the inertia's size against the dipole's). The states that went beyond start again
-    # from their prior, and the parameters' covariance is opened to it.
-    narrow_guard_sigma: float | None = None
     # ... to which the coils' torque adds its own gain error, 1σ relative (the coils as
     # built against their design, ±5 %): (σ·|n_coils|)² through J⁻¹, each tick. A loop
     # that drives the coils in eclipse makes torques of up to 3e-6 N·m, whose gain error
@@ -245,9 +239,6 @@ class Mekf:
         self.acquiring = False
         self.large_angle_updates = 0
         self.reinflations = 0
-        # The narrow rates given up by their guard (kept through a re-initialisation: the
-        # parameters it judged are the satellite's, and so is what they can be told from).
-        self.narrow_given_up = False
 
     def _p0(self, p0_attitude: float) -> np.ndarray:
         c = self.config
@@ -364,7 +355,7 @@ class Mekf:
         phi = self.transition(dt, field_body_t, surface_force_n)
         q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
         self.q, self.w = np.array(q), np.array(w)
-        narrow = self.settled and not self.acquiring and not self.narrow_given_up
+        narrow = self.settled and not self.acquiring
         if c.q_rate_settled is not None:
             narrow = narrow and self.settled_for >= c.narrow_after_settled_s
         else:  # the eclipse rule, once the parameters have learnt
@@ -476,32 +467,9 @@ class Mekf:
         self.p = i_kh @ self.p @ i_kh.T + k @ r @ k.T  # Joseph form
         self.p = 0.5 * (self.p + self.p.T)
         self._apply(dx)
-        if learning and c.q_rate_settled is not None and c.narrow_guard_sigma is not None:
-            self._guard_narrow_rates(c.narrow_guard_sigma)
         rms_chord = float(norm(y)) / (2 * len(rows) ** 0.5)
         self._innovations.append(math.degrees(2 * math.asin(min(1.0, rms_chord))))
         self._settle()
-
-    def _guard_narrow_rates(self, sigmas: float) -> None:
-        """``narrow_guard_sigma``: a dipole or inertia estimate beyond ``sigmas`` of its
-        prior gives the narrow rates up for good; each group beyond starts again from its
-        prior's mean, and both groups' covariance is opened to the prior, uncorrelated."""
-        p0 = self._parameters_p0
-        groups = [
-            (states, name, np.sqrt(p0[states.start - STATE_SIZE : states.stop - STATE_SIZE]))
-            for states, name in ((self.dipole_states, "m"), (self.inertia_states, "delta"))
-            if states is not None
-        ]
-        beyond = [bool(np.any(np.abs(getattr(self, n)) > sigmas * s)) for _, n, s in groups]
-        if not any(beyond):
-            return
-        self.narrow_given_up = True
-        for (states, name, sigma), out in zip(groups, beyond, strict=True):
-            if out:
-                setattr(self, name, np.zeros(len(sigma)))
-            self.p[states, :] = 0.0
-            self.p[:, states] = 0.0
-            self.p[states, states] = np.diag(sigma * sigma)
 
     def eclipse_torques_learnt(self) -> bool:
         """The dipole's and the inertia's states (those estimated) have learnt: their

@@ -160,7 +160,6 @@ def build_selector(
             "q_rate_eclipse": q_rate_eclipse,
             "q_rate_settled": q_rate_settled,
             "narrow_after_settled_s": config.settled_torque_after_s,
-            "narrow_guard_sigma": config.settled_guard_sigma,
             "estimate_residual_dipole": config.estimate_residual_dipole,
             "estimate_centre_of_mass": config.estimate_centre_of_mass,
             "estimate_inertia": config.estimate_inertia,
