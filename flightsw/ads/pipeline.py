@@ -139,7 +139,8 @@ def build_selector(
     ``a_i ∝ 1/σ_i²`` (Markley's weights) and ``R = diag(σ_b², σ_s²)`` (eq. 11.32); the rate
     process noise of Q (eq. 11.31) grows by the unmodelled torque's ``(σ_τ/J_min)²``, by
     the eclipse torque's once the filter has settled with the Sun out of view, or by the
-    settled torque's once it has settled at all."""
+    settled torque's once it has settled at all (and, with ``settled_torque_after_s``, has
+    stayed settled that long)."""
     sb, ss = math.radians(config.field_sigma()), math.radians(config.sun_sigma_deg)
     sun_weight = (1 / ss**2) / (1 / sb**2 + 1 / ss**2)
     base = ekf_config or EkfConfig()
