@@ -540,3 +540,30 @@ def test_the_inertia_s_overall_size_is_held_where_asked_its_shape_still_learnt()
     assert abs(free[:3].sum()) > 1e-4  # the size moves when free
     assert abs(held[:3].sum()) < 1e-12  # held
     assert np.abs(held[:3]).max() > 1e-4  # while the shape learns
+
+
+def test_the_dipole_s_drift_is_the_random_walk_of_its_states():
+    """``residual_dipole_drift_am2``: the dipole states' variance grows by the drift's
+    square every hour of propagation (an hour's walk, 1σ); None keeps the filter's own,
+    all but constant dipole. The pipeline passes the setting; a bad value is refused."""
+    from flightsw.ads.config import ConfigError, ProcessingConfig
+    from flightsw.ads.pipeline import build_selector
+
+    def dipole_growth(config: ProcessingConfig) -> np.ndarray:
+        ekf = build_selector(config).ekf
+        ekf.initialise(*_an_attitude_and_its_vectors()[:1], np.zeros(3), p0_attitude=1e-4)
+        states = ekf.dipole_states
+        before = np.diag(ekf.p)[states].copy()
+        for _ in range(3600):
+            ekf.predict(1.0)
+        return np.diag(ekf.p)[states] - before
+
+    assert build_selector(ProcessingConfig()).ekf.config.q_residual_dipole == (
+        EkfConfig().q_residual_dipole
+    )
+    assert dipole_growth(ProcessingConfig()) == pytest.approx([(6e-7) ** 2] * 3, rel=1e-3)
+    drift = 3e-4
+    grown = dipole_growth(ProcessingConfig(residual_dipole_drift_am2=drift))
+    assert grown == pytest.approx([drift**2] * 3, rel=1e-3)
+    with pytest.raises(ConfigError, match="residual_dipole_drift_am2"):
+        ProcessingConfig(residual_dipole_drift_am2=-1e-4)

@@ -198,6 +198,11 @@ class ProcessingConfig:
     # How far that may be at the start, 1σ per axis (A·m²): an uncalibrated CubeSat's is up
     # to 5e-3 per axis (uniform: σ 2.9e-3).
     residual_dipole_sigma_am2: float = 3e-3
+    # How far that dipole may wander in an hour, 1σ per axis (A·m²): the EKF's dipole
+    # states walk by it, so their covariance cannot collapse and they keep taking the
+    # torques a constant dipole would not explain. None (the default): 6e-7, a dipole held
+    # all but constant.
+    residual_dipole_drift_am2: float | None = None
     # The inertia as built against the design's, 1σ relative (CAD mass properties: ±10 %
     # per axis and products up to 5 % of the trace): the prior of the inertia states.
     inertia_uncertainty: float = 0.10
@@ -319,6 +324,11 @@ class ProcessingConfig:
             value = getattr(self, name)
             if not is_number_in(value, low, high):
                 raise ConfigError(f"{name} = {value!r}: expected a number in [{low}, {high}]")
+        drift = self.residual_dipole_drift_am2
+        if drift is not None and not is_number_in(drift, 0.0, 0.1):
+            raise ConfigError(
+                f"residual_dipole_drift_am2 = {drift!r}: expected a number in [0.0, 0.1] or none"
+            )
         for name in ("eclipse_torque_nm", "settled_torque_nm"):
             value = getattr(self, name)
             if value is not None and not is_number_in(value, 0.0, 1e-5):

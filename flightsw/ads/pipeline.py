@@ -152,6 +152,9 @@ def build_selector(
     q_rate_settled = None
     if config.settled_torque_nm is not None:
         q_rate_settled = base.q_rate + (config.settled_torque_nm / j_min) ** 2
+    q_dipole = base.q_residual_dipole
+    if config.residual_dipole_drift_am2 is not None:  # a random walk: its variance an hour
+        q_dipole = config.residual_dipole_drift_am2**2 / 3600.0
     ekf = EkfConfig(
         **{
             **base.__dict__,
@@ -167,6 +170,7 @@ def build_selector(
             "inertia_scale_held": config.inertia_scale_held,
             "p0_inertia": config.inertia_uncertainty**2,
             "p0_residual_dipole": config.residual_dipole_sigma_am2**2,
+            "q_residual_dipole": q_dipole,
             "estimate_mag_alignment": config.estimate_mag_alignment,
             "p0_mag_alignment": math.radians(config.mag_alignment_uncertainty_deg) ** 2,
             "coil_gain_sigma": config.coil_gain_sigma,
