@@ -201,7 +201,10 @@ class ProcessingConfig:
     # How far that dipole may wander in an hour, 1σ per axis (A·m²): the EKF's dipole
     # states walk by it, so their covariance cannot collapse and they keep taking the
     # torques a constant dipole would not explain. None (the default): 6e-7, a dipole held
-    # all but constant.
+    # all but constant. 3e-4 with settled_torque_nm 3e-9 kept every TS5.3c dispersed run
+    # off the ridge, but its eclipses were worse than the default's on 24 of 26: the walk
+    # is a torque the narrow rates no longer carry (docs/honest_truth.md, "A wandering
+    # dipole").
     residual_dipole_drift_am2: float | None = None
     # The inertia as built against the design's, 1σ relative (CAD mass properties: ±10 %
     # per axis and products up to 5 % of the trace): the prior of the inertia states.
