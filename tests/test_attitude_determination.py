@@ -579,3 +579,30 @@ def test_the_first_fix_window_starts_where_the_ads_says_it_knows_its_attitude():
     assert out["max_error_after_first_fix_deg"] == 1.0
     assert out["max_error_after_first_estimate_deg"] == 180.0
     assert out["attitude_error_deg"]["all"]["max"] == 180.0
+
+
+def test_the_inertia_s_rigidity_shortcut_never_passes_what_the_eigenvalues_refuse():
+    """``_surely_rigid`` (Gershgorin's discs) may leave a doubtful inertia to the
+    eigen-decomposition, but never accepts one whose moments are not a rigid body's
+    (positive, each below the sum of the other two); the design's it accepts outright."""
+    from flightsw.ads.ekf import _surely_rigid
+    from flightsw.vec import SYMMETRIC_UNITS
+
+    def rigid(j: np.ndarray) -> bool:
+        moments = np.linalg.eigvalsh(j)
+        return bool(moments.min() > 0 and 2 * moments.max() < moments.sum())
+
+    rng = np.random.default_rng(7)
+    scale = float(np.trace(INERTIA_SCB)) / 3
+    accepted = refused = 0
+    for _ in range(4000):
+        delta = rng.uniform(-0.6, 0.6, 6) * rng.choice([0.05, 0.3, 1.0])
+        j = INERTIA_SCB + scale * np.einsum("k,kij->ij", delta, SYMMETRIC_UNITS)
+        if _surely_rigid(j):
+            accepted += 1
+            assert rigid(j)
+        refused += not rigid(j)
+    assert accepted > 1000 and refused > 100  # both kinds were drawn
+    assert _surely_rigid(INERTIA_SCB)
+    for moments in ([1.0, 1.0, 2.0], [1.0, 1.0, 2.0 - 1e-12], [1.0, 2.0, -1.0]):
+        assert not _surely_rigid(np.diag(moments))

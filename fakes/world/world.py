@@ -194,6 +194,11 @@ class World:
         self._env_t: float | None = None
         self._pv_t: float | None = None
         self._pv: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.zeros(3))
+        # What a step asks for again at an instant or attitude it has already had (its end
+        # is the next step's start): each evaluated once, kept read-only.
+        self._a_of: tuple[list[float], np.ndarray] | None = None
+        self._field_of: tuple[float, np.ndarray] | None = None
+        self._fraction_of: tuple[tuple[float, float | None], float] | None = None
         field_step = c.field_interval_s or c.environment_interval_s
         self.field_model = FieldAlongOrbit(
             lambda t: self.orbit.position_velocity(t)[0], c.start_unix, field_step,
@@ -222,7 +227,27 @@ class World:
         return r.copy(), v.copy()
 
     def _interpolated_field(self, t: float) -> np.ndarray:
-        return self.field_model.at(t)
+        if self._field_of is None or self._field_of[0] != t:
+            b = self.field_model.at(t)
+            b.flags.writeable = False
+            self._field_of = (t, b)
+        return self._field_of[1]
+
+    def _body_from_inertial(self) -> np.ndarray:
+        """The body's attitude matrix now."""
+        q = self.body.q.tolist()
+        if self._a_of is None or self._a_of[0] != q:
+            a = body_from_inertial(self.body.q)
+            a.flags.writeable = False
+            self._a_of = (q, a)
+        return self._a_of[1]
+
+    def _eclipse_fraction(self, r: np.ndarray) -> float:
+        """The visible fraction of the Sun now (``r``: the orbit's position now)."""
+        key = (self.t, self._env_t)  # the Sun is the one refreshed at _env_t
+        if self._fraction_of is None or self._fraction_of[0] != key:
+            self._fraction_of = (key, eclipse_fraction(r, self._sun_eci, self._sun_distance))
+        return self._fraction_of[1]
 
     def _sun_knot(self, t: float) -> np.ndarray:
         _, v = self.orbit.position_velocity(t)
@@ -248,7 +273,7 @@ class World:
         self._albedo = np.zeros(6)
         if self.config.albedo_enabled:
             m = teme_to_earth_fixed(self.t)
-            normals_ecef = (m @ body_from_inertial(self.body.q).T @ FACE_NORMALS.T).T
+            normals_ecef = (m @ self._body_from_inertial().T @ FACE_NORMALS.T).T
             self._albedo = self.albedo_model.irradiance(
                 m @ r, m @ self._sun_eci, self._flux, normals_ecef,
                 self.t - self.config.start_unix,
@@ -273,8 +298,8 @@ class World:
         torques: dict[str, np.ndarray] = {}
         for _ in range(n):
             r, v = self._position_velocity(self.t)
-            a = body_from_inertial(self.body.q)
-            fraction = eclipse_fraction(r, self._sun_eci, self._sun_distance)
+            a = self._body_from_inertial()
+            fraction = self._eclipse_fraction(r)
             torque, torques = self._torques(coil, r, v, a, fraction)
             hw = None
             if c.reaction_wheels:
@@ -321,9 +346,9 @@ class World:
 
     def _snapshot(self, coil: np.ndarray, torques: dict[str, np.ndarray]) -> WorldState:
         r, v = self._position_velocity(self.t)
-        a = body_from_inertial(self.body.q)
+        a = self._body_from_inertial()
         b_eci = self._interpolated_field(self.t)
-        fraction = eclipse_fraction(r, self._sun_eci, self._sun_distance)
+        fraction = self._eclipse_fraction(r)
         return WorldState(
             t=self.t,
             r_eci_m=r,

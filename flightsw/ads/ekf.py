@@ -68,6 +68,21 @@ _HALF_EYE3 = 0.5 * np.eye(3)  # ∂δq̇/∂Δω of eq. 11.22
 _HALF_EYE3.flags.writeable = False
 
 
+def _surely_rigid(j: np.ndarray) -> bool:
+    """A rigid body's inertia (positive moments, each less than the other two together),
+    shown by Gershgorin's discs alone: every moment lies within a diagonal element ± its
+    row's other elements, and the moments add up to the trace. A margin far beyond the
+    rounding of an eigen-decomposition leaves the doubtful cases to one."""
+    rows = j.tolist()
+    radii = [sum(abs(x) for k, x in enumerate(row) if k != n) for n, row in enumerate(rows)]
+    diagonal = [rows[n][n] for n in range(3)]
+    trace = diagonal[0] + diagonal[1] + diagonal[2]
+    margin = 1e-9 * abs(trace)
+    lowest = min(d - r for d, r in zip(diagonal, radii, strict=True))
+    highest = max(d + r for d, r in zip(diagonal, radii, strict=True))
+    return lowest > margin and 2 * highest < trace - margin
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     """``[v×]``: ``skew(a) @ b == cross(a, b)``."""
     v1, v2, v3 = floats(v)
@@ -211,7 +226,7 @@ class Mekf:
         self.delta = np.zeros(6)  # inertia error estimate (with estimate_inertia)
         self.phi = np.zeros(3)  # magnetometer rotation estimate (with estimate_mag_alignment)
         self.sunlit_settled = 0  # settled updates with the Sun in view, towards the rotation's
-        self._inertia_from: np.ndarray | None = None  # the δ the inertia was built from
+        self._inertia_from: list[float] | None = None  # the δ the inertia was built from
         self.p = self._p0(c.p0_attitude)
         self.q_noise = np.diag([c.q_attitude] * 3 + [c.q_rate] * 3 + parameters_q)
         # ... and the narrow one, where its rule says (``q_rate_settled``, else
@@ -518,17 +533,20 @@ class Mekf:
     def _set_inertia(self) -> None:
         """The inertia the states say (kept a rigid body's: a step that is not is undone);
         built again only when the states have moved (not while they are held)."""
-        if self._inertia_from is not None and np.array_equal(self.delta, self._inertia_from):
+        delta = self.delta.tolist()
+        if delta == self._inertia_from:
             return
-        self._inertia_from = self.delta.copy()
-        scale = self._inertia_scale
-        j = self._design_inertia + scale * np.einsum("k,kij->ij", self.delta, SYMMETRIC_UNITS)
-        moments = np.linalg.eigvalsh(j)
-        if moments.min() <= 0 or 2 * moments.max() >= moments.sum():
-            return
+        self._inertia_from = delta
+        d0, d1, d2, d3, d4, d5 = delta  # in the order of SYMMETRIC_UNITS
+        symmetric = np.array([[d0, d3, d4], [d3, d1, d5], [d4, d5, d2]])
+        j = self._design_inertia + self._inertia_scale * symmetric
+        if not _surely_rigid(j):
+            moments = np.linalg.eigvalsh(j)
+            if moments.min() <= 0 or 2 * moments.max() >= moments.sum():
+                return
         self.inertia = j
         self.inertia_inv = np.linalg.inv(j)
-        self._j, self._ji = as_lists(j), as_lists(self.inertia_inv)
+        self._j, self._ji = j.tolist(), self.inertia_inv.tolist()
 
     # --- health ------------------------------------------------------------------------
 
