@@ -47,7 +47,7 @@ def load_map(path: Path) -> np.ndarray:
 def map_lookup(grid: np.ndarray, unit_ecef: np.ndarray) -> np.ndarray:
     """The map's value of the cell holding each row of ``unit_ecef`` (N, 3)."""
     rows, cols = grid.shape
-    lat = np.arcsin(np.clip(unit_ecef[:, 2], -1.0, 1.0))
+    lat = np.arcsin(np.minimum(np.maximum(unit_ecef[:, 2], -1.0), 1.0))
     lon = np.arctan2(unit_ecef[:, 1], unit_ecef[:, 0])
     # ((lat + π/2) / π · rows) and the same for lon, in place (no temporaries)
     lat += math.pi / 2
@@ -56,8 +56,8 @@ def map_lookup(grid: np.ndarray, unit_ecef: np.ndarray) -> np.ndarray:
     lon += math.pi
     lon /= 2 * math.pi
     lon *= cols
-    i = np.clip(lat.astype(int), 0, rows - 1)
-    j = np.clip(lon.astype(int), 0, cols - 1)
+    i = np.minimum(np.maximum(lat.astype(int), 0), rows - 1)
+    j = np.minimum(np.maximum(lon.astype(int), 0), cols - 1)
     return grid[i, j]
 
 

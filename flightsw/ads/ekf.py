@@ -526,9 +526,10 @@ class Mekf:
         if self.mass_states is not None:
             self.d = self.d + dx[self.mass_states]
         if self.inertia_states is not None:
-            self.delta = np.clip(self.delta + dx[self.inertia_states], -0.5, 0.5)
+            # (np.minimum/np.maximum rather than np.clip: its argument handling costs 3 µs)
+            self.delta = np.minimum(np.maximum(self.delta + dx[self.inertia_states], -0.5), 0.5)
         if self.alignment_states is not None:  # a mounting, not a tumble: within 5°
-            self.phi = np.clip(self.phi + dx[self.alignment_states], -0.087, 0.087)
+            self.phi = np.minimum(np.maximum(self.phi + dx[self.alignment_states], -0.087), 0.087)
 
     def _set_inertia(self) -> None:
         """The inertia the states say (kept a rigid body's: a step that is not is undone);

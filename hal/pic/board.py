@@ -212,7 +212,7 @@ class CoilDrivers:
     window: bool = False
 
     def command(self, duty: np.ndarray) -> None:
-        self.duty = np.clip(np.asarray(duty, dtype=float), -1.0, 1.0)
+        self.duty = np.minimum(np.maximum(np.asarray(duty, dtype=float), -1.0), 1.0)
 
     def driven_currents(self) -> np.ndarray:
         """Mean current in each coil while driven (outside the magnetometer window), A."""

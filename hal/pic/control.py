@@ -315,4 +315,6 @@ def dipole_to_duty(m: np.ndarray, driven_fraction: float) -> np.ndarray:
     """PWM duty per coil for the mean dipole ``m`` (A·m²) over a firmware second whose
     coils are driven for ``driven_fraction`` of it (off in the magnetometer window):
     ``m = f·n·A·I``, ``I = duty·I_max``."""
-    return np.clip(np.asarray(m) / (hw.COIL_MAX_DIPOLE_AM2 * driven_fraction), -1.0, 1.0)
+    return np.minimum(
+        np.maximum(np.asarray(m) / (hw.COIL_MAX_DIPOLE_AM2 * driven_fraction), -1.0), 1.0
+    )

@@ -57,7 +57,7 @@ def map_reflectivity(ecef_from_eci: np.ndarray, grid: np.ndarray | None = None):
 
     def at(points_eci: np.ndarray) -> np.ndarray:
         p = points_eci @ ecef_from_eci.T
-        lat = np.arcsin(np.clip(p[:, 2], -1.0, 1.0))
+        lat = np.arcsin(np.minimum(np.maximum(p[:, 2], -1.0), 1.0))
         lon = np.arctan2(p[:, 1], p[:, 0])
         i = np.minimum(((lat + math.pi / 2) * (rows / math.pi)).astype(int), rows - 1)
         j = np.minimum(((lon + math.pi) * (cols / (2 * math.pi))).astype(int), cols - 1)
@@ -264,7 +264,8 @@ class SunSensorGains:
     def gains(self) -> np.ndarray:
         g = np.ones(6)
         ready = (self._seen >= self.min_seen_s) & (self._den > 0)
-        g[ready] = np.clip(self._num[ready] / self._den[ready], *self.bounds)
+        low, high = self.bounds
+        g[ready] = np.minimum(np.maximum(self._num[ready] / self._den[ready], low), high)
         return g
 
     def apply(self, currents_a: np.ndarray) -> np.ndarray:
@@ -281,7 +282,7 @@ class SunSensorGains:
     ) -> None:
         """``measured_a``: the six currents before this calibration (nan where not read)."""
         cos = hw.SUN_SENSOR_NORMALS_SCB @ np.asarray(sun_body, dtype=float)
-        theta = np.arccos(np.clip(cos, -1.0, 1.0))
+        theta = np.arccos(np.minimum(np.maximum(cos, -1.0), 1.0))
         reading = np.cos(theta + np.radians(cosine_error_deg) * np.sin(2 * theta))
         predicted = full_sun_a * np.maximum(reading, 0.0)
         if albedo_a is not None:
