@@ -162,6 +162,25 @@ class LinearKnots:
         return (1 - f) * v0 + f * v1
 
 
+class _LastValue:
+    """What was last made, for the key it was made for: a step asks again for what it has
+    already had (its end is the next step's start). Arrays are kept read-only."""
+
+    _NONE = object()
+
+    def __init__(self) -> None:
+        self._key: object = self._NONE
+        self._value: object = None
+
+    def get(self, key, make):
+        if self._key is self._NONE or self._key != key:
+            value = make()
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+            self._key, self._value = key, value
+        return self._value
+
+
 class World:
     """The simulated satellite and its surroundings."""
 
@@ -192,13 +211,8 @@ class World:
         self.wheel_momentum = np.zeros(3)  # N·m·s, SCB (stays 0 without wheels)
         self.t = c.start_unix
         self._env_t: float | None = None
-        self._pv_t: float | None = None
-        self._pv: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.zeros(3))
-        # What a step asks for again at an instant or attitude it has already had (its end
-        # is the next step's start): each evaluated once, kept read-only.
-        self._a_of: tuple[list[float], np.ndarray] | None = None
-        self._field_of: tuple[float, np.ndarray] | None = None
-        self._fraction_of: tuple[tuple[float, float | None], float] | None = None
+        # the orbit, attitude matrix, field and eclipse fraction: each made once for its key
+        self._pv, self._a, self._field, self._fraction = (_LastValue() for _ in range(4))
         field_step = c.field_interval_s or c.environment_interval_s
         self.field_model = FieldAlongOrbit(
             lambda t: self.orbit.position_velocity(t)[0], c.start_unix, field_step,
@@ -221,33 +235,23 @@ class World:
     def _position_velocity(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The orbit at ``t``; a step asks for one instant up to three times (its start,
         the environment, the state it returns), the orbit is evaluated once."""
-        if t != self._pv_t:
-            self._pv_t, self._pv = t, self.orbit.position_velocity(t)
-        r, v = self._pv
+        r, v = self._pv.get(t, lambda: self.orbit.position_velocity(t))
         return r.copy(), v.copy()
 
     def _interpolated_field(self, t: float) -> np.ndarray:
-        if self._field_of is None or self._field_of[0] != t:
-            b = self.field_model.at(t)
-            b.flags.writeable = False
-            self._field_of = (t, b)
-        return self._field_of[1]
+        return self._field.get(t, lambda: self.field_model.at(t))
 
     def _body_from_inertial(self) -> np.ndarray:
         """The body's attitude matrix now."""
-        q = self.body.q.tolist()
-        if self._a_of is None or self._a_of[0] != q:
-            a = body_from_inertial(self.body.q)
-            a.flags.writeable = False
-            self._a_of = (q, a)
-        return self._a_of[1]
+        return self._a.get(self.body.q.tolist(), lambda: body_from_inertial(self.body.q))
 
     def _eclipse_fraction(self, r: np.ndarray) -> float:
-        """The visible fraction of the Sun now (``r``: the orbit's position now)."""
-        key = (self.t, self._env_t)  # the Sun is the one refreshed at _env_t
-        if self._fraction_of is None or self._fraction_of[0] != key:
-            self._fraction_of = (key, eclipse_fraction(r, self._sun_eci, self._sun_distance))
-        return self._fraction_of[1]
+        """The visible fraction of the Sun now (``r``: the orbit's position now; the Sun
+        the one refreshed at ``_env_t``)."""
+        return self._fraction.get(
+            (self.t, self._env_t),
+            lambda: eclipse_fraction(r, self._sun_eci, self._sun_distance),
+        )
 
     def _sun_knot(self, t: float) -> np.ndarray:
         _, v = self.orbit.position_velocity(t)

@@ -327,15 +327,16 @@ class ProcessingConfig:
             value = getattr(self, name)
             if not is_number_in(value, low, high):
                 raise ConfigError(f"{name} = {value!r}: expected a number in [{low}, {high}]")
-        drift = self.residual_dipole_drift_am2
-        if drift is not None and not is_number_in(drift, 0.0, 0.1):
-            raise ConfigError(
-                f"residual_dipole_drift_am2 = {drift!r}: expected a number in [0.0, 0.1] or none"
-            )
-        for name in ("eclipse_torque_nm", "settled_torque_nm"):
+        for name, low, high in (
+            ("eclipse_torque_nm", 0.0, 1e-5),
+            ("settled_torque_nm", 0.0, 1e-5),
+            ("residual_dipole_drift_am2", 0.0, 0.1),
+        ):
             value = getattr(self, name)
-            if value is not None and not is_number_in(value, 0.0, 1e-5):
-                raise ConfigError(f"{name} = {value!r}: expected a number in [0.0, 1e-05] or none")
+            if value is not None and not is_number_in(value, low, high):
+                raise ConfigError(
+                    f"{name} = {value!r}: expected a number in [{low}, {high}] or none"
+                )
         if self.eclipse_torque_nm is not None and self.settled_torque_nm is not None:
             raise ConfigError(
                 "eclipse_torque_nm and settled_torque_nm: set one (settled_torque_nm narrows "
