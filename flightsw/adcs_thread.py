@@ -104,7 +104,8 @@ class AdcsThread:
         self.guidance.control = new.control
         if new.tle != old.tle:
             self.ads.orbit = Orbit.from_tle(*new.tle)
-        if new.ads.operation != old.ads.operation:
+        # the selector is built for an operation and an inertia: a new one starts afresh
+        if (new.ads.operation, new.ads.inertia_kg_m2) != (old.ads.operation, old.ads.inertia_kg_m2):
             learnt = self.ads.albedo_scale  # the Earth against the model: not the operation's
             self.ads = AttitudeDetermination(new.ads, self.ads.orbit)
             self.ads.albedo_scale = learnt

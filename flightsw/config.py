@@ -308,9 +308,17 @@ def with_value(config: AdcsConfig, key: str, value_text: str) -> AdcsConfig:
         if kind not in ("sun", "panel", "mag", "coil"):
             raise ConfigError(f"{key!r}: blacklist kinds are sun, panel, mag, coil")
         data[section]["blacklist"][kind] = value
+    elif value == "none" and _defaults_to_none(section, name):
+        data[section].pop(name, None)  # back to its default: derived, or not used
     else:
         data[section][name] = value
     return from_dict(data)
+
+
+def _defaults_to_none(section: str, name: str) -> bool:
+    kind = _SECTIONS.get(section)
+    fields = {f.name: f for f in dataclasses.fields(kind)} if kind else {}
+    return name in fields and fields[name].default is None
 
 
 MAX_VALUE_NESTING = 4  # no setting is deeper than a list (a TLE, a calibration)

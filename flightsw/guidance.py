@@ -14,7 +14,7 @@ from collections import deque
 
 import numpy as np
 
-from flightsw.ads.dynamics import INERTIA_SCB, gravity_gradient_torque
+from flightsw.ads.dynamics import gravity_gradient_torque
 from flightsw.ads.models.orbit import Orbit
 from flightsw.ads.pipeline import AdsOutput
 from flightsw.ads.quaternion import attitude_matrix
@@ -120,7 +120,7 @@ class Guidance:
         ):
             return reference
         disturbance = cross3(dipole, b) + gravity_gradient_torque(
-            a_est @ ads.references.r_eci_m, INERTIA_SCB
+            a_est @ ads.references.r_eci_m, ads.inertia
         )
         kp, _ = c.magnetorquer_gains(camera)
         v = np.asarray(reference.q[:3]) + disturbance / kp

@@ -446,3 +446,28 @@ def test_missed_deadlines_are_counted_and_stored(tmp_path):
     rows = HousekeepingStore(tmp_path / "hk.db").query()
     assert [r.tick for r in rows] == [0, 1, 2, 3, 6, 7, 8, 9]
     assert rows[-1].validity["missed_deadlines"] == 2 and rows[-1].validity["overruns"] == 1
+
+
+def test_an_uploaded_inertia_restarts_attitude_determination_and_none_restores_the_design():
+    """Ground's measured inertia, uploaded, is flown from the next ADS it builds (the
+    selector's filter is made for one inertia); ``none`` sets a setting whose default is
+    none back to it, and is refused where a value is required."""
+    from flightsw.ads.dynamics import INERTIA_SCB
+
+    _, _, thread = make_thread()
+    before = thread.ads
+    value = "[0.0025, 0.0021, 0.0019, 1e-5, -2e-5, 3e-5]"
+    measured = cfgmod.with_value(thread.config, "ads.inertia_kg_m2", value)
+    thread._apply_config(measured)
+    assert thread.ads is not before
+    assert thread.ads.selector.ekf.inertia[0, 0] == 0.0025 and thread.ads.inertia[1, 2] == 3e-5
+    assert cfgmod.loads(cfgmod.dumps(measured)) == measured
+    again = thread.ads
+    thread._apply_config(cfgmod.with_value(measured, "ads.igrf_degree", "10"))
+    assert thread.ads is again  # another setting: the filter flies on
+    restored = cfgmod.with_value(measured, "ads.inertia_kg_m2", "none")
+    assert restored.ads.inertia_kg_m2 is None
+    thread._apply_config(restored)
+    assert thread.ads.inertia is INERTIA_SCB
+    with pytest.raises(ConfigError, match="ads.igrf_degree"):
+        cfgmod.with_value(restored, "ads.igrf_degree", "none")

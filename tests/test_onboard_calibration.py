@@ -567,3 +567,60 @@ def test_the_dipole_s_drift_is_the_random_walk_of_its_states():
     assert grown == pytest.approx([drift**2] * 3, rel=1e-3)
     with pytest.raises(ConfigError, match="residual_dipole_drift_am2"):
         ProcessingConfig(residual_dipole_drift_am2=-1e-4)
+
+
+MEASURED_INERTIA = (0.0025, 0.0021, 0.0019, 1e-5, -2e-5, 3e-5)  # Ixx Iyy Izz Ixy Ixz Iyz
+
+
+def test_ground_s_measured_inertia_is_what_the_filter_and_the_gravity_gradient_fly_with():
+    """``inertia_kg_m2``: the inertia ground measured. The EKF propagates with it (a spin
+    about no principal axis turns by Euler's equation with that tensor), its rate noise is
+    sized by its smallest moment, and the pipeline's gravity gradient and the output the
+    feed-forward reads carry it; None flies the design's. A tensor that is no rigid
+    body's, or not six numbers, is refused with the field's name."""
+    from flightsw.ads.config import ConfigError, ProcessingConfig
+    from flightsw.ads.dynamics import INERTIA_SCB, PRINCIPAL_INERTIA
+    from flightsw.ads.models.orbit import Orbit
+    from flightsw.ads.pipeline import AttitudeDetermination, build_selector
+    from flightsw.config import DEFAULT_TLE
+
+    xx, yy, zz, xy, xz, yz = MEASURED_INERTIA
+    j = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    config = ProcessingConfig(inertia_kg_m2=MEASURED_INERTIA)
+    w0 = np.array([0.2, 0.1, -0.15])
+
+    def spun(config: ProcessingConfig) -> np.ndarray:
+        ekf = build_selector(config).ekf
+        ekf.initialise(np.array([0.0, 0.0, 0.0, 1.0]), w0.copy())
+        ekf.predict(1.0)
+        return ekf.w
+
+    def euler(j: np.ndarray) -> np.ndarray:  # torque-free, in fine steps
+        w = w0.copy()
+        for _ in range(2000):
+            w = w + 5e-4 * np.linalg.solve(j, -np.cross(w, j @ w))
+        return w
+
+    expected, design = euler(j), euler(INERTIA_SCB)
+    assert np.linalg.norm(expected - design) > 1e-3  # the two tensors turn it differently
+    assert spun(config) == pytest.approx(expected, abs=2e-5)
+    assert spun(ProcessingConfig()) == pytest.approx(design, abs=2e-5)
+
+    measured_q = build_selector(config).ekf.config.q_rate
+    design_q = build_selector(ProcessingConfig()).ekf.config.q_rate
+    j_min = float(np.linalg.eigvalsh(j)[0])
+    assert measured_q / design_q == pytest.approx((float(np.min(PRINCIPAL_INERTIA)) / j_min) ** 2)
+
+    ads = AttitudeDetermination(config, Orbit.from_tle(*DEFAULT_TLE))
+    assert np.array_equal(ads.inertia, j)
+    assert ads.inertia is ads.inertia  # one tensor, read-only
+    with pytest.raises(ValueError):
+        ads.inertia[0, 0] = 1.0
+    assert AttitudeDetermination(ProcessingConfig(), ads.orbit).inertia is INERTIA_SCB
+
+    with pytest.raises(ConfigError, match="inertia_kg_m2.*not a rigid body"):
+        ProcessingConfig(inertia_kg_m2=(0.001, 0.001, 0.003, 0.0, 0.0, 0.0))  # 3 > 1 + 1
+    with pytest.raises(ConfigError, match="inertia_kg_m2.*not a rigid body"):
+        ProcessingConfig(inertia_kg_m2=(0.002, 0.002, 0.002, 0.003, 0.0, 0.0))  # a negative one
+    with pytest.raises(ConfigError, match="inertia_kg_m2: expected 6 numbers"):
+        ProcessingConfig(inertia_kg_m2=(0.002, 0.002, 0.002))

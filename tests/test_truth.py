@@ -154,6 +154,44 @@ def test_a_dispersed_ts5_run_sets_nothing_in_the_flight_software_from_the_truth(
     assert table["flight_settings"]["estimate_residual_dipole"] is False  # named where set
 
 
+def test_ground_s_inertia_measurement_is_stated_with_its_error_not_the_truth():
+    """``--ground-inertia-error 0.02``: ground measured the inertia tensor of the satellite
+    as built to 2 % of its mean moment per element; the flight software gets that
+    measurement (a rigid body's, off the truth by a seeded error of that size) and its
+    uncertainty as the inertia states' prior, both named in the JSON. Without a satellite
+    as built there is nothing to measure, and the command line says so."""
+    from types import SimpleNamespace
+
+    from fakes.world.dispersions import draw
+    from tools.cli import main
+    from tools.sim import ts5
+
+    def measured_and_truth(settings: dict, truth) -> tuple[np.ndarray, np.ndarray]:
+        xx, yy, zz, xy, xz, yz = settings["inertia_kg_m2"]
+        return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]), np.array(truth)
+
+    errors = []
+    for seed in range(30):  # ground's measurement of thirty satellites as built
+        craft = draw(seed).spacecraft
+        settings = ts5.ground_inertia_settings(SimpleNamespace(spacecraft=craft), seed, 0.02)
+        measured, truth = measured_and_truth(settings, craft.inertia_kg_m2)
+        off = (measured - truth) / (np.trace(truth) / 3.0)
+        errors += [off[0, 0], off[1, 1], off[2, 2], off[0, 1], off[0, 2], off[1, 2]]
+        assert np.all(np.linalg.eigvalsh(measured) > 0) and settings["inertia_uncertainty"] == 0.02
+    assert float(np.std(errors)) == pytest.approx(0.02, rel=0.15)  # 180 elements
+    assert abs(float(np.mean(errors))) < 0.005
+
+    r = ts5.ts5_3c(seed=2, duration=3.0, truth="dispersed", ground_inertia_error=0.02)
+    settings = r["conditions"]["flight_settings"]
+    truth = r["conditions"]["drawn"]["spacecraft"]["inertia_kg_m2"]
+    measured, truth = measured_and_truth(settings, truth)
+    assert not np.allclose(measured, truth, rtol=1e-4, atol=0)  # a measurement, not the truth
+    assert settings["inertia_uncertainty"] == 0.02
+    with pytest.raises(ValueError, match="dispersed"):
+        ts5.ts5_3c(seed=2, duration=3.0, ground_inertia_error=0.02)
+    assert main(["sim", "ts5.3c", "--duration", "5", "--ground-inertia-error", "0.02"]) == 2
+
+
 def test_ground_s_dipole_calibration_is_a_stated_measurement_with_its_error_not_the_truth():
     """``--ground-dipole-error 0.1``: ground measured the residual dipole to 10 % of its
     size; the flight software gets that measurement and its uncertainty, both named in

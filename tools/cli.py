@@ -431,14 +431,17 @@ def cmd_pic_emulator(args: argparse.Namespace) -> int:
 
 def sim_option_error(args: argparse.Namespace) -> str | None:
     """Why ``adcs sim``'s options do not go together (None: they do). The options of a
-    satellite as built (``--start``, ``--ground-dipole-error``) mean something only to a
-    ts5 scenario with ``--truth dispersed``; elsewhere they would be left unused."""
+    satellite as built (``--start``, ``--ground-dipole-error``, ``--ground-inertia-error``)
+    mean something only to a ts5 scenario with ``--truth dispersed``; elsewhere they would
+    be left unused."""
     drawn_ts5 = (
         args.truth == "dispersed" and args.scenario.startswith("ts5.") and args.scenario != "ts5.1a"
     )
     for given, option, what in (
         (args.start, "--start", "moves a drawn truth's start"),
         (args.ground_dipole_error, "--ground-dipole-error", "is ground's calibration of a "
+         "satellite as built"),
+        (args.ground_inertia_error, "--ground-inertia-error", "is ground's measurement of a "
          "satellite as built"),
     ):  # fmt: skip
         if given is not None and not drawn_ts5:
@@ -810,6 +813,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="ts5 with --truth dispersed: ground measured the residual dipole before launch "
         "to within F of its size (e.g. 0.1) and uploads it; shown in the JSON's "
         "conditions.flight_settings (default: no such calibration, the flight defaults)",
+    )
+    sim.add_argument(
+        "--ground-inertia-error",
+        type=_fraction,
+        metavar="F",
+        help="ts5 with --truth dispersed: ground measured the inertia tensor before launch "
+        "to within F of the mean moment per element (e.g. 0.02) and uploads it with that "
+        "uncertainty; shown in conditions.flight_settings (default: the design's inertia)",
     )
     sim.add_argument(
         "--drag-density",

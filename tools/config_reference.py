@@ -89,6 +89,8 @@ def _range(section: str, key: str, default) -> str:
 
 
 def _default(value) -> str:
+    if value is None:
+        return "none"  # unset: derived from other keys, or not used
     if isinstance(value, list | tuple) and len(value) > 3 and len(set(map(str, value))) == 1:
         return f"{value[0]} × {len(value)}"
     return f"`{value}`".replace("|", "\\|")
@@ -101,6 +103,12 @@ def rows() -> list[tuple[str, str, str, str, str, str]]:
         cls = SECTIONS[section]
         comments = _comments(cls)
         types = {f.name: f.type for f in dataclasses.fields(cls)}
+        if section != "orbit":  # in the dataclass's order, with the keys unset by default
+            keys = {
+                f.name: keys.get(f.name)
+                for f in dataclasses.fields(cls)
+                if f.name in keys or f.default is None
+            }
         for key, default in keys.items():
             name = FIELD_OF.get((section, key), key)
             kind = str(types.get(name, type(default).__name__)).replace("|", "or")
@@ -126,7 +134,8 @@ def text() -> str:
         "do not edit by hand. Every key is set in the configuration file (`adcs run",
         "--config`, sections as below) or uploaded by ground with `adcs cmd config set KEY",
         "VALUE` (a TOML value). The range is what the validator accepts; a value outside it",
-        "is refused with the same words.",
+        "is refused with the same words. A key whose default is none (unset: derived from",
+        "other keys, or not used) is set back to it by uploading the word `none`.",
         "",
         "| key | type | unit | range | default | what it does |",
         "|---|---|---|---|---|---|",

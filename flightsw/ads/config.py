@@ -64,6 +64,27 @@ def _floats(
     return out
 
 
+def inertia_tensor(elements: Sequence[float]) -> list[list[float]]:
+    """The 3×3 tensor of ``(Ixx, Iyy, Izz, Ixy, Ixz, Iyz)``."""
+    xx, yy, zz, xy, xz, yz = elements
+    return [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]
+
+
+def _inertia(name: str, values: Sequence[float]) -> tuple[float, ...]:
+    """Six elements of a rigid body's inertia: positive principal moments, each less than
+    the other two together (kg·m², a CubeSat's: moments up to 10)."""
+    import numpy as np
+
+    out = _floats(name, values, 6, -10.0, 10.0)
+    moments = np.linalg.eigvalsh(np.array(inertia_tensor(out)))
+    if not (moments[0] > 0.0 and moments[2] < moments[0] + moments[1]):
+        raise ConfigError(
+            f"{name} = {values!r}: not a rigid body's inertia (principal moments "
+            f"{', '.join(f'{m:.6g}' for m in moments)})"
+        )
+    return out
+
+
 def _indices(name: str, values, upper: int) -> frozenset[int]:
     out = set()
     for v in values:
@@ -206,8 +227,14 @@ class ProcessingConfig:
     # is a torque the narrow rates no longer carry (docs/honest_truth.md, "A wandering
     # dipole").
     residual_dipole_drift_am2: float | None = None
-    # The inertia as built against the design's, 1σ relative (CAD mass properties: ±10 %
-    # per axis and products up to 5 % of the trace): the prior of the inertia states.
+    # The inertia ground measured (kg·m², SCB axes: Ixx, Iyy, Izz, Ixy, Ixz, Iyz, the
+    # tensor's own elements, products with the sign they have in J): the EKF propagates
+    # with it and learns its error from it, and the gravity gradient the filter and the
+    # feed-forward know is made with it. None (the default): the design's (eq. 6.2, 6.3).
+    inertia_kg_m2: tuple[float, ...] | None = None
+    # The inertia as built against the believed one, 1σ relative to the mean moment (CAD
+    # mass properties: ±10 % per axis and products up to 5 % of the trace; a measurement on
+    # ground, a few per cent): the prior of the inertia states.
     inertia_uncertainty: float = 0.10
     # The EKF estimates the inertia's error as six states (flightsw.ads.ekf.EkfConfig).
     estimate_inertia: bool = True
@@ -296,6 +323,8 @@ class ProcessingConfig:
             "centre_of_mass_m",
             _floats("centre_of_mass_m", self.centre_of_mass_m, 3, -0.05, 0.05),
         )
+        if self.inertia_kg_m2 is not None:
+            put(self, "inertia_kg_m2", _inertia("inertia_kg_m2", self.inertia_kg_m2))
         if not isinstance(self.blacklist, Blacklist):
             raise ConfigError("blacklist: expected a Blacklist")
         put(

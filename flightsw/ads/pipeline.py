@@ -12,12 +12,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from flightsw.ads import plausibility, processing
-from flightsw.ads.config import AlbedoCorrection, ProcessingConfig
+from flightsw.ads.config import AlbedoCorrection, ProcessingConfig, inertia_tensor
 from flightsw.ads.deterministic import DeterministicEstimator
 from flightsw.ads.dynamics import (
     INERTIA_SCB,
@@ -68,6 +68,7 @@ class AdsOutput:
     implausible: tuple[str, ...] = ()  # what the plausibility checks kept out, and why
     suspects: tuple[tuple[str, int], ...] = ()  # sensors they point at
     albedo_scale: float = 1.0  # how much brighter the Earth reads than the albedo model
+    inertia: np.ndarray = field(default_factory=lambda: INERTIA_SCB)  # believed (SCB, kg·m²)
 
 
 def reference_vectors(orbit: Orbit, unix_time: float, igrf_degree: int) -> ReferenceVectors:
@@ -130,6 +131,16 @@ def sensor_family_lost(config: ProcessingConfig) -> str | None:
     return None
 
 
+def believed_inertia(config: ProcessingConfig) -> np.ndarray:
+    """The inertia the flight software flies with (SCB, kg·m²): ground's measurement
+    (``inertia_kg_m2``) or the design's."""
+    if config.inertia_kg_m2 is None:
+        return INERTIA_SCB
+    j = np.array(inertia_tensor(config.inertia_kg_m2))
+    j.flags.writeable = False
+    return j
+
+
 def build_selector(
     config: ProcessingConfig,
     selector_config: SelectorConfig | None = None,
@@ -144,7 +155,11 @@ def build_selector(
     sb, ss = math.radians(config.field_sigma()), math.radians(config.sun_sigma_deg)
     sun_weight = (1 / ss**2) / (1 / sb**2 + 1 / ss**2)
     base = ekf_config or EkfConfig()
-    j_min = float(np.min(PRINCIPAL_INERTIA))
+    inertia = believed_inertia(config)
+    if config.inertia_kg_m2 is None:
+        j_min = float(np.min(PRINCIPAL_INERTIA))
+    else:
+        j_min = float(np.linalg.eigvalsh(inertia)[0])
     q_rate = base.q_rate + (config.unmodelled_torque_nm / j_min) ** 2
     q_rate_eclipse = None
     if config.eclipse_torque_nm is not None:
@@ -178,7 +193,7 @@ def build_selector(
     )
     return Selector(
         selector_config or SelectorConfig(operation=config.operation),
-        Mekf(ekf),
+        Mekf(ekf, inertia),
         DeterministicEstimator(sun_weight=min(0.95, max(0.05, sun_weight))),
     )
 
@@ -210,6 +225,7 @@ class AttitudeDetermination:
         """A new configuration (an upload): what its blacklist leaves of the sensors is
         judged here, once, not every tick."""
         self._config = config
+        self.inertia = believed_inertia(config)
         self.albedo_scale.time_constant_s = config.albedo_scale_time_s
         self._family_lost = sensor_family_lost(config)
         # the on-board IGRF's truncation: what of the strength the calibration may not fit
@@ -378,7 +394,7 @@ class AttitudeDetermination:
             torque = torque + actuator_torque_body
         surface_force = None
         if a_believed is not None:  # gravity gradient is known too: the orbit gives r
-            torque = torque + gravity_gradient_torque(a_believed @ refs.r_eci_m, INERTIA_SCB)
+            torque = torque + gravity_gradient_torque(a_believed @ refs.r_eci_m, self.inertia)
             if not refs.eclipse:  # and the solar pressure, the Sun's direction in the body
                 surface_force = self._box.solar_radiation_force(
                     a_believed @ refs.sun_eci, SOLAR_PRESSURE_N_M2 / refs.sun_distance_au**2
@@ -404,5 +420,6 @@ class AttitudeDetermination:
         )
         self._converged = estimate.ekf_converged
         return AdsOutput(
-            estimate, m, refs, sun_ref, verdict.flags, verdict.suspects, self.albedo_scale.scale
-        )
+            estimate, m, refs, sun_ref, verdict.flags, verdict.suspects,
+            self.albedo_scale.scale, self.inertia,
+        )  # fmt: skip

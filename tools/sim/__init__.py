@@ -37,6 +37,7 @@ def _ts5(name: str) -> Callable[[argparse.Namespace], dict]:
                 truth=args.truth,
                 dispersions=args.truth_dispersions,
                 ground_dipole_error=args.ground_dipole_error,
+                ground_inertia_error=args.ground_inertia_error,
                 start_rule=args.start,
                 ads_options=dict(args.ads or []),
             )

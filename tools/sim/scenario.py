@@ -216,6 +216,23 @@ def ground_calibration(world: WorldConfig, seed: int, error: float) -> Calibrati
     return Calibration(truth, calibrated, left_nm)
 
 
+def ground_inertia(world: WorldConfig, seed: int, error: float) -> np.ndarray:
+    """Ground measured the satellite's inertia tensor before launch (a pendulum test of
+    the satellite as built): each of its six elements to within ``error`` of the mean
+    moment, 1σ (a seeded error, its own stream), the error the EKF's inertia states are
+    told of. Returns the measured tensor (SCB, kg·m²)."""
+    truth = np.asarray(world.spacecraft.inertia_kg_m2, dtype=float)
+    mean_moment = float(np.trace(truth)) / 3.0
+    rng = np.random.default_rng([seed, 10])
+    for _ in range(100):
+        e = rng.normal(scale=error * mean_moment, size=6)
+        measured = truth + np.array([[e[0], e[3], e[4]], [e[3], e[1], e[5]], [e[4], e[5], e[2]]])
+        moments = np.linalg.eigvalsh(measured)
+        if moments[0] > 0.0 and moments[2] < moments[0] + moments[1]:
+            return measured
+    raise ValueError(f"an inertia measured to {error} is not a rigid body's")
+
+
 def board_law(control: ControlConfig, law: str, calibration: Calibration):
     """The PIC's pointing law, tuned from the OBC's ``[control]`` (the one source)."""
     if law == "wheels":

@@ -37,7 +37,7 @@ from flightsw.pic_client import PicClient
 from flightsw.telemetry import utc_iso
 from tools.sim.harness import Loop, Progress, error_stats, sun_plane_raan
 from tools.sim.scenario import START_UNIX as START
-from tools.sim.scenario import ground_calibration, start_unix
+from tools.sim.scenario import ground_calibration, ground_inertia, start_unix
 
 DURATION = 9000.0
 CONVERGED_DEG = 5.0
@@ -321,6 +321,20 @@ def ground_dipole_settings(cfg: WorldConfig, seed: int, error: float) -> dict:
     }
 
 
+def ground_inertia_settings(cfg: WorldConfig, seed: int, error: float) -> dict:
+    """The flight settings of ground's measurement of the inertia: the measured tensor's
+    six elements, and its uncertainty (``error`` of the mean moment per element) as the
+    prior of the EKF's inertia states."""
+    if not 0.0 <= error <= 0.5:
+        raise ValueError(f"the inertia's measurement error must be in [0, 0.5], got {error}")
+    j = ground_inertia(cfg, seed, error)
+    elements = (j[0, 0], j[1, 1], j[2, 2], j[0, 1], j[0, 2], j[1, 2])
+    return {
+        "inertia_kg_m2": tuple(float(x) for x in elements),
+        "inertia_uncertainty": max(error, 1e-3),
+    }
+
+
 def run_pipeline(
     name: str,
     seed: int,
@@ -342,6 +356,7 @@ def run_pipeline(
     world: str = "own",
     year: int | None = None,
     ground_dipole_error: float | None = None,
+    ground_inertia_error: float | None = None,
     start_rule: str | None = None,
     ads_options: dict | None = None,
 ) -> dict:
@@ -361,7 +376,10 @@ def run_pipeline(
     to within this fraction of its size (:func:`tools.sim.scenario.ground_calibration`, the
     closed-loop scenarios' calibration) and uploads it with that uncertainty; None: no
     such measurement, the flight software starts from its default (no dipole, σ 3e-3 A·m²
-    per axis) and learns it in flight.
+    per axis) and learns it in flight. ``ground_inertia_error``: ground measured the
+    inertia tensor to within this fraction of the mean moment per element
+    (:func:`tools.sim.scenario.ground_inertia`) and uploads it with that uncertainty;
+    None: the flight software flies the design's inertia with its 10 % prior.
 
     ``start_rule`` (a drawn truth): ``drawn`` (or None) starts at the drawn instant, ``sunlit``
     where the first :data:`SUNLIT_START_S` (or the whole run, if shorter) are sunlit
@@ -430,6 +448,10 @@ def run_pipeline(
         if truth != "dispersed":
             raise ValueError("a ground calibration of the dipole needs --truth dispersed")
         settings |= ground_dipole_settings(cfg, seed, ground_dipole_error)
+    if ground_inertia_error is not None:
+        if truth != "dispersed":
+            raise ValueError("a ground measurement of the inertia needs --truth dispersed")
+        settings |= ground_inertia_settings(cfg, seed, ground_inertia_error)
     if ads_options:
         if truth != "dispersed":
             raise ValueError("[ads] settings of a ts5 scenario need --truth dispersed")
