@@ -165,6 +165,7 @@ def test_ground_s_inertia_measurement_is_stated_with_its_error_not_the_truth():
     from fakes.world.dispersions import draw
     from tools.cli import main
     from tools.sim import ts5
+    from tools.sim.scenario import ground_inertia_settings
 
     def measured_and_truth(settings: dict, truth) -> tuple[np.ndarray, np.ndarray]:
         xx, yy, zz, xy, xz, yz = settings["inertia_kg_m2"]
@@ -173,7 +174,7 @@ def test_ground_s_inertia_measurement_is_stated_with_its_error_not_the_truth():
     errors = []
     for seed in range(30):  # ground's measurement of thirty satellites as built
         craft = draw(seed).spacecraft
-        settings = ts5.ground_inertia_settings(SimpleNamespace(spacecraft=craft), seed, 0.02)
+        settings = ground_inertia_settings(SimpleNamespace(spacecraft=craft), seed, 0.02)
         measured, truth = measured_and_truth(settings, craft.inertia_kg_m2)
         off = (measured - truth) / (np.trace(truth) / 3.0)
         errors += [off[0, 0], off[1, 1], off[2, 2], off[0, 1], off[0, 2], off[1, 2]]
@@ -190,6 +191,19 @@ def test_ground_s_inertia_measurement_is_stated_with_its_error_not_the_truth():
     with pytest.raises(ValueError, match="dispersed"):
         ts5.ts5_3c(seed=2, duration=3.0, ground_inertia_error=0.02)
     assert main(["sim", "ts5.3c", "--duration", "5", "--ground-inertia-error", "0.02"]) == 2
+
+    # the closed loop's satellite as built, measured the same way
+    from tools.sim.scenario import SCENARIOS, Setup, build
+
+    built = build(Setup(SCENARIOS["sun-pointing"], seed=4, truth="dispersed", inertia_error=0.02))
+    flown = built.obc.ads
+    expected = ground_inertia_settings(built.world, 4, 0.02)
+    assert flown.inertia_kg_m2 == expected["inertia_kg_m2"] and flown.inertia_uncertainty == 0.02
+    measured, truth = measured_and_truth(expected, built.world.spacecraft.inertia_kg_m2)
+    assert not np.allclose(measured, truth, rtol=1e-4, atol=0)
+    with pytest.raises(ValueError, match="as built"):
+        build(Setup(SCENARIOS["sun-pointing"], seed=4, inertia_error=0.02))
+    assert main(["sim", "detumble", "--duration", "5", "--ground-inertia-error", "0.02"]) == 2
 
 
 def test_ground_s_dipole_calibration_is_a_stated_measurement_with_its_error_not_the_truth():

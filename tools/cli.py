@@ -431,9 +431,9 @@ def cmd_pic_emulator(args: argparse.Namespace) -> int:
 
 def sim_option_error(args: argparse.Namespace) -> str | None:
     """Why ``adcs sim``'s options do not go together (None: they do). The options of a
-    satellite as built (``--start``, ``--ground-dipole-error``, ``--ground-inertia-error``)
-    mean something only to a ts5 scenario with ``--truth dispersed``; elsewhere they would
-    be left unused."""
+    satellite as built (``--start``, ``--ground-dipole-error``) mean something only to a
+    ts5 scenario with ``--truth dispersed`` (``--ground-inertia-error``: or a closed-loop
+    one); elsewhere they would be left unused."""
     drawn_ts5 = (
         args.truth == "dispersed" and args.scenario.startswith("ts5.") and args.scenario != "ts5.1a"
     )
@@ -441,12 +441,17 @@ def sim_option_error(args: argparse.Namespace) -> str | None:
         (args.start, "--start", "moves a drawn truth's start"),
         (args.ground_dipole_error, "--ground-dipole-error", "is ground's calibration of a "
          "satellite as built"),
-        (args.ground_inertia_error, "--ground-inertia-error", "is ground's measurement of a "
-         "satellite as built"),
     ):  # fmt: skip
         if given is not None and not drawn_ts5:
             return f"{option} {what}: a ts5 scenario (not ts5.1a) with --truth dispersed"
     from tools.sim import CLOSED_LOOP
+
+    drawn = args.truth == "dispersed" and (drawn_ts5 or args.scenario in CLOSED_LOOP)
+    if args.ground_inertia_error is not None and not drawn:
+        return (
+            "--ground-inertia-error is ground's measurement of a satellite as built: a ts5 "
+            "(not ts5.1a) or closed-loop scenario with --truth dispersed"
+        )
 
     if args.drag_density is not None and args.scenario not in CLOSED_LOOP:
         return "--drag-density sets the flight software of a closed-loop scenario"
@@ -818,9 +823,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--ground-inertia-error",
         type=_fraction,
         metavar="F",
-        help="ts5 with --truth dispersed: ground measured the inertia tensor before launch "
-        "to within F of the mean moment per element (e.g. 0.02) and uploads it with that "
-        "uncertainty; shown in conditions.flight_settings (default: the design's inertia)",
+        help="ts5 or closed loop, with --truth dispersed: ground measured the inertia before "
+        "launch to within F of the mean moment per element (e.g. 0.02) and uploads it with "
+        "that uncertainty; shown in conditions.flight_settings (default: the design's)",
     )
     sim.add_argument(
         "--drag-density",

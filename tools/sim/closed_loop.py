@@ -213,6 +213,7 @@ def run(
     world: str = "own",
     year: int | None = None,
     guidance: str = "estimate",
+    inertia_error: float | None = None,
 ) -> dict:
     """Run one closed-loop scenario; returns the report (``--json``).
 
@@ -225,7 +226,8 @@ def run(
     ``ads_options``: settings of the OBC's ``[ads]`` configuration to change. ``world``:
     who flies the truth (``own`` or ``basilisk``); ``year``: the scenario's start moved to
     that year (default: 2003, or 2026 on Basilisk, whose field model spans 2025–2030);
-    ``guidance``: ``estimate``, or ``truth`` (:class:`TruthGuidance`)."""
+    ``guidance``: ``estimate``, or ``truth`` (:class:`TruthGuidance`); ``inertia_error``:
+    ground measured the inertia to that fraction (:func:`tools.sim.scenario.ground_inertia`)."""
     if guidance not in GUIDANCE:
         raise ValueError(f"guidance {guidance!r}: one of {', '.join(GUIDANCE)}")
     if wheels:
@@ -243,6 +245,7 @@ def run(
         world,
         year,
         guidance,
+        inertia_error,
     )
     built = build(setup)
     series, memory = (None, _Memory()) if soak else (_Series(), None)
@@ -307,6 +310,14 @@ def report(
             "residual_dipole_am2": list(cal.calibrated_am2),
             "unmodelled_torque_nm": cal.unmodelled_torque_nm,
             "calibration_error": setup.calibration_error,
+            **(
+                {}
+                if setup.inertia_error is None
+                else {
+                    "inertia_kg_m2": flown_ads.get("inertia_kg_m2"),
+                    "inertia_uncertainty": setup.inertia_error,
+                }
+            ),
             # the [ads] settings the run changed, as the flight software's file states them
             **{name: flown_ads.get(name) for name in setup.ads_options},
         },

@@ -110,6 +110,7 @@ class Setup:
     ground's calibration error; ``calibration_error``: how far ground's measurement of the
     residual dipole is off, as a fraction of its size; ``faults``: a :mod:`fakes.faults`
     SPEC between the OBC and the board; ``ads_options``: ``[ads]`` settings to change;
+    ``inertia_error``: ground's measurement of the inertia (:func:`ground_inertia`);
     ``truth``: ``nominal`` flies the design's satellite, ``dispersed`` one as built, drawn
     for the seed (:mod:`fakes.world.dispersions`; the scenario keeps its own orbit, season
     and tumble, which its ground plan depends on); ``guidance``: ``estimate`` (the flight
@@ -130,6 +131,9 @@ class Setup:
     # What PS and CAM steer by: the flight software's estimate, or the truth's attitude and
     # rate (an oracle: the loop's own error, measured apart from the knowledge's).
     guidance: str = "estimate"
+    # Ground measured the inertia of the satellite as built to this fraction of its mean
+    # moment per element and uploaded it (None: the flight software flies the design's).
+    inertia_error: float | None = None
 
     @property
     def wheels(self) -> bool:
@@ -233,6 +237,17 @@ def ground_inertia(world: WorldConfig, seed: int, error: float) -> np.ndarray:
     raise ValueError(f"an inertia measured to {error} is not a rigid body's")
 
 
+def ground_inertia_settings(world: WorldConfig, seed: int, error: float) -> dict:
+    """The flight settings of ground's measurement of the inertia: the measured tensor's
+    six elements, and its uncertainty (``error`` of the mean moment per element) as the
+    prior of the EKF's inertia states."""
+    if not 0.0 < error <= 0.5:
+        raise ValueError(f"the inertia's measurement error must be in (0, 0.5], got {error}")
+    j = ground_inertia(world, seed, error)
+    elements = (j[0, 0], j[1, 1], j[2, 2], j[0, 1], j[0, 2], j[1, 2])
+    return {"inertia_kg_m2": tuple(float(x) for x in elements), "inertia_uncertainty": error}
+
+
 def board_law(control: ControlConfig, law: str, calibration: Calibration):
     """The PIC's pointing law, tuned from the OBC's ``[control]`` (the one source)."""
     if law == "wheels":
@@ -299,6 +314,10 @@ def build(setup: Setup) -> Built:
         "residual_dipole_am2": tuple(calibration.calibrated_am2),
         "unmodelled_torque_nm": calibration.unmodelled_torque_nm,
     }
+    if setup.inertia_error is not None:
+        if setup.truth != "dispersed":
+            raise ValueError("a ground measurement of the inertia needs a satellite as built")
+        settings |= ground_inertia_settings(world, setup.seed, setup.inertia_error)
     ads = dataclasses.replace(ProcessingConfig(), **(settings | dict(setup.ads_options)))
     obc = AdcsConfig(
         ads=ads,

@@ -37,7 +37,7 @@ from flightsw.pic_client import PicClient
 from flightsw.telemetry import utc_iso
 from tools.sim.harness import Loop, Progress, error_stats, sun_plane_raan
 from tools.sim.scenario import START_UNIX as START
-from tools.sim.scenario import ground_calibration, ground_inertia, start_unix
+from tools.sim.scenario import ground_calibration, ground_inertia_settings, start_unix
 
 DURATION = 9000.0
 CONVERGED_DEG = 5.0
@@ -318,20 +318,6 @@ def ground_dipole_settings(cfg: WorldConfig, seed: int, error: float) -> dict:
     return {
         "residual_dipole_am2": tuple(float(x) for x in measured),
         "residual_dipole_sigma_am2": sigma,
-    }
-
-
-def ground_inertia_settings(cfg: WorldConfig, seed: int, error: float) -> dict:
-    """The flight settings of ground's measurement of the inertia: the measured tensor's
-    six elements, and its uncertainty (``error`` of the mean moment per element) as the
-    prior of the EKF's inertia states."""
-    if not 0.0 <= error <= 0.5:
-        raise ValueError(f"the inertia's measurement error must be in [0, 0.5], got {error}")
-    j = ground_inertia(cfg, seed, error)
-    elements = (j[0, 0], j[1, 1], j[2, 2], j[0, 1], j[0, 2], j[1, 2])
-    return {
-        "inertia_kg_m2": tuple(float(x) for x in elements),
-        "inertia_uncertainty": max(error, 1e-3),
     }
 
 
