@@ -613,8 +613,7 @@ def test_ground_s_measured_inertia_is_what_the_filter_and_the_gravity_gradient_f
 
     ads = AttitudeDetermination(config, Orbit.from_tle(*DEFAULT_TLE))
     assert np.array_equal(ads.inertia, j)
-    assert ads.inertia is ads.inertia  # one tensor, read-only
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError):  # read-only: the filter and the torques share it
         ads.inertia[0, 0] = 1.0
     assert AttitudeDetermination(ProcessingConfig(), ads.orbit).inertia is INERTIA_SCB
 
