@@ -163,13 +163,13 @@ def test_ground_s_inertia_measurement_is_stated_with_its_error_not_the_truth():
     from types import SimpleNamespace
 
     from fakes.world.dispersions import draw
+    from flightsw.ads.dynamics import inertia_tensor
     from tools.cli import main
     from tools.sim import ts5
     from tools.sim.scenario import ground_inertia_settings
 
     def measured_and_truth(settings: dict, truth) -> tuple[np.ndarray, np.ndarray]:
-        xx, yy, zz, xy, xz, yz = settings["inertia_kg_m2"]
-        return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]), np.array(truth)
+        return inertia_tensor(settings["inertia_kg_m2"]), np.array(truth)
 
     errors = []
     for seed in range(30):  # ground's measurement of thirty satellites as built

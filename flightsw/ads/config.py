@@ -64,20 +64,16 @@ def _floats(
     return out
 
 
-def inertia_tensor(elements: Sequence[float]) -> list[list[float]]:
-    """The 3×3 tensor of ``(Ixx, Iyy, Izz, Ixy, Ixz, Iyz)``."""
-    xx, yy, zz, xy, xz, yz = elements
-    return [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]
-
-
 def _inertia(name: str, values: Sequence[float]) -> tuple[float, ...]:
-    """Six elements of a rigid body's inertia: positive principal moments, each less than
-    the other two together (kg·m², a CubeSat's: moments up to 10)."""
+    """Six elements of a rigid body's inertia (kg·m², a CubeSat's: moments up to 10)."""
     import numpy as np
 
+    from flightsw.ads.dynamics import inertia_tensor, is_rigid
+
     out = _floats(name, values, 6, -10.0, 10.0)
-    moments = np.linalg.eigvalsh(np.array(inertia_tensor(out)))
-    if not (moments[0] > 0.0 and moments[2] < moments[0] + moments[1]):
+    j = inertia_tensor(out)
+    if not is_rigid(j):
+        moments = np.linalg.eigvalsh(j)
         raise ConfigError(
             f"{name} = {values!r}: not a rigid body's inertia (principal moments "
             f"{', '.join(f'{m:.6g}' for m in moments)})"

@@ -44,6 +44,20 @@ A_SCB_TO_SCP = nearest_rotation(A_SCB_TO_SCP_PRINTED)
 INERTIA_SCB = A_SCB_TO_SCP.T @ np.diag(PRINCIPAL_INERTIA) @ A_SCB_TO_SCP
 
 
+def inertia_tensor(elements) -> np.ndarray:
+    """The symmetric 3×3 tensor of six elements ``(Ixx, Iyy, Izz, Ixy, Ixz, Iyz)``, the
+    order of :data:`flightsw.vec.SYMMETRIC_UNITS`."""
+    xx, yy, zz, xy, xz, yz = elements
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+def is_rigid(j: np.ndarray) -> bool:
+    """A rigid body's inertia: positive principal moments, each less than the other two
+    together."""
+    moments = np.linalg.eigvalsh(j)
+    return not (moments.min() <= 0 or 2 * moments.max() >= moments.sum())
+
+
 def gravity_gradient_torque(r_body_m: np.ndarray, inertia: np.ndarray) -> np.ndarray:
     """``3 μ / r³ · r̂ × (J r̂)`` with ``r̂`` the geocentric position in the body frame."""
     r = float(norm(r_body_m))

@@ -58,7 +58,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flightsw.ads.dynamics import INERTIA_SCB, as_lists, rk4_step
+from flightsw.ads.dynamics import INERTIA_SCB, as_lists, inertia_tensor, is_rigid, rk4_step
 from flightsw.ads.observations import KnownInputs, Observations
 from flightsw.ads.quaternion import attitude_matrix, multiply
 from flightsw.vec import SYMMETRIC_UNITS, cross3, floats, norm
@@ -538,13 +538,9 @@ class Mekf:
         if delta == self._inertia_from:
             return
         self._inertia_from = delta
-        d0, d1, d2, d3, d4, d5 = delta  # in the order of SYMMETRIC_UNITS
-        symmetric = np.array([[d0, d3, d4], [d3, d1, d5], [d4, d5, d2]])
-        j = self._design_inertia + self._inertia_scale * symmetric
-        if not _surely_rigid(j):
-            moments = np.linalg.eigvalsh(j)
-            if moments.min() <= 0 or 2 * moments.max() >= moments.sum():
-                return
+        j = self._design_inertia + self._inertia_scale * inertia_tensor(delta)
+        if not _surely_rigid(j) and not is_rigid(j):
+            return
         self.inertia = j
         self.inertia_inv = np.linalg.inv(j)
         self._j, self._ji = j.tolist(), self.inertia_inv.tolist()

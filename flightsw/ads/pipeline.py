@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flightsw.ads import plausibility, processing
-from flightsw.ads.config import AlbedoCorrection, ProcessingConfig, inertia_tensor
+from flightsw.ads.config import AlbedoCorrection, ProcessingConfig
 from flightsw.ads.deterministic import DeterministicEstimator
 from flightsw.ads.dynamics import (
     INERTIA_SCB,
@@ -25,6 +25,7 @@ from flightsw.ads.dynamics import (
     SOLAR_PRESSURE_N_M2,
     Box,
     gravity_gradient_torque,
+    inertia_tensor,
 )
 from flightsw.ads.ekf import EkfConfig, Mekf
 from flightsw.ads.magcal import MagnetometerCalibration
@@ -136,7 +137,7 @@ def believed_inertia(config: ProcessingConfig) -> np.ndarray:
     (``inertia_kg_m2``) or the design's."""
     if config.inertia_kg_m2 is None:
         return INERTIA_SCB
-    j = np.array(inertia_tensor(config.inertia_kg_m2))
+    j = inertia_tensor(config.inertia_kg_m2)
     j.flags.writeable = False
     return j
 
@@ -156,7 +157,7 @@ def build_selector(
     sun_weight = (1 / ss**2) / (1 / sb**2 + 1 / ss**2)
     base = ekf_config or EkfConfig()
     inertia = believed_inertia(config)
-    if config.inertia_kg_m2 is None:
+    if config.inertia_kg_m2 is None:  # the design's smallest moment as printed (eq. 6.2)
         j_min = float(np.min(PRINCIPAL_INERTIA))
     else:
         j_min = float(np.linalg.eigvalsh(inertia)[0])

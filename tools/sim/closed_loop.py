@@ -227,7 +227,8 @@ def run(
     who flies the truth (``own`` or ``basilisk``); ``year``: the scenario's start moved to
     that year (default: 2003, or 2026 on Basilisk, whose field model spans 2025–2030);
     ``guidance``: ``estimate``, or ``truth`` (:class:`TruthGuidance`); ``inertia_error``:
-    ground measured the inertia to that fraction (:func:`tools.sim.scenario.ground_inertia`)."""
+    ground measured the inertia to that fraction
+    (:func:`tools.sim.scenario.ground_inertia_settings`)."""
     if guidance not in GUIDANCE:
         raise ValueError(f"guidance {guidance!r}: one of {', '.join(GUIDANCE)}")
     if wheels:
@@ -315,7 +316,7 @@ def report(
                 if setup.inertia_error is None
                 else {
                     "inertia_kg_m2": flown_ads.get("inertia_kg_m2"),
-                    "inertia_uncertainty": setup.inertia_error,
+                    "inertia_uncertainty": flown_ads.get("inertia_uncertainty"),
                 }
             ),
             # the [ads] settings the run changed, as the flight software's file states them

@@ -26,6 +26,7 @@ from fakes.world import WorldConfig
 from fakes.world.frames import calendar_unix
 from fakes.world.orbit import EARTH_EQUATORIAL_RADIUS_M, MU_EARTH, make_tle
 from flightsw.ads.config import ProcessingConfig
+from flightsw.ads.dynamics import inertia_tensor, is_rigid
 from flightsw.config import AdcsConfig, ControlConfig
 from flightsw.reference import site_eci_m
 from hal.pic.control import POINTING_LAWS, BDot, WheelPD
@@ -110,7 +111,7 @@ class Setup:
     ground's calibration error; ``calibration_error``: how far ground's measurement of the
     residual dipole is off, as a fraction of its size; ``faults``: a :mod:`fakes.faults`
     SPEC between the OBC and the board; ``ads_options``: ``[ads]`` settings to change;
-    ``inertia_error``: ground's measurement of the inertia (:func:`ground_inertia`);
+    ``inertia_error``: ground's measurement of the inertia (:func:`ground_inertia_settings`);
     ``truth``: ``nominal`` flies the design's satellite, ``dispersed`` one as built, drawn
     for the seed (:mod:`fakes.world.dispersions`; the scenario keeps its own orbit, season
     and tumble, which its ground plan depends on); ``guidance``: ``estimate`` (the flight
@@ -220,32 +221,22 @@ def ground_calibration(world: WorldConfig, seed: int, error: float) -> Calibrati
     return Calibration(truth, calibrated, left_nm)
 
 
-def ground_inertia(world: WorldConfig, seed: int, error: float) -> np.ndarray:
-    """Ground measured the satellite's inertia tensor before launch (a pendulum test of
-    the satellite as built): each of its six elements to within ``error`` of the mean
-    moment, 1σ (a seeded error, its own stream), the error the EKF's inertia states are
-    told of. Returns the measured tensor (SCB, kg·m²)."""
+def ground_inertia_settings(world: WorldConfig, seed: int, error: float) -> dict:
+    """Ground measured the satellite's inertia before launch (a pendulum test of the
+    satellite as built): each of the six elements off by a seeded error of ``error`` × the
+    mean moment, 1σ (its own random stream). The flight settings of that measurement: its
+    elements, and ``error`` as the prior of the EKF's inertia states."""
+    if not 0.0 < error <= 0.5:
+        raise ValueError(f"the inertia's measurement error must be in (0, 0.5], got {error}")
     truth = np.asarray(world.spacecraft.inertia_kg_m2, dtype=float)
+    elements = truth[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]  # Ixx Iyy Izz Ixy Ixz Iyz
     mean_moment = float(np.trace(truth)) / 3.0
     rng = np.random.default_rng([seed, 10])
     for _ in range(100):
-        e = rng.normal(scale=error * mean_moment, size=6)
-        measured = truth + np.array([[e[0], e[3], e[4]], [e[3], e[1], e[5]], [e[4], e[5], e[2]]])
-        moments = np.linalg.eigvalsh(measured)
-        if moments[0] > 0.0 and moments[2] < moments[0] + moments[1]:
-            return measured
+        measured = elements + rng.normal(scale=error * mean_moment, size=6)
+        if is_rigid(inertia_tensor(measured)):
+            return {"inertia_kg_m2": tuple(map(float, measured)), "inertia_uncertainty": error}
     raise ValueError(f"an inertia measured to {error} is not a rigid body's")
-
-
-def ground_inertia_settings(world: WorldConfig, seed: int, error: float) -> dict:
-    """The flight settings of ground's measurement of the inertia: the measured tensor's
-    six elements, and its uncertainty (``error`` of the mean moment per element) as the
-    prior of the EKF's inertia states."""
-    if not 0.0 < error <= 0.5:
-        raise ValueError(f"the inertia's measurement error must be in (0, 0.5], got {error}")
-    j = ground_inertia(world, seed, error)
-    elements = (j[0, 0], j[1, 1], j[2, 2], j[0, 1], j[0, 2], j[1, 2])
-    return {"inertia_kg_m2": tuple(float(x) for x in elements), "inertia_uncertainty": error}
 
 
 def board_law(control: ControlConfig, law: str, calibration: Calibration):

@@ -364,7 +364,7 @@ def run_pipeline(
     such measurement, the flight software starts from its default (no dipole, σ 3e-3 A·m²
     per axis) and learns it in flight. ``ground_inertia_error``: ground measured the
     inertia tensor to within this fraction of the mean moment per element
-    (:func:`tools.sim.scenario.ground_inertia`) and uploads it with that uncertainty;
+    (:func:`tools.sim.scenario.ground_inertia_settings`) and uploads it with that uncertainty;
     None: the flight software flies the design's inertia with its 10 % prior.
 
     ``start_rule`` (a drawn truth): ``drawn`` (or None) starts at the drawn instant, ``sunlit``
