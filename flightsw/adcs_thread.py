@@ -32,7 +32,7 @@ from flightsw import config as cfgmod
 from flightsw import telemetry
 from flightsw.ads.config import ConfigError
 from flightsw.ads.models.orbit import Orbit, TleError, tle_epoch_unix, validate_tle
-from flightsw.ads.pipeline import AdsOutput, AttitudeDetermination
+from flightsw.ads.pipeline import AdsOutput, AttitudeDetermination, selector_inputs
 from flightsw.durable import GroundState, StateFile, StoredPlanEntry
 from flightsw.guidance import Guidance
 from flightsw.hkstore import HkRecord, HousekeepingStore
@@ -104,11 +104,14 @@ class AdcsThread:
         self.guidance.control = new.control
         if new.tle != old.tle:
             self.ads.orbit = Orbit.from_tle(*new.tle)
-        # the selector is built for an operation and an inertia: a new one starts afresh
-        if (new.ads.operation, new.ads.inertia_kg_m2) != (old.ads.operation, old.ads.inertia_kg_m2):
-            learnt = self.ads.albedo_scale  # the Earth against the model: not the operation's
-            self.ads = AttitudeDetermination(new.ads, self.ads.orbit)
-            self.ads.albedo_scale = learnt
+        # the selector reads its settings when it is built: a change to any of them (the
+        # operation, the inertia, the filter's errors and noise) starts a new one
+        if selector_inputs(new.ads) != selector_inputs(old.ads):
+            # what was learnt of the sensors and the Earth is not the filter's: kept
+            was = self.ads
+            self.ads = AttitudeDetermination(new.ads, was.orbit)
+            self.ads.albedo_scale = was.albedo_scale
+            self.ads.mag_calibration, self.ads.sun_gains = was.mag_calibration, was.sun_gains
         self.ads.config = new.ads
 
     def _restore(self, ground: GroundState) -> None:

@@ -463,11 +463,40 @@ def test_an_uploaded_inertia_restarts_attitude_determination_and_none_restores_t
     assert thread.ads.selector.ekf.inertia[0, 0] == 0.0025 and thread.ads.inertia[1, 2] == 3e-5
     assert cfgmod.loads(cfgmod.dumps(measured)) == measured
     again = thread.ads
-    thread._apply_config(cfgmod.with_value(measured, "ads.igrf_degree", "10"))
-    assert thread.ads is again  # another setting: the filter flies on
+    thread._apply_config(cfgmod.with_value(measured, "ads.albedo_scale_time_s", "900"))
+    assert thread.ads is again  # a setting the filter is not built from: it flies on
     restored = cfgmod.with_value(measured, "ads.inertia_kg_m2", "none")
     assert restored.ads.inertia_kg_m2 is None
     thread._apply_config(restored)
     assert thread.ads.inertia is INERTIA_SCB
     with pytest.raises(ConfigError, match="ads.igrf_degree"):
         cfgmod.with_value(restored, "ads.igrf_degree", "none")
+
+
+@pytest.mark.parametrize(
+    "key,value,reads",
+    [
+        ("ads.sun_sigma_deg", "2.0", lambda ekf: ekf.config.sigma_sun),
+        ("ads.unmodelled_torque_nm", "1e-9", lambda ekf: ekf.config.q_rate),
+        ("ads.settled_torque_nm", "3e-9", lambda ekf: ekf.config.q_rate_settled),
+        ("ads.inertia_uncertainty", "0.02", lambda ekf: ekf.config.p0_inertia),
+        ("ads.igrf_degree", "6", lambda ekf: ekf.config.sigma_field),
+    ],
+)
+def test_an_upload_of_a_filter_setting_is_in_effect_at_once_not_after_a_restart(key, value, reads):
+    """The selector reads the filter's errors and noise when it is built: an acknowledged
+    upload of one of them builds a new one (until 2026-12-21 the running filter kept the
+    old values until the process restarted), and flies what a fresh process would."""
+    from flightsw.ads.pipeline import build_selector
+
+    _, _, thread = make_thread()
+    before = reads(thread.ads.selector.ekf)
+    calibrations = thread.ads.mag_calibration, thread.ads.sun_gains, thread.ads.albedo_scale
+    new = cfgmod.with_value(thread.config, key, value)
+    thread._apply_config(new)
+    assert reads(thread.ads.selector.ekf) != before
+    assert reads(thread.ads.selector.ekf) == reads(build_selector(new.ads).ekf)
+    # what was learnt of the sensors and the Earth is kept
+    assert (thread.ads.mag_calibration, thread.ads.sun_gains, thread.ads.albedo_scale) == (
+        calibrations
+    )

@@ -142,25 +142,22 @@ def believed_inertia(config: ProcessingConfig) -> np.ndarray:
     return j
 
 
-def build_selector(
-    config: ProcessingConfig,
-    selector_config: SelectorConfig | None = None,
-    ekf_config: EkfConfig | None = None,
-) -> Selector:
-    """A selector whose deterministic weights and EKF noise follow the configured errors:
-    ``a_i ∝ 1/σ_i²`` (Markley's weights) and ``R = diag(σ_b², σ_s²)`` (eq. 11.32); the rate
-    process noise of Q (eq. 11.31) grows by the unmodelled torque's ``(σ_τ/J_min)²``, by
-    the eclipse torque's once the filter has settled with the Sun out of view, or by the
-    settled torque's once it has settled at all (and, with ``settled_torque_after_s``, has
-    stayed settled that long)."""
+def filter_settings(
+    config: ProcessingConfig, ekf_config: EkfConfig | None = None
+) -> tuple[EkfConfig, float]:
+    """What a selector is built from: the EKF's tuning and the deterministic sun weight,
+    following the configured errors: ``a_i ∝ 1/σ_i²`` (Markley's weights) and ``R =
+    diag(σ_b², σ_s²)`` (eq. 11.32); the rate process noise of Q (eq. 11.31) grows by the
+    unmodelled torque's ``(σ_τ/J_min)²``, by the eclipse torque's once the filter has
+    settled with the Sun out of view, or by the settled torque's once it has settled at all
+    (and, with ``settled_torque_after_s``, has stayed settled that long)."""
     sb, ss = math.radians(config.field_sigma()), math.radians(config.sun_sigma_deg)
     sun_weight = (1 / ss**2) / (1 / sb**2 + 1 / ss**2)
     base = ekf_config or EkfConfig()
-    inertia = believed_inertia(config)
     if config.inertia_kg_m2 is None:  # the design's smallest moment as printed (eq. 6.2)
         j_min = float(np.min(PRINCIPAL_INERTIA))
     else:
-        j_min = float(np.linalg.eigvalsh(inertia)[0])
+        j_min = float(np.linalg.eigvalsh(believed_inertia(config))[0])
     q_rate = base.q_rate + (config.unmodelled_torque_nm / j_min) ** 2
     q_rate_eclipse = None
     if config.eclipse_torque_nm is not None:
@@ -192,10 +189,26 @@ def build_selector(
             "coil_gain_sigma": config.coil_gain_sigma,
         }
     )
+    return ekf, min(0.95, max(0.05, sun_weight))
+
+
+def selector_inputs(config: ProcessingConfig) -> tuple:
+    """Everything of ``config`` that a selector is built from (and reads only then): when
+    an upload changes any of it, the running selector is not what the upload says."""
+    return (*filter_settings(config), config.inertia_kg_m2, config.operation)
+
+
+def build_selector(
+    config: ProcessingConfig,
+    selector_config: SelectorConfig | None = None,
+    ekf_config: EkfConfig | None = None,
+) -> Selector:
+    """A selector built from :func:`filter_settings` and the believed inertia."""
+    ekf, sun_weight = filter_settings(config, ekf_config)
     return Selector(
         selector_config or SelectorConfig(operation=config.operation),
-        Mekf(ekf, inertia),
-        DeterministicEstimator(sun_weight=min(0.95, max(0.05, sun_weight))),
+        Mekf(ekf, believed_inertia(config)),
+        DeterministicEstimator(sun_weight=sun_weight),
     )
 
 
