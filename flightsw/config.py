@@ -72,6 +72,12 @@ class ControlConfig:
     # magnetorquer laws choose a torque the coils can make (1: plain cross-product), PS's
     magnetorquer_roll_weight: float = pointing.MAGNETORQUER_ROLL_WEIGHT
     magnetorquer_camera_roll_weight: float = pointing.MAGNETORQUER_CAMERA_ROLL_WEIGHT  # CAM's
+    # PS's slew (flightsw.guidance): far from the Sun, the smallest turn onto it with the
+    # roll left free, flown as the magnetorquer PD of this natural frequency (PS's is soft)
+    magnetorquer_slew_natural_frequency_rad_s: float = 0.014
+    # The slew starts with the Sun corner this far from the Sun at the estimate (180: never)
+    slew_above_deg: float = 4.0
+    slew_below_deg: float = 1.5  # and ends this near it, where PS holds again
 
     def __post_init__(self) -> None:
         if self.actuator not in ("magnetorquers", "wheels"):
@@ -89,10 +95,18 @@ class ControlConfig:
             ("max_wheel_torque_nm", 1e-7, 1e-1),
             ("magnetorquer_roll_weight", 1e-3, 1.0),
             ("magnetorquer_camera_roll_weight", 1e-3, 1.0),
+            ("magnetorquer_slew_natural_frequency_rad_s", 1e-4, 0.1),
+            ("slew_above_deg", 0.5, 180.0),
+            ("slew_below_deg", 0.1, 180.0),
         ):
             v = getattr(self, name)
             if not is_number_in(v, low, high):
                 raise ConfigError(f"control.{name} = {v!r}: expected a number in [{low}, {high}]")
+        if self.slew_below_deg >= self.slew_above_deg:
+            raise ConfigError(
+                f"control.slew_below_deg = {self.slew_below_deg!r}: expected less than "
+                f"slew_above_deg ({self.slew_above_deg!r}), where the slew starts"
+            )
 
     def gains(self) -> pointing.PointingGains:
         """The tuning the PIC's pointing laws are given, and the OBC models them with."""
@@ -114,6 +128,15 @@ class ControlConfig:
     def magnetorquer_gains(self, camera: bool = False) -> tuple[float, float]:
         """``(k_p, k_d)`` of the magnetorquer PD law in PS (or CAM), the same rule."""
         return self.gains().magnetorquer(camera)
+
+    @property
+    def slew_scale(self) -> float:
+        """PS's slew frequency over its own: the PD's ``k_p`` grows as its square and
+        ``k_d`` as itself at the same damping (:func:`hal.icd.pointing.pd_gains`)."""
+        return (
+            self.magnetorquer_slew_natural_frequency_rad_s
+            / self.magnetorquer_natural_frequency_rad_s
+        )
 
 
 @dataclass(frozen=True)

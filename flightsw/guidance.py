@@ -5,6 +5,15 @@ No I/O. Each tick the ADCS thread asks :meth:`Guidance.reference` for module 2's
 in DESIGN §3, with the known disturbance fed forward), writes it, and tells
 :meth:`Guidance.flown` what the PIC decoded; :meth:`Guidance.known_wheel_torque` gives the
 ADS the wheels' torque over the interval that ends now.
+
+PS with magnetorquers has two loops. Its hold is soft (``ω_n`` 0.0035 rad/s: a stiffer
+magnetorquer loop lets the body fall into turning about the field line), so when the
+Sun's return after an eclipse shows the estimate 5–20° adrift, the hold takes most of the
+sunlit arc to follow. Beyond ``slew_above_deg`` the OBC therefore slews: the smallest turn
+of the Sun corner onto the Sun, the roll left free, flown four times stiffer, until within
+``slew_below_deg`` (docs/honest_truth.md, "PS slews onto the Sun"). The PIC's law is
+unchanged: the OBC writes the slew's error as the PIC's PS gains must see it
+(:func:`as_slew`), as it writes the feed-forward into the error.
 """
 
 from __future__ import annotations
@@ -26,10 +35,12 @@ from flightsw.reference import (
     error_reference,
     power_save_reference,
     reference_rate,
+    smallest_turn_onto,
 )
 from flightsw.vec import cross3, norm
 from hal.icd import pointing
 from hal.icd import protocol as p
+from hal.icd.pointing import SUN_CORNER_BODY
 
 
 class Guidance:
@@ -45,6 +56,8 @@ class Guidance:
         # The wheels' momentum as the OBC books it: ḣ = −N_c (eq. 5.13) for the torque it
         # asked for; its gyroscopic torque −ω × h (eq. 5.12) is a known input too.
         self.wheel_momentum_nms = np.zeros(3)
+        # PS is slewing onto the Sun (not holding it): see :meth:`_slew_reference`.
+        self.slewing = False
 
     def known_wheel_torque(self, last_rate: np.ndarray | None) -> np.ndarray | None:
         """Body torque of the wheels over the interval ending now: the torque asked for two
@@ -89,9 +102,29 @@ class Guidance:
             )
             w_ref = reference_rate(q_ref, q_next, 1.0)
         else:
+            slew_ref = self._slew_reference(mode, a_est, refs.sun_eci)
+            if slew_ref is not None:
+                reference = as_slew(error_reference(est.q, est.w, slew_ref), self.control)
+                return self._feed_forward(reference, ads, a_est, False)
             q_ref = power_save_reference(refs.sun_eci, refs.r_eci_m, refs.v_eci_m_s)
+        self.slewing = False
         reference = error_reference(est.q, est.w, q_ref, w_ref)
         return self._feed_forward(reference, ads, a_est, mode is ObcMode.CAM)
+
+    def _slew_reference(
+        self, mode: ObcMode, a_est: np.ndarray, sun_eci: np.ndarray
+    ) -> np.ndarray | None:
+        """PS's slew reference (the smallest turn of the Sun corner onto the Sun), or None
+        while PS holds: the slew starts with the Sun corner more than ``slew_above_deg``
+        off the Sun at the estimate and ends within ``slew_below_deg``. Magnetorquers only
+        (the wheels' loop is stiff already)."""
+        c = self.control
+        if mode is not ObcMode.PS or c.actuator != "magnetorquers":
+            return None
+        q_ref, angle = smallest_turn_onto(a_est, SUN_CORNER_BODY, sun_eci)
+        limit = c.slew_below_deg if self.slewing else c.slew_above_deg
+        self.slewing = math.degrees(angle) > limit
+        return q_ref if self.slewing else None
 
     def flown(self, received: p.Reference | None) -> None:
         """End of the tick: ``received``, the reference the PIC decoded (None: none written),
@@ -135,3 +168,21 @@ class Guidance:
         c = self.control
         body = pointing.pd_torque(reference.q[:3], reference.w, c.wheel_gains())
         return np.clip(body, -c.max_wheel_torque_nm, c.max_wheel_torque_nm)
+
+
+def as_slew(reference: p.Reference, control: ControlConfig) -> p.Reference:
+    """``reference`` as the PIC's PS gains must see it to fly the slew's loop: with
+    ``s = ω_slew/ω_PS``, ``k_p`` grows as ``s²`` and ``k_d`` as ``s`` at the same damping
+    (:func:`hal.icd.pointing.pd_gains`), so ``δq₁₋₃`` is written ``s²`` times larger and
+    ``δω`` ``s`` times. At most 0.99 (a unit quaternion): far from the Sun, the slew's
+    torque is bounded, in its direction."""
+    s = control.slew_scale
+    v = np.asarray(reference.q[:3]) * (s * s)
+    n = float(norm(v))
+    if n > 0.99:
+        v = v * (0.99 / n)
+    w = np.asarray(reference.w) * s
+    return p.Reference(
+        (float(v[0]), float(v[1]), float(v[2]), math.sqrt(1.0 - float(v @ v))),
+        (float(w[0]), float(w[1]), float(w[2])),
+    )

@@ -7,6 +7,10 @@
   it can to the orbit normal, which keeps the attitude inertially fixed over an orbit.
   The power does not depend on that rotation, so the magnetorquer laws hold it with a
   lower priority than the pointing (``hal.pic.control.prioritised_torque``).
+* PS's slew: far from the Sun (the Sun's return after an eclipse shows how far the estimate
+  drifted through it), the smallest turn that puts the Sun corner on the Sun, with the
+  rotation about the Sun line left where the estimate has it (:func:`smallest_turn_onto`);
+  the OBC flies it stiffer than PS's hold (:mod:`flightsw.guidance`).
 * CAM (§3.2): the camera axis +X points from the satellite to the target site on the
   ground. The rotation about the camera axis does not matter for the photo, so it is left
   where the body has it: the second constraint is body +Z as near as it can be to where
@@ -28,9 +32,9 @@ import math
 
 import numpy as np
 
-from flightsw.ads.deterministic import triad
+from flightsw.ads.deterministic import quaternion_from_matrix, triad
 from flightsw.ads.models import frames
-from flightsw.ads.quaternion import attitude_matrix, conjugate, multiply
+from flightsw.ads.quaternion import attitude_matrix, conjugate, multiply, vector_angle
 from flightsw.constants import EARTH_RADIUS_M
 from flightsw.vec import cross3, norm
 from hal.icd.pointing import CAMERA_AXIS_BODY, SUN_CORNER_BODY
@@ -54,6 +58,28 @@ def point_and_constrain(
 
 def power_save_reference(sun_eci: np.ndarray, r_eci: np.ndarray, v_eci: np.ndarray) -> np.ndarray:
     return point_and_constrain(SUN_CORNER_BODY, sun_eci, orbit_normal(r_eci, v_eci))
+
+
+def smallest_turn_onto(
+    a_est: np.ndarray, axis_body: np.ndarray, target_eci: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """The attitude (quaternion) nearest the estimate's (``a_est``, its attitude matrix)
+    that puts ``axis_body`` on ``target_eci``, and the angle of that turn (rad): the
+    rotation about the target is left where it is. ``R`` turns the target's direction in
+    the body onto the axis about their cross product (Rodrigues), ``A_ref = R A_est``."""
+    seen = a_est @ (target_eci / norm(target_eci))
+    angle = vector_angle(seen, axis_body)
+    k = cross3(seen, axis_body)
+    n = float(norm(k))
+    if n < 1e-12:  # on the axis, or opposite it: any axis across it turns it the same
+        k = cross3(axis_body, np.array([1.0, 0.0, 0.0]))
+        if float(norm(k)) < 1e-6:
+            k = cross3(axis_body, np.array([0.0, 1.0, 0.0]))
+        n = float(norm(k))
+    k = k / n
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    turn = np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
+    return quaternion_from_matrix(turn @ a_est), angle
 
 
 def site_eci_m(latitude_deg: float, longitude_deg: float, unix_time: float) -> np.ndarray:

@@ -365,27 +365,35 @@ def test_24_simulated_hours_keep_memory_growth_under_10_mb(tmp_path):
 def test_in_ps_the_attitude_error_against_the_sun_corner_reaches_the_pic():
     import dataclasses
 
+    from flightsw.ads.quaternion import attitude_matrix
     from flightsw.config import ControlConfig
+    from flightsw.guidance import as_slew
+    from flightsw.reference import error_reference, power_save_reference, smallest_turn_onto
+    from hal.icd.pointing import SUN_CORNER_BODY
 
-    clock, bus, thread = make_thread()
-    thread._apply_config(
-        dataclasses.replace(thread.config, control=ControlConfig(disturbance_feed_forward=False))
-    )
-    thread.modes.command(ObcMode.PS)
-    PeriodicScheduler(clock).run(thread.tick, duration=6)
-    assert thread.reference_writes >= 3
-    written = bus.emulator.firmware.reference
-    est = thread.last.ads
-    from flightsw.reference import error_reference, power_save_reference
-
-    expected = error_reference(
-        est.estimate.q,
-        est.estimate.w,
-        power_save_reference(
-            est.references.sun_eci, est.references.r_eci_m, est.references.v_eci_m_s
-        ),
-    )
-    assert max(abs(a - b) for a, b in zip(written.q, expected.q, strict=True)) < 1e-4
+    # Held (the slew off), then slewing: the tick starts in PS far from the Sun.
+    for control in (
+        ControlConfig(disturbance_feed_forward=False, slew_above_deg=180.0),
+        ControlConfig(disturbance_feed_forward=False),
+    ):
+        clock, bus, thread = make_thread()
+        thread._apply_config(dataclasses.replace(thread.config, control=control))
+        thread.modes.command(ObcMode.PS)
+        PeriodicScheduler(clock).run(thread.tick, duration=6)
+        assert thread.reference_writes >= 3
+        written = bus.emulator.firmware.reference
+        est = thread.last.ads
+        q, w, refs = est.estimate.q, est.estimate.w, est.references
+        if control.slew_above_deg < 180.0:
+            assert thread.guidance.slewing
+            turn, _ = smallest_turn_onto(attitude_matrix(q), SUN_CORNER_BODY, refs.sun_eci)
+            expected = as_slew(error_reference(q, w, turn), control)
+        else:
+            assert not thread.guidance.slewing
+            expected = error_reference(
+                q, w, power_save_reference(refs.sun_eci, refs.r_eci_m, refs.v_eci_m_s)
+            )
+        assert max(abs(a - b) for a, b in zip(written.q, expected.q, strict=True)) < 1e-4
 
 
 def test_the_known_disturbance_is_fed_forward_as_an_equivalent_attitude_error():
@@ -394,7 +402,9 @@ def test_the_known_disturbance_is_fed_forward_as_an_equivalent_attitude_error():
 
     from flightsw.ads.dynamics import INERTIA_SCB, gravity_gradient_torque
     from flightsw.ads.quaternion import attitude_matrix
-    from flightsw.reference import error_reference, power_save_reference
+    from flightsw.guidance import as_slew
+    from flightsw.reference import error_reference, smallest_turn_onto
+    from hal.icd.pointing import SUN_CORNER_BODY
 
     clock, bus, thread = make_thread()
     thread.modes.command(ObcMode.PS)
@@ -405,15 +415,20 @@ def test_the_known_disturbance_is_fed_forward_as_an_equivalent_attitude_error():
     thread.pic.set_reference = lambda ref: (sent.append(ref), real(ref))[1]
     record = thread.tick(Tick(6, 6.0, 6.0))
     est, refs = record.ads.estimate, record.ads.references
-    plain = error_reference(
-        est.q, est.w, power_save_reference(refs.sun_eci, refs.r_eci_m, refs.v_eci_m_s)
-    )
+    # Far from the Sun at the start: PS slews, and the disturbance is fed forward into the
+    # slew's error as into the hold's (the PIC's k_p is PS's either way).
+    assert thread.guidance.slewing
+    turn, _ = smallest_turn_onto(attitude_matrix(est.q), SUN_CORNER_BODY, refs.sun_eci)
+    plain = as_slew(error_reference(est.q, est.w, turn), thread.config.control)
     b = record.ads.measurements.field_body_t
     tau = np.cross(est.residual_dipole_am2, b) + gravity_gradient_torque(
         attitude_matrix(est.q) @ refs.r_eci_m, INERTIA_SCB
     )
     kp, _ = thread.config.control.magnetorquer_gains()
-    assert np.allclose(np.array(sent[-1].q[:3]), np.array(plain.q[:3]) + tau / kp, atol=1e-12)
+    expected = np.array(plain.q[:3]) + tau / kp
+    if np.linalg.norm(expected) > 0.99:  # the direction, at most 0.99 (a unit quaternion)
+        expected *= 0.99 / np.linalg.norm(expected)
+    assert np.allclose(np.array(sent[-1].q[:3]), expected, atol=1e-12)
     assert sent[-1].w == plain.w
     assert abs(np.linalg.norm(sent[-1].q) - 1) < 1e-12
 

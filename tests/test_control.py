@@ -406,7 +406,9 @@ def test_the_report_sees_the_rotation_about_the_sun_line_that_the_pointing_does_
     q_ref = power_save_reference(sun, r, v)
     q = multiply(from_axis_angle(SUN_CORNER_BODY, math.radians(-30.0)), q_ref)  # body-frame roll
     truth = Truth(0.0, START_UNIX, q, np.zeros(3), sun, r, v, 1.0, np.zeros(3))
-    thread = SimpleNamespace(modes=SimpleNamespace(mode=ObcMode.PS))
+    thread = SimpleNamespace(
+        modes=SimpleNamespace(mode=ObcMode.PS), guidance=SimpleNamespace(slewing=False)
+    )
     series = _Series()
     series.sample(thread, SimpleNamespace(ads=None), truth)
     assert series.sun_error[0] == pytest.approx(0.0, abs=1e-6)
@@ -435,16 +437,20 @@ def test_truth_guidance_steers_by_the_truth_while_the_estimate_is_still_flown_be
 
     quantum = 1.0 / 65534  # module 2's quaternion resolution (hal.icd.protocol)
     seen = []
+    was_slewing = [False]  # PS's slew state before each tick (it has hysteresis)
 
     def watch(thread, record, truth):
+        before, was_slewing[0] = was_slewing[0], thread.guidance.slewing
         if record.reference is None or record.ads is None or record.ads.estimate.q is None:
             return
-        own = Guidance(thread.config.control)
         mode, target, orbit = thread.modes.mode, thread.modes.camera_target, thread.ads.orbit
         oracle = dataclasses.replace(record.ads.estimate, q=truth.q, w=truth.w_body)
+        own = Guidance(thread.config.control)
+        own.slewing = before
         by_truth = own.reference(
             mode, target, record.utc, dataclasses.replace(record.ads, estimate=oracle), orbit
         )
+        own.slewing = before
         by_estimate = own.reference(mode, target, record.utc, record.ads, orbit)
         flown = np.array(record.reference.q)
         seen.append(
@@ -462,3 +468,121 @@ def test_truth_guidance_steers_by_the_truth_while_the_estimate_is_still_flown_be
     assert r["knowledge_error_deg"]["rms"] > 0.0  # the estimate, judged against the truth
     with pytest.raises(ValueError, match="guidance"):
         closed_loop.run("sun-pointing", duration=3, guidance="oracle")
+
+
+def test_the_smallest_turn_puts_the_sun_corner_on_the_sun_and_leaves_the_roll():
+    """PS's slew reference: the Sun corner on the Sun, reached from the estimate by a turn
+    no larger than the angle between them (any attitude with the corner on the Sun is at
+    least that far), so nothing of it is about the Sun line."""
+    from flightsw.ads.quaternion import angle_between, attitude_matrix
+    from flightsw.reference import smallest_turn_onto
+    from hal.icd.pointing import SUN_CORNER_BODY
+
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        sun = rng.normal(size=3) * 1.5e11
+        q_ref, angle = smallest_turn_onto(attitude_matrix(q), SUN_CORNER_BODY, sun)
+        assert np.allclose(attitude_matrix(q_ref) @ (sun / np.linalg.norm(sun)), SUN_CORNER_BODY)
+        seen = attitude_matrix(q) @ (sun / np.linalg.norm(sun))
+        assert angle == pytest.approx(math.acos(np.clip(seen @ SUN_CORNER_BODY, -1, 1)))
+        assert angle_between(q, q_ref) == pytest.approx(angle, abs=1e-9)
+    # On the Sun already: no turn; opposite it: half a turn, still onto it.
+    q = np.array([0.0, 0.0, 0.0, 1.0])
+    q_ref, angle = smallest_turn_onto(np.eye(3), SUN_CORNER_BODY, SUN_CORNER_BODY)
+    assert angle == pytest.approx(0.0, abs=1e-7) and angle_between(q, q_ref) < 1e-7
+    q_ref, angle = smallest_turn_onto(np.eye(3), SUN_CORNER_BODY, -SUN_CORNER_BODY)
+    assert angle == pytest.approx(math.pi)
+    assert np.allclose(attitude_matrix(q_ref) @ -SUN_CORNER_BODY, SUN_CORNER_BODY)
+
+
+@pytest.fixture(scope="module")
+def ps_output():
+    """One real ADS output of a sun-pointing run and its orbit (its estimate is replaced
+    by the tests)."""
+    from tools.sim import closed_loop
+
+    seen = []
+
+    def watch(thread, record, truth):
+        if record.ads is not None:
+            seen.append((record.ads, thread.ads.orbit, record.utc))
+
+    closed_loop.run("sun-pointing", seed=0, duration=3, observer=watch)
+    return seen[-1]
+
+
+def test_ps_slews_far_from_the_sun_with_the_roll_free_and_stiffer_then_holds(ps_output):
+    """Far from the Sun (more than slew_above_deg at the estimate), PS writes the smallest
+    turn onto it, no roll in it, as the PIC's PS gains must see it to fly the slew's loop:
+    ``δq₁₋₃`` ``s²`` times and ``δω`` ``s`` times larger (``s`` the frequencies' ratio), at
+    most 0.99; within slew_below_deg it holds again (PS's own reference, as before), and
+    it does not slew again before slew_above_deg."""
+    from flightsw.ads.quaternion import attitude_matrix
+    from flightsw.guidance import Guidance
+    from flightsw.modes import ObcMode
+    from flightsw.reference import power_save_reference, smallest_turn_onto
+    from hal.icd.pointing import SUN_CORNER_BODY
+
+    ads, orbit, utc = ps_output
+    refs = ads.references
+    on_sun = power_save_reference(refs.sun_eci, refs.r_eci_m, refs.v_eci_m_s)
+    sun = refs.sun_eci / np.linalg.norm(refs.sun_eci)
+    across = np.cross(attitude_matrix(on_sun).T @ SUN_CORNER_BODY, [0.0, 0.0, 1.0])
+    roll = from_axis_angle(sun, math.radians(30))  # 30° about the Sun line: PS's roll error
+    w = np.array([2e-4, -1e-4, 3e-4])
+
+    def estimate(off_deg):
+        q = multiply(multiply(on_sun, roll), from_axis_angle(across, math.radians(off_deg)))
+        return dataclasses.replace(ads, estimate=dataclasses.replace(ads.estimate, q=q, w=w))
+
+    control = ControlConfig(disturbance_feed_forward=False)
+    s = control.slew_scale
+    assert s == pytest.approx(0.014 / 0.0035)
+    guidance = Guidance(control)
+    steps = []
+    for off in (10.0, 60.0, 3.0, 1.0, 3.0, 10.0):
+        out = estimate(off)
+        written = guidance.reference(ObcMode.PS, None, utc, out, orbit)
+        q_turn, angle = smallest_turn_onto(attitude_matrix(out.estimate.q), SUN_CORNER_BODY, sun)
+        assert math.degrees(angle) == pytest.approx(off, abs=1e-6)
+        turn = error_reference(out.estimate.q, w, q_turn)
+        hold = error_reference(out.estimate.q, w, on_sun)
+        steps.append((guidance.slewing, written, turn, hold))
+    slewing = [x[0] for x in steps]
+    assert slewing == [True, True, True, False, False, True]  # 4° in, 1.5° out
+    for is_slew, written, turn, hold in steps:
+        dq = np.array(written.q[:3])
+        if not is_slew:
+            assert written == hold  # PS's hold, its roll error in it
+            assert abs(dq @ SUN_CORNER_BODY) > 0.1 * np.linalg.norm(dq)
+            continue
+        expected = s * s * np.array(turn.q[:3])
+        if np.linalg.norm(expected) > 0.99:
+            expected *= 0.99 / np.linalg.norm(expected)
+        assert np.allclose(dq, expected, rtol=1e-12, atol=1e-15)
+        assert abs(dq @ SUN_CORNER_BODY) < 1e-9 * np.linalg.norm(dq)  # the roll left free
+        assert np.allclose(written.w, s * np.array(turn.w), rtol=1e-12)
+        assert written.q[3] == pytest.approx(math.sqrt(1 - dq @ dq))
+    assert np.linalg.norm(steps[1][1].q[:3]) == pytest.approx(0.99)  # 60°: bounded
+    # Never with slew_above_deg = 180, nor in CAM, nor with the wheels' stiff loop.
+    for other, mode in (
+        (ControlConfig(slew_above_deg=180.0, disturbance_feed_forward=False), ObcMode.PS),
+        (control, ObcMode.CAM),
+        (ControlConfig("wheels"), ObcMode.PS),
+    ):
+        g = Guidance(other)
+        written = g.reference(mode, None, utc, estimate(10.0), orbit)
+        assert not g.slewing and written == error_reference(estimate(10.0).estimate.q, w, on_sun)
+
+
+def test_the_slew_s_settings_are_checked():
+    with pytest.raises(ConfigError, match="slew_below_deg"):
+        ControlConfig(slew_above_deg=2.0, slew_below_deg=2.0)
+    with pytest.raises(ConfigError, match="magnetorquer_slew_natural_frequency_rad_s"):
+        ControlConfig(magnetorquer_slew_natural_frequency_rad_s=0.0)
+    with pytest.raises(ConfigError, match="slew_above_deg"):
+        ControlConfig(slew_above_deg=200.0)
+    c = AdcsConfig(control=ControlConfig(slew_above_deg=6.0, slew_below_deg=2.0))
+    assert loads(dumps(c)) == c

@@ -40,21 +40,32 @@ def _drag_density(text: str) -> float:
     return value
 
 
-def _ads_setting(text: str) -> tuple[str, object]:
-    """``NAME=VALUE``: one setting of the flight software's ``[ads]`` (docs/configuration.md),
-    the value in TOML, checked by the upload path (:func:`flightsw.config.with_value`)."""
+def _setting(section: str, text: str) -> tuple[str, object]:
+    """``NAME=VALUE``: one setting of the flight software's ``[section]``
+    (docs/configuration.md), the value in TOML, checked by the upload path
+    (:func:`flightsw.config.with_value`)."""
     from flightsw.config import AdcsConfig, ConfigError, with_value
 
     name, sep, raw = text.partition("=")
     name = name.strip()
     if not sep or not name:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=VALUE, NAME an [ads] setting")
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected NAME=VALUE, NAME a [{section}] setting"
+        )
     try:
-        uploaded = with_value(AdcsConfig(), f"ads.{name}", raw.strip())
+        uploaded = with_value(AdcsConfig(), f"{section}.{name}", raw.strip())
     except ConfigError as exc:
         raise argparse.ArgumentTypeError(f"{text!r}: {exc}") from None
     setting = name.partition(".")[0]  # blacklist.sun sets the blacklist
-    return setting, getattr(uploaded.ads, setting)
+    return setting, getattr(getattr(uploaded, section), setting)
+
+
+def _ads_setting(text: str) -> tuple[str, object]:
+    return _setting("ads", text)
+
+
+def _control_setting(text: str) -> tuple[str, object]:
+    return _setting("control", text)
 
 
 def _positive_float(text: str) -> float:
@@ -462,6 +473,8 @@ def sim_option_error(args: argparse.Namespace) -> str | None:
         )
     if args.guidance is not None and args.scenario not in CLOSED_LOOP:
         return "--guidance is what a closed-loop scenario's PS and CAM steer by"
+    if args.control and args.scenario not in CLOSED_LOOP:
+        return "--control sets the pointing of a closed-loop scenario"
     return None
 
 
@@ -844,6 +857,16 @@ def build_parser() -> argparse.ArgumentParser:
         "flight software (repeatable; e.g. settled_torque_nm=3e-9), shown in the JSON's "
         "conditions.flight_settings (default: the flight defaults and the scenario's stated "
         "calibration)",
+    )
+    sim.add_argument(
+        "--control",
+        action="append",
+        type=_control_setting,
+        metavar="NAME=VALUE",
+        help="closed loop: set one [control] setting of the flight software, which the "
+        "emulated board's laws are tuned from too (repeatable; e.g. slew_above_deg=180, no "
+        "slew), shown in the JSON's conditions.flight_settings as control.NAME (default: "
+        "the flight defaults)",
     )
     sim.add_argument(
         "--guidance",

@@ -194,7 +194,9 @@ class CrossProductPD(MagnetorquerLaw):
     ``ε k_d`` with ε small). Faster loops let the body fall into turning about the field
     line, which no coil can stop. PS's default ``ω_n`` = 0.0035 rad/s is about three times
     the orbit rate; it is stable only with the priority below (plain cross-product loses
-    the Sun at 0.003 rad/s, 77° RMS, and is stable up to about 0.002 rad/s).
+    the Sun at 0.003 rad/s, 77° RMS, and is stable up to about 0.002 rad/s). Far from
+    the Sun the OBC flies a stiffer slew through this same law, by the error it writes
+    (``flightsw.guidance.as_slew``); the law does not know.
 
     ``tuning.magnetorquer_camera_natural_frequency_rad_s``: CAM's loop. A photo pass lasts
     minutes, and the OBC's camera reference leaves the roll about the camera axis free

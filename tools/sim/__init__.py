@@ -65,6 +65,7 @@ def _closed(name: str) -> Callable[[argparse.Namespace], dict]:
             year=args.year,
             guidance=args.guidance or "estimate",
             inertia_error=args.ground_inertia_error,
+            control_options=dict(args.control or []),
             ads_options=dict(args.ads or [])
             | ({} if args.drag_density is None else {"drag_density_kg_m3": args.drag_density}),
         )

@@ -214,6 +214,7 @@ def run(
     year: int | None = None,
     guidance: str = "estimate",
     inertia_error: float | None = None,
+    control_options: dict | None = None,
 ) -> dict:
     """Run one closed-loop scenario; returns the report (``--json``).
 
@@ -228,7 +229,8 @@ def run(
     that year (default: 2003, or 2026 on Basilisk, whose field model spans 2025–2030);
     ``guidance``: ``estimate``, or ``truth`` (:class:`TruthGuidance`); ``inertia_error``:
     ground measured the inertia to that fraction
-    (:func:`tools.sim.scenario.ground_inertia_settings`)."""
+    (:func:`tools.sim.scenario.ground_inertia_settings`); ``control_options``: settings of
+    the OBC's ``[control]`` to change (the board's laws are tuned from it too)."""
     if guidance not in GUIDANCE:
         raise ValueError(f"guidance {guidance!r}: one of {', '.join(GUIDANCE)}")
     if wheels:
@@ -247,6 +249,7 @@ def run(
         year,
         guidance,
         inertia_error,
+        control_options or {},
     )
     built = build(setup)
     series, memory = (None, _Memory()) if soak else (_Series(), None)
@@ -321,6 +324,10 @@ def report(
             ),
             # the [ads] settings the run changed, as the flight software's file states them
             **{name: flown_ads.get(name) for name in setup.ads_options},
+            **{
+                f"control.{name}": getattr(built.obc.control, name)
+                for name in setup.control_options
+            },
         },
     }
     if setup.truth == "dispersed":
@@ -458,6 +465,7 @@ class _Series:
         self.v: list[np.ndarray] = []
         self.sunlit: list[bool] = []
         self.duty: list[float] = []
+        self.slewing: list[bool] = []
         self._done: dict | None = None
 
     def sample(self, thread: AdcsThread, record: TickRecord, s: Truth) -> None:
@@ -478,6 +486,7 @@ class _Series:
         self.q_est.append(est.q if est is not None and est.q is not None else _NO_ESTIMATE)
         self.sunlit.append(s.eclipse_fraction >= 1.0)
         self.duty.append(float(np.abs(s.coil_duty).mean()))
+        self.slewing.append(thread.guidance.slewing)
 
     @property
     def rate(self) -> np.ndarray:
@@ -547,7 +556,7 @@ class _Series:
                 detumble_time = float(t[settled] - t[first])
         ps_entries = np.array([tr[0] for tr in transitions if tr[1] == "PS"])
         pointing = {"sunlit": None, "eclipse": None, "photo": None}
-        roll = None
+        roll = slewing = None
         if len(ps_entries):
             # Settled: at least settle_s after the latest entry into PS (the first one, and
             # the return from CAM).
@@ -556,6 +565,8 @@ class _Series:
             pointing["sunlit"] = error_stats(sun_err[judged & sunlit])
             pointing["eclipse"] = error_stats(sun_err[judged & ~sunlit])
             roll = error_stats([self.roll_deg(i) for i in np.nonzero(judged)[0]])
+            if judged.any():
+                slewing = float(np.mean(np.array(self.slewing)[judged]))
         if photo_window is not None:
             in_photo = (t >= photo_window[0]) & (t < photo_window[1]) & (mode == "CAM")
             pointing["photo"] = error_stats(cam_err[in_photo])
@@ -572,6 +583,8 @@ class _Series:
             "after each entry into PS",
             "pointing_error_deg.photo": "CAM samples inside the photo window",
             "ps_roll_deg": "the PS samples judged for pointing",
+            "ps_slewing_fraction": "the PS samples judged for pointing where PS slewed onto "
+            "the Sun instead of holding it",
             "knowledge_error_deg": "every PS and CAM sample with an estimate",
             "sun_knowledge_error_deg": "the Sun's direction in the body, at the estimate "
             "against the truth: every PS and CAM sample with an estimate, in sunlight and "
@@ -605,6 +618,8 @@ class _Series:
             )
         if roll is None:
             reasons["ps_roll_deg"] = reasons.get("pointing_error_deg.sunlit", "no PS samples")
+        if slewing is None:
+            reasons["ps_slewing_fraction"] = reasons["ps_roll_deg"]
         if not judged_k.any():
             reasons["knowledge_error_deg"] = "never in PS or CAM with an estimate"
         sun_k = {
@@ -625,6 +640,7 @@ class _Series:
             "detumble_time_s": detumble_time,
             "pointing_error_deg": pointing,
             "ps_roll_deg": roll,
+            "ps_slewing_fraction": slewing,
             "knowledge_error_deg": error_stats(knowledge[judged_k]),
             "sun_knowledge_error_deg": sun_k,
             "mode_timeline": timeline,

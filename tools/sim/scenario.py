@@ -135,6 +135,8 @@ class Setup:
     # Ground measured the inertia of the satellite as built to this fraction of its mean
     # moment per element and uploaded it (None: the flight software flies the design's).
     inertia_error: float | None = None
+    # [control] settings to change (the board's laws are tuned from the same section).
+    control_options: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def wheels(self) -> bool:
@@ -313,7 +315,9 @@ def build(setup: Setup) -> Built:
     obc = AdcsConfig(
         ads=ads,
         tle=world.tle,
-        control=ControlConfig("wheels" if setup.wheels else "magnetorquers"),
+        control=ControlConfig(
+            "wheels" if setup.wheels else "magnetorquers", **dict(setup.control_options)
+        ),
     )
     return Built(
         setup,
