@@ -75,8 +75,9 @@ class ControlConfig:
     # PS's slew (flightsw.guidance): far from the Sun, the smallest turn onto it with the
     # roll left free, flown as the magnetorquer PD of this natural frequency (PS's is soft)
     magnetorquer_slew_natural_frequency_rad_s: float = 0.014
-    # The slew starts with the Sun corner this far from the Sun at the estimate (180: never)
-    slew_above_deg: float = 4.0
+    # The slew starts with the Sun corner this far from the Sun at the estimate (180: never,
+    # the default; 4 where ground measured the inertia and dipole: docs/honest_truth.md)
+    slew_above_deg: float = 180.0
     slew_below_deg: float = 1.5  # and ends this near it, where PS holds again
 
     def __post_init__(self) -> None:

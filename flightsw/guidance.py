@@ -9,7 +9,8 @@ ADS the wheels' torque over the interval that ends now.
 PS with magnetorquers has two loops. Its hold is soft (``ω_n`` 0.0035 rad/s: a stiffer
 magnetorquer loop lets the body fall into turning about the field line), so when the
 Sun's return after an eclipse shows the estimate 5–20° adrift, the hold takes most of the
-sunlit arc to follow. Beyond ``slew_above_deg`` the OBC therefore slews: the smallest turn
+sunlit arc to follow. Beyond ``slew_above_deg`` (180 by default: never; 4 where ground
+measured the satellite's inertia and dipole) the OBC slews: the smallest turn
 of the Sun corner onto the Sun, the roll left free, flown four times stiffer, until within
 ``slew_below_deg`` (docs/honest_truth.md, "PS slews onto the Sun"). The PIC's law is
 unchanged: the OBC writes the slew's error as the PIC's PS gains must see it

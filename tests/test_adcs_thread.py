@@ -373,8 +373,8 @@ def test_in_ps_the_attitude_error_against_the_sun_corner_reaches_the_pic():
 
     # Held (the slew off), then slewing: the tick starts in PS far from the Sun.
     for control in (
-        ControlConfig(disturbance_feed_forward=False, slew_above_deg=180.0),
-        ControlConfig(disturbance_feed_forward=False),
+        ControlConfig(disturbance_feed_forward=False),  # the default: no slew
+        ControlConfig(disturbance_feed_forward=False, slew_above_deg=4.0),
     ):
         clock, bus, thread = make_thread()
         thread._apply_config(dataclasses.replace(thread.config, control=control))
@@ -398,6 +398,8 @@ def test_in_ps_the_attitude_error_against_the_sun_corner_reaches_the_pic():
 
 def test_the_known_disturbance_is_fed_forward_as_an_equivalent_attitude_error():
     """δq₁₋₃ += τ_d/k_p, τ_d = m̂ × B + gravity gradient: the PIC's PD then cancels τ_d."""
+    import dataclasses
+
     import numpy as np
 
     from flightsw.ads.dynamics import INERTIA_SCB, gravity_gradient_torque
@@ -407,6 +409,8 @@ def test_the_known_disturbance_is_fed_forward_as_an_equivalent_attitude_error():
     from hal.icd.pointing import SUN_CORNER_BODY
 
     clock, bus, thread = make_thread()
+    control = dataclasses.replace(thread.config.control, slew_above_deg=4.0)
+    thread._apply_config(dataclasses.replace(thread.config, control=control))
     thread.modes.command(ObcMode.PS)
     PeriodicScheduler(clock).run(thread.tick, duration=6)
     thread.ads.selector.ekf.m = np.array([2e-4, -1e-4, 3e-4])  # as if estimated

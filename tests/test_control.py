@@ -537,7 +537,8 @@ def test_ps_slews_far_from_the_sun_with_the_roll_free_and_stiffer_then_holds(ps_
         q = multiply(multiply(on_sun, roll), from_axis_angle(across, math.radians(off_deg)))
         return dataclasses.replace(ads, estimate=dataclasses.replace(ads.estimate, q=q, w=w))
 
-    control = ControlConfig(disturbance_feed_forward=False)
+    assert ControlConfig().slew_above_deg == 180.0  # off by default
+    control = ControlConfig(disturbance_feed_forward=False, slew_above_deg=4.0)
     s = control.slew_scale
     assert s == pytest.approx(0.014 / 0.0035)
     guidance = Guidance(control)
@@ -566,11 +567,11 @@ def test_ps_slews_far_from_the_sun_with_the_roll_free_and_stiffer_then_holds(ps_
         assert np.allclose(written.w, s * np.array(turn.w), rtol=1e-12)
         assert written.q[3] == pytest.approx(math.sqrt(1 - dq @ dq))
     assert np.linalg.norm(steps[1][1].q[:3]) == pytest.approx(0.99)  # 60°: bounded
-    # Never with slew_above_deg = 180, nor in CAM, nor with the wheels' stiff loop.
+    # Never by default (slew_above_deg = 180), nor in CAM, nor with the wheels' stiff loop.
     for other, mode in (
-        (ControlConfig(slew_above_deg=180.0, disturbance_feed_forward=False), ObcMode.PS),
+        (ControlConfig(disturbance_feed_forward=False), ObcMode.PS),
         (control, ObcMode.CAM),
-        (ControlConfig("wheels"), ObcMode.PS),
+        (ControlConfig("wheels", slew_above_deg=4.0), ObcMode.PS),
     ):
         g = Guidance(other)
         written = g.reference(mode, None, utc, estimate(10.0), orbit)
