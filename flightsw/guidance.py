@@ -27,7 +27,7 @@ import numpy as np
 from flightsw.ads.dynamics import gravity_gradient_torque
 from flightsw.ads.models.orbit import Orbit
 from flightsw.ads.pipeline import AdsOutput
-from flightsw.ads.quaternion import attitude_matrix
+from flightsw.ads.quaternion import attitude_matrix, vector_angle
 from flightsw.config import ControlConfig
 from flightsw.modes import ObcMode, PlanEntry
 from flightsw.reference import (
@@ -90,6 +90,10 @@ class Guidance:
             return None
         w_ref = None
         a_est = attitude_matrix(est.q)  # ECI -> body at the estimate (CAM, feed-forward)
+        slew_ref = self._slew_reference(mode, a_est, refs.sun_eci)
+        if slew_ref is not None:
+            reference = as_slew(error_reference(est.q, est.w, slew_ref), self.control)
+            return self._feed_forward(reference, ads, a_est, False)
         if mode is ObcMode.CAM and target is not None:
             # The roll about the camera axis stays where it is: +Z where the estimate has it.
             z_eci = a_est.T @ Z_BODY
@@ -103,12 +107,7 @@ class Guidance:
             )
             w_ref = reference_rate(q_ref, q_next, 1.0)
         else:
-            slew_ref = self._slew_reference(mode, a_est, refs.sun_eci)
-            if slew_ref is not None:
-                reference = as_slew(error_reference(est.q, est.w, slew_ref), self.control)
-                return self._feed_forward(reference, ads, a_est, False)
             q_ref = power_save_reference(refs.sun_eci, refs.r_eci_m, refs.v_eci_m_s)
-        self.slewing = False
         reference = error_reference(est.q, est.w, q_ref, w_ref)
         return self._feed_forward(reference, ads, a_est, mode is ObcMode.CAM)
 
@@ -120,12 +119,13 @@ class Guidance:
         off the Sun at the estimate and ends within ``slew_below_deg``. Magnetorquers only
         (the wheels' loop is stiff already)."""
         c = self.control
-        if mode is not ObcMode.PS or c.actuator != "magnetorquers":
+        if mode is not ObcMode.PS or c.actuator != "magnetorquers" or c.slew_above_deg >= 180:
+            self.slewing = False  # (no angle is above 180°: the default never slews)
             return None
-        q_ref, angle = smallest_turn_onto(a_est, SUN_CORNER_BODY, sun_eci)
+        angle = vector_angle(a_est @ (sun_eci / norm(sun_eci)), SUN_CORNER_BODY)
         limit = c.slew_below_deg if self.slewing else c.slew_above_deg
         self.slewing = math.degrees(angle) > limit
-        return q_ref if self.slewing else None
+        return smallest_turn_onto(a_est, SUN_CORNER_BODY, sun_eci)[0] if self.slewing else None
 
     def flown(self, received: p.Reference | None) -> None:
         """End of the tick: ``received``, the reference the PIC decoded (None: none written),
@@ -157,12 +157,7 @@ class Guidance:
             a_est @ ads.references.r_eci_m, ads.inertia
         )
         kp, _ = c.magnetorquer_gains(camera)
-        v = np.asarray(reference.q[:3]) + disturbance / kp
-        n = float(norm(v))
-        if n > 0.99:  # keep a unit quaternion: the direction, at most 0.99
-            v = v * (0.99 / n)
-        q = (float(v[0]), float(v[1]), float(v[2]), math.sqrt(1.0 - float(v @ v)))
-        return p.Reference(q, reference.w)
+        return capped_error(np.asarray(reference.q[:3]) + disturbance / kp, reference.w)
 
     def _wheel_law_torque(self, reference: p.Reference) -> np.ndarray:
         """The body torque the PIC's wheel law makes of ``reference``."""
@@ -178,12 +173,16 @@ def as_slew(reference: p.Reference, control: ControlConfig) -> p.Reference:
     ``δω`` ``s`` times. At most 0.99 (a unit quaternion): far from the Sun, the slew's
     torque is bounded, in its direction."""
     s = control.slew_scale
-    v = np.asarray(reference.q[:3]) * (s * s)
+    w = np.asarray(reference.w) * s
+    return capped_error(
+        np.asarray(reference.q[:3]) * (s * s), (float(w[0]), float(w[1]), float(w[2]))
+    )
+
+
+def capped_error(v: np.ndarray, w) -> p.Reference:
+    """Module 2's reference of error vector part ``v`` and rate error ``w``, kept a unit
+    quaternion: the direction of ``v``, at most 0.99."""
     n = float(norm(v))
     if n > 0.99:
         v = v * (0.99 / n)
-    w = np.asarray(reference.w) * s
-    return p.Reference(
-        (float(v[0]), float(v[1]), float(v[2]), math.sqrt(1.0 - float(v @ v))),
-        (float(w[0]), float(w[1]), float(w[2])),
-    )
+    return p.Reference((float(v[0]), float(v[1]), float(v[2]), math.sqrt(1.0 - float(v @ v))), w)

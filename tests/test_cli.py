@@ -261,3 +261,33 @@ def test_an_ads_setting_reaches_the_closed_loop_s_flight_software_checked_as_an_
     assert flown["eclipse_torque_nm"] == 3e-9 and flown["coil_gain_sigma"] == 0.05
     assert flown["blacklist"]["sun"] == [1]  # in the configuration file's form
     json.dumps(report)  # what --json writes
+
+
+def test_a_control_setting_reaches_the_flight_software_and_the_board_s_law():
+    """``--control NAME=VALUE`` (a campaign's ``--set control=NAME=VALUE``) sets one
+    [control] setting of a closed-loop run: the OBC flies it, the emulated board's law is
+    tuned from the same section, and the run's flight settings state it; a bad name or
+    value, the actuator (``--wheels``) and an open-loop scenario are refused first."""
+    from tools.campaign import CampaignError, sim_args
+    from tools.sim import SCENARIOS
+    from tools.sim.scenario import SCENARIOS as SPECS
+    from tools.sim.scenario import Setup, build
+
+    for bad, why in (
+        ("no_such_setting=1", "unknown key"),
+        ("slew_above_deg=200", "slew_above_deg = 200"),
+        ("slew_below_deg=180", "slew_below_deg = 180: expected less than slew_above_deg"),
+        ("actuator='wheels'", "--wheels"),
+    ):
+        with pytest.raises(CampaignError, match=why):
+            sim_args("sun-pointing", 0, (("control", bad),))
+    with pytest.raises(CampaignError, match="--control"):
+        sim_args("ts5.3c", 0, (("control", "slew_above_deg=4"),))
+    settings = (("control", "slew_above_deg=4"), ("control", "magnetorquer_roll_weight=0.3"))
+    args = sim_args("sun-pointing", 0, settings + (("duration", "3"),))
+    flown = SCENARIOS["sun-pointing"](args)["conditions"]["flight_settings"]
+    assert flown["control.slew_above_deg"] == 4
+    assert flown["control.magnetorquer_roll_weight"] == 0.3
+    built = build(Setup(SPECS["sun-pointing"], control_options=dict(args.control)))
+    assert built.obc.control.slew_above_deg == 4
+    assert built.board_law.tuning.roll_weight() == 0.3  # the board's law, from [control]

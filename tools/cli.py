@@ -65,7 +65,10 @@ def _ads_setting(text: str) -> tuple[str, object]:
 
 
 def _control_setting(text: str) -> tuple[str, object]:
-    return _setting("control", text)
+    setting = _setting("control", text)
+    if setting[0] == "actuator":  # the board's law must be the same: one option sets both
+        raise argparse.ArgumentTypeError(f"{text!r}: the actuator is --wheels, not --control")
+    return setting
 
 
 def _positive_float(text: str) -> float:
