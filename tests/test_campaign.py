@@ -3,6 +3,7 @@ deterministic against the serial loop, and reported (a real Dask LocalCluster)."
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -25,10 +26,17 @@ def physics(figures: dict) -> dict:
     return {k: v for k, v in figures.items() if not k.endswith(("wall_s", "speed_x"))}
 
 
-def serial(seed: int, settings=SHORT) -> dict:
-    row = campaign.run_one(SCENARIO, seed, tuple(settings))
+@functools.cache
+def _serial(seed: int, settings) -> dict:
+    row = campaign.run_one(SCENARIO, seed, settings)
     assert row["status"] == "ok", row.get("traceback")
     return physics(row["figures"])
+
+
+def serial(seed: int, settings=SHORT) -> dict:
+    """The run in this process, outside Dask (each seed and settings flown once a session:
+    a run is deterministic, and the tests compare against it)."""
+    return dict(_serial(seed, tuple(settings)))
 
 
 def stored(out) -> dict[int, tuple[str, dict]]:
@@ -108,7 +116,9 @@ def test_workers_killed_mid_campaign_lose_no_run_and_change_no_figure():
     killed one back); every seed is stored once, with the figures of the serial run."""
     from tools.bench_campaign import kill
 
-    result = kill(SCENARIO, 8, (("duration", "900"),), kills=3, into_run_s=0.5, between_s=1.5)
+    seeds = range(8)
+    result = kill(SCENARIO, len(seeds), SHORT, kills=3, into_run_s=0.5, between_s=1.5,
+                  serial={seed: serial(seed) for seed in seeds})  # fmt: skip
     assert result["kills"] == 3
     assert result["counts"] == {"stored_before": 0, "ok": 8, "failed": 0}
     assert result["stored"] == result["identical"] == result["seeds"] == 8
@@ -266,7 +276,7 @@ def test_ctrl_c_keeps_the_stored_runs_and_the_same_command_computes_only_the_res
     import sys
 
     out = tmp_path / "c"
-    argv = ["campaign", SCENARIO, "--runs", "8", "--set", "duration=600", "--out", str(out)]
+    argv = ["campaign", SCENARIO, "--runs", "8", "--set", "duration=300", "--out", str(out)]
     # As from a terminal: SIGINT raises KeyboardInterrupt (a background shell ignores it).
     code = (
         "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
@@ -288,7 +298,7 @@ def test_ctrl_c_keeps_the_stored_runs_and_the_same_command_computes_only_the_res
     assert proc.returncode == 130 and "interrupted" in err
     kept = stored(out)
     assert 2 <= len(kept) < 8
-    counts = campaign.run_campaign(SCENARIO, 8, out, settings=(("duration", "600"),))
+    counts = campaign.run_campaign(SCENARIO, 8, out, settings=(("duration", "300"),))
     assert counts["stored_before"] == len(kept) and counts["ok"] == 8 - len(kept)
     assert sorted(stored(out)) == list(range(8))
 

@@ -18,7 +18,7 @@ from tools.pty_pair import PtyPair
 # 100 ms of wall time a tick for each side (at 20x, 50 ms: overruns and bus failures
 # when the shared machine was slow)
 SPEED = 10.0
-SIMULATED_S = 300
+SIMULATED_S = 200
 
 
 def test_an_obc_across_the_serial_bridge_sees_an_orbit_and_its_attitude(tmp_path):

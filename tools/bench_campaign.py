@@ -203,13 +203,17 @@ def kill(
     kills: int,
     into_run_s: float = 1.0,
     between_s: float = 3.0,
+    serial: dict[int, dict] | None = None,
 ) -> dict:
     """``kills`` SIGKILLs of a busy worker, each ``into_run_s`` into a run and
-    ``between_s`` apart; the stored figures against the serial ones."""
+    ``between_s`` apart; the stored figures against the serial ones (``serial``: each
+    seed's figures without its timing, as :func:`tools.campaign.run_one` gives them in this
+    process; computed here when not given)."""
     import dask
     from distributed import Client, LocalCluster
 
-    serial, _ = _serial(scenario, range(runs), settings)
+    if serial is None:
+        serial, _ = _serial(scenario, range(runs), settings)
     done: list[int] = []
     tries = kills + 2  # every kill may land on the same run: it must still not fail
     with tempfile.TemporaryDirectory() as tmp:
