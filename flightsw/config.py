@@ -73,8 +73,9 @@ class ControlConfig:
     magnetorquer_roll_weight: float = pointing.MAGNETORQUER_ROLL_WEIGHT
     magnetorquer_camera_roll_weight: float = pointing.MAGNETORQUER_CAMERA_ROLL_WEIGHT  # CAM's
     # PS's slew (flightsw.guidance): far from the Sun, the smallest turn onto it with the
-    # roll left free, flown as the magnetorquer PD of this natural frequency (PS's is soft)
-    magnetorquer_slew_natural_frequency_rad_s: float = 0.014
+    # roll left free, flown as the magnetorquer PD of this natural frequency (PS's is soft;
+    # twice PS's: a stiffer slew spins up the roll about the Sun line, docs/honest_truth.md)
+    magnetorquer_slew_natural_frequency_rad_s: float = 0.007
     # The slew starts with the Sun corner this far from the Sun at the estimate (180: never,
     # the default; 4 where ground measured the inertia and dipole: docs/honest_truth.md)
     slew_above_deg: float = 180.0

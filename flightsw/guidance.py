@@ -11,7 +11,7 @@ magnetorquer loop lets the body fall into turning about the field line), so when
 Sun's return after an eclipse shows the estimate 5–20° adrift, the hold takes most of the
 sunlit arc to follow. Beyond ``slew_above_deg`` (180 by default: never; 4 where ground
 measured the satellite's inertia and dipole) the OBC slews: the smallest turn
-of the Sun corner onto the Sun, the roll left free, flown four times stiffer, until within
+of the Sun corner onto the Sun, the roll left free, flown twice as stiff, until within
 ``slew_below_deg`` (docs/honest_truth.md, "PS slews onto the Sun"). The PIC's law is
 unchanged: the OBC writes the slew's error as the PIC's PS gains must see it
 (:func:`as_slew`), as it writes the feed-forward into the error.

@@ -540,7 +540,7 @@ def test_ps_slews_far_from_the_sun_with_the_roll_free_and_stiffer_then_holds(ps_
     assert ControlConfig().slew_above_deg == 180.0  # off by default
     control = ControlConfig(disturbance_feed_forward=False, slew_above_deg=4.0)
     s = control.slew_scale
-    assert s == pytest.approx(0.014 / 0.0035)
+    assert s == pytest.approx(0.007 / 0.0035)
     guidance = Guidance(control)
     steps = []
     for off in (10.0, 60.0, 3.0, 1.0, 3.0, 10.0):
