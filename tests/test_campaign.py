@@ -276,7 +276,8 @@ def test_ctrl_c_keeps_the_stored_runs_and_the_same_command_computes_only_the_res
     import sys
 
     out = tmp_path / "c"
-    argv = ["campaign", SCENARIO, "--runs", "8", "--set", "duration=300", "--out", str(out)]
+    duration = "300"  # the interrupt and the resume are tested, not figures: short runs
+    argv = ["campaign", SCENARIO, "--runs", "8", "--set", f"duration={duration}", "--out", str(out)]
     # As from a terminal: SIGINT raises KeyboardInterrupt (a background shell ignores it).
     code = (
         "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
@@ -298,7 +299,7 @@ def test_ctrl_c_keeps_the_stored_runs_and_the_same_command_computes_only_the_res
     assert proc.returncode == 130 and "interrupted" in err
     kept = stored(out)
     assert 2 <= len(kept) < 8
-    counts = campaign.run_campaign(SCENARIO, 8, out, settings=(("duration", "300"),))
+    counts = campaign.run_campaign(SCENARIO, 8, out, settings=(("duration", duration),))
     assert counts["stored_before"] == len(kept) and counts["ok"] == 8 - len(kept)
     assert sorted(stored(out)) == list(range(8))
 
