@@ -65,6 +65,10 @@ class ControlConfig:
     )
     magnetorquer_damping: float = pointing.MAGNETORQUER_DAMPING  # its damping ratio
     disturbance_feed_forward: bool = True  # the known disturbance fed forward (above)
+    # Euler's gyroscopic torque −ω × Jω (eq. 11.2) at the estimated rate, fed forward the
+    # same way: a body turning about an axis that is not principal cones, and the PD does
+    # not know it (off by default: docs/honest_truth.md, "What the Sun's return finds")
+    gyroscopic_feed_forward: bool = False
     wheel_natural_frequency_rad_s: float = pointing.WHEEL_NATURAL_FREQUENCY_RAD_S  # wheel PD
     wheel_damping: float = pointing.WHEEL_DAMPING  # its damping ratio
     max_wheel_torque_nm: float = pointing.WHEEL_MAX_TORQUE_NM  # the motors' limit
@@ -88,6 +92,8 @@ class ControlConfig:
             )
         if not isinstance(self.disturbance_feed_forward, bool):
             raise ConfigError("control.disturbance_feed_forward: expected true or false")
+        if not isinstance(self.gyroscopic_feed_forward, bool):
+            raise ConfigError("control.gyroscopic_feed_forward: expected true or false")
         for name, low, high in (
             ("magnetorquer_natural_frequency_rad_s", 1e-4, 0.1),
             ("magnetorquer_camera_natural_frequency_rad_s", 1e-4, 0.5),

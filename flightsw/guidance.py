@@ -142,7 +142,8 @@ class Guidance:
         ``δq₁₋₃ += τ_d/k_p``, so that the PIC's PD asks for ``−k_p δq − k_d δω − τ_d`` and
         cancels it. ``τ_d``: the residual dipole the EKF estimates beyond the calibrated
         one, in the measured field, and the gravity gradient at the estimated attitude
-        (``a_est``, its attitude matrix). ``camera``: the PIC flies CAM's gains."""
+        (``a_est``, its attitude matrix); with ``gyroscopic_feed_forward``, also Euler's
+        ``−ω × Jω`` at the estimated rate. ``camera``: the PIC flies CAM's gains."""
         c = self.control
         dipole = ads.estimate.residual_dipole_am2
         b = ads.measurements.field_body_t
@@ -156,6 +157,10 @@ class Guidance:
         disturbance = cross3(dipole, b) + gravity_gradient_torque(
             a_est @ ads.references.r_eci_m, ads.inertia
         )
+        w = ads.estimate.w
+        if c.gyroscopic_feed_forward and w is not None:
+            w = np.asarray(w, dtype=float)
+            disturbance = disturbance - cross3(w, ads.inertia @ w)  # J ω̇ = τ − ω × Jω (eq. 11.2)
         kp, _ = c.magnetorquer_gains(camera)
         return capped_error(np.asarray(reference.q[:3]) + disturbance / kp, reference.w)
 

@@ -578,6 +578,42 @@ def test_ps_slews_far_from_the_sun_with_the_roll_free_and_stiffer_then_holds(ps_
         assert not g.slewing and written == error_reference(estimate(10.0).estimate.q, w, on_sun)
 
 
+def test_the_gyroscopic_torque_is_fed_forward_only_when_asked_and_vanishes_about_a_principal_axis(
+    ps_output,
+):
+    """``gyroscopic_feed_forward``: Euler's ``−ω × Jω`` at the estimated rate joins the known
+    disturbance, written into the error as ``δq₁₋₃ += τ/k_p`` (eq. 11.2); off by default,
+    where the written reference is as before; nothing is added for a rate about a principal
+    axis of the believed inertia, where ``ω × Jω`` is zero."""
+    from flightsw.guidance import Guidance
+    from flightsw.modes import ObcMode
+
+    ads, orbit, utc = ps_output
+    assert ControlConfig().gyroscopic_feed_forward is False
+    j = ads.inertia
+    w = np.radians([0.3, -0.2, 0.4])  # a turning body: 0.1-0.5 deg/s in PS's slews
+    est = dataclasses.replace(
+        ads.estimate,
+        w=w,
+        residual_dipole_am2=np.zeros(3),  # no dipole: only the rate's term
+    )
+    out = dataclasses.replace(ads, estimate=est)
+
+    def written(on: bool, rate) -> np.ndarray:
+        control = ControlConfig(gyroscopic_feed_forward=on)
+        o = dataclasses.replace(out, estimate=dataclasses.replace(est, w=rate))
+        return np.array(Guidance(control).reference(ObcMode.PS, None, utc, o, orbit).q[:3])
+
+    kp, _ = ControlConfig().magnetorquer_gains(False)
+    gyro = -np.cross(w, j @ w)
+    assert np.linalg.norm(gyro) > 1e-10  # not principal: it cones
+    assert np.allclose(written(True, w) - written(False, w), gyro / kp, rtol=1e-9, atol=1e-15)
+    principal = np.linalg.eigh(j)[1][:, 0] * np.radians(0.4)
+    assert np.allclose(written(True, principal), written(False, principal), atol=1e-15)
+    with pytest.raises(ConfigError, match="gyroscopic_feed_forward"):
+        ControlConfig(gyroscopic_feed_forward=1)
+
+
 def test_the_slew_s_settings_are_checked():
     with pytest.raises(ConfigError, match="slew_below_deg"):
         ControlConfig(slew_above_deg=2.0, slew_below_deg=2.0)
@@ -587,3 +623,56 @@ def test_the_slew_s_settings_are_checked():
         ControlConfig(slew_above_deg=200.0)
     c = AdcsConfig(control=ControlConfig(slew_above_deg=6.0, slew_below_deg=2.0))
     assert loads(dumps(c)) == c
+
+
+def test_the_sun_return_trace_splits_the_error_about_the_field_line_and_counts_each_arc():
+    """``tools.sun_return``: the share of the pointing error that is a rotation about the
+    measured field (1 where the Sun corner is turned off the Sun about the field line, 0
+    where about an axis across it), and per eclipse exit in PS the sunlit samples above
+    the threshold and the last of them."""
+    from types import SimpleNamespace
+
+    from hal.icd.pointing import SUN_CORNER_BODY
+    from tools.sun_return import SunReturnObserver, exits
+
+    corner = np.asarray(SUN_CORNER_BODY, dtype=float)
+    across = np.cross(corner, [0.0, 0.0, 1.0])
+    across /= np.linalg.norm(across)
+    along_both = np.cross(corner, across)  # across both the corner and ``across``
+
+    def tick(observer, t, lit, axis, angle_deg, field_body):
+        # body = ECI (the identity), and the Sun the corner turned by angle about axis
+        a = math.radians(angle_deg)
+        sun = corner * math.cos(a) + np.cross(axis, corner) * math.sin(a)
+        q = np.array([0.0, 0.0, 0.0, 1.0])
+        truth = SimpleNamespace(
+            elapsed_s=float(t), sun_eci=sun, q=q, eclipse_fraction=1.0 if lit else 0.0
+        )
+        ads = SimpleNamespace(
+            estimate=SimpleNamespace(q=q),
+            measurements=SimpleNamespace(field_body_t=np.asarray(field_body) * 3e-5),
+        )
+        thread = SimpleNamespace(
+            modes=SimpleNamespace(mode=SimpleNamespace(value="PS")),
+            guidance=SimpleNamespace(slewing=False),
+        )
+        observer(thread, SimpleNamespace(ads=ads), truth)
+        return observer.samples[-1]
+
+    o = SunReturnObserver()
+    s = tick(o, 0, True, across, 6.0, across)
+    assert s.true_error_deg == pytest.approx(6.0, abs=1e-9)
+    assert s.believed_error_deg == pytest.approx(6.0, abs=1e-9)  # the estimate is the truth
+    assert s.about_field == pytest.approx(1.0, abs=1e-9)  # turned about the field line
+    assert tick(o, 1, True, across, 6.0, along_both).about_field == pytest.approx(0, abs=1e-9)
+
+    o = SunReturnObserver()
+    for t in range(10):  # eclipse
+        tick(o, t, False, across, 8.0, across)
+    for t in range(10, 40):  # the Sun back at 10 s: 8 deg for 20 s, then 2 deg
+        tick(o, t, True, across, 8.0 if t < 30 else 2.0, across)
+    (found,) = exits(o.samples, 5.0)
+    assert found["t_s"] == 10.0 and found["arc_samples"] == 30
+    assert found["above"] == 20 and found["last_above_s"] == 19.0
+    assert found["after"][0]["true_deg"] == pytest.approx(8.0, abs=1e-9)
+    assert found["after"][0]["about_field"] == pytest.approx(1.0, abs=1e-9)
