@@ -350,3 +350,30 @@ def test_a_per_seed_table_reads_each_run_and_marks_the_goals_it_misses():
     rows = text.splitlines()
     assert rows[2] == "| `attitude_error_deg.sunlit.rms` <1.5 | 1.13 | 1.31 | 1.08 |"
     assert rows[3] == "| `attitude_error_deg.all.max` <5 | **16.56** | 4.10 | 2.19 |"
+
+
+def test_the_gyroscopic_feed_forward_tables_are_read_from_their_stores():
+    """docs/honest_truth.md, "What the Sun's return finds": sun pointing with ground's
+    measurements and the 3/1 deg slew, with the gyroscopic term fed forward (the slew
+    twice and four times PS's frequency) and without it, flown in one environment."""
+    from pathlib import Path
+
+    from tools.honest_table import table
+
+    kept = Path(__file__).parent.parent / "docs" / "campaigns" / "honest" / "2026-12-24-gyro"
+    text = table(
+        [
+            ("x4", str(kept / "sun_pointing_gyro_slew4_band3_ground_30")),
+            ("x2", str(kept / "sun_pointing_gyro_band3_ground_30")),
+            ("without", str(kept / "sun_pointing_band3_ground_30_here")),
+        ],
+        ["pointing_error_deg.sunlit.p95:<5"],
+    )
+    row = text.splitlines()[2]
+    assert "3.56 / 5.03 / 7.13 (28/30 <5)" in row
+    assert "3.78 / 5.50 / 5.87 (23/30 <5)" in row
+    assert "3.98 / 5.93 / 7.97 (22/30 <5)" in row
+    text = table(
+        [("camera", str(kept / "camera_gyro_slew4_ground_30"))], ["pointing_error_deg.photo.p95:<4"]
+    )
+    assert "1.12 / 2.16 / 4.12 (29/30 <4)" in text.splitlines()[2]
