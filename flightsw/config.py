@@ -65,9 +65,10 @@ class ControlConfig:
     )
     magnetorquer_damping: float = pointing.MAGNETORQUER_DAMPING  # its damping ratio
     disturbance_feed_forward: bool = True  # the known disturbance fed forward (above)
-    # Euler's gyroscopic torque −ω × Jω (eq. 11.2) at the estimated rate, fed forward the
-    # same way: a body turning about an axis that is not principal cones, and the PD does
-    # not know it (off by default: docs/honest_truth.md, "What the Sun's return finds")
+    # Euler's gyroscopic torque −ω × Jω (eq. 11.2) at the estimated rate, added to that known
+    # disturbance (so only with disturbance_feed_forward): a body turning about an axis that
+    # is not principal cones, and the PD does not know it (off by default:
+    # docs/honest_truth.md, "What the Sun's return finds")
     gyroscopic_feed_forward: bool = False
     wheel_natural_frequency_rad_s: float = pointing.WHEEL_NATURAL_FREQUENCY_RAD_S  # wheel PD
     wheel_damping: float = pointing.WHEEL_DAMPING  # its damping ratio

@@ -159,7 +159,6 @@ class Guidance:
         )
         w = ads.estimate.w
         if c.gyroscopic_feed_forward and w is not None:
-            w = np.asarray(w, dtype=float)
             disturbance = disturbance - cross3(w, ads.inertia @ w)  # J ω̇ = τ − ω × Jω (eq. 11.2)
         kp, _ = c.magnetorquer_gains(camera)
         return capped_error(np.asarray(reference.q[:3]) + disturbance / kp, reference.w)

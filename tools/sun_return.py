@@ -27,12 +27,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flightsw.ads.quaternion import attitude_matrix
+from flightsw.ads.quaternion import attitude_matrix, vector_angle
 from hal.icd.pointing import SUN_CORNER_BODY
 from tools.cli import _ads_setting, _control_setting
 
 OFFSETS_S = (0, 60, 120, 200, 300, 450, 600, 900)
-ARC_S = 3600  # the judged part of an arc after the exit (an orbit's sunlit part is ~3,900 s)
+# the judged part of an arc after the exit, in ticks of 1 s (an orbit's sunlit part is ~3,900 s)
+ARC_S = 3600
 
 
 @dataclass
@@ -50,7 +51,8 @@ class Sample:
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
-    return math.degrees(math.acos(max(-1.0, min(1.0, float(a @ b)))))
+    """The slew's own measure (:func:`flightsw.ads.quaternion.vector_angle`), in degrees."""
+    return math.degrees(vector_angle(a, b))
 
 
 class SunReturnObserver:
@@ -124,9 +126,10 @@ def exits(samples: list[Sample], above_deg: float) -> list[dict]:
 
 def _print(found: list[dict], above_deg: float) -> None:
     for e in found:
+        last = e["last_above_s"]
         print(
             f"exit at {e['t_s']:.0f} s: {e['above']} of {e['arc_samples']} sunlit samples "
-            f"above {above_deg:g} deg, the last at +{e['last_above_s'] or 0:.0f} s"
+            f"above {above_deg:g} deg" + ("" if last is None else f", the last at +{last:.0f} s")
         )
         print("   +s   true  believed  field-Sun  about field  slewing")
         for dt, x in e["after"].items():
@@ -165,8 +168,9 @@ def main(argv: list[str] | None = None) -> int:
         observer=observer,
     )
     found = exits(observer.samples, args.above)
-    sunlit = report["pointing_error_deg"]["sunlit"]
-    print(f"{args.scenario} seed {args.seed}: sunlit pointing p95 {sunlit['p95']:.2f} deg")
+    sunlit = report["pointing_error_deg"]["sunlit"]  # None: no sunlit PS sample judged
+    p95 = "none judged" if sunlit is None else f"{sunlit['p95']:.2f} deg"
+    print(f"{args.scenario} seed {args.seed}: sunlit pointing p95 {p95}")
     _print(found, args.above)
     if args.json:
         with open(args.json, "w") as f:
