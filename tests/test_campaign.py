@@ -6,15 +6,18 @@ from __future__ import annotations
 import functools
 import json
 import os
+import platform
+import re
 import signal
 import sqlite3
 import time
 
+import numpy as np
 import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from tools import campaign  # noqa: E402
+from tools import campaign, honest_table  # noqa: E402
 from tools.cli import main  # noqa: E402
 
 SCENARIO = "ts5.3c"
@@ -168,6 +171,24 @@ def test_the_report_gives_percentiles_goals_worst_seeds_and_the_rerun_command(tm
     # Through the command line: a goal missed at p95 is exit status 1.
     assert main(["campaign", "report", str(tmp_path), "--goal", "duration_s<10"]) == 1
     assert json.loads(capsys.readouterr().out)["goals"][0]["passed"] == 0
+    # Every run says what it was flown with: here, one environment for the four seeds.
+    (flown,) = report["environments"]
+    assert sorted(flown["seeds"]) == [0, 1, 2, 3]
+    env = flown["environment"]
+    assert env["python"] == platform.python_version()
+    assert env["libraries"]["numpy"] == np.__version__ and env["libraries"]["sgp4"]
+    assert env["commit"] is None or re.fullmatch(r"[0-9a-f]{40}(\+dirty)?", env["commit"])
+    assert honest_table.environment_note([("a", report["environments"])]) is None
+    # A run flown with another numpy is told apart, in the report and below a table.
+    with sqlite3.connect(tmp_path / campaign.STORE) as db:
+        (params,) = db.execute("SELECT params FROM runs WHERE seed = 2").fetchone()
+        params = json.loads(params)
+        params["environment"]["libraries"]["numpy"] = "1.26.4"
+        db.execute("UPDATE runs SET params = ? WHERE seed = 2", (json.dumps(params),))
+    groups = campaign.report(tmp_path)["environments"]
+    assert sorted(sorted(g["seeds"]) for g in groups) == [[0, 1, 3], [2]]
+    note = honest_table.table([("here", str(tmp_path))], ["duration_s"]).split("\n\n", 1)[1]
+    assert "numpy 1.26.4" in note and f"numpy {np.__version__}" in note
 
 
 def crash_on_seed_one(scenario: str, seed: int, settings) -> dict:

@@ -23,14 +23,18 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import hashlib
+import importlib.metadata
 import io
 import json
 import math
 import os
+import platform
 import shlex
 import socket
 import sqlite3
+import subprocess
 import sys
 import time
 import traceback
@@ -53,6 +57,9 @@ FIXED_COLUMNS = (
     "figures",
 )
 PERCENTILES = (50.0, 95.0, 99.7)
+# The libraries whose arithmetic a run's figures depend on: the closed loop is chaotic to
+# the last bit, so another numpy (or its BLAS) moves single runs by degrees.
+LIBRARIES = ("numpy", "scipy", "sgp4", "pyerfa", "ppigrf", "bsk")
 
 
 class CampaignError(Exception):
@@ -117,6 +124,50 @@ def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
+@functools.cache
+def environment() -> dict[str, Any]:
+    """What a worker flew with: Python, the machine, the libraries of :data:`LIBRARIES`
+    (None: not installed), numpy's BLAS, and the project's commit (with ``+dirty`` when
+    the tree has changes; None outside a git checkout). Two campaigns' figures compare
+    seed for seed only when these agree."""
+    import numpy as np
+
+    libraries: dict[str, str | None] = {}
+    for name in LIBRARIES:
+        try:
+            libraries[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            libraries[name] = None
+    blas = None
+    with contextlib.suppress(Exception):  # numpy < 1.26 has no dict form
+        info = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+        blas = f"{info.get('name')} {info.get('version')}"
+    return {
+        "python": platform.python_version(),
+        "machine": f"{platform.system()} {platform.machine()}",
+        "libraries": libraries,
+        "blas": blas,
+        "commit": _commit(Path(__file__).resolve().parents[1]),
+    }
+
+
+def _commit(root: Path) -> str | None:
+    def git(*args: str) -> str:
+        done = subprocess.run(
+            ["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10
+        )
+        if done.returncode != 0:
+            raise OSError(done.stderr.strip())
+        return done.stdout.strip()
+
+    try:
+        head = git("rev-parse", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+    except (OSError, subprocess.SubprocessError):  # no git, or not a checkout
+        return None
+    return head + ("+dirty" if dirty else "")
+
+
 def run_one(scenario: str, seed: int, settings: tuple[tuple[str, str], ...]) -> dict[str, Any]:
     """One run on a worker: the scenario's figures, or the error it raised (a failed run
     is a result, not an exception: it is stored and not retried)."""
@@ -128,6 +179,7 @@ def run_one(scenario: str, seed: int, settings: tuple[tuple[str, str], ...]) -> 
         "host": socket.gethostname(),
         "worker": f"{socket.gethostname()}:{os.getpid()}",
         "started_unix": time.time(),
+        "environment": environment(),
     }
     row["settings"] = [list(s) for s in settings]
     try:
@@ -296,7 +348,13 @@ class Store:
             row.get("worker"),
             row.get("started_unix"),
             row.get("error"),
-            json.dumps({"seed": row["seed"], "settings": row.get("settings")}),
+            json.dumps(
+                {
+                    "seed": row["seed"],
+                    "settings": row.get("settings"),
+                    "environment": row.get("environment"),
+                }
+            ),
             json.dumps(row.get("figures") or {}),
             *figures.values(),
         ]
@@ -590,6 +648,13 @@ def report(
         )
         worst = [{"seed": r["seed"], worst_key: r[worst_key]} for r in ranked[:5]]
     settings = [tuple(s) for s in plan["settings"]]
+    environments: dict[str, dict[str, Any]] = {}
+    for r in rows:  # the runs of each environment they were flown in (None: not recorded)
+        flown = json.loads(r["params"] or "{}").get("environment")
+        group = environments.setdefault(
+            json.dumps(flown, sort_keys=True), {"environment": flown, "seeds": []}
+        )
+        group["seeds"].append(r["seed"])
     rerun_seed = worst[0]["seed"] if worst else (ok[0]["seed"] if ok else 0)
     rerun_settings = settings
     for r in rows:  # with the values this seed drew
@@ -604,6 +669,7 @@ def report(
         "ok": len(ok),
         "failed": [{"seed": r["seed"], "error": r["error"]} for r in rows if r["status"] != "ok"],
         "wall_s_per_run": _summary([r["wall_s"] for r in ok if r["wall_s"] is not None]),
+        "environments": list(environments.values()),
         "figures": figures,
         "goals": verdicts,
         "worst_seeds": {"by": worst_key, "seeds": worst},

@@ -6,6 +6,9 @@ Each ``DIR`` is an ``adcs campaign`` store; each row of the table is a figure wi
 p50 / p95 / worst in every campaign (over the runs that have it), and how many of all the
 runs that have the figure meet ``GOAL`` (e.g. ``<2.0``) where one is given, and how many
 runs are without it (no eclipse in the run; no convergence time: never converged).
+Below the table, a note when the campaigns were not all flown in one environment (Python,
+machine, libraries, BLAS; the commit aside): the closed loop is chaotic to the last bit, so
+only campaigns flown in one environment compare run for run.
 
 ``--per-seed`` prints each run's own value instead, one column per store and seed (for a
 few seeds flown on two worlds side by side).
@@ -51,6 +54,29 @@ def table(stores: list[tuple[str, str]], figures: list[str], fmt: str = ".2f") -
                 cell += f"; {missing} without it)" if missing else ")"
             cells.append(cell)
         lines.append(f"| `{key}` | " + " | ".join(cells) + " |")
+    note = environment_note([(label, r["environments"]) for label, r in reports])
+    return "\n".join(lines + ([f"\n{note}"] if note else []))
+
+
+def _flown_in(environment: dict | None) -> str:
+    if environment is None:
+        return "not recorded"
+    parts = [f"Python {environment['python']}", environment["machine"]]
+    parts += [f"{k} {v}" for k, v in environment["libraries"].items() if v is not None]
+    return ", ".join(parts + ([f"BLAS {environment['blas']}"] if environment["blas"] else []))
+
+
+def environment_note(environments: list[tuple[str, list[dict]]]) -> str | None:
+    """None when every run of every campaign was flown in one environment (its commit
+    aside); else which campaign's runs were flown in which."""
+    flown = {
+        label: sorted({_flown_in(g["environment"]) for g in groups})
+        for label, groups in environments
+    }
+    if len({e for each in flown.values() for e in each}) <= 1:
+        return None
+    lines = ["Not flown in one environment (compare these run for run with care):"]
+    lines += [f"- {label}: " + "; ".join(each) for label, each in flown.items()]
     return "\n".join(lines)
 
 

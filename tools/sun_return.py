@@ -148,6 +148,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--duration", type=float)
     ap.add_argument("--truth", choices=("nominal", "dispersed"), default="nominal")
+    ap.add_argument(
+        "--truth-dispersions",
+        metavar="FILE.toml",
+        help="what --truth dispersed draws from (default: fakes/world/dispersions.toml); a "
+        "parameter left out of it is nominal, the others drawn as with the whole file",
+    )
     ap.add_argument("--ground-inertia-error", type=float, dest="inertia_error")
     ap.add_argument("--ads", action="append", type=_ads_setting, default=[])
     ap.add_argument("--control", action="append", type=_control_setting, default=[])
@@ -161,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed,
         duration=args.duration,
         truth=args.truth,
+        dispersions=args.truth_dispersions,
         inertia_error=args.inertia_error,
         ads_options=dict(args.ads),
         control_options=dict(args.control),
