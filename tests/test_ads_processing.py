@@ -328,7 +328,6 @@ def test_a_blacklisted_magnetometer_axis_is_rebuilt_from_the_model_strength():
         (dict(satellite_size_m=(0.1, 0.1)), "satellite_size_m"),
         (dict(surface_specular=1.5), "surface_specular"),
         (dict(estimate_centre_of_mass=1), "estimate_centre_of_mass"),
-        (dict(estimate_coil_gain="yes"), "estimate_coil_gain"),
     ],
 )
 def test_configuration_errors_name_the_field(kwargs, field):

@@ -388,56 +388,6 @@ def test_the_ekf_finds_the_centre_of_mass_the_solar_pressure_turns_the_body_abou
     assert kept < 0.5 * drifted
 
 
-def test_the_ekf_learns_the_coils_gains_and_an_unmeasured_minute_stays_on_the_truth():
-    """Coils built 4 % strong, 4 % weak and 3 % strong, driven by a dipole that keeps
-    changing: the filter that estimates their gains from the measured currents (the
-    dipole at the design's gains) finds them; a minute without measurements then stays on
-    the truth, where the one that knows only the design's gains has drifted."""
-    from flightsw.ads.ekf import coil_axis_torques
-
-    gains = np.array([0.04, -0.04, 0.03])
-    j, ji = as_lists(INERTIA_SCB), as_lists(np.linalg.inv(INERTIA_SCB))
-    rng = np.random.default_rng(11)
-    q, w = random_q(rng), np.array([1 / 700, 1 / 600, 1 / 500])
-    filters = {}
-    for estimate in (True, False):
-        f = Mekf(EkfConfig(sigma_field=0.003, sigma_sun=0.003, estimate_coil_gain=estimate))
-        f.initialise(q, w, p0_attitude=1e-4)
-        filters[estimate] = f
-
-    def advance(q, w, t, measure):
-        m = 1e-3 * np.array([math.sin(t / 97), math.cos(t / 131), math.sin(t / 53 + 1)])
-        b_eci, sun = field_and_sun(t)
-        field = attitude_matrix(q) @ b_eci * 30e-6  # T, in the body
-        q, w = rk4_step(q, w, np.cross((1 + gains) * m, field), 1.0, j, ji)
-        q, w = np.array(q), np.array(w)
-        for f in filters.values():
-            f.predict(1.0, np.cross(m, field), field, None, np.cross(m, field), m)
-            if measure:
-                a = attitude_matrix(q)
-                f.update(
-                    a @ b_eci + rng.normal(0, 0.001, 3), b_eci, a @ sun + rng.normal(0, 0.001, 3),
-                    sun,
-                )  # fmt: skip
-        return q, w
-
-    for t in range(3000):
-        q, w = advance(q, w, t, True)
-    learnt = filters[True]
-    assert learnt.settled and np.abs(learnt.g - gains).max() < 0.005
-    assert np.all(filters[False].g == 0.0) and filters[False].coil_states is None
-    for t in range(3000, 3060):
-        q, w = advance(q, w, t, False)
-    kept, drifted = deg(filters[True].q, q), deg(filters[False].q, q)
-    print(f"\ncoil gains {learnt.g}; a minute unmeasured: {kept:.4f}°, {drifted:.4f}°")
-    assert kept < 0.5 * drifted
-    # Each coil's column of the torque: their sum is the coils' torque.
-    m, b = np.array([1e-3, -2e-3, 3e-3]), np.array([2e-5, -1e-5, 3e-5])
-    columns = coil_axis_torques(m, b)
-    assert columns.sum(axis=1) == pytest.approx(np.cross(m, b), rel=1e-12)
-    assert columns[:, 1] == pytest.approx(np.cross([0.0, m[1], 0.0], b), rel=1e-12)
-
-
 # --- selector (§3.5) --------------------------------------------------------------------------
 
 

@@ -429,38 +429,6 @@ def test_ads_options_override_what_the_closed_loop_sets_itself():
     assert seen and set(seen) == {2e-8}
 
 
-def test_the_coils_gains_are_estimated_only_when_asked_and_reported_beside_the_truth_s():
-    """``estimate_coil_gain``: the EKF flies three more states, fed the coils' dipole at
-    the design's gains each tick, and the report gives what they learnt beside the gains
-    the truth was built with; without it, neither."""
-    from fakes.world import dispersions
-    from tools.sim import closed_loop
-
-    fed = []
-
-    def watch(thread, record, truth):
-        ekf = thread.ads.selector.ekf
-        fed.append((ekf.coil_states, ekf.n))
-
-    r = closed_loop.run(
-        "sun-pointing",
-        seed=3,
-        duration=3,
-        truth="dispersed",
-        ads_options={"estimate_coil_gain": True},
-        observer=watch,
-    )
-    built = dispersions.draw(3).spacecraft.sensors.coil_gain
-    assert r["coil_gain"]["truth"] == pytest.approx([g - 1.0 for g in built], abs=1e-15)
-    assert max(abs(g) for g in r["coil_gain"]["truth"]) > 0.005  # a truth drawn, not nominal
-    assert len(r["coil_gain"]["estimated"]) == 3
-    assert r["conditions"]["flight_settings"]["estimate_coil_gain"] is True
-    states, n = fed[-1]
-    assert states is not None and n == states.stop
-    plain = closed_loop.run("sun-pointing", seed=3, duration=3, truth="dispersed")
-    assert "coil_gain" not in plain
-
-
 def test_truth_guidance_steers_by_the_truth_while_the_estimate_is_still_flown_beside_it():
     """``--guidance truth``: module 2 carries the reference made from the truth's attitude
     and rate, not the estimate's, and the estimate is still computed and judged."""

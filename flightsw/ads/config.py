@@ -210,10 +210,6 @@ class ProcessingConfig:
     # ... plus, there, the coils' torque's share: their gain as built against the design's,
     # 1σ relative (±5 %, uniform: 2.9 %), times the torque they make that tick.
     coil_gain_sigma: float = 0.029
-    # The EKF estimates the coils' gains (three more states, coil_gain_sigma their prior)
-    # instead of widening the rates' noise by them: learnt where the attitude is known and
-    # the coils drive. Off by default (docs/honest_truth.md, "The coils' gains").
-    estimate_coil_gain: bool = False
     # The EKF estimates what calibration left of the residual dipole (three more states).
     estimate_residual_dipole: bool = True
     # How far that may be at the start, 1σ per axis (A·m²): an uncalibrated CubeSat's is up
@@ -396,7 +392,6 @@ class ProcessingConfig:
             "estimate_inertia",
             "inertia_scale_held",
             "estimate_mag_alignment",
-            "estimate_coil_gain",
             "plausibility",
             "auto_exclude",
         ):

@@ -83,13 +83,6 @@ def _surely_rigid(j: np.ndarray) -> bool:
     return lowest > margin and 2 * highest < trace - margin
 
 
-def coil_axis_torques(dipole_am2: np.ndarray, field_t: np.ndarray) -> np.ndarray:
-    """Each coil's torque ``m_k e_k × B`` as the columns of a 3×3 matrix (``e_k × B`` is
-    ``−[B×] e_k``): their sum is the coils' torque, and column k is what coil k's gain
-    error scales."""
-    return -skew(field_t) * np.asarray(dipole_am2, dtype=float)
-
-
 def skew(v: np.ndarray) -> np.ndarray:
     """``[v×]``: ``skew(a) @ b == cross(a, b)``."""
     v1, v2, v3 = floats(v)
@@ -185,16 +178,6 @@ class EkfConfig:
     # eclipse that comes a few minutes after the start, flown on unlearnt torques, went
     # from 5° RMS to 18° (TS5.3c dispersed, seed 0).
     align_after_sunlit_s: int = 1800
-    # The coils' gains as built against the design's as three states (relative, one per
-    # coil): the coils' torque is ``Σ_k (1 + g_k) m_k e_k × B``, the design's dipole per
-    # ampere times the measured current, and the gains learnt where the attitude is known
-    # and the coils drive. The rates' noise keeps its ``coil_gain_sigma`` share. They are
-    # not among the torques whose learning the eclipse's narrow rates wait for
-    # (``narrow_when_learnt_to``): the coils drive little while PS holds, so the gains may
-    # take hours to learn.
-    estimate_coil_gain: bool = False
-    p0_coil_gain: float = 0.029**2  # initial variance of each gain (±5 %, uniform)
-    q_coil_gain: float = 1e-14  # its random walk per second (turns and area do not drift)
 
 
 class Mekf:
@@ -233,11 +216,6 @@ class Mekf:
             self.alignment_states, n = slice(n, n + 3), n + 3
             self._parameters_p0 += [c.p0_mag_alignment] * 3
             parameters_q += [c.q_mag_alignment] * 3
-        self.coil_states = None
-        if c.estimate_coil_gain:
-            self.coil_states, n = slice(n, n + 3), n + 3
-            self._parameters_p0 += [c.p0_coil_gain] * 3
-            parameters_q += [c.q_coil_gain] * 3
         self.n = n
         self._eye = np.eye(n)
         self._eye.flags.writeable = False
@@ -247,7 +225,6 @@ class Mekf:
         self.d = np.zeros(3)  # centre-of-mass error estimate (with estimate_centre_of_mass)
         self.delta = np.zeros(6)  # inertia error estimate (with estimate_inertia)
         self.phi = np.zeros(3)  # magnetometer rotation estimate (with estimate_mag_alignment)
-        self.g = np.zeros(3)  # the coils' gain errors (with estimate_coil_gain)
         self.sunlit_settled = 0  # settled updates with the Sun in view, towards the rotation's
         self._inertia_from: list[float] | None = None  # the δ the inertia was built from
         self.p = self._p0(c.p0_attitude)
@@ -332,9 +309,8 @@ class Mekf:
         """:meth:`predict` with the known inputs, then :meth:`update` with the observations."""
         o = observations
         self.predict(
-            dt, known.torque_body_nm, o.field_body_t, known.surface_force_n,
-            known.coil_torque_nm, known.coil_dipole_am2,
-        )  # fmt: skip
+            dt, known.torque_body_nm, o.field_body_t, known.surface_force_n, known.coil_torque_nm
+        )
         self.update(
             o.field_body, o.field_ref, o.sun_body, o.sun_ref, o.sun_partial,
             o.sun_albedo_sigma_rad,
@@ -347,10 +323,8 @@ class Mekf:
         dt: float,
         field_body_t: np.ndarray | None = None,
         surface_force_n: np.ndarray | None = None,
-        coil_axes_nm: np.ndarray | None = None,
     ) -> np.ndarray:
-        """``Φ = I + F·Ts`` (eq. 11.25) with F₁ of eq. 11.22 and F₂ of the full inertia;
-        ``coil_axes_nm``: each coil's torque, a column each (:func:`coil_axis_torques`)."""
+        """``Φ = I + F·Ts`` (eq. 11.25) with F₁ of eq. 11.22 and F₂ of the full inertia."""
         w = self.w
         f = np.zeros((self.n, self.n))
         f[:3, :3] = -skew(w)
@@ -361,8 +335,6 @@ class Mekf:
                 f[3:6, self.dipole_states] = -self.inertia_inv @ skew(field_body_t)  # ∂(m×B)/∂m
             if self.mass_states is not None and surface_force_n is not None:
                 f[3:6, self.mass_states] = self.inertia_inv @ skew(surface_force_n)  # ∂(F×d)/∂d
-            if self.coil_states is not None and coil_axes_nm is not None:
-                f[3:6, self.coil_states] = self.inertia_inv @ coil_axes_nm  # ∂(Σ g_k n_k)/∂g
         if self.inertia_states is not None and not self.acquiring:
             # ∂ω̇/∂x_k = −J⁻¹ (E_k ω̇ + ω × E_k ω) J̄
             scale, minus_j_inv = self._inertia_scale, -self.inertia_inv
@@ -379,21 +351,14 @@ class Mekf:
         field_body_t: np.ndarray | None = None,
         surface_force_n: np.ndarray | None = None,
         coil_torque_nm: np.ndarray | None = None,
-        coil_dipole_am2: np.ndarray | None = None,
     ) -> None:
         """Propagate by ``dt`` with the known torque; ``field_body_t`` (the measured field,
         T) carries the estimated residual dipole's torque and ``surface_force_n`` (SCB, N:
         the solar pressure's) that of the estimated centre-of-mass error, when estimated;
         ``coil_torque_nm``, the coils' part of the torque, widens the narrow rate noise of
-        an eclipse by its gain error, or, with the gains estimated, ``coil_dipole_am2``
-        (the coils' dipole at the design's gains) carries the estimated gains' torque."""
+        an eclipse by its gain error."""
         c = self.config
         tau = np.zeros(3) if torque_body is None else torque_body
-        coil_axes = None
-        if self.coil_states is not None and coil_dipole_am2 is not None:
-            if field_body_t is not None:
-                coil_axes = coil_axis_torques(coil_dipole_am2, field_body_t)
-                tau = tau + coil_axes @ self.g
         if self.dipole_states is not None and field_body_t is not None:
             tau = tau + cross3(self.m, field_body_t)
         if self.mass_states is not None and surface_force_n is not None:
@@ -402,7 +367,7 @@ class Mekf:
             self._set_inertia()
             w_ = self.w
             self._acceleration = self.inertia_inv @ (tau - cross3(w_, self.inertia @ w_))
-        phi = self.transition(dt, field_body_t, surface_force_n, coil_axes)
+        phi = self.transition(dt, field_body_t, surface_force_n)
         q, w = rk4_step(self.q, self.w, tau, dt, self._j, self._ji)
         self.q, self.w = np.array(q), np.array(w)
         narrow = self.settled and not self.acquiring
@@ -565,8 +530,6 @@ class Mekf:
             self.delta = np.minimum(np.maximum(self.delta + dx[self.inertia_states], -0.5), 0.5)
         if self.alignment_states is not None:  # a mounting, not a tumble: within 5°
             self.phi = np.minimum(np.maximum(self.phi + dx[self.alignment_states], -0.087), 0.087)
-        if self.coil_states is not None:  # a coil as built, not a broken one: within 20 %
-            self.g = np.minimum(np.maximum(self.g + dx[self.coil_states], -0.2), 0.2)
 
     def _set_inertia(self) -> None:
         """The inertia the states say (kept a rigid body's: a step that is not is undone);
@@ -591,7 +554,7 @@ class Mekf:
         # One sum: any NaN or infinity in the parts makes it non-finite.
         total = float(
             self.q.sum() + self.w.sum() + self.p.sum() + self.m.sum() + self.d.sum()
-            + self.delta.sum() + self.phi.sum() + self.g.sum()
+            + self.delta.sum() + self.phi.sum()
         )  # fmt: skip
         return not (math.isfinite(total) and norm(self.w) < self.MAX_RATE_RAD_S)
 

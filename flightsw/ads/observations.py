@@ -34,10 +34,8 @@ class KnownInputs:
     wheels, gravity gradient and solar pressure about the centre of mass ground measured
     (N·m, SCB), and the solar pressure's force (N, SCB) whose torque a centre-of-mass error
     changes; and the coils' torque alone (part of the first), whose gain error the model
-    does not know, and their dipole at the design's gains (A·m², SCB), whose gains the
-    EKF may estimate."""
+    does not know."""
 
     torque_body_nm: np.ndarray | None = None
     surface_force_n: np.ndarray | None = None
     coil_torque_nm: np.ndarray | None = None
-    coil_dipole_am2: np.ndarray | None = None

@@ -99,18 +99,11 @@ def coil_torques_body(
     if field_body_t is None:
         return np.zeros(3), np.zeros(3)
     dipole = np.asarray(residual_dipole_am2, dtype=float)
-    coils = coil_dipole(readings)
+    coils = np.zeros(3)
     if readings.mode not in COILS_OFF_MODES:
+        coils = hw.COIL_DRIVEN_FRACTION * hw.COIL_TURNS * hw.COIL_AREA_M2 * readings.coil_currents_a
         dipole = dipole + coils
     return cross3(dipole, field_body_t), cross3(coils, field_body_t)
-
-
-def coil_dipole(readings: processing.Readings) -> np.ndarray:
-    """The coils' mean dipole over the second at the design's gains (A·m², SCB; zero in
-    the modes that keep them off): see :func:`coil_torques_body`."""
-    if readings.mode in COILS_OFF_MODES:
-        return np.zeros(3)
-    return hw.COIL_DRIVEN_FRACTION * hw.COIL_TURNS * hw.COIL_AREA_M2 * readings.coil_currents_a
 
 
 def _with_excluded(config: ProcessingConfig, sensors) -> ProcessingConfig:
@@ -194,8 +187,6 @@ def filter_settings(
             "estimate_mag_alignment": config.estimate_mag_alignment,
             "p0_mag_alignment": math.radians(config.mag_alignment_uncertainty_deg) ** 2,
             "coil_gain_sigma": config.coil_gain_sigma,
-            "estimate_coil_gain": config.estimate_coil_gain,
-            "p0_coil_gain": config.coil_gain_sigma**2,
         }
     )
     return ekf, min(0.95, max(0.05, sun_weight))
@@ -438,9 +429,8 @@ class AttitudeDetermination:
             m.sun_partial,
             self._albedo_sigma(albedo_now, full_sun) if m.sun.valid else 0.0,
         )
-        coil_dipole_am2 = coil_dipole(readings) if c.estimate_coil_gain else None
         estimate = self.selector.step(
-            unix_time, dt, observations, KnownInputs(torque, surface_force, coils, coil_dipole_am2)
+            unix_time, dt, observations, KnownInputs(torque, surface_force, coils)
         )
         self._converged = estimate.ekf_converged
         return AdsOutput(

@@ -336,12 +336,6 @@ def report(
         craft = asdict(built.world.spacecraft)
         craft.pop("faces")
         result["conditions"]["spacecraft"] = craft
-    ekf = thread.ads.selector.ekf
-    if ekf.coil_states is not None:  # what the filter learnt of the coils as built
-        result["coil_gain"] = {
-            "truth": [g - 1.0 for g in built.world.spacecraft.sensors.coil_gain],
-            "estimated": [float(g) for g in ekf.g],
-        }
     result["scheduler"] = {"ticks": flight.stats.ticks, "missed": flight.stats.missed}
     result["housekeeping"] = {"stored": flight.stored_rows, "integrity": flight.store_integrity}
     result["faults"] = {
