@@ -364,6 +364,19 @@ def test_in_the_modes_without_control_the_current_senses_noise_is_not_booked_as_
     driven = torque(dataclasses.replace(noisy, mode=p.Mode.PS), b)
     assert np.linalg.norm(driven) > 1e-9
 
+    # The part whose gain error the narrow rates count: the coils' own torque; with the
+    # dipole estimated, what they drive beyond cancelling the calibrated dipole (a gain
+    # error on that is a dipole error, which the dipole states carry).
+    def counted(frame, *args):
+        return coil_torques_body(calibrate_frame(frame, ProcessingConfig()), *args)[1]
+
+    ps = dataclasses.replace(noisy, mode=p.Mode.PS)
+    alone = counted(ps, b, own)
+    assert np.array_equal(alone, counted(ps, b)) and np.linalg.norm(alone) > 1e-9
+    beyond = counted(ps, b, own, True)
+    assert np.allclose(beyond, alone + np.cross(own, b), rtol=1e-12, atol=1e-24)
+    assert np.all(counted(noisy, b, own, True) == 0.0)  # FS drives no coil: nothing counted
+
 
 def test_disabling_a_coil_in_alg_onoff_stops_it():
     board = Board(pointing_law=COIL_LAW)

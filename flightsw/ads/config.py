@@ -208,7 +208,9 @@ class ProcessingConfig:
     # guard"): left at 0.
     settled_torque_after_s: int = 0
     # ... plus, there, the coils' torque's share: their gain as built against the design's,
-    # 1σ relative (±5 %, uniform: 2.9 %), times the torque they make that tick.
+    # 1σ relative (±5 %, uniform: 2.9 %), times the torque they make that tick; with the
+    # dipole estimated, times the torque they make beyond cancelling the calibrated dipole
+    # (a gain error on that is a dipole error, which the dipole states carry).
     coil_gain_sigma: float = 0.029
     # The EKF estimates what calibration left of the residual dipole (three more states).
     estimate_residual_dipole: bool = True

@@ -90,20 +90,29 @@ def coil_torques_body(
     readings: processing.Readings,
     field_body_t: np.ndarray | None,
     residual_dipole_am2=(0.0, 0.0, 0.0),
+    dipole_estimated: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 11.18: ``n = n·A·I × B`` with the measured coil currents and field, plus the
     satellite's own (ground-calibrated) residual dipole in the same field; and the coils'
-    part alone, whose gain error the EKF's narrow rate noise counts. The currents are
-    sampled mid-drive; the coils are off in the magnetometer window, so the mean dipole over
-    the second is that times :data:`~flightsw.constants.COIL_DRIVEN_FRACTION`."""
+    part whose gain error the EKF's narrow rate noise counts. The currents are sampled
+    mid-drive; the coils are off in the magnetometer window, so the mean dipole over the
+    second is that times :data:`~flightsw.constants.COIL_DRIVEN_FRACTION`.
+
+    ``dipole_estimated``: the EKF's dipole states carry what calibration left of the
+    dipole. The PIC's laws cancel the calibrated dipole with the coils, so most of what
+    they drive is a constant ``−m_cal``, and a gain error on it is a constant dipole
+    error, which those states carry (a gain estimated beside them learnt wrong, sun
+    pointing 2026-12-24): the part counted is then the coils' torque beyond cancelling
+    it, ``(m_coils + m_cal) × B``."""
     if field_body_t is None:
         return np.zeros(3), np.zeros(3)
     dipole = np.asarray(residual_dipole_am2, dtype=float)
-    coils = np.zeros(3)
+    coils = counted = np.zeros(3)
     if readings.mode not in COILS_OFF_MODES:
         coils = hw.COIL_DRIVEN_FRACTION * hw.COIL_TURNS * hw.COIL_AREA_M2 * readings.coil_currents_a
+        counted = coils + dipole if dipole_estimated else coils
         dipole = dipole + coils
-    return cross3(dipole, field_body_t), cross3(coils, field_body_t)
+    return cross3(dipole, field_body_t), cross3(counted, field_body_t)
 
 
 def _with_excluded(config: ProcessingConfig, sensors) -> ProcessingConfig:
@@ -403,7 +412,9 @@ class AttitudeDetermination:
         field_for_torque = m.field_body_t
         if field_for_torque is None and a_believed is not None:  # kept out: the model's
             field_for_torque = a_believed @ refs.field_eci_t
-        torque, coils = coil_torques_body(readings, field_for_torque, c.residual_dipole_am2)
+        torque, coils = coil_torques_body(
+            readings, field_for_torque, c.residual_dipole_am2, c.estimate_residual_dipole
+        )
         if actuator_torque_body is not None:
             torque = torque + actuator_torque_body
         surface_force = None
