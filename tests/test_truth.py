@@ -377,3 +377,28 @@ def test_the_gyroscopic_feed_forward_tables_are_read_from_their_stores():
         [("camera", str(kept / "camera_gyro_slew4_ground_30"))], ["pointing_error_deg.photo.p95:<4"]
     )
     assert "1.12 / 2.16 / 4.12 (29/30 <4)" in text.splitlines()[2]
+
+
+def test_the_coils_gain_tables_are_read_from_their_stores():
+    """docs/honest_truth.md, "The coils' gains": the PS recipe with the coils' gains as EKF
+    states (the rates' share of them dropped, and kept), and with the share counted beyond
+    the dipole the coils cancel, beside the store it is compared with."""
+    from pathlib import Path
+
+    from tools.honest_table import table
+
+    honest = Path(__file__).parent.parent / "docs" / "campaigns" / "honest"
+    kept = honest / "2026-12-24-coil"
+    stores = [
+        ("A", str(kept / "sun_pointing_coil_gain_states_30")),
+        ("B", str(kept / "sun_pointing_coil_gain_states_noise_kept_30")),
+        ("beyond", str(kept / "sun_pointing_beyond_cancel_30")),
+        ("before", str(honest / "2026-12-24-gyro" / "sun_pointing_gyro_slew4_band3_ground_30")),
+    ]
+    rows = table(stores, ["pointing_error_deg.sunlit.p95:<5", "knowledge_error_deg.p95"])
+    pointing, knowledge = rows.splitlines()[2:4]
+    assert "3.64 / 6.37 / 144.85 (25/30 <5)" in pointing
+    assert "3.71 / 6.50 / 9.44 (26/30 <5)" in pointing
+    assert "3.96 / 5.41 / 18.27 (26/30 <5)" in pointing
+    assert "3.56 / 5.03 / 7.13 (28/30 <5)" in pointing
+    assert "3.19 / 4.93 / 6.75" in knowledge and "3.37 / 5.81 / 7.48" in knowledge

@@ -161,6 +161,7 @@ def _commit(root: Path) -> str | None:
         return done.stdout.strip()
 
     try:
+        git("ls-files", "--error-unmatch", "tools/campaign.py")  # this file is the repo's own
         head = git("rev-parse", "HEAD")
         dirty = git("status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.SubprocessError):  # no git, or not a checkout
