@@ -402,3 +402,7 @@ def test_the_coils_gain_tables_are_read_from_their_stores():
     assert "3.96 / 5.41 / 18.27 (26/30 <5)" in pointing
     assert "3.56 / 5.03 / 7.13 (28/30 <5)" in pointing
     assert "3.19 / 4.93 / 6.75" in knowledge and "3.37 / 5.81 / 7.48" in knowledge
+    text = table(
+        [("camera", str(kept / "camera_beyond_cancel_30"))], ["pointing_error_deg.photo.p95:<4"]
+    )
+    assert "1.29 / 1.94 / 2.18 (30/30 <4)" in text.splitlines()[2]
