@@ -290,6 +290,9 @@ def test_a_run_that_keeps_killing_its_worker_is_failed_after_its_tries(tmp_path)
     with sqlite3.connect(tmp_path / campaign.STORE) as db:
         (error,) = db.execute("SELECT error FROM runs WHERE seed = 1").fetchone()
     assert "KilledWorker" in error
+    # The killed worker's row has no figures and no environment: not a second environment.
+    (flown,) = campaign.report(tmp_path)["environments"]
+    assert sorted(flown["seeds"]) == [0, 2] and flown["environment"] is not None
 
 
 def test_ctrl_c_keeps_the_stored_runs_and_the_same_command_computes_only_the_rest(tmp_path):

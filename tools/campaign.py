@@ -147,11 +147,14 @@ def environment() -> dict[str, Any]:
         "machine": f"{platform.system()} {platform.machine()}",
         "libraries": libraries,
         "blas": blas,
-        "commit": _commit(Path(__file__).resolve().parents[1]),
+        "commit": _commit(Path(__file__).resolve()),
     }
 
 
-def _commit(root: Path) -> str | None:
+def _commit(module: Path) -> str | None:
+    """The commit of the checkout ``module`` (this file) is tracked in, None if none."""
+    root = module.parents[1]
+
     def git(*args: str) -> str:
         done = subprocess.run(
             ["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10
@@ -161,7 +164,7 @@ def _commit(root: Path) -> str | None:
         return done.stdout.strip()
 
     try:
-        git("ls-files", "--error-unmatch", "tools/campaign.py")  # this file is the repo's own
+        git("ls-files", "--error-unmatch", str(module.relative_to(root)))  # the repo's own
         head = git("rev-parse", "HEAD")
         dirty = git("status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.SubprocessError):  # no git, or not a checkout
@@ -650,7 +653,7 @@ def report(
         worst = [{"seed": r["seed"], worst_key: r[worst_key]} for r in ranked[:5]]
     settings = [tuple(s) for s in plan["settings"]]
     environments: dict[str, dict[str, Any]] = {}
-    for r in rows:  # the runs of each environment they were flown in (None: not recorded)
+    for r in ok:  # the figures' runs by the environment they were flown in (None: not recorded)
         flown = json.loads(r["params"] or "{}").get("environment")
         group = environments.setdefault(
             json.dumps(flown, sort_keys=True), {"environment": flown, "seeds": []}
