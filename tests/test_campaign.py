@@ -178,7 +178,19 @@ def test_the_report_gives_percentiles_goals_worst_seeds_and_the_rerun_command(tm
     assert env["python"] == platform.python_version()
     assert env["libraries"]["numpy"] == np.__version__ and env["libraries"]["sgp4"]
     assert env["commit"] is None or re.fullmatch(r"[0-9a-f]{40}(\+dirty)?", env["commit"])
+    assert env["simd"] and env["cpu"]  # the kernels numpy and OpenBLAS pick follow them
     assert honest_table.environment_note([("a", report["environments"])]) is None
+    # A run flown on another CPU is told apart below a table, though every version agrees.
+    with sqlite3.connect(tmp_path / campaign.STORE) as db:
+        (params,) = db.execute("SELECT params FROM runs WHERE seed = 3").fetchone()
+        params = json.loads(params)
+        params["environment"]["simd"] = "X86_V3"
+        db.execute("UPDATE runs SET params = ? WHERE seed = 3", (json.dumps(params),))
+    note = honest_table.table([("here", str(tmp_path))], ["duration_s"]).split("\n\n", 1)[1]
+    assert "SIMD X86_V3," in note and f"SIMD {env['simd']}," in note
+    with sqlite3.connect(tmp_path / campaign.STORE) as db:
+        params["environment"]["simd"] = env["simd"]
+        db.execute("UPDATE runs SET params = ? WHERE seed = 3", (json.dumps(params),))
     # A run flown with another numpy is told apart, in the report and below a table.
     with sqlite3.connect(tmp_path / campaign.STORE) as db:
         (params,) = db.execute("SELECT params FROM runs WHERE seed = 2").fetchone()

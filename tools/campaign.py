@@ -126,10 +126,12 @@ def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
 
 @functools.cache
 def environment() -> dict[str, Any]:
-    """What a worker flew with: Python, the machine, the libraries of :data:`LIBRARIES`
-    (None: not installed), numpy's BLAS, and the project's commit (with ``+dirty`` when
-    the tree has changes; None outside a git checkout). Two campaigns' figures compare
-    seed for seed only when these agree."""
+    """What a worker flew with: Python, the machine, its CPU and the SIMD extensions numpy
+    found on it (they choose numpy's and OpenBLAS's kernels, whose last bits differ: the
+    same code on an AVX-512 machine and an AVX2 one gives other figures), the libraries of
+    :data:`LIBRARIES` (None: not installed), numpy's BLAS, and the project's commit (with
+    ``+dirty`` when the tree has changes; None outside a git checkout). Two campaigns'
+    figures compare seed for seed only when these agree."""
     import numpy as np
 
     libraries: dict[str, str | None] = {}
@@ -142,13 +144,29 @@ def environment() -> dict[str, Any]:
     with contextlib.suppress(Exception):  # numpy < 1.26 has no dict form
         info = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
         blas = f"{info.get('name')} {info.get('version')}"
+    simd = None
+    with contextlib.suppress(Exception):
+        simd = " ".join(np.show_config(mode="dicts")["SIMD Extensions"]["found"])
     return {
         "python": platform.python_version(),
         "machine": f"{platform.system()} {platform.machine()}",
+        "cpu": _cpu_model(),
+        "simd": simd,
         "libraries": libraries,
         "blas": blas,
         "commit": _commit(Path(__file__).resolve()),
     }
+
+
+def _cpu_model() -> str | None:
+    """The CPU's model name as the kernel gives it (Linux), else the platform's, None if
+    neither knows."""
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and value.strip():
+                return value.strip()
+    return platform.processor() or None
 
 
 def _commit(module: Path) -> str | None:

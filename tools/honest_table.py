@@ -7,8 +7,9 @@ p50 / p95 / worst in every campaign (over the runs that have it), and how many o
 runs that have the figure meet ``GOAL`` (e.g. ``<2.0``) where one is given, and how many
 runs are without it (no eclipse in the run; no convergence time: never converged).
 Below the table, a note when the campaigns were not all flown in one environment (Python,
-machine, libraries, BLAS; the commit aside): the closed loop is chaotic to the last bit, so
-only campaigns flown in one environment compare run for run.
+machine, CPU and the SIMD numpy found on it, libraries, BLAS; the commit aside): the closed
+loop is chaotic to the last bit, so only campaigns flown in one environment compare run for
+run.
 
 ``--per-seed`` prints each run's own value instead, one column per store and seed (for a
 few seeds flown on two worlds side by side).
@@ -62,6 +63,10 @@ def _flown_in(environment: dict | None) -> str:
     if environment is None:
         return "not recorded"
     parts = [f"Python {environment['python']}", environment["machine"]]
+    parts += [  # stores flown before these were recorded have neither
+        f"{name} {environment.get(key) or 'not recorded'}"
+        for name, key in (("CPU", "cpu"), ("SIMD", "simd"))
+    ]
     parts += [f"{k} {v}" for k, v in environment["libraries"].items() if v is not None]
     return ", ".join(parts + ([f"BLAS {environment['blas']}"] if environment["blas"] else []))
 
