@@ -251,43 +251,6 @@ def test_magnetorquer_laws_weigh_the_roll_as_the_mode_s_tuning_says():
     assert ControlConfig().gains().roll_weight() == SUN_ROLL_DEFAULT
 
 
-def test_ps_s_roll_weight_rises_with_the_rate_about_the_sun_corner_and_stops_pumping_it():
-    """With the field a little off the plane across the Sun corner, PS's priority gives the
-    roll the along-field part of the torque that damps the rate across the corner, times up
-    to 1/(2√w): a roll with some coning gets torque that spins it faster (the slew's tail,
-    docs/honest_truth.md). With ``magnetorquer_roll_rate_deg_s`` the weight rises as the
-    rate's square to 1 at the setting, and the roll is damped; off (0, the default), the
-    weight stays PS's at any rate, and CAM keeps its own."""
-    sun = POINTED_AXIS[p.Mode.PS]
-    g = PointingGains(magnetorquer_roll_rate_deg_s=4.0)
-    rad = math.radians
-    assert g.roll_weight(False, 0.0) == SUN_ROLL_DEFAULT
-    assert g.roll_weight(False, rad(-2.0)) == pytest.approx(0.02 + 0.98 * 0.25, rel=1e-12)
-    assert g.roll_weight(False, rad(4.0)) == g.roll_weight(False, rad(9.0)) == 1.0
-    assert g.roll_weight(True, rad(9.0)) == 0.05  # CAM's own
-    assert PointingGains().roll_weight(False, rad(9.0)) == SUN_ROLL_DEFAULT
-    across = np.cross(sun, (1.0, 0.0, 0.0))
-    across /= np.linalg.norm(across)
-    b = 4e-5 * (0.2 * sun + math.sqrt(1 - 0.04) * across)  # the field 78° off the corner
-    roll = rad(4.0)
-    rolling = dataclasses.replace(
-        inputs(dq=(0.0, 0.0, 0.0), dw=tuple(roll * (sun + 0.25 * across)), b=b), mode=p.Mode.PS
-    )
-    default = CrossProductPD()
-    pumped = np.cross(default.dipole(rolling), b) @ sun
-    assert pumped * roll > 0  # the default priority spins the roll up
-    limited = CrossProductPD(tuning=g)
-    wanted = limited.torque(np.zeros(3), np.array(rolling.reference.w), p.Mode.PS)
-    made = np.cross(limited.dipole(rolling), b)
-    b_hat = b / np.linalg.norm(b)
-    assert np.allclose(made, wanted - (wanted @ b_hat) * b_hat, rtol=1e-9, atol=1e-16)
-    assert made @ sun * roll < 0  # weight 1 at 4°/s: damped
-    c = ControlConfig(magnetorquer_roll_rate_deg_s=3.0)
-    assert c.gains().magnetorquer_roll_rate_deg_s == 3.0  # the board's law is given it
-    with pytest.raises(ConfigError, match="magnetorquer_roll_rate_deg_s"):
-        ControlConfig(magnetorquer_roll_rate_deg_s=-1.0)
-
-
 def test_control_config_round_trips_and_rejects_bad_values():
     c = AdcsConfig(
         control=ControlConfig(

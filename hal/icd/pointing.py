@@ -38,10 +38,6 @@ MAGNETORQUER_DAMPING = 1.0
 # 1 is the plain cross-product law; below 1 the pointing gets the coils first. PS's, and
 # CAM's (whose roll is left free by the OBC's reference).
 MAGNETORQUER_ROLL_WEIGHT = 0.02
-# PS: the rate error about the Sun corner at which the roll counts as much as the pointing;
-# below it PS's weight rises from MAGNETORQUER_ROLL_WEIGHT as the rate's square. 0: the
-# weight never rises (the default; docs/honest_truth.md, "A roll the priority pumps").
-MAGNETORQUER_ROLL_RATE_DEG_S = 0.0
 MAGNETORQUER_CAMERA_ROLL_WEIGHT = 0.05
 WHEEL_NATURAL_FREQUENCY_RAD_S = 0.1
 WHEEL_DAMPING = 0.9
@@ -77,7 +73,6 @@ class PointingGains:
     max_wheel_torque_nm: float = WHEEL_MAX_TORQUE_NM
     magnetorquer_roll_weight: float = MAGNETORQUER_ROLL_WEIGHT
     magnetorquer_camera_roll_weight: float = MAGNETORQUER_CAMERA_ROLL_WEIGHT
-    magnetorquer_roll_rate_deg_s: float = MAGNETORQUER_ROLL_RATE_DEG_S
     inertia_kg_m2: float = MEAN_INERTIA_KG_M2  # the gains are sized for this inertia
 
     def __post_init__(self) -> None:
@@ -85,26 +80,11 @@ class PointingGains:
             weight = getattr(self, name)
             if not 0.0 < weight <= 1.0:
                 raise ValueError(f"{name} = {weight!r}: expected 0 < weight <= 1")
-        if not self.magnetorquer_roll_rate_deg_s >= 0.0:
-            raise ValueError(
-                f"magnetorquer_roll_rate_deg_s = {self.magnetorquer_roll_rate_deg_s!r}: "
-                "expected 0 (off) or a positive rate"
-            )
 
-    def roll_weight(self, camera: bool = False, roll_rate_rad_s: float = 0.0) -> float:
+    def roll_weight(self, camera: bool = False) -> float:
         """The magnetorquer laws' weight of the rotation about the pointed axis in PS (or
-        CAM). In PS with ``magnetorquer_roll_rate_deg_s`` set, it rises with the rate error
-        about the Sun corner, ``roll_rate_rad_s``: ``w + (1 − w) min(1, (r/r₁)²)``, 1 from
-        ``r₁`` on. A roll the priority gives its torque to spins up, and a roll about an
-        axis that is not principal cones the Sun corner away; the damping it then gets
-        back holds it near ``r₁``."""
-        if camera:
-            return self.magnetorquer_camera_roll_weight
-        w, limit = self.magnetorquer_roll_weight, self.magnetorquer_roll_rate_deg_s
-        if limit <= 0.0:
-            return w
-        share = min(1.0, (math.degrees(roll_rate_rad_s) / limit) ** 2)
-        return w + (1.0 - w) * share
+        CAM)."""
+        return self.magnetorquer_camera_roll_weight if camera else self.magnetorquer_roll_weight
 
     def magnetorquer(self, camera: bool = False) -> tuple[float, float]:
         """``(k_p, k_d)`` of the magnetorquer PD in PS, or in CAM (its stiffer loop)."""

@@ -239,10 +239,10 @@ class CrossProductPD(MagnetorquerLaw):
             return np.zeros(3)
         b = inputs.b_body_t
         wanted = self.torque(*ref, inputs.mode)
-        axis = POINTED_AXIS.get(inputs.mode) if inputs.mode else None
-        roll_rate = 0.0 if axis is None else float(ref[1] @ axis)
-        weight = self.tuning.roll_weight(inputs.mode is p.Mode.CAM, roll_rate)
-        torque = prioritised_torque(wanted, b, axis, weight)
+        weight = self.tuning.roll_weight(camera=inputs.mode is p.Mode.CAM)
+        torque = prioritised_torque(
+            wanted, b, POINTED_AXIS.get(inputs.mode) if inputs.mode else None, weight
+        )
         m = cross_product_dipole(torque, b, self.max_dipole)
         return saturate_vector(m - np.asarray(self.residual_dipole_am2), self.max_dipole)
 
