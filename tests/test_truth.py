@@ -379,6 +379,32 @@ def test_the_gyroscopic_feed_forward_tables_are_read_from_their_stores():
     assert "1.12 / 2.16 / 4.12 (29/30 <4)" in text.splitlines()[2]
 
 
+def test_the_roll_rate_and_machine_tables_are_read_from_their_stores():
+    """docs/honest_truth.md, "A roll the priority pumps": the recipe with PS's roll weight
+    rising with the roll rate (18 runs, stopped), and the recipe's 30 runs flown on this
+    session's machine beside the same commit's store from another machine."""
+    from pathlib import Path
+
+    from tools.honest_table import per_seed, table
+
+    honest = Path(__file__).parent.parent / "docs" / "campaigns" / "honest"
+    here = str(honest / "2026-12-25-roll" / "sun_pointing_recipe_30")
+    roll = str(honest / "2026-12-25-roll" / "sun_pointing_roll_rate4_18")
+    other = str(honest / "2026-12-24-coil" / "sun_pointing_beyond_cancel_30")
+    figures = ["pointing_error_deg.sunlit.p95:<5", "pointing_error_deg.eclipse.rms"]
+    text = table([("here", here), ("other", other)], figures + ["knowledge_error_deg.p95"])
+    pointing, eclipse, knowledge = text.splitlines()[2:5]
+    assert "3.82 / 5.36 / 18.25 (26/30 <5)" in pointing
+    assert "3.96 / 5.41 / 18.27 (26/30 <5)" in pointing
+    assert "2.34 / 3.43 / 5.39" in eclipse and "2.15 / 3.01 / 5.46" in eclipse
+    assert "3.19 / 5.28 / 6.73" in knowledge and "3.19 / 4.93 / 6.75" in knowledge
+    assert "SIMD X86_V3 X86_V4 AVX512_ICL" in text and "SIMD not recorded" in text
+    rolled = table([("roll", roll)], figures).splitlines()[2]
+    assert "4.27 / 24.52 / 101.48 (12/18 <5)" in rolled
+    seeds = per_seed([("roll", roll)], figures[:1]).splitlines()[2]
+    assert "| **101.48** |" in seeds and "| **10.94** |" in seeds
+
+
 def test_the_coils_gain_tables_are_read_from_their_stores():
     """docs/honest_truth.md, "The coils' gains": the PS recipe with the coils' gains as EKF
     states (the rates' share of them dropped, and kept), and with the share counted beyond
