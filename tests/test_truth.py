@@ -399,6 +399,8 @@ def test_the_roll_rate_and_machine_tables_are_read_from_their_stores():
     assert "2.34 / 3.43 / 5.39" in eclipse and "2.15 / 3.01 / 5.46" in eclipse
     assert "3.19 / 5.28 / 6.73" in knowledge and "3.19 / 4.93 / 6.75" in knowledge
     assert "SIMD X86_V3 X86_V4 AVX512_ICL" in text and "SIMD not recorded" in text
+    sixty = table([("60", here.replace("_30", "_60"))], figures).splitlines()[2]
+    assert "3.74 / 5.21 / 18.25 (53/60 <5)" in sixty
     rolled = table([("roll", roll)], figures).splitlines()[2]
     assert "4.27 / 24.52 / 101.48 (12/18 <5)" in rolled
     seeds = per_seed([("roll", roll)], figures[:1]).splitlines()[2]
