@@ -633,28 +633,32 @@ def test_the_sun_return_trace_splits_the_error_about_the_field_line_and_counts_e
     from types import SimpleNamespace
 
     from hal.icd.pointing import SUN_CORNER_BODY
-    from tools.sun_return import SunReturnObserver, exits
+    from tools.sun_return import SunReturnObserver, above_made_of, exits, mark_judged
 
     corner = np.asarray(SUN_CORNER_BODY, dtype=float)
     across = np.cross(corner, [0.0, 0.0, 1.0])
     across /= np.linalg.norm(across)
     along_both = np.cross(corner, across)  # across both the corner and ``across``
 
-    def tick(observer, t, lit, axis, angle_deg, field_body):
+    def tick(observer, t, lit, axis, angle_deg, field_body, roll=0.0, slewing=False, mode="PS"):
         # body = ECI (the identity), and the Sun the corner turned by angle about axis
         a = math.radians(angle_deg)
         sun = corner * math.cos(a) + np.cross(axis, corner) * math.sin(a)
         q = np.array([0.0, 0.0, 0.0, 1.0])
         truth = SimpleNamespace(
-            elapsed_s=float(t), sun_eci=sun, q=q, eclipse_fraction=1.0 if lit else 0.0
+            elapsed_s=float(t),
+            sun_eci=sun,
+            q=q,
+            eclipse_fraction=1.0 if lit else 0.0,
+            w_body=math.radians(roll) * corner + 1e-3 * across,  # rolling, and a little across
         )
         ads = SimpleNamespace(
             estimate=SimpleNamespace(q=q),
             measurements=SimpleNamespace(field_body_t=np.asarray(field_body) * 3e-5),
         )
         thread = SimpleNamespace(
-            modes=SimpleNamespace(mode=SimpleNamespace(value="PS")),
-            guidance=SimpleNamespace(slewing=False),
+            modes=SimpleNamespace(mode=SimpleNamespace(value=mode)),
+            guidance=SimpleNamespace(slewing=slewing),
         )
         observer(thread, SimpleNamespace(ads=ads), truth)
         return observer.samples[-1]
@@ -676,3 +680,24 @@ def test_the_sun_return_trace_splits_the_error_about_the_field_line_and_counts_e
     assert found["above"] == 20 and found["last_above_s"] == 19.0
     assert found["after"][0]["true_deg"] == pytest.approx(8.0, abs=1e-9)
     assert found["after"][0]["about_field"] == pytest.approx(1.0, abs=1e-9)
+
+    # What the judged samples above the threshold are made of: PS entered at 0 s and again
+    # at 20 s (after 5 s in another mode), judged 10 s after each entry.
+    o = SunReturnObserver()
+    for t in range(40):
+        mode = "DT" if 15 <= t < 20 else "PS"
+        rolling = 12 <= t < 34  # a spun-up roll, slewing, from 12 s to 34 s
+        tick(o, t, True, across, 8.0 if t % 2 else 2.0, corner, 0.5 if rolling else 0.05,
+             rolling, mode)  # fmt: skip
+    o.samples[33].believed_error_deg = 2.0  # one sample whose estimate is 6 deg off
+    mark_judged(o.samples, 10.0)
+    assert [int(x.t_s) for x in o.samples if x.judged] == [*range(10, 15), *range(30, 40)]
+    assert o.samples[12].roll_deg_s == pytest.approx(0.5, rel=1e-9)
+    assert o.samples[12].field_corner == pytest.approx(1.0, abs=1e-9)  # the field on the corner
+    made = above_made_of(o.samples, 5.0, 0.2)
+    # judged and above 5 deg: 11, 13, 31, 33, 35, 37, 39; rolling and slewing: 13, 31, 33
+    assert (made["judged_sunlit"], made["above"]) == (15, 7)
+    assert made["slewing"] == made["fast_roll"] == pytest.approx(3 / 7)
+    assert made["estimate_agrees"] == pytest.approx(6 / 7)
+    assert made["median_roll_deg_s"] == pytest.approx(0.05, rel=1e-6)
+    assert above_made_of(o.samples, 9.0, 0.2)["slewing"] is None  # none above 9 deg

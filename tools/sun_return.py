@@ -13,6 +13,12 @@ Sun. That rotation is the one no magnetorquer can make (its torque is always acr
 field) and the one the magnetometer cannot see in eclipse. Per sunlit arc: the samples above
 ``--above`` degrees and when the last of them was.
 
+Then what the judged sunlit samples above ``--above`` are made of (docs/honest_truth.md,
+"A roll the priority pumps"): how many of them slewed, how many had the body turning faster
+than ``--fast-roll`` about the Sun corner (the roll PS's priority pumps), and how many had
+the estimate agreeing with the truth (believed and true error within 1.5°: the loop's
+error, not the knowledge's). ``--trace PATH.csv`` writes every tick.
+
 A measuring instrument for docs/honest_truth.md ("What the Sun's return finds"); the run is
 the same as ``adcs sim SCENARIO`` with the same options, and the report's sunlit p95 is
 printed beside it.
@@ -21,6 +27,7 @@ printed beside it.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 from dataclasses import dataclass
@@ -34,6 +41,7 @@ from tools.cli import _ads_setting, _control_setting
 OFFSETS_S = (0, 60, 120, 200, 300, 450, 600, 900)
 # the judged part of an arc after the exit, in ticks of 1 s (an orbit's sunlit part is ~3,900 s)
 ARC_S = 3600
+AGREES_DEG = 1.5  # believed and true error this close: the estimate agrees with the truth
 
 
 @dataclass
@@ -48,6 +56,9 @@ class Sample:
     believed_error_deg: float  # NaN without an estimate
     field_sun_deg: float  # the measured field against the true Sun line (NaN: no field)
     about_field: float  # |ê·b̂| (NaN: no field, or no error)
+    roll_deg_s: float  # the true body rate about the Sun corner
+    field_corner: float  # b̂·â, â the Sun corner (NaN: no field): the priority's geometry
+    judged: bool = False  # the report judges it (PS, settled): set after the run
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
@@ -70,8 +81,10 @@ class SunReturnObserver:
         if ads is not None and ads.estimate.q is not None:
             believed = _angle_deg(attitude_matrix(ads.estimate.q) @ sun_eci, SUN_CORNER_BODY)
         field = None if ads is None else ads.measurements.field_body_t
+        corner = math.nan
         if field is not None:
             b_hat = np.asarray(field) / np.linalg.norm(field)
+            corner = float(b_hat @ SUN_CORNER_BODY)
             field_sun = _angle_deg(b_hat, sun_body)
             axis = np.cross(SUN_CORNER_BODY, sun_body)
             size = float(np.linalg.norm(axis))
@@ -87,8 +100,57 @@ class SunReturnObserver:
                 believed,
                 field_sun,
                 about_field,
+                math.degrees(float(np.asarray(truth.w_body) @ SUN_CORNER_BODY)),
+                corner,
             )
         )
+
+
+def mark_judged(samples: list[Sample], settle_s: float) -> None:
+    """Mark the samples the report judges: PS, at least ``settle_s`` after the latest
+    entry into PS (:mod:`tools.sim.closed_loop`'s rule)."""
+    entered = None
+    for i, x in enumerate(samples):
+        if x.ps and (i == 0 or not samples[i - 1].ps):
+            entered = x.t_s
+        x.judged = x.ps and entered is not None and x.t_s >= entered + settle_s
+
+
+def above_made_of(samples: list[Sample], above_deg: float, fast_roll_deg_s: float) -> dict:
+    """The judged sunlit samples above ``above_deg``: how many, and the shares of them that
+    slewed, turned faster than ``fast_roll_deg_s`` about the Sun corner, and had the
+    estimate agreeing (within :data:`AGREES_DEG`); the median roll among them and over
+    every judged sunlit sample."""
+    judged = [x for x in samples if x.judged and x.sunlit]
+    high = [x for x in judged if x.true_error_deg > above_deg]
+
+    def share(test) -> float | None:
+        return sum(1 for x in high if test(x)) / len(high) if high else None
+
+    def median_roll(xs: list[Sample]) -> float | None:
+        return float(np.median([abs(x.roll_deg_s) for x in xs])) if xs else None
+
+    return {
+        "judged_sunlit": len(judged),
+        "above": len(high),
+        "slewing": share(lambda x: x.slewing),
+        "fast_roll": share(lambda x: abs(x.roll_deg_s) > fast_roll_deg_s),
+        "estimate_agrees": share(
+            lambda x: abs(x.true_error_deg - x.believed_error_deg) < AGREES_DEG
+        ),
+        "median_roll_deg_s": median_roll(high),
+        "median_roll_all_deg_s": median_roll(judged),
+    }
+
+
+def write_trace(samples: list[Sample], path: str) -> None:
+    """Every tick's :class:`Sample` as CSV."""
+    names = list(Sample.__dataclass_fields__)
+    with open(path, "w", newline="") as f:
+        out = csv.writer(f)
+        out.writerow(names)
+        for x in samples:
+            out.writerow([getattr(x, n) for n in names])
 
 
 def exits(samples: list[Sample], above_deg: float) -> list[dict]:
@@ -159,7 +221,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--control", action="append", type=_control_setting, default=[])
     ap.add_argument("--guidance", choices=("estimate", "truth"), default="estimate")
     ap.add_argument("--above", type=float, default=5.0, help="threshold, degrees (5)")
+    ap.add_argument(
+        "--fast-roll",
+        type=float,
+        default=0.2,
+        help="a rate about the Sun corner counted as a spun-up roll, deg/s (0.2)",
+    )
     ap.add_argument("--json", help="also write the exits and the run's report here")
+    ap.add_argument("--trace", metavar="PATH.csv", help="also write every tick here")
     args = ap.parse_args(argv)
     observer = SunReturnObserver()
     report = closed_loop.run(
@@ -175,14 +244,32 @@ def main(argv: list[str] | None = None) -> int:
         observer=observer,
     )
     found = exits(observer.samples, args.above)
+    mark_judged(observer.samples, closed_loop.SCENARIOS[args.scenario].settle_s)
+    made_of = above_made_of(observer.samples, args.above, args.fast_roll)
     sunlit = report["pointing_error_deg"]["sunlit"]  # None: no sunlit PS sample judged
     p95 = "none judged" if sunlit is None else f"{sunlit['p95']:.2f} deg"
     print(f"{args.scenario} seed {args.seed}: sunlit pointing p95 {p95}")
     _print(found, args.above)
+    _print_made_of(made_of, args.above, args.fast_roll)
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"exits": found, "report": report}, f, indent=1, default=str)
+            json.dump(
+                {"exits": found, "above": made_of, "report": report}, f, indent=1, default=str
+            )
+    if args.trace:
+        write_trace(observer.samples, args.trace)
     return 0
+
+
+def _print_made_of(m: dict, above_deg: float, fast_roll_deg_s: float) -> None:
+    print(f"judged sunlit samples above {above_deg:g} deg: {m['above']} of {m['judged_sunlit']}")
+    if m["above"]:
+        print(
+            f"  slewing {m['slewing']:.2f}, roll faster than {fast_roll_deg_s:g} deg/s "
+            f"{m['fast_roll']:.2f}, estimate agrees {m['estimate_agrees']:.2f}; median roll "
+            f"{m['median_roll_deg_s']:.2f} deg/s ({m['median_roll_all_deg_s']:.2f} over all "
+            "judged sunlit samples)"
+        )
 
 
 if __name__ == "__main__":
