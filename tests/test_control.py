@@ -658,10 +658,12 @@ def test_the_sun_return_trace_splits_the_error_about_the_field_line_and_counts_e
         )
         thread = SimpleNamespace(
             modes=SimpleNamespace(mode=SimpleNamespace(value=mode)),
-            guidance=SimpleNamespace(slewing=slewing),
+            guidance=SimpleNamespace(slewing=slewing, control=ControlConfig()),
         )
-        observer(thread, SimpleNamespace(ads=ads), truth)
+        observer(thread, SimpleNamespace(ads=ads, reference=reference), truth)
         return observer.samples[-1]
+
+    reference = None
 
     o = SunReturnObserver()
     s = tick(o, 0, True, across, 6.0, across)
@@ -669,6 +671,20 @@ def test_the_sun_return_trace_splits_the_error_about_the_field_line_and_counts_e
     assert s.believed_error_deg == pytest.approx(6.0, abs=1e-9)  # the estimate is the truth
     assert s.about_field == pytest.approx(1.0, abs=1e-9)  # turned about the field line
     assert tick(o, 1, True, across, 6.0, along_both).about_field == pytest.approx(0, abs=1e-9)
+    assert math.isnan(s.roll_torque_asked_nm)  # no reference written
+    # With a reference, PS's law about the corner as the PIC's law makes it.
+    field = 0.3 * corner + 0.95 * across
+    rolling = inputs(dq=(0.01, -0.02, 0.005), dw=tuple(1e-3 * corner + 2e-4 * across), b=field)
+    reference = rolling.reference
+    s = tick(o, 2, True, across, 6.0, field)
+    law = CrossProductPD(tuning=ControlConfig().gains())
+    b = field * 3e-5  # the field as the tick measured it
+    m = law.dipole(dataclasses.replace(rolling, b_body_t=b, mode=p.Mode.PS))
+    assert s.roll_torque_made_nm == pytest.approx(np.cross(m, b) @ corner, rel=1e-9)
+    asked = law.torque(np.array(reference.q[:3]), np.array(reference.w), p.Mode.PS)
+    assert s.roll_torque_asked_nm == pytest.approx(asked @ corner, rel=1e-12)
+    assert s.roll_torque_made_nm * s.roll_torque_asked_nm < 0  # the priority pumps this roll
+    reference = None
 
     o = SunReturnObserver()
     for t in range(10):  # eclipse

@@ -35,7 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from flightsw.ads.quaternion import attitude_matrix, vector_angle
-from hal.icd.pointing import SUN_CORNER_BODY
+from hal.icd.pointing import SUN_CORNER_BODY, pd_torque
+from hal.pic.control import prioritised_torque
 from tools.cli import _ads_setting, _control_setting
 
 OFFSETS_S = (0, 60, 120, 200, 300, 450, 600, 900)
@@ -58,6 +59,11 @@ class Sample:
     about_field: float  # |ê·b̂| (NaN: no field, or no error)
     roll_deg_s: float  # the true body rate about the Sun corner
     field_corner: float  # b̂·â, â the Sun corner (NaN: no field): the priority's geometry
+    # PS's law about the Sun corner, N·m, rebuilt from the reference the PIC decoded and the
+    # field the OBC measured: the torque it asks for, and the one it makes across the field
+    # (NaN: not PS with magnetorquers, no reference or no field)
+    roll_torque_asked_nm: float = math.nan
+    roll_torque_made_nm: float = math.nan
     judged: bool = False  # the report judges it (PS, settled): set after the run
 
 
@@ -102,8 +108,28 @@ class SunReturnObserver:
                 about_field,
                 math.degrees(float(np.asarray(truth.w_body) @ SUN_CORNER_BODY)),
                 corner,
+                *_roll_torques(thread, record, field),
             )
         )
+
+
+def _roll_torques(thread, record, field) -> tuple[float, float]:
+    """PS's law about the Sun corner this tick, ``(asked, made)`` in N·m
+    (:class:`hal.pic.control.CrossProductPD`: its PD on the decoded reference, then the
+    priority across ``field``); NaN outside PS with magnetorquers or without either."""
+    control = thread.guidance.control
+    reference = getattr(record, "reference", None)
+    if (
+        thread.modes.mode.value != "PS"
+        or control.actuator != "magnetorquers"
+        or reference is None
+        or field is None
+    ):
+        return math.nan, math.nan
+    gains = control.gains()
+    asked = pd_torque(reference.q[:3], reference.w, gains.magnetorquer())
+    made = prioritised_torque(asked, np.asarray(field), SUN_CORNER_BODY, gains.roll_weight())
+    return float(asked @ SUN_CORNER_BODY), float(made @ SUN_CORNER_BODY)
 
 
 def mark_judged(samples: list[Sample], settle_s: float) -> None:
