@@ -401,6 +401,11 @@ def test_the_roll_rate_and_machine_tables_are_read_from_their_stores():
     assert "SIMD X86_V3 X86_V4 AVX512_ICL" in text and "SIMD not recorded" in text
     sixty = table([("60", here.replace("_30", "_60"))], figures).splitlines()[2]
     assert "3.74 / 5.21 / 18.25 (53/60 <5)" in sixty
+    camera = table(
+        [("camera", str(honest / "2026-12-25-roll" / "camera_recipe_30"))],
+        ["pointing_error_deg.photo.p95:<4"],
+    )
+    assert "1.29 / 1.94 / 2.18 (30/30 <4)" in camera.splitlines()[2]
     rolled = table([("roll", roll)], figures).splitlines()[2]
     assert "4.27 / 24.52 / 101.48 (12/18 <5)" in rolled
     seeds = per_seed([("roll", roll)], figures[:1]).splitlines()[2]
