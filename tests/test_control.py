@@ -706,7 +706,7 @@ def test_the_sun_return_trace_splits_the_error_about_the_field_line_and_counts_e
         tick(o, t, True, across, 8.0 if t % 2 else 2.0, corner, 0.5 if rolling else 0.05,
              rolling, mode)  # fmt: skip
     o.samples[33].believed_error_deg = 2.0  # one sample whose estimate is 6 deg off
-    mark_judged(o.samples, 10.0)
+    mark_judged(o.samples, [0.0, 20.0], 10.0)
     assert [int(x.t_s) for x in o.samples if x.judged] == [*range(10, 15), *range(30, 40)]
     assert o.samples[12].roll_deg_s == pytest.approx(0.5, rel=1e-9)
     assert o.samples[12].field_corner == pytest.approx(1.0, abs=1e-9)  # the field on the corner

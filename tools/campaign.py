@@ -128,7 +128,7 @@ def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
 def environment() -> dict[str, Any]:
     """What a worker flew with: Python, the machine, its CPU and the SIMD extensions numpy
     found on it (they choose numpy's and OpenBLAS's kernels, whose last bits differ: the
-    same code on an AVX-512 machine and an AVX2 one gives other figures), the libraries of
+    same code and libraries on two CPUs give other figures), the libraries of
     :data:`LIBRARIES` (None: not installed), numpy's BLAS, and the project's commit (with
     ``+dirty`` when the tree has changes; None outside a git checkout). Two campaigns'
     figures compare seed for seed only when these agree."""
@@ -140,13 +140,12 @@ def environment() -> dict[str, Any]:
             libraries[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
             libraries[name] = None
-    blas = None
+    blas = simd = None
     with contextlib.suppress(Exception):  # numpy < 1.26 has no dict form
-        info = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+        config = np.show_config(mode="dicts")
+        info = config["Build Dependencies"]["blas"]
         blas = f"{info.get('name')} {info.get('version')}"
-    simd = None
-    with contextlib.suppress(Exception):
-        simd = " ".join(np.show_config(mode="dicts")["SIMD Extensions"]["found"])
+        simd = " ".join(config["SIMD Extensions"]["found"])
     return {
         "python": platform.python_version(),
         "machine": f"{platform.system()} {platform.machine()}",

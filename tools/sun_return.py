@@ -35,8 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from flightsw.ads.quaternion import attitude_matrix, vector_angle
-from hal.icd.pointing import SUN_CORNER_BODY, pd_torque
-from hal.pic.control import prioritised_torque
+from hal.icd import protocol as p
+from hal.icd.pointing import SUN_CORNER_BODY
+from hal.pic.control import CrossProductPD
 from tools.cli import _ads_setting, _control_setting
 
 OFFSETS_S = (0, 60, 120, 200, 300, 450, 600, 900)
@@ -126,20 +127,25 @@ def _roll_torques(thread, record, field) -> tuple[float, float]:
         or field is None
     ):
         return math.nan, math.nan
-    gains = control.gains()
-    asked = pd_torque(reference.q[:3], reference.w, gains.magnetorquer())
-    made = prioritised_torque(asked, np.asarray(field), SUN_CORNER_BODY, gains.roll_weight())
+    law = CrossProductPD(tuning=control.gains())
+    asked, made = law.across_field(
+        np.asarray(reference.q[:3]), np.asarray(reference.w), np.asarray(field), p.Mode.PS
+    )
     return float(asked @ SUN_CORNER_BODY), float(made @ SUN_CORNER_BODY)
 
 
-def mark_judged(samples: list[Sample], settle_s: float) -> None:
-    """Mark the samples the report judges: PS, at least ``settle_s`` after the latest
-    entry into PS (:mod:`tools.sim.closed_loop`'s rule)."""
-    entered = None
-    for i, x in enumerate(samples):
-        if x.ps and (i == 0 or not samples[i - 1].ps):
-            entered = x.t_s
-        x.judged = x.ps and entered is not None and x.t_s >= entered + settle_s
+def mark_judged(samples: list[Sample], ps_entries: list[float], settle_s: float) -> None:
+    """Mark the samples the report judges (:func:`tools.sim.closed_loop.settled_in_ps`),
+    ``ps_entries`` the times PS was entered (the report's ``transitions``)."""
+    from tools.sim.closed_loop import settled_in_ps
+
+    if not ps_entries:
+        return
+    t = np.array([x.t_s for x in samples])
+    mode = np.array(["PS" if x.ps else "" for x in samples])
+    judged = settled_in_ps(t, mode, np.array(ps_entries), settle_s)
+    for x, flag in zip(samples, judged, strict=True):
+        x.judged = bool(flag)
 
 
 def above_made_of(samples: list[Sample], above_deg: float, fast_roll_deg_s: float) -> dict:
@@ -270,7 +276,8 @@ def main(argv: list[str] | None = None) -> int:
         observer=observer,
     )
     found = exits(observer.samples, args.above)
-    mark_judged(observer.samples, closed_loop.SCENARIOS[args.scenario].settle_s)
+    entries = [tr[0] for tr in report["transitions"] if tr[1] == "PS"]
+    mark_judged(observer.samples, entries, closed_loop.SCENARIOS[args.scenario].settle_s)
     made_of = above_made_of(observer.samples, args.above, args.fast_roll)
     sunlit = report["pointing_error_deg"]["sunlit"]  # None: no sunlit PS sample judged
     p95 = "none judged" if sunlit is None else f"{sunlit['p95']:.2f} deg"

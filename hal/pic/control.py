@@ -233,16 +233,25 @@ class CrossProductPD(MagnetorquerLaw):
     def torque(self, dq: np.ndarray, dw: np.ndarray, mode: p.Mode | None = None) -> np.ndarray:
         return pointing.pd_torque(dq, dw, self.gains(mode))
 
+    def across_field(
+        self, dq: np.ndarray, dw: np.ndarray, b_body_t: np.ndarray, mode: p.Mode | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(wanted, made)``: the torque the law asks for of the error ``(dq, dw)``, and
+        the one across the field it chooses (:func:`prioritised_torque`, the mode's roll
+        weight), before the coils' saturation."""
+        wanted = self.torque(dq, dw, mode)
+        weight = self.tuning.roll_weight(camera=mode is p.Mode.CAM)
+        made = prioritised_torque(
+            wanted, b_body_t, POINTED_AXIS.get(mode) if mode else None, weight
+        )
+        return wanted, made
+
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
         ref = _reference_arrays(inputs)
         if ref is None or inputs.b_body_t is None:
             return np.zeros(3)
         b = inputs.b_body_t
-        wanted = self.torque(*ref, inputs.mode)
-        weight = self.tuning.roll_weight(camera=inputs.mode is p.Mode.CAM)
-        torque = prioritised_torque(
-            wanted, b, POINTED_AXIS.get(inputs.mode) if inputs.mode else None, weight
-        )
+        _, torque = self.across_field(*ref, b, inputs.mode)
         m = cross_product_dipole(torque, b, self.max_dipole)
         return saturate_vector(m - np.asarray(self.residual_dipole_am2), self.max_dipole)
 

@@ -173,6 +173,16 @@ def fly(built: Built, recorders: list[Recorder], db_dir: str | None = None) -> F
     return Flight(thread, side, stats, world_faults, stored, integrity, time.perf_counter() - wall)
 
 
+def settled_in_ps(
+    t: np.ndarray, mode: np.ndarray, ps_entries: np.ndarray, settle_s: float
+) -> np.ndarray:
+    """The samples the report judges PS's pointing on: in PS, at least ``settle_s`` after
+    the latest entry into PS before them (``ps_entries``, not empty: the first one, and the
+    return from CAM)."""
+    latest = ps_entries[np.maximum(np.searchsorted(ps_entries, t, side="right") - 1, 0)]
+    return (mode == "PS") & (t >= latest + settle_s)
+
+
 class _Observer:
     """An ``observer(thread, record, truth)`` function as a recorder."""
 
@@ -560,8 +570,7 @@ class _Series:
         if len(ps_entries):
             # Settled: at least settle_s after the latest entry into PS (the first one, and
             # the return from CAM).
-            latest = ps_entries[np.maximum(np.searchsorted(ps_entries, t, side="right") - 1, 0)]
-            judged = (mode == "PS") & (t >= latest + spec.settle_s)
+            judged = settled_in_ps(t, mode, ps_entries, spec.settle_s)
             pointing["sunlit"] = error_stats(sun_err[judged & sunlit])
             pointing["eclipse"] = error_stats(sun_err[judged & ~sunlit])
             roll = error_stats([self.roll_deg(i) for i in np.nonzero(judged)[0]])
