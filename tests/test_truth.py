@@ -381,7 +381,8 @@ def test_the_gyroscopic_feed_forward_tables_are_read_from_their_stores():
 
 def test_the_roll_rate_and_machine_tables_are_read_from_their_stores():
     """docs/honest_truth.md, "A roll the priority pumps": the recipe with PS's roll weight
-    rising with the roll rate (18 runs, stopped), and the recipe's 30 runs flown on this
+    rising with the roll rate (18 runs, stopped), the passive roll (10 runs, stopped), and
+    the recipe's 30 runs flown on this
     session's machine beside the same commit's store from another machine."""
     from pathlib import Path
 
@@ -410,6 +411,10 @@ def test_the_roll_rate_and_machine_tables_are_read_from_their_stores():
     assert "4.27 / 24.52 / 101.48 (12/18 <5)" in rolled
     seeds = per_seed([("roll", roll)], figures[:1]).splitlines()[2]
     assert "| **101.48** |" in seeds and "| **10.94** |" in seeds
+    passive = str(honest / "2026-12-25-roll" / "sun_pointing_passive_roll_10")
+    assert "17.33 / 59.86 / 59.97 (3/10 <5)" in table([("p", passive)], figures).splitlines()[2]
+    seeds = per_seed([("p", passive)], figures[:1]).splitlines()[2]
+    assert "| 3.20 |" in seeds and "| **59.97** |" in seeds  # seed 1 cured, seed 3 lost
 
 
 def test_the_coils_gain_tables_are_read_from_their_stores():
