@@ -85,10 +85,6 @@ class ControlConfig:
     # the default; 4 where ground measured the inertia and dipole: docs/honest_truth.md)
     slew_above_deg: float = 180.0
     slew_below_deg: float = 1.5  # and ends this near it, where PS holds again
-    # While the measured field is within this angle of the plane across the Sun corner the
-    # slew flies at PS's own gains (0: never, the default: docs/honest_truth.md, "A roll
-    # the priority pumps")
-    slew_pause_field_deg: float = 0.0
 
     def __post_init__(self) -> None:
         if self.actuator not in ("magnetorquers", "wheels"):
@@ -111,7 +107,6 @@ class ControlConfig:
             ("magnetorquer_slew_natural_frequency_rad_s", 1e-4, 0.1),
             ("slew_above_deg", 0.5, 180.0),
             ("slew_below_deg", 0.1, 180.0),
-            ("slew_pause_field_deg", 0.0, 90.0),
         ):
             v = getattr(self, name)
             if not is_number_in(v, low, high):

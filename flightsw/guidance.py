@@ -92,9 +92,7 @@ class Guidance:
         a_est = attitude_matrix(est.q)  # ECI -> body at the estimate (CAM, feed-forward)
         slew_ref = self._slew_reference(mode, a_est, refs.sun_eci)
         if slew_ref is not None:
-            reference = error_reference(est.q, est.w, slew_ref)
-            if not self._slew_paused(ads.measurements.field_body_t):
-                reference = as_slew(reference, self.control)
+            reference = as_slew(error_reference(est.q, est.w, slew_ref), self.control)
             return self._feed_forward(reference, ads, a_est, False)
         if mode is ObcMode.CAM and target is not None:
             # The roll about the camera axis stays where it is: +Z where the estimate has it.
@@ -128,19 +126,6 @@ class Guidance:
         limit = c.slew_below_deg if self.slewing else c.slew_above_deg
         self.slewing = math.degrees(angle) > limit
         return smallest_turn_onto(a_est, SUN_CORNER_BODY, sun_eci)[0] if self.slewing else None
-
-    def _slew_paused(self, field_body_t) -> bool:
-        """The slew flies at PS's own gains while the measured field is within
-        ``slew_pause_field_deg`` of the plane across the Sun corner: there the coils make
-        the pointing's torque along the field's trace only with a torque about the corner
-        ``√(1 − x²)/x`` times it (``x = b̂·â``), and the stiff slew pumps the roll
-        (docs/honest_truth.md, "A roll the priority pumps")."""
-        band = self.control.slew_pause_field_deg
-        if band <= 0.0 or field_body_t is None:
-            return False
-        b = np.asarray(field_body_t, dtype=float)
-        x = float(b @ SUN_CORNER_BODY) / float(norm(b))
-        return abs(x) < math.sin(math.radians(band))
 
     def flown(self, received: p.Reference | None) -> None:
         """End of the tick: ``received``, the reference the PIC decoded (None: none written),
