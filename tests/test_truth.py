@@ -381,9 +381,9 @@ def test_the_gyroscopic_feed_forward_tables_are_read_from_their_stores():
 
 def test_the_roll_rate_and_machine_tables_are_read_from_their_stores():
     """docs/honest_truth.md, "A roll the priority pumps": the recipe with PS's roll weight
-    rising with the roll rate (18 runs, stopped), the passive roll (10 runs, stopped), and
-    the recipe's 30 runs flown on this
-    session's machine beside the same commit's store from another machine."""
+    rising with the roll rate (18 runs, stopped), with the passive roll (10 runs, stopped)
+    and with the slew paused near the field's plane (30 runs), and the recipe's 30 runs
+    flown on this session's machine beside the same commit's store from another machine."""
     from pathlib import Path
 
     from tools.honest_table import per_seed, table
@@ -415,6 +415,9 @@ def test_the_roll_rate_and_machine_tables_are_read_from_their_stores():
     assert "17.33 / 59.86 / 59.97 (3/10 <5)" in table([("p", passive)], figures).splitlines()[2]
     seeds = per_seed([("p", passive)], figures[:1]).splitlines()[2]
     assert "| 3.20 |" in seeds and "| **59.97** |" in seeds  # seed 1 cured, seed 3 lost
+    paused = str(honest / "2026-12-25-roll" / "sun_pointing_slew_pause_30")
+    text = table([("p", paused)], figures + ["knowledge_error_deg.p95"]).splitlines()
+    assert "3.80 / 5.76 / 13.22 (25/30 <5)" in text[2] and "3.08 / 6.25 / 8.85" in text[4]
 
 
 def test_the_coils_gain_tables_are_read_from_their_stores():
