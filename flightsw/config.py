@@ -77,6 +77,12 @@ class ControlConfig:
     # magnetorquer laws choose a torque the coils can make (1: plain cross-product), PS's
     magnetorquer_roll_weight: float = pointing.MAGNETORQUER_ROLL_WEIGHT
     magnetorquer_camera_roll_weight: float = pointing.MAGNETORQUER_CAMERA_ROLL_WEIGHT  # CAM's
+    # PS: while the measured field is within this angle of the plane across the Sun corner,
+    # where the torque so chosen would speed up the roll about the corner, the roll gets none
+    # and the pointing what the field leaves across the corner (0: never, the default; 5
+    # with the slew and ground's measurements: docs/honest_truth.md, "A roll the priority
+    # pumps")
+    magnetorquer_passive_roll_field_deg: float = pointing.MAGNETORQUER_PASSIVE_ROLL_FIELD_DEG
     # PS's slew (flightsw.guidance): far from the Sun, the smallest turn onto it with the
     # roll left free, flown as the magnetorquer PD of this natural frequency (PS's is soft;
     # twice PS's: a stiffer slew spins up the roll about the Sun line, docs/honest_truth.md)
@@ -104,6 +110,7 @@ class ControlConfig:
             ("max_wheel_torque_nm", 1e-7, 1e-1),
             ("magnetorquer_roll_weight", 1e-3, 1.0),
             ("magnetorquer_camera_roll_weight", 1e-3, 1.0),
+            ("magnetorquer_passive_roll_field_deg", 0.0, 90.0),
             ("magnetorquer_slew_natural_frequency_rad_s", 1e-4, 0.1),
             ("slew_above_deg", 0.5, 180.0),
             ("slew_below_deg", 0.1, 180.0),
@@ -128,6 +135,7 @@ class ControlConfig:
             self.max_wheel_torque_nm,
             self.magnetorquer_roll_weight,
             self.magnetorquer_camera_roll_weight,
+            self.magnetorquer_passive_roll_field_deg,
         )
 
     def wheel_gains(self) -> tuple[float, float]:

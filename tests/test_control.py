@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -25,6 +26,7 @@ from hal.pic.control import (
     WheelPD,
     bdot_gain,
     cross_product_dipole,
+    passive_roll_torque,
     prioritised_torque,
     saturate_vector,
 )
@@ -112,6 +114,75 @@ def test_prioritised_torque_keeps_the_pointing_and_gives_up_the_rotation_about_t
             assert (other - tau) @ weight @ (other - tau) >= (best - tau) @ weight @ (best - tau)
     with pytest.raises(ValueError, match="magnetorquer_roll_weight"):
         PointingGains(magnetorquer_roll_weight=0.0)
+
+
+def test_the_passive_roll_gives_the_roll_only_torque_that_brakes_it():
+    """``magnetorquer_passive_roll``: where the priority's torque about the Sun corner has
+    the sign of the roll's rate, PS makes none about it and the pointing gets what the
+    field leaves across the corner; otherwise the priority's torque is flown unchanged."""
+    rng = np.random.default_rng(7)
+    axis = POINTED_AXIS[p.Mode.PS]
+    pumping = 0
+    for _ in range(300):
+        wanted, b = rng.normal(size=3) * 1e-7, rng.normal(size=3) * 3e-5
+        b_hat = b / np.linalg.norm(b)
+        made = prioritised_torque(wanted, b, axis, SUN_ROLL_DEFAULT)
+        for rate in (-2e-3, 2e-3):
+            t = passive_roll_torque(made, wanted, b, axis, rate)
+            if (made @ axis) * rate <= 0:  # it brakes the roll: flown as chosen
+                assert np.array_equal(t, made)
+                continue
+            pumping += 1
+            assert abs(t @ axis) < 1e-12 * np.linalg.norm(wanted)  # no torque about it
+            assert abs(t @ b_hat) < 1e-12 * np.linalg.norm(wanted)  # the coils can make it
+            # of the pointing it wanted, only the part along the field's trace is lost
+            pointing = wanted - (wanted @ axis) * axis
+            n = b - (b @ axis) * axis
+            lost = pointing - t
+            size = np.linalg.norm(lost) * np.linalg.norm(n)
+            assert np.linalg.norm(np.cross(lost, n)) < 1e-9 * size
+    assert 200 < pumping < 400  # about half the cases pump either way
+    # the field along the corner: the roll cannot be made, the pointing is made whole
+    wanted = np.array([1e-7, -2e-7, 3e-7])
+    b = 3e-5 * axis
+    made = prioritised_torque(wanted, b, axis, SUN_ROLL_DEFAULT)
+    t = passive_roll_torque(made + 1e-9 * axis, wanted, b, axis, 1e-3)
+    assert np.allclose(t, wanted - (wanted @ axis) * axis, rtol=0, atol=1e-22)
+
+
+def test_the_passive_roll_is_flown_by_ps_only_when_asked_and_near_the_field_s_plane():
+    """PS flies the passive roll only with the field within the band's angle of the plane
+    across the Sun corner; CAM, and PS outside the band or by default, fly the priority."""
+    axis = POINTED_AXIS[p.Mode.PS]
+    across = np.cross(axis, [1.0, 0.0, 0.0])
+    across /= np.linalg.norm(across)
+    on = CrossProductPD(tuning=PointingGains(magnetorquer_passive_roll_field_deg=10.0))
+    off = CrossProductPD()
+    changed = would_pump_outside = 0
+    for sign, elevation in itertools.product((-1.0, 1.0), (-11.0, -9.0, 9.0, 11.0)):
+        e = math.radians(elevation)
+        b = 3e-5 * (math.cos(e) * across + math.sin(e) * axis)
+        inp = inputs(dq=(0.04, -0.03, 0.02), dw=tuple(sign * 1e-5 * axis), b=b)
+        for mode in (p.Mode.PS, p.Mode.CAM):
+            mine = dataclasses.replace(inp, mode=mode)
+            dq, dw = np.array(mine.reference.q[:3]), np.array(mine.reference.w)
+            wanted, made = off.across_field(dq, dw, b, mode)
+            pumping = mode is p.Mode.PS and (made @ axis) * (dw @ axis) > 0
+            _, flown = on.across_field(dq, dw, b, mode)
+            if pumping and abs(elevation) < 10.0:
+                changed += 1
+                assert (flown @ axis) * np.sign(dw @ axis) <= 1e-12 * np.linalg.norm(wanted)
+                assert not np.allclose(on.dipole(mine), off.dipole(mine))
+            else:
+                would_pump_outside += pumping
+                assert np.array_equal(flown, made)
+                assert np.array_equal(on.dipole(mine), off.dipole(mine))
+    assert changed == 2 and would_pump_outside == 2  # both sides of the band are met
+    assert ControlConfig().gains().magnetorquer_passive_roll_field_deg == 0.0  # off
+    on_config = ControlConfig(magnetorquer_passive_roll_field_deg=10.0)
+    assert on_config.gains().magnetorquer_passive_roll_field_deg == 10.0
+    with pytest.raises(ConfigError, match="magnetorquer_passive_roll_field_deg"):
+        ControlConfig(magnetorquer_passive_roll_field_deg=-0.1)
 
 
 @pytest.mark.parametrize("law", [CrossProductPD(), SlidingMode()])

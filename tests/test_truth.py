@@ -382,9 +382,9 @@ def test_the_gyroscopic_feed_forward_tables_are_read_from_their_stores():
 def test_the_roll_rate_and_machine_tables_are_read_from_their_stores():
     """docs/honest_truth.md, "A roll the priority pumps": the recipe with PS's roll weight
     rising with the roll rate (18 runs, stopped), with the passive roll (10 runs, stopped;
-    30 in a band of the field) and with the slew paused near the field's plane (30 runs),
-    and the recipe's 30 runs flown on this session's machine beside the same commit's
-    store from another machine."""
+    30 in a band of 10° of the field; 30 and 60 in a band of 5°, kept), with the slew
+    paused near the field's plane (30 runs), and the recipe's 30 runs flown on this
+    session's machine beside the same commit's store from another machine."""
     from pathlib import Path
 
     from tools.honest_table import per_seed, table
@@ -422,6 +422,10 @@ def test_the_roll_rate_and_machine_tables_are_read_from_their_stores():
     band = str(honest / "2026-12-25-roll" / "sun_pointing_passive_band10_30")
     text = table([("b", band)], figures).splitlines()
     assert "3.63 / 6.03 / 6.71 (23/30 <5)" in text[2] and "2.12 / 3.29 / 6.39" in text[3]
+    narrow = str(honest / "2026-12-25-roll" / "sun_pointing_passive_band5_30")
+    text = table([("30", narrow), ("60", narrow.replace("_30", "_60"))], figures).splitlines()
+    assert "3.49 / 5.18 / 5.83 (26/30 <5)" in text[2] and "3.28 / 5.14 / 5.83 (55/60 <5)" in text[2]
+    assert "2.04 / 3.22 / 4.23" in text[3]
 
 
 def test_the_coils_gain_tables_are_read_from_their_stores():

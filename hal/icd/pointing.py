@@ -39,6 +39,10 @@ MAGNETORQUER_DAMPING = 1.0
 # CAM's (whose roll is left free by the OBC's reference).
 MAGNETORQUER_ROLL_WEIGHT = 0.02
 MAGNETORQUER_CAMERA_ROLL_WEIGHT = 0.05
+# PS: while the field is within this angle (deg) of the plane across the Sun corner, the roll
+# is only given torque that brakes it (hal.pic.control.passive_roll_torque). 0: never, the
+# default (docs/honest_truth.md, "A roll the priority pumps").
+MAGNETORQUER_PASSIVE_ROLL_FIELD_DEG = 0.0
 WHEEL_NATURAL_FREQUENCY_RAD_S = 0.1
 WHEEL_DAMPING = 0.9
 WHEEL_MAX_TORQUE_NM = 1.0e-4
@@ -73,6 +77,7 @@ class PointingGains:
     max_wheel_torque_nm: float = WHEEL_MAX_TORQUE_NM
     magnetorquer_roll_weight: float = MAGNETORQUER_ROLL_WEIGHT
     magnetorquer_camera_roll_weight: float = MAGNETORQUER_CAMERA_ROLL_WEIGHT
+    magnetorquer_passive_roll_field_deg: float = MAGNETORQUER_PASSIVE_ROLL_FIELD_DEG
     inertia_kg_m2: float = MEAN_INERTIA_KG_M2  # the gains are sized for this inertia
 
     def __post_init__(self) -> None:
@@ -80,6 +85,11 @@ class PointingGains:
             weight = getattr(self, name)
             if not 0.0 < weight <= 1.0:
                 raise ValueError(f"{name} = {weight!r}: expected 0 < weight <= 1")
+        band = self.magnetorquer_passive_roll_field_deg
+        if not band >= 0.0:
+            raise ValueError(
+                f"magnetorquer_passive_roll_field_deg = {band!r}: expected 0 (off) or an angle"
+            )
 
     def roll_weight(self, camera: bool = False) -> float:
         """The magnetorquer laws' weight of the rotation about the pointed axis in PS (or

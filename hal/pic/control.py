@@ -114,6 +114,43 @@ def prioritised_torque(
     return torque - float(b_hat @ torque) / float(b_hat @ u) * u
 
 
+def passive_roll_torque(
+    made: np.ndarray, wanted: np.ndarray, b_body_t: np.ndarray, axis: np.ndarray, roll_rate: float
+) -> np.ndarray:
+    """``made`` unless its torque about the unit ``axis`` would speed up the rotation
+    about it (``(made·â) · roll_rate > 0``); then the torque across both the field and
+    the axis nearest to ``wanted``.
+
+    The priority gives the part along the field that the coils cannot make to the roll
+    (:func:`prioritised_torque`), up to 3.6 times that part at PS's weight, whichever way
+    the roll turns: in a slew, as the field passes near the plane across the axis, that
+    torque can keep pumping a roll the PD asks to brake (docs/honest_truth.md, "A roll the
+    priority pumps"). Where it would, this gives the roll no torque at all, and the
+    pointing the part of its own across the field's trace in the plane across the axis,
+    ``τ⊥ − (τ⊥·n̂) n̂`` with ``τ⊥ = τ_w − (τ_w·â) â`` and ``n̂`` the unit part of ``b̂``
+    across ``â``; where the field is along the axis, all of ``τ⊥``. The pointing gets what
+    it wanted, less at most the part along ``n̂``.
+
+    PS applies it only while the field is within ``magnetorquer_passive_roll_field_deg``
+    of the plane across the axis, where the priority's kicks to the roll are largest and
+    the field passes in a minute or two: there the roll is only ever braked. Applied
+    everywhere, a slew can stall, its pointing short of ``n̂`` tick after tick while the
+    roll, given nothing, keeps the sense that the priority would speed up (the recipe's
+    seed 1 lost the Sun, 100° sunlit p95). Measured over the recipe's 60 dispersed runs
+    at 5°: sunlit p95 5.14° (55 of 60 under 5°, worst 5.83°) against 5.21° (53, worst
+    18.25°) without; at 10°, 6.03° over 30.
+    """
+    if float(made @ axis) * roll_rate <= 0.0:
+        return made
+    pointing_part = wanted - float(wanted @ axis) * axis
+    b_across = b_body_t - float(b_body_t @ axis) * axis
+    size = float(np.sqrt(b_across @ b_across))
+    if size <= 1e-9 * float(np.sqrt(b_body_t @ b_body_t)):
+        return pointing_part
+    n = b_across / size
+    return pointing_part - float(pointing_part @ n) * n
+
+
 def _reference_arrays(inputs: ControlInputs) -> tuple[np.ndarray, np.ndarray] | None:
     """``(δq vector part, δω)`` if the reference is fresh enough to fly."""
     ref = inputs.reference
@@ -240,10 +277,14 @@ class CrossProductPD(MagnetorquerLaw):
         the one across the field it chooses (:func:`prioritised_torque`, the mode's roll
         weight), before the coils' saturation."""
         wanted = self.torque(dq, dw, mode)
-        weight = self.tuning.roll_weight(camera=mode is p.Mode.CAM)
-        made = prioritised_torque(
-            wanted, b_body_t, POINTED_AXIS.get(mode) if mode else None, weight
-        )
+        camera = mode is p.Mode.CAM
+        axis = POINTED_AXIS.get(mode) if mode else None
+        made = prioritised_torque(wanted, b_body_t, axis, self.tuning.roll_weight(camera))
+        band = self.tuning.magnetorquer_passive_roll_field_deg
+        if axis is not None and not camera and band > 0.0:
+            x = float(b_body_t @ axis) / float(np.sqrt(b_body_t @ b_body_t))
+            if abs(x) < math.sin(math.radians(band)):
+                made = passive_roll_torque(made, wanted, b_body_t, axis, float(dw @ axis))
         return wanted, made
 
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
