@@ -426,6 +426,11 @@ def test_the_roll_rate_and_machine_tables_are_read_from_their_stores():
     text = table([("30", narrow), ("60", narrow.replace("_30", "_60"))], figures).splitlines()
     assert "3.49 / 5.18 / 5.83 (26/30 <5)" in text[2] and "3.28 / 5.14 / 5.83 (55/60 <5)" in text[2]
     assert "2.04 / 3.22 / 4.23" in text[3]
+    camera = table(
+        [("c", str(honest / "2026-12-25-roll" / "camera_passive_band5_30"))],
+        ["pointing_error_deg.photo.p95:<4", "pointing_error_deg.sunlit.p95"],
+    ).splitlines()
+    assert "1.18 / 1.87 / 2.39 (30/30 <4)" in camera[2] and "3.19 / 5.51 / 6.28" in camera[3]
 
 
 def test_the_coils_gain_tables_are_read_from_their_stores():
