@@ -117,7 +117,7 @@ def test_prioritised_torque_keeps_the_pointing_and_gives_up_the_rotation_about_t
 
 
 def test_the_passive_roll_gives_the_roll_only_torque_that_brakes_it():
-    """``magnetorquer_passive_roll``: where the priority's torque about the Sun corner has
+    """``passive_roll_torque``: where the priority's torque about the Sun corner has
     the sign of the roll's rate, PS makes none about it and the pointing gets what the
     field leaves across the corner; otherwise the priority's torque is flown unchanged."""
     rng = np.random.default_rng(7)

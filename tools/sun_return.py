@@ -78,6 +78,7 @@ class SunReturnObserver:
 
     def __init__(self) -> None:
         self.samples: list[Sample] = []
+        self._law: CrossProductPD | None = None  # PS's law with the run's tuning (one run)
 
     def __call__(self, thread, record, truth) -> None:
         sun_eci = truth.sun_eci / np.linalg.norm(truth.sun_eci)
@@ -109,29 +110,29 @@ class SunReturnObserver:
                 about_field,
                 math.degrees(float(np.asarray(truth.w_body) @ SUN_CORNER_BODY)),
                 corner,
-                *_roll_torques(thread, record, field),
+                *self._roll_torques(thread, record, field),
             )
         )
 
-
-def _roll_torques(thread, record, field) -> tuple[float, float]:
-    """PS's law about the Sun corner this tick, ``(asked, made)`` in N·m
-    (:class:`hal.pic.control.CrossProductPD`: its PD on the decoded reference, then the
-    priority across ``field``); NaN outside PS with magnetorquers or without either."""
-    control = thread.guidance.control
-    reference = getattr(record, "reference", None)
-    if (
-        thread.modes.mode.value != "PS"
-        or control.actuator != "magnetorquers"
-        or reference is None
-        or field is None
-    ):
-        return math.nan, math.nan
-    law = CrossProductPD(tuning=control.gains())
-    asked, made = law.across_field(
-        np.asarray(reference.q[:3]), np.asarray(reference.w), np.asarray(field), p.Mode.PS
-    )
-    return float(asked @ SUN_CORNER_BODY), float(made @ SUN_CORNER_BODY)
+    def _roll_torques(self, thread, record, field) -> tuple[float, float]:
+        """PS's law about the Sun corner this tick, ``(asked, made)`` in N·m
+        (:class:`hal.pic.control.CrossProductPD`: its PD on the decoded reference, then the
+        priority across ``field``); NaN outside PS with magnetorquers or without either."""
+        control = thread.guidance.control
+        reference = getattr(record, "reference", None)
+        if (
+            thread.modes.mode.value != "PS"
+            or control.actuator != "magnetorquers"
+            or reference is None
+            or field is None
+        ):
+            return math.nan, math.nan
+        if self._law is None:
+            self._law = CrossProductPD(tuning=control.gains())
+        asked, made = self._law.across_field(
+            np.asarray(reference.q[:3]), np.asarray(reference.w), np.asarray(field), p.Mode.PS
+        )
+        return float(asked @ SUN_CORNER_BODY), float(made @ SUN_CORNER_BODY)
 
 
 def mark_judged(samples: list[Sample], ps_entries: list[float], settle_s: float) -> None:

@@ -91,6 +91,12 @@ class PointingGains:
                 f"magnetorquer_passive_roll_field_deg = {band!r}: expected 0 (off) or an angle"
             )
 
+    @property
+    def passive_roll_band_sine(self) -> float:
+        """``sin`` of ``magnetorquer_passive_roll_field_deg``: PS's passive roll applies
+        while ``|b̂·â|`` is below it (0: never)."""
+        return math.sin(math.radians(self.magnetorquer_passive_roll_field_deg))
+
     def roll_weight(self, camera: bool = False) -> float:
         """The magnetorquer laws' weight of the rotation about the pointed axis in PS (or
         CAM)."""

@@ -115,11 +115,17 @@ def prioritised_torque(
 
 
 def passive_roll_torque(
-    made: np.ndarray, wanted: np.ndarray, b_body_t: np.ndarray, axis: np.ndarray, roll_rate: float
+    made: np.ndarray,
+    wanted: np.ndarray,
+    b_body_t: np.ndarray,
+    axis: np.ndarray,
+    roll_rate: float,
+    band_sine: float | None = None,
 ) -> np.ndarray:
     """``made`` unless its torque about the unit ``axis`` would speed up the rotation
-    about it (``(made·â) · roll_rate > 0``); then the torque across both the field and
-    the axis nearest to ``wanted``.
+    about it (``(made·â) · roll_rate > 0``) with the field within the band, ``|b̂·â| <
+    band_sine`` (None: wherever it is); then the torque across both the field and the
+    axis nearest to ``wanted``.
 
     The priority gives the part along the field that the coils cannot make to the roll
     (:func:`prioritised_torque`), up to 3.6 times that part at PS's weight, whichever way
@@ -142,10 +148,14 @@ def passive_roll_torque(
     """
     if float(made @ axis) * roll_rate <= 0.0:
         return made
+    b_size = float(np.sqrt(b_body_t @ b_body_t))
+    along = float(b_body_t @ axis)
+    if band_sine is not None and abs(along) >= band_sine * b_size:
+        return made
     pointing_part = wanted - float(wanted @ axis) * axis
-    b_across = b_body_t - float(b_body_t @ axis) * axis
+    b_across = b_body_t - along * axis
     size = float(np.sqrt(b_across @ b_across))
-    if size <= 1e-9 * float(np.sqrt(b_body_t @ b_body_t)):
+    if size <= 1e-9 * b_size:
         return pointing_part
     n = b_across / size
     return pointing_part - float(pointing_part @ n) * n
@@ -280,11 +290,9 @@ class CrossProductPD(MagnetorquerLaw):
         camera = mode is p.Mode.CAM
         axis = POINTED_AXIS.get(mode) if mode else None
         made = prioritised_torque(wanted, b_body_t, axis, self.tuning.roll_weight(camera))
-        band = self.tuning.magnetorquer_passive_roll_field_deg
+        band = self.tuning.passive_roll_band_sine
         if axis is not None and not camera and band > 0.0:
-            x = float(b_body_t @ axis) / float(np.sqrt(b_body_t @ b_body_t))
-            if abs(x) < math.sin(math.radians(band)):
-                made = passive_roll_torque(made, wanted, b_body_t, axis, float(dw @ axis))
+            made = passive_roll_torque(made, wanted, b_body_t, axis, float(dw @ axis), band)
         return wanted, made
 
     def dipole(self, inputs: ControlInputs) -> np.ndarray:
